@@ -1,0 +1,108 @@
+"""Virtual Coach core: key-framed silhouette joint tracking and its building blocks.
+
+Conventions, once for the whole package:
+
+- Images are NumPy arrays of shape ``(height, width, 3)``, ``uint8``, in OpenCV's BGR order.
+- Points and joints are pixel ``(x, y)``: x grows to the right, y grows **downward**; arrays of
+  joints have shape ``(n_frames, 15, 2)`` in the order of :data:`JOINT_NAMES`.
+- Times are frame indices unless a name says seconds (``_s``); ``fps`` is frames per second.
+- A missing or undecidable joint is NaN (positions) with confidence 0.
+
+Nothing here reads settings, touches a database or knows about HTTP; every numeric parameter is
+a documented keyword argument with a default.
+"""
+
+from .background import estimate_background, estimate_shift
+from .errors import (
+    CoachError,
+    CorruptVideoError,
+    EmptyVideoError,
+    InvalidInputError,
+    LabelError,
+    NotAVideoError,
+    VideoError,
+    VideoTooLargeError,
+    VideoTooLongError,
+)
+from .joint_transfer import apply_homography, fit_affine, fit_homography, transfer_joint
+from .keyframes import KeyFrameSet, association_strength, propose_keyframes
+from .postprocess import fill_gaps, refine_trajectories
+from .reference import (
+    Reference,
+    build_reference,
+    build_reference_video,
+    labels_document,
+    load_reference,
+    parse_labels,
+    save_reference,
+    track_frames,
+    track_video,
+)
+from .shape_matching import (
+    Match,
+    MatchWeights,
+    SilhouetteDescriptor,
+    eq72_distance,
+    greedy_match,
+    match_silhouettes,
+    point_costs,
+    shape_context,
+)
+from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
+from .skeleton import JOINT_INDEX, JOINT_NAMES, LIMBS, N_JOINTS, SYMMETRIC_JOINTS
+from .tracking import KeyFrame, KeyFrameTracker, TrackResult
+from .video import VideoInfo, iter_frames, probe_video
+
+__all__ = [
+    "JOINT_INDEX",
+    "JOINT_NAMES",
+    "LIMBS",
+    "N_JOINTS",
+    "SYMMETRIC_JOINTS",
+    "BackgroundModel",
+    "CoachError",
+    "CorruptVideoError",
+    "EmptyVideoError",
+    "InvalidInputError",
+    "KeyFrame",
+    "KeyFrameSet",
+    "KeyFrameTracker",
+    "LabelError",
+    "Match",
+    "MatchWeights",
+    "NotAVideoError",
+    "Reference",
+    "Silhouette",
+    "SilhouetteDescriptor",
+    "TrackResult",
+    "VideoError",
+    "VideoInfo",
+    "VideoTooLargeError",
+    "VideoTooLongError",
+    "apply_homography",
+    "association_strength",
+    "build_reference",
+    "build_reference_video",
+    "eq72_distance",
+    "estimate_background",
+    "estimate_shift",
+    "extract_silhouette",
+    "fill_gaps",
+    "fit_affine",
+    "fit_homography",
+    "greedy_match",
+    "iter_frames",
+    "labels_document",
+    "load_reference",
+    "match_silhouettes",
+    "parse_labels",
+    "point_costs",
+    "probe_video",
+    "propose_keyframes",
+    "refine_trajectories",
+    "save_reference",
+    "shape_context",
+    "track_frames",
+    "track_video",
+    "transfer_joint",
+]

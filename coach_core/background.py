@@ -1,0 +1,182 @@
+"""Background plates estimated from the clip itself.
+
+A plain temporal median keeps whatever does not move, and a golfer's legs barely move: they would
+become part of the "background" and their edges would be subtracted away. So the median is only
+the first step. Pixels that move at some point in the clip give a colour model of the athlete;
+pixels of the median that are far likelier under that model than under the scene's own colours,
+and that touch the moving region, are taken to be the athlete standing still. They are removed
+from the plate and filled in from the surrounding scene (inpainting).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InvalidInputError
+
+Image = NDArray[np.uint8]
+
+
+def _colour_index(pixels: NDArray[np.uint8], bins: int) -> NDArray[np.intp]:
+    quant = (pixels.astype(np.intp) * bins) // 256
+    return (quant[..., 0] * bins + quant[..., 1]) * bins + quant[..., 2]
+
+
+def estimate_shift(
+    frame: Image, reference: Image, static_mask: NDArray[np.bool_] | None = None
+) -> tuple[float, float]:
+    """Camera translation ``(dx, dy)`` in pixels that takes ``reference`` onto ``frame``.
+
+    Phone clips on a tripod still drift by a few pixels (wind, touch, stabilisation); uncorrected,
+    every background edge would survive subtraction. Phase correlation of the two images, with
+    the region the athlete moves through blanked out by ``static_mask`` (True where the scene is
+    static), gives the shift to sub-pixel accuracy.
+    """
+    a = cv2.cvtColor(reference, cv2.COLOR_BGR2GRAY).astype(np.float32)
+    b = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY).astype(np.float32)
+    if static_mask is not None:
+        weight = static_mask.astype(np.float32)
+        mean_a = float((a * weight).sum() / max(weight.sum(), 1.0))
+        mean_b = float((b * weight).sum() / max(weight.sum(), 1.0))
+        a = (a - mean_a) * weight
+        b = (b - mean_b) * weight
+    window = cv2.createHanningWindow((a.shape[1], a.shape[0]), cv2.CV_32F)
+    (dx, dy), _ = cv2.phaseCorrelate(a, b, window)
+    return float(dx), float(dy)
+
+
+def shift_image(image: Image, dx: float, dy: float) -> Image:
+    """Translate ``image`` by ``(dx, dy)`` pixels, replicating the border."""
+    if dx == 0.0 and dy == 0.0:
+        return image
+    matrix = np.float32([[1, 0, dx], [0, 1, dy]])
+    return cv2.warpAffine(
+        image, matrix, (image.shape[1], image.shape[0]), borderMode=cv2.BORDER_REPLICATE
+    )
+
+
+def estimate_background(
+    frames: Sequence[Image] | NDArray[np.uint8],
+    *,
+    motion_threshold: float = 30.0,
+    min_motion_frames: int = 1,
+    colour_bins: int = 12,
+    likelihood_ratio: float = 8.0,
+    inpaint_radius: int = 7,
+    stabilise: bool = True,
+    rare_colour: float = 0.0,
+) -> tuple[Image, NDArray[np.bool_]]:
+    """Estimate the empty scene behind an athlete from frames of the clip.
+
+    Parameters
+    ----------
+    frames : sequence of ndarray of shape (height, width, 3), or ndarray (n, height, width, 3)
+        BGR frames sampled across the clip (20 to 60 spread over the whole clip is plenty).
+    motion_threshold : float
+        Grey-level difference from the median that counts as motion.
+    min_motion_frames : int
+        A pixel must move in this many sampled frames to count as moving (rejects noise).
+    colour_bins : int
+        Bins per colour channel of the athlete and scene colour histograms.
+    likelihood_ratio : float
+        How much likelier a static pixel's colour must be under the athlete's model than under the
+        scene's for the pixel to be taken as the athlete standing still.
+    inpaint_radius : int
+        Radius in pixels of the inpainting neighbourhood.
+    rare_colour : float
+        A colour bin holding less than ``rare_colour / colour_bins**3`` of the scene's pixels is
+        foreign to the scene: near the athlete it is taken as the athlete. 0 disables this
+        (scenery near the athlete, a post or a tree, is often rare too).
+    stabilise : bool
+        Register the frames onto each other first (camera drift of a few pixels).
+
+    Returns
+    -------
+    background : ndarray of shape (height, width, 3), uint8
+    static_person : ndarray of shape (height, width), bool
+        Pixels of the median judged to be the motionless athlete, replaced by inpainting.
+    """
+    stack = np.asarray(frames)
+    if stack.ndim != 4 or stack.shape[-1] != 3:
+        raise InvalidInputError(
+            f"frames must have shape (n, height, width, 3), got {stack.shape}", field="frames"
+        )
+    if stack.shape[0] < 3:
+        raise InvalidInputError(
+            f"at least 3 frames are needed to estimate a background, got {stack.shape[0]}",
+            field="frames",
+        )
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    median, moving = _median_and_motion(stack, motion_threshold, min_motion_frames, kernel)
+    if stabilise:
+        # Register every sample onto the rough median through the static scene, then redo.
+        static = cv2.dilate(moving, kernel, iterations=4) == 0
+        shifts = [estimate_shift(median, frame, static) for frame in stack]
+        stack = np.stack([shift_image(f, dx, dy) for f, (dx, dy) in zip(stack, shifts, strict=True)])
+        median, moving = _median_and_motion(stack, motion_threshold, min_motion_frames, kernel)
+    height, width = median.shape[:2]
+    diff = np.abs(stack.astype(np.int16) - median.astype(np.int16)).max(axis=-1)
+    # The athlete is the largest moving blob (with any blob of comparable size); small blobs
+    # are compression flicker and camera jitter on high-contrast scenery.
+    n_blobs, blobs, stats, _ = cv2.connectedComponentsWithStats(moving, connectivity=8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    if n_blobs <= 1 or areas.max() < 0.0005 * height * width:
+        return median, np.zeros((height, width), bool)
+    keep = 1 + np.flatnonzero(areas >= 0.2 * areas.max())
+    moving = np.isin(blobs, keep).astype(np.uint8)
+
+    # Only where an athlete can stand: around the moving region, down to the ground.
+    ys, xs = np.nonzero(moving)
+    x0, x1, y0 = xs.min(), xs.max(), ys.min()
+    pad = int(0.25 * (x1 - x0 + 1))
+    region = np.zeros_like(moving)
+    region[y0:, max(x0 - pad, 0) : min(x1 + pad + 1, width)] = 1
+
+    # Colour models: the athlete from moving pixels in the frames they move in; the scene from
+    # the median outside the moving region (which includes any motionless part of the athlete:
+    # the likelihood ratio, not a hard rule, keeps such colours on the athlete's side).
+    moving_now = (diff > motion_threshold) & moving.astype(bool)[None]
+    person_pixels = stack[moving_now]
+    outside = cv2.dilate(moving, kernel, iterations=2) == 0
+    scene_pixels = median[outside]
+    n_bins = colour_bins**3
+    person_hist = np.bincount(_colour_index(person_pixels, colour_bins), minlength=n_bins) + 1.0
+    scene_hist = np.bincount(_colour_index(scene_pixels, colour_bins), minlength=n_bins) + 1.0
+    scene_prob = scene_hist / scene_hist.sum()
+    ratio = (person_hist / person_hist.sum()) / scene_prob
+    # Athlete-like, or a colour the scene hardly has at all (clothing that never moves).
+    athlete_like = (ratio > likelihood_ratio) | (scene_prob < rare_colour / n_bins)
+    candidate = athlete_like[_colour_index(median, colour_bins)].astype(np.uint8)
+    candidate &= region
+    candidate = cv2.morphologyEx(candidate, cv2.MORPH_CLOSE, kernel)
+    n_labels, labels = cv2.connectedComponents(candidate, connectivity=8)
+    touching = np.unique(labels[(cv2.dilate(moving, kernel) > 0) & (candidate > 0)])
+    static_person = np.isin(labels, touching[touching > 0])
+    if not static_person.any():
+        return median, static_person
+    fill = cv2.dilate(static_person.astype(np.uint8), kernel, iterations=2)
+    fill = _fill_holes(fill)
+    background = cv2.inpaint(median, fill, inpaint_radius, cv2.INPAINT_TELEA)
+    return background, fill.astype(bool)
+
+
+def _median_and_motion(
+    stack: NDArray[np.uint8], threshold: float, min_frames: int, kernel: NDArray[np.uint8]
+) -> tuple[Image, NDArray[np.uint8]]:
+    median = np.median(stack, axis=0).astype(np.uint8)
+    diff = np.abs(stack.astype(np.int16) - median.astype(np.int16)).max(axis=-1)
+    moving = ((diff > threshold).sum(axis=0) >= min_frames).astype(np.uint8)
+    return median, cv2.morphologyEx(moving, cv2.MORPH_OPEN, kernel)
+
+
+def _fill_holes(mask: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """``mask`` with every region it encloses filled (a limb seen only by its outline)."""
+    padded = np.pad(mask, 1)
+    flood = padded.copy()
+    cv2.floodFill(flood, None, (0, 0), 1)
+    holes = flood[1:-1, 1:-1] == 0
+    return np.where(holes, 1, mask).astype(np.uint8)

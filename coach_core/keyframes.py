@@ -1,0 +1,159 @@
+"""Key frames of a reference clip (thesis 4.2): the set K, the association map A and strength a."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InvalidInputError
+from .shape_matching import MatchWeights, SilhouetteDescriptor, match_silhouettes
+
+IntArray = NDArray[np.intp]
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class KeyFrameSet:
+    """The key-frame proposal for one clip.
+
+    Attributes
+    ----------
+    indices : ndarray of shape (n_keyframes,)
+        Frame indices K, ascending.
+    association : ndarray of shape (n_frames,)
+        A(i): the frame index of the most similar key frame, or -1 when frame i is not in W_K.
+    strength : ndarray of shape (n_frames,)
+        a(i) of 4.2: 0 well represented (in W_K), 1 within 3 frames of a represented frame,
+        2 otherwise.
+    distance : ndarray of shape (n_frames,)
+        d(S_i, S_A(i)) by eq. 7.2 (the distance to the nearest key frame, even when A(i) = -1).
+    gamma : float
+        The similarity threshold used.
+    """
+
+    indices: IntArray
+    association: IntArray
+    strength: IntArray
+    distance: FloatArray
+    gamma: float
+
+
+def association_strength(in_w: NDArray[np.bool_], window: int = 4) -> IntArray:
+    """a(i) of 4.2 from the membership of each frame in W_K.
+
+    0 where ``in_w``; 1 where some frame j in W_K has ``|i - j| < window``; 2 otherwise.
+    """
+    n = in_w.size
+    strength = np.full(n, 2, dtype=np.intp)
+    members = np.flatnonzero(in_w)
+    if members.size:
+        nearest = np.searchsorted(members, np.arange(n))
+        left = members[np.clip(nearest - 1, 0, members.size - 1)]
+        right = members[np.clip(nearest, 0, members.size - 1)]
+        gap = np.minimum(np.abs(np.arange(n) - left), np.abs(np.arange(n) - right))
+        strength[gap < window] = 1
+    strength[in_w] = 0
+    return strength
+
+
+def _nearest(
+    frame: SilhouetteDescriptor,
+    candidates: Sequence[SilhouetteDescriptor],
+    shortlist: int,
+    threshold: float,
+    weights: MatchWeights,
+) -> tuple[int, float]:
+    coarse = np.stack([c.coarse for c in candidates])
+    prefilter = np.linalg.norm(coarse - frame.coarse, axis=1)
+    order = np.argsort(prefilter, kind="stable")[:shortlist]
+    best, best_d = -1, float("inf")
+    for k in order.tolist():
+        d = match_silhouettes(frame, candidates[k], threshold=threshold, weights=weights).distance
+        if d < best_d:
+            best, best_d = k, d
+    return best, best_d
+
+
+def propose_keyframes(
+    descriptors: Sequence[SilhouetteDescriptor],
+    *,
+    gamma: float | None = None,
+    gamma_factor: float = 3.0,
+    max_keyframes: int = 40,
+    shortlist: int = 4,
+    threshold: float = 0.45,
+    weights: MatchWeights = MatchWeights(),
+    min_quality: float = 0.2,
+) -> KeyFrameSet:
+    """Propose key frames for a reference clip and associate every frame with one.
+
+    A frame becomes a key frame when no key frame chosen so far is within ``gamma`` of it
+    (eq. 4.1), scanning the clip in time order; then every frame is associated with its nearest
+    key frame. Frames with a silhouette quality under ``min_quality`` never become key frames.
+
+    Parameters
+    ----------
+    descriptors : sequence of SilhouetteDescriptor
+        One per frame of the reference clip.
+    gamma : float, optional
+        Similarity threshold γ of eq. 4.1. By default ``gamma_factor`` times the median distance
+        between consecutive frames, so that γ follows the clip's own frame-to-frame change.
+    max_keyframes : int
+        Upper bound on |K|; frames beyond it that are farther than γ stay out of W_K.
+    shortlist : int
+        Key frames kept by the coarse prefilter for the detailed comparison.
+    threshold : float
+        Point-match cost threshold t of the greedy matching (7.1).
+    """
+    n = len(descriptors)
+    if n == 0:
+        raise InvalidInputError("descriptors is empty: the clip has no frame", field="descriptors")
+    if max_keyframes < 1:
+        raise InvalidInputError("max_keyframes must be at least 1", field="max_keyframes")
+    if gamma is not None and gamma <= 0:
+        raise InvalidInputError(f"gamma must be positive, got {gamma}", field="gamma")
+    usable = [i for i, d in enumerate(descriptors) if d.silhouette.quality >= min_quality]
+    if not usable:
+        raise InvalidInputError(
+            f"no frame has a silhouette of quality >= {min_quality}: is the athlete in view and "
+            "the background right?",
+            field="descriptors",
+        )
+    if gamma is None:
+        steps = [
+            match_silhouettes(
+                descriptors[a], descriptors[b], threshold=threshold, weights=weights
+            ).distance
+            for a, b in zip(usable[:-1], usable[1:], strict=True)
+        ]
+        finite = np.asarray([s for s in steps if np.isfinite(s)])
+        gamma = gamma_factor * float(np.median(finite)) if finite.size else 1.0
+        gamma = max(gamma, 1e-6)
+    keys = [usable[0]]
+    for i in usable[1:]:
+        if len(keys) >= max_keyframes:
+            break
+        _, d = _nearest(descriptors[i], [descriptors[k] for k in keys], shortlist, threshold, weights)
+        if d > gamma:
+            keys.append(i)
+    key_descriptors = [descriptors[k] for k in keys]
+    association = np.full(n, -1, dtype=np.intp)
+    distance = np.full(n, np.inf)
+    for i in range(n):
+        k, d = _nearest(descriptors[i], key_descriptors, shortlist, threshold, weights)
+        distance[i] = d
+        if k >= 0 and d < gamma:
+            association[i] = keys[k]
+    for k in keys:
+        association[k], distance[k] = k, 0.0
+    in_w = association >= 0
+    return KeyFrameSet(
+        indices=np.asarray(sorted(keys), dtype=np.intp),
+        association=association,
+        strength=association_strength(in_w),
+        distance=distance,
+        gamma=float(gamma),
+    )

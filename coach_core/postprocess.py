@@ -1,0 +1,158 @@
+"""Making tracked joint trajectories complete and plausible (thesis 2.5-2.6, 4.5 in 2D).
+
+Undecidable joints (NaN) and temporal outliers are filled by shape-preserving cubic
+interpolation in time (2.6, "temporal constraint"); the interpolant is PCHIP rather than the
+thesis's plain cubic spline, because a golf downswing is fast enough at 30 fps for a plain spline
+to overshoot. Limb lengths are then bounded: a 2D projection can shorten a limb but never make it
+longer than the limb is, and the left and right limbs of a pair are the same length; a limb
+longer than that bound pulls its outer joint back along the limb (2.6, "last joint in a chain").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.interpolate import PchipInterpolator
+from scipy.ndimage import median_filter
+from scipy.signal import savgol_filter
+
+from .errors import InvalidInputError
+from .skeleton import LIMBS, SYMMETRIC_LIMBS
+
+FloatArray = NDArray[np.float64]
+
+
+def fill_gaps(joints: FloatArray, max_gap: int | None = None) -> FloatArray:
+    """Fill NaN joint positions by PCHIP interpolation over time, per joint and coordinate.
+
+    Parameters
+    ----------
+    joints : ndarray of shape (n_frames, n_joints, 2)
+    max_gap : int, optional
+        Longest run of missing frames to fill; longer runs stay NaN.
+
+    Returns
+    -------
+    ndarray of the same shape. Leading and trailing gaps take the nearest known value.
+    """
+    out = np.array(joints, dtype=np.float64)
+    if out.ndim != 3 or out.shape[2] != 2:
+        raise InvalidInputError(
+            f"joints must have shape (n_frames, n_joints, 2), got {out.shape}", field="joints"
+        )
+    n = out.shape[0]
+    t = np.arange(n)
+    for j in range(out.shape[1]):
+        known = np.all(np.isfinite(out[:, j]), axis=1)
+        if known.all() or known.sum() == 0:
+            continue
+        missing = ~known
+        if known.sum() == 1:
+            filled = np.repeat(out[known, j], n, axis=0)
+        else:
+            interp = PchipInterpolator(t[known], out[known, j], axis=0, extrapolate=False)
+            filled = interp(t)
+            first, last = np.flatnonzero(known)[[0, -1]]
+            filled[:first] = out[first, j]
+            filled[last + 1 :] = out[last, j]
+        if max_gap is not None:
+            run = np.zeros(n, dtype=np.intp)
+            for i in range(n):
+                run[i] = run[i - 1] + 1 if (missing[i] and i > 0) else int(missing[i])
+            for i in range(n - 2, -1, -1):
+                if missing[i] and missing[i + 1]:
+                    run[i] = run[i + 1]
+            too_long = missing & (run > max_gap)
+            filled[too_long] = np.nan
+        out[missing, j] = filled[missing]
+    return out
+
+
+def temporal_outliers(joints: FloatArray, scale: float, *, window: int = 5, tolerance: float = 0.08) -> NDArray[np.bool_]:
+    """Joints that jump away from their temporal median, shape (n_frames, n_joints).
+
+    A joint is an outlier when it lies farther than ``tolerance * scale`` pixels from the median
+    of its own positions over ``window`` frames.
+    """
+    median = median_filter(joints, size=(window, 1, 1), mode="nearest")
+    deviation = np.hypot(*(joints - median).transpose(2, 0, 1))
+    return np.asarray(deviation > tolerance * scale)
+
+
+def limb_length_bounds(joints: FloatArray, weights: FloatArray, percentile: float = 90.0) -> FloatArray:
+    """Upper bound on each limb's projected length, shape (n_limbs,).
+
+    The ``percentile`` of the observed lengths, over frames where both ends are confident
+    (``weights`` > 0.5), made equal across left/right pairs (the larger of the two).
+    """
+    bounds = np.zeros(len(LIMBS))
+    for i, (a, b) in enumerate(LIMBS):
+        length = np.hypot(*(joints[:, b] - joints[:, a]).T)
+        good = (weights[:, a] > 0.5) & (weights[:, b] > 0.5) & np.isfinite(length)
+        sample = length[good] if good.sum() >= 3 else length[np.isfinite(length)]
+        bounds[i] = np.percentile(sample, percentile) if sample.size else np.inf
+    for right, left in SYMMETRIC_LIMBS:
+        bounds[right] = bounds[left] = max(bounds[right], bounds[left])
+    return bounds
+
+
+def enforce_limb_lengths(joints: FloatArray, bounds: FloatArray, slack: float = 1.1) -> FloatArray:
+    """Pull each limb's outer joint back along the limb where it exceeds ``slack * bound``."""
+    out = joints.copy()
+    for i, (a, b) in enumerate(LIMBS):
+        vec = out[:, b] - out[:, a]
+        length = np.hypot(vec[:, 0], vec[:, 1])
+        limit = slack * bounds[i]
+        long = np.isfinite(length) & (length > limit) & (length > 0)
+        out[long, b] = out[long, a] + vec[long] * (limit / length[long])[:, None]
+    return out
+
+
+def refine_trajectories(
+    joints: FloatArray,
+    confidence: FloatArray,
+    scale: float,
+    *,
+    min_confidence: float = 0.15,
+    outlier_window: int = 5,
+    outlier_tolerance: float = 0.08,
+    smooth_window: int = 5,
+    limb_slack: float = 1.1,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Turn raw per-frame transfers into complete, plausible trajectories.
+
+    Parameters
+    ----------
+    joints : ndarray of shape (n_frames, 15, 2)
+        Raw transferred joints, NaN where undecidable.
+    confidence : ndarray of shape (n_frames, 15)
+    scale : float
+        The athlete's height, pixels.
+    min_confidence : float
+        Joints under it are treated as undecidable and filled.
+    smooth_window : int
+        Savitzky-Golay window (odd, order 2); 1 disables smoothing.
+
+    Returns
+    -------
+    joints : ndarray of shape (n_frames, 15, 2)
+    filled : ndarray of shape (n_frames, 15), bool
+        True where the position was interpolated rather than measured.
+    """
+    raw = np.array(joints, dtype=np.float64)
+    undecidable = ~np.all(np.isfinite(raw), axis=2) | (confidence < min_confidence)
+    raw[undecidable] = np.nan
+    filled = undecidable.copy()
+    first = fill_gaps(raw)
+    if raw.shape[0] >= outlier_window:
+        outliers = temporal_outliers(first, scale, window=outlier_window, tolerance=outlier_tolerance)
+        outliers &= ~undecidable
+        raw[outliers] = np.nan
+        filled |= outliers
+        first = fill_gaps(raw)
+    weights = np.where(filled, 0.0, confidence)
+    bounds = limb_length_bounds(first, weights)
+    out = enforce_limb_lengths(first, bounds, limb_slack)
+    if smooth_window > 2 and out.shape[0] > smooth_window:
+        out = savgol_filter(out, smooth_window, 2, axis=0, mode="interp")
+    return out, filled

@@ -1,0 +1,378 @@
+"""References: a clip's key frames with their silhouettes and labels, and tracking trials against it.
+
+Everything here works on frame iterables; the ``*_video`` functions stream frames from a file.
+Coordinates convert at one boundary: labels and returned joints are in the clip's full-resolution
+pixels; internally the clip may be processed at a smaller working resolution.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from .background import estimate_background
+from .errors import InvalidInputError, LabelError
+from .keyframes import KeyFrameSet, propose_keyframes
+from .shape_matching import SilhouetteDescriptor
+from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
+from .skeleton import JOINT_INDEX, JOINT_NAMES, N_JOINTS
+from .tracking import KeyFrame, KeyFrameTracker, TrackResult, track_descriptors
+from .video import iter_frames, probe_video, working_scale
+
+FloatArray = NDArray[np.float64]
+Image = NDArray[np.uint8]
+
+FORMAT_VERSION = 1
+
+
+@dataclass
+class Reference:
+    """A reference clip reduced to what tracking needs.
+
+    Attributes
+    ----------
+    fps : float
+    size : (width, height)
+        Full-resolution frame size.
+    scale : float
+        Working resolution / full resolution.
+    background : ndarray of shape (h, w, 3)
+        Working-resolution background plate.
+    keyframes : KeyFrameSet
+    descriptors : dict of int to SilhouetteDescriptor
+        Working-resolution silhouettes of the key frames.
+    labels : dict of int to ndarray of shape (15, 2)
+        Labelled joints per key frame, full-resolution pixels, NaN where hidden.
+    """
+
+    fps: float
+    size: tuple[int, int]
+    scale: float
+    background: Image
+    keyframes: KeyFrameSet
+    descriptors: dict[int, SilhouetteDescriptor]
+    labels: dict[int, FloatArray]
+
+    def tracker(self, **kwargs: Any) -> KeyFrameTracker:
+        """A tracker over the labelled key frames (kwargs go to KeyFrameTracker)."""
+        missing = [int(k) for k in self.keyframes.indices if int(k) not in self.labels]
+        if len(missing) == len(self.keyframes.indices):
+            raise LabelError("no key frame is labelled yet", field="labels")
+        keyframes = [
+            KeyFrame(frame, self.descriptors[frame], self.labels[frame] * self.scale)
+            for frame in sorted(self.labels)
+        ]
+        return KeyFrameTracker(keyframes, **kwargs)
+
+
+def background_from_frames(frames: Sequence[Image]) -> tuple[BackgroundModel, NDArray[np.bool_]]:
+    """Background model estimated from sampled frames, and the mask of the static scene."""
+    image, _ = estimate_background(frames)
+    diff = np.abs(np.asarray(frames).astype(np.int16) - image.astype(np.int16)).max(axis=-1)
+    static = (diff > 30).sum(axis=0) < 2
+    return BackgroundModel(image), static
+
+
+def describe_frames(
+    frames: Iterable[Image],
+    background: BackgroundModel,
+    static_mask: NDArray[np.bool_] | None = None,
+    *,
+    n_points: int = 200,
+) -> Iterator[SilhouetteDescriptor]:
+    """Silhouette descriptors of a stream of frames, one at a time."""
+    for frame in frames:
+        silhouette = extract_silhouette(frame, background, n_points=n_points, static_mask=static_mask)
+        yield SilhouetteDescriptor.of(silhouette)
+
+
+def _sample_video(path: str | os.PathLike[str], n_frames: int, count: int, max_side: int | None) -> list[Image]:
+    wanted = set(np.linspace(0, n_frames - 1, min(count, n_frames)).round().astype(int).tolist())
+    return [f for i, f in enumerate(iter_frames(path, max_side=max_side)) if i in wanted]
+
+
+def _plate(image: Image | None, shape: tuple[int, ...]) -> Image | None:
+    if image is None:
+        return None
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise InvalidInputError("background must be a colour image", field="background")
+    if image.shape[:2] != shape[:2]:
+        image = cv2.resize(image, (shape[1], shape[0]), interpolation=cv2.INTER_AREA)
+    return image
+
+
+def build_reference(
+    frames: Sequence[Image],
+    *,
+    fps: float,
+    scale: float = 1.0,
+    background: Image | None = None,
+    n_points: int = 200,
+    **keyframe_options: Any,
+) -> tuple[Reference, list[SilhouetteDescriptor]]:
+    """Propose key frames for a reference held in memory (``frames`` at working resolution)."""
+    if len(frames) < 3:
+        raise InvalidInputError("a reference needs at least 3 frames", field="video")
+    plate = _plate(background, frames[0].shape)
+    if plate is None:
+        step = max(len(frames) // 40, 1)
+        model, static = background_from_frames(list(frames[::step]))
+    else:
+        model, static = BackgroundModel(plate), None
+    descriptors = list(describe_frames(frames, model, static, n_points=n_points))
+    keys = propose_keyframes(descriptors, **keyframe_options)
+    height, width = frames[0].shape[:2]
+    reference = Reference(
+        fps=fps,
+        size=(round(width / scale), round(height / scale)),
+        scale=scale,
+        background=model.image,
+        keyframes=keys,
+        descriptors={int(k): descriptors[int(k)] for k in keys.indices},
+        labels={},
+    )
+    return reference, descriptors
+
+
+def build_reference_video(
+    path: str | os.PathLike[str],
+    *,
+    background: Image | None = None,
+    max_side: int | None = 640,
+    **keyframe_options: Any,
+) -> Reference:
+    """Probe a reference video and propose its key frames."""
+    info = probe_video(path)
+    scale = working_scale(info.width, info.height, max_side)
+    frames = list(iter_frames(path, max_side=max_side))
+    reference, _ = build_reference(frames, fps=info.fps, scale=scale, background=background, **keyframe_options)
+    reference.size = (info.width, info.height)
+    return reference
+
+
+def track_frames(
+    reference: Reference,
+    frames: Iterable[Image],
+    *,
+    fps: float,
+    size: tuple[int, int],
+    scale: float = 1.0,
+    background: Image | None = None,
+    background_samples: Sequence[Image] | None = None,
+    progress: Callable[[int], None] | None = None,
+    **tracker_options: Any,
+) -> TrackResult:
+    """Track frames (working resolution ``scale``) against a labelled reference.
+
+    The trial's background comes from ``background`` (a plate), else is estimated from
+    ``background_samples`` (frames spread over the trial).
+    """
+    tracker = reference.tracker(**tracker_options)
+    first = None
+    stream = iter(frames)
+    if background is None and background_samples is None:
+        raise InvalidInputError("give a background plate or background samples", field="background")
+    if background is not None:
+        first = next(stream, None)
+        if first is None:
+            raise InvalidInputError("the trial has no frame", field="video")
+        plate = _plate(background, first.shape)
+        assert plate is not None
+        model, static = BackgroundModel(plate), None
+        stream = _chain(first, stream)
+    else:
+        assert background_samples is not None
+        model, static = background_from_frames(list(background_samples))
+    descriptors = describe_frames(stream, model, static)
+    return track_descriptors(tracker, descriptors, fps=fps, size=size, to_output=1.0 / scale, progress=progress)
+
+
+def _chain(first: Image, rest: Iterator[Image]) -> Iterator[Image]:
+    yield first
+    yield from rest
+
+
+def track_video(
+    path: str | os.PathLike[str],
+    reference: Reference,
+    *,
+    background: Image | None = None,
+    max_side: int | None = 640,
+    max_duration_s: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    **tracker_options: Any,
+) -> TrackResult:
+    """Track a trial video, streaming its frames (two passes: background samples, then tracking)."""
+    info = probe_video(path, max_duration_s=max_duration_s)
+    scale = working_scale(info.width, info.height, max_side)
+    samples = None if background is not None else _sample_video(path, info.n_frames, 40, max_side)
+    report = None if progress is None else (lambda done: progress(done, info.n_frames))
+    return track_frames(
+        reference,
+        iter_frames(path, max_side=max_side),
+        fps=info.fps,
+        size=(info.width, info.height),
+        scale=scale,
+        background=background,
+        background_samples=samples,
+        progress=report,
+        **tracker_options,
+    )
+
+
+# --- labels -------------------------------------------------------------------------------
+
+
+def parse_labels(
+    document: Mapping[str, Any], *, size: tuple[int, int], keyframes: Iterable[int]
+) -> dict[int, FloatArray]:
+    """Validate joint labels and return them as arrays.
+
+    ``document`` is ``{"keyframes": {"<frame>": {"<joint name>": [x, y] or null, ...}, ...}}``;
+    a joint left out or null is hidden in that key frame. Coordinates are full-resolution pixels
+    and must lie inside the frame.
+
+    Raises
+    ------
+    LabelError
+        Naming the key frame and joint at fault.
+    """
+    if not isinstance(document, Mapping) or not isinstance(document.get("keyframes"), Mapping):
+        raise LabelError('labels must be an object with a "keyframes" object', field="keyframes")
+    allowed = {int(k) for k in keyframes}
+    width, height = size
+    out: dict[int, FloatArray] = {}
+    for key, joints in document["keyframes"].items():
+        try:
+            frame = int(key)
+        except (TypeError, ValueError):
+            raise LabelError(f"key frame id {key!r} is not a frame number", field=f"keyframes.{key}") from None
+        if frame not in allowed:
+            raise LabelError(
+                f"frame {frame} is not a key frame (key frames: {sorted(allowed)})",
+                field=f"keyframes.{key}",
+            )
+        if not isinstance(joints, Mapping):
+            raise LabelError(f"key frame {frame}: joints must be an object", field=f"keyframes.{key}")
+        array = np.full((N_JOINTS, 2), np.nan)
+        for name, point in joints.items():
+            where = f"keyframes.{key}.{name}"
+            if name not in JOINT_INDEX:
+                raise LabelError(
+                    f"unknown joint {name!r} (joints are: {', '.join(JOINT_NAMES)})", field=where
+                )
+            if point is None:
+                continue
+            if (
+                not isinstance(point, list | tuple)
+                or len(point) != 2
+                or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in point)
+            ):
+                raise LabelError(f"{name} must be [x, y] or null, got {point!r}", field=where)
+            x, y = float(point[0]), float(point[1])
+            if not (0 <= x <= width - 1 and 0 <= y <= height - 1):
+                raise LabelError(
+                    f"{name} at ({x:g}, {y:g}) is outside the {width}x{height} frame", field=where
+                )
+            array[JOINT_INDEX[name]] = (x, y)
+        out[frame] = array
+    return out
+
+
+def labels_document(labels: Mapping[int, FloatArray]) -> dict[str, Any]:
+    """The JSON document of ``labels`` (inverse of parse_labels)."""
+    return {
+        "keyframes": {
+            str(frame): {
+                name: (None if not np.all(np.isfinite(joints[i])) else [round(float(v), 2) for v in joints[i]])
+                for i, name in enumerate(JOINT_NAMES)
+            }
+            for frame, joints in sorted(labels.items())
+        }
+    }
+
+
+# --- storage ------------------------------------------------------------------------------
+
+
+def save_reference(reference: Reference, directory: str | os.PathLike[str]) -> Path:
+    """Write a reference to a folder: reference.json, keyframes.npz, background.png."""
+    folder = Path(directory)
+    folder.mkdir(parents=True, exist_ok=True)
+    keys = reference.keyframes
+    meta = {
+        "format": FORMAT_VERSION,
+        "fps": reference.fps,
+        "size": list(reference.size),
+        "scale": reference.scale,
+        "gamma": keys.gamma,
+        "keyframes": [int(k) for k in keys.indices],
+        "association": keys.association.tolist(),
+        "strength": keys.strength.tolist(),
+        "distance": [None if not np.isfinite(d) else round(float(d), 5) for d in keys.distance],
+    }
+    (folder / "reference.json").write_text(json.dumps(meta, indent=1))
+    arrays: dict[str, NDArray[Any]] = {}
+    for frame, descriptor in reference.descriptors.items():
+        s = descriptor.silhouette
+        arrays[f"{frame}_points"] = s.points
+        arrays[f"{frame}_orientation"] = s.orientation
+        arrays[f"{frame}_frame"] = np.array([*s.centre, s.scale, s.quality, *s.shift])
+    np.savez_compressed(folder / "keyframes.npz", **arrays)
+    cv2.imwrite(str(folder / "background.png"), reference.background)
+    if reference.labels:
+        (folder / "labels.json").write_text(json.dumps(labels_document(reference.labels), indent=1))
+    return folder
+
+
+def load_reference(directory: str | os.PathLike[str], *, labels: Mapping[str, Any] | None = None) -> Reference:
+    """Read a reference folder; labels from ``labels`` or else the folder's labels.json."""
+    folder = Path(directory)
+    meta_path = folder / "reference.json"
+    if not meta_path.is_file():
+        raise InvalidInputError(f"{folder} is not a reference folder (no reference.json)", field="reference")
+    meta = json.loads(meta_path.read_text())
+    if meta.get("format") != FORMAT_VERSION:
+        raise InvalidInputError(f"{meta_path} has unsupported format {meta.get('format')!r}", field="reference")
+    data = np.load(folder / "keyframes.npz")
+    descriptors = {}
+    for frame in meta["keyframes"]:
+        values = data[f"{frame}_frame"]
+        silhouette = Silhouette(
+            points=data[f"{frame}_points"],
+            orientation=data[f"{frame}_orientation"],
+            centre=values[:2].copy(),
+            scale=float(values[2]),
+            quality=float(values[3]),
+            shift=(float(values[4]), float(values[5])),
+        )
+        descriptors[int(frame)] = SilhouetteDescriptor.of(silhouette)
+    background = cv2.imread(str(folder / "background.png"), cv2.IMREAD_COLOR)
+    keys = KeyFrameSet(
+        indices=np.asarray(meta["keyframes"], dtype=np.intp),
+        association=np.asarray(meta["association"], dtype=np.intp),
+        strength=np.asarray(meta["strength"], dtype=np.intp),
+        distance=np.asarray([np.inf if d is None else d for d in meta["distance"]]),
+        gamma=float(meta["gamma"]),
+    )
+    size = (int(meta["size"][0]), int(meta["size"][1]))
+    if labels is None and (folder / "labels.json").is_file():
+        labels = json.loads((folder / "labels.json").read_text())
+    parsed = parse_labels(labels, size=size, keyframes=keys.indices) if labels is not None else {}
+    return Reference(
+        fps=float(meta["fps"]),
+        size=size,
+        scale=float(meta["scale"]),
+        background=background,
+        keyframes=keys,
+        descriptors=descriptors,
+        labels=parsed,
+    )

@@ -1,0 +1,242 @@
+"""Silhouette comparison (thesis 7.1): point descriptors, greedy matching, eq. 7.2 distance.
+
+Each point is described by its shape context (a log-polar histogram of where the other points of
+its silhouette lie) and by its position and edge orientation in the silhouette's normalised frame
+(centre at the athlete's median, unit = the athlete's height): the thesis's "shape context" and
+"Hausdorff with gradient" point measures, combined. Histograms are compared by the Hellinger
+distance, which, unlike chi-squared, is one matrix product for all point pairs at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InvalidInputError
+from .silhouettes import Silhouette
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+def shape_context(
+    points: FloatArray,
+    *,
+    n_radial: int = 5,
+    n_angular: int = 12,
+    r_inner: float = 0.125,
+    r_outer: float = 2.0,
+) -> FloatArray:
+    """Shape context descriptors of a point set.
+
+    Parameters
+    ----------
+    points : ndarray of shape (n_points, 2)
+    n_radial, n_angular : int
+        Log-polar bins: radial rings (log-spaced between ``r_inner`` and ``r_outer`` times the
+        mean pairwise distance) and angular sectors (absolute angles: the camera is upright).
+
+    Returns
+    -------
+    ndarray of shape (n_points, n_radial * n_angular)
+        Square roots of the normalised histograms, so that the dot product of two rows is the
+        Bhattacharyya coefficient of the two histograms.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise InvalidInputError(f"points must have shape (n, 2), got {pts.shape}", field="points")
+    n = pts.shape[0]
+    n_bins = n_radial * n_angular
+    if n < 2:
+        return np.zeros((n, n_bins))
+    delta = pts[None, :, :] - pts[:, None, :]
+    dist = np.hypot(delta[..., 0], delta[..., 1])
+    mean = dist.sum() / (n * (n - 1))
+    if mean <= 0:
+        return np.zeros((n, n_bins))
+    radius = dist / mean
+    edges = np.logspace(np.log10(r_inner), np.log10(r_outer), n_radial)
+    ring = np.searchsorted(edges, radius)
+    angle = np.arctan2(delta[..., 1], delta[..., 0])
+    sector = ((angle + np.pi) / (2 * np.pi) * n_angular).astype(np.intp) % n_angular
+    valid = (ring < n_radial) & ~np.eye(n, dtype=bool)
+    rows = np.broadcast_to(np.arange(n)[:, None], (n, n))[valid]
+    flat = rows * n_bins + ring[valid] * n_angular + sector[valid]
+    hist = np.bincount(flat, minlength=n * n_bins).reshape(n, n_bins).astype(np.float64)
+    totals = hist.sum(axis=1, keepdims=True)
+    np.divide(hist, totals, out=hist, where=totals > 0)
+    return np.sqrt(hist)
+
+
+@dataclass(frozen=True)
+class MatchWeights:
+    """Weights of the point-pair cost: shape context, position and orientation terms.
+
+    ``position`` multiplies the distance in units of the athlete's height; ``orientation``
+    multiplies ``(1 - cos 2(theta_p - theta_q)) / 2``, 0 for parallel edges, 1 for perpendicular.
+    """
+
+    shape: float = 1.0
+    position: float = 2.0
+    orientation: float = 0.3
+
+
+@dataclass(frozen=True)
+class SilhouetteDescriptor:
+    """A silhouette with its point descriptors, computed once and reused for every comparison."""
+
+    silhouette: Silhouette
+    normalised: FloatArray
+    context: FloatArray
+    coarse: FloatArray
+
+    @classmethod
+    def of(cls, silhouette: Silhouette) -> SilhouetteDescriptor:
+        normalised = silhouette.normalised
+        return cls(silhouette, normalised, shape_context(normalised), coarse_descriptor(normalised))
+
+
+def coarse_descriptor(normalised: FloatArray, *, grid: int = 10, extent: float = 0.8) -> FloatArray:
+    """A cheap global descriptor for prefiltering: a blurred occupancy grid of the points.
+
+    Parameters
+    ----------
+    normalised : ndarray of shape (n_points, 2)
+        Points in the silhouette's normalised frame.
+    grid : int
+        Cells per side of the occupancy grid covering ``[-extent, extent]^2``.
+
+    Returns
+    -------
+    ndarray of shape (grid * grid,), unit L2 norm (zeros for an empty silhouette).
+    """
+    if normalised.shape[0] == 0:
+        return np.zeros(grid * grid)
+    cells = np.clip(((normalised + extent) / (2 * extent) * grid).astype(np.intp), 0, grid - 1)
+    occupancy = np.zeros((grid, grid))
+    np.add.at(occupancy, (cells[:, 1], cells[:, 0]), 1.0)
+    padded = np.pad(occupancy, 1)
+    blurred = (
+        4 * padded[1:-1, 1:-1]
+        + padded[:-2, 1:-1]
+        + padded[2:, 1:-1]
+        + padded[1:-1, :-2]
+        + padded[1:-1, 2:]
+    )
+    flat = blurred.ravel()
+    return flat / max(float(np.linalg.norm(flat)), 1e-12)
+
+
+def point_costs(
+    a: SilhouetteDescriptor, b: SilhouetteDescriptor, weights: MatchWeights = MatchWeights()
+) -> FloatArray:
+    """Cost of matching every point of ``a`` with every point of ``b``, shape (n_a, n_b)."""
+    shape = 1.0 - a.context @ b.context.T
+    delta = a.normalised[:, None, :] - b.normalised[None, :, :]
+    position = np.hypot(delta[..., 0], delta[..., 1])
+    turn = a.silhouette.orientation[:, None] - b.silhouette.orientation[None, :]
+    orientation = 0.5 * (1.0 - np.cos(2.0 * turn))
+    return weights.shape * shape + weights.position * position + weights.orientation * orientation
+
+
+def greedy_match(costs: FloatArray, threshold: float) -> tuple[IntArray, IntArray]:
+    """Greedy one-to-one matching of thesis 7.1.
+
+    Repeatedly take the smallest remaining cost ``D(r, c)``, match row ``r`` with column ``c``,
+    and strike out row ``r`` and column ``c``, until the smallest remaining cost exceeds
+    ``threshold``. Implemented as one pass over the costs in ascending order, which takes the
+    same pairs in the same order.
+
+    Parameters
+    ----------
+    costs : ndarray of shape (n, m)
+    threshold : float
+
+    Returns
+    -------
+    rows, cols : ndarray of shape (k,)
+        Matched index pairs, in the order they were taken (ascending cost).
+    """
+    d = np.asarray(costs, dtype=np.float64)
+    if d.ndim != 2:
+        raise InvalidInputError(f"costs must be 2-D, got ndim={d.ndim}", field="costs")
+    flat = d.ravel()
+    candidates = np.flatnonzero(flat <= threshold)
+    # Stable sort: among equal costs the first in row-major order wins, as a scan would.
+    order = candidates[np.argsort(flat[candidates], kind="stable")]
+    n_rows, n_cols = d.shape
+    row_free = np.ones(n_rows, bool)
+    col_free = np.ones(n_cols, bool)
+    rows: list[int] = []
+    cols: list[int] = []
+    limit = min(n_rows, n_cols)
+    for index in order.tolist():
+        r, c = divmod(index, n_cols)
+        if row_free[r] and col_free[c]:
+            row_free[r] = False
+            col_free[c] = False
+            rows.append(r)
+            cols.append(c)
+            if len(rows) == limit:
+                break
+    return np.asarray(rows, dtype=np.intp), np.asarray(cols, dtype=np.intp)
+
+
+@dataclass(frozen=True)
+class Match:
+    """The outcome of comparing two silhouettes.
+
+    ``rows`` index points of the first silhouette, ``cols`` their matches in the second;
+    ``distance`` is eq. 7.2.
+    """
+
+    rows: IntArray
+    cols: IntArray
+    distance: float
+    alpha: float
+
+
+def eq72_distance(
+    p: FloatArray, q: FloatArray, rows: IntArray, cols: IntArray
+) -> tuple[float, float]:
+    """Silhouette distance of eq. 7.2 and its weight alpha.
+
+    ``d = alpha * sum_i ||p_i - q_C(i)||`` over the matched pairs, with ``alpha`` the ratio of
+    unmatched to matched points (counting the points of both silhouettes). No match at all gives
+    ``inf``.
+
+    Parameters
+    ----------
+    p : ndarray of shape (n, 2)
+    q : ndarray of shape (m, 2)
+    rows, cols : ndarray of shape (k,)
+    """
+    k = rows.size
+    if k == 0:
+        return float("inf"), float("inf")
+    unmatched = p.shape[0] + q.shape[0] - 2 * k
+    alpha = unmatched / (2.0 * k)
+    total = float(np.hypot(*(p[rows] - q[cols]).T).sum())
+    return alpha * total, alpha
+
+
+def match_silhouettes(
+    a: SilhouetteDescriptor,
+    b: SilhouetteDescriptor,
+    *,
+    threshold: float = 0.45,
+    weights: MatchWeights = MatchWeights(),
+) -> Match:
+    """Match the points of two silhouettes and measure their distance (eq. 7.2).
+
+    Positions in the distance are in the normalised frame (units of the athlete's height), so
+    the distance does not depend on image size.
+    """
+    if a.normalised.shape[0] == 0 or b.normalised.shape[0] == 0:
+        empty = np.zeros(0, np.intp)
+        return Match(empty, empty, float("inf"), float("inf"))
+    rows, cols = greedy_match(point_costs(a, b, weights), threshold)
+    distance, alpha = eq72_distance(a.normalised, b.normalised, rows, cols)
+    return Match(rows, cols, distance, alpha)

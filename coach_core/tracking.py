@@ -1,0 +1,229 @@
+"""Key-framed silhouette joint tracking (thesis 7.1 and 4.2).
+
+Every frame of a trial is matched, silhouette to silhouette, to its most similar key frame of a
+reference, and the joints labelled on that key frame are carried over by local homographies
+between matched silhouette points. A coarse descriptor shortlists the key frames first, so the
+cost per frame does not grow with the number of key frames.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InvalidInputError
+from .joint_transfer import transfer_joint
+from .postprocess import refine_trajectories
+from .shape_matching import MatchWeights, SilhouetteDescriptor, match_silhouettes
+from .skeleton import N_JOINTS
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+@dataclass(frozen=True)
+class KeyFrame:
+    """A labelled key frame.
+
+    Attributes
+    ----------
+    frame : int
+        Frame index in the reference clip.
+    descriptor : SilhouetteDescriptor
+    joints : ndarray of shape (15, 2)
+        Labelled joints, working-resolution pixels; NaN for a joint marked hidden.
+    """
+
+    frame: int
+    descriptor: SilhouetteDescriptor
+    joints: FloatArray
+
+
+@dataclass(frozen=True)
+class FrameTrack:
+    """Tracking outcome of one frame: joints (15, 2), confidence (15,), key frame, distance."""
+
+    joints: FloatArray
+    confidence: FloatArray
+    keyframe: int
+    distance: float
+
+
+@dataclass
+class StageTimes:
+    """Seconds spent per stage, summed over frames (for benchmarks)."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def add(self, stage: str, value: float) -> None:
+        self.seconds[stage] = self.seconds.get(stage, 0.0) + value
+
+
+class KeyFrameTracker:
+    """Holds the key frames and their descriptors; tracks one frame at a time.
+
+    Parameters
+    ----------
+    keyframes : sequence of KeyFrame
+    shortlist : int
+        Key frames the coarse prefilter passes on to the detailed match.
+    threshold : float
+        Point-match cost threshold t of the greedy matching.
+    weights : MatchWeights
+    radius : float
+        Neighbourhood of a joint for its homography, share of the athlete's height.
+    distance_scale : float
+        Silhouette distance (eq. 7.2) at which confidence falls to exp(-1/2) of its value.
+    """
+
+    def __init__(
+        self,
+        keyframes: Sequence[KeyFrame],
+        *,
+        shortlist: int = 4,
+        threshold: float = 0.45,
+        weights: MatchWeights = MatchWeights(),
+        radius: float = 0.12,
+        distance_scale: float = 10.0,
+    ) -> None:
+        usable = [k for k in keyframes if np.isfinite(k.joints).any()]
+        if not usable:
+            raise InvalidInputError(
+                "no key frame has any labelled joint: label the key frames first",
+                field="keyframes",
+            )
+        for k in usable:
+            if k.joints.shape != (N_JOINTS, 2):
+                raise InvalidInputError(
+                    f"key frame {k.frame} joints must have shape ({N_JOINTS}, 2), got "
+                    f"{k.joints.shape}",
+                    field="keyframes",
+                )
+        if shortlist < 1:
+            raise InvalidInputError("shortlist must be at least 1", field="shortlist")
+        self.keyframes = list(usable)
+        self.shortlist = shortlist
+        self.threshold = threshold
+        self.weights = weights
+        self.radius = radius
+        self.distance_scale = distance_scale
+        self._coarse = np.stack([k.descriptor.coarse for k in self.keyframes])
+
+    def track(self, frame: SilhouetteDescriptor) -> FrameTrack:
+        """Joints of one frame from its most similar key frame."""
+        nothing = FrameTrack(np.full((N_JOINTS, 2), np.nan), np.zeros(N_JOINTS), -1, float("inf"))
+        if frame.normalised.shape[0] < 8:
+            return nothing
+        prefilter = np.linalg.norm(self._coarse - frame.coarse, axis=1)
+        order = np.argsort(prefilter, kind="stable")[: self.shortlist]
+        best = None
+        for k in order.tolist():
+            match = match_silhouettes(
+                self.keyframes[k].descriptor, frame, threshold=self.threshold, weights=self.weights
+            )
+            if best is None or match.distance < best[1].distance:
+                best = (k, match)
+        if best is None or not np.isfinite(best[1].distance):
+            return nothing
+        k, match = best
+        key = self.keyframes[k]
+        key_points = key.descriptor.silhouette.points[match.rows]
+        frame_points = frame.silhouette.points[match.cols]
+        joints = np.full((N_JOINTS, 2), np.nan)
+        confidence = np.zeros(N_JOINTS)
+        similarity = float(np.exp(-0.5 * (match.distance / self.distance_scale) ** 2))
+        quality = min(frame.silhouette.quality / 0.5, 1.0)
+        scale = key.descriptor.silhouette.scale
+        for j in range(N_JOINTS):
+            moved = transfer_joint(key.joints[j], key_points, frame_points, scale, radius=self.radius)
+            if moved.model == "none" and np.all(np.isfinite(key.joints[j])):
+                # No silhouette near the joint (a limb that never moves can merge into the
+                # estimated background): carry it with its wider surroundings, at half the trust.
+                moved = transfer_joint(
+                    key.joints[j], key_points, frame_points, scale, radius=3.0 * self.radius
+                )
+                moved = type(moved)(moved.position, 0.5 * moved.confidence, moved.support,
+                                    moved.residual, moved.model)
+            joints[j] = moved.position
+            confidence[j] = moved.confidence * similarity * quality
+        return FrameTrack(joints, confidence, key.frame, match.distance)
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """Joints of a whole trial.
+
+    Attributes
+    ----------
+    joints : ndarray of shape (n_frames, 15, 2)
+        Pixel ``(x, y)`` in the trial's own (full-resolution) frames, complete (gaps filled).
+    confidence : ndarray of shape (n_frames, 15)
+        In ``[0, 1]``; 0 where the joint was undecidable and filled.
+    undecidable : ndarray of shape (n_frames, 15), bool
+        Joints whose position was interpolated rather than measured (2.5).
+    keyframe : ndarray of shape (n_frames,)
+        Reference frame index of the assigned key frame, -1 where none matched.
+    keyframe_distance : ndarray of shape (n_frames,)
+        Eq. 7.2 distance to the assigned key frame.
+    quality : ndarray of shape (n_frames,)
+        Silhouette quality per frame.
+    fps : float
+    size : (width, height)
+    """
+
+    joints: FloatArray
+    confidence: FloatArray
+    undecidable: NDArray[np.bool_]
+    keyframe: IntArray
+    keyframe_distance: FloatArray
+    quality: FloatArray
+    fps: float
+    size: tuple[int, int]
+
+
+def track_descriptors(
+    tracker: KeyFrameTracker,
+    descriptors: Iterable[SilhouetteDescriptor],
+    *,
+    fps: float,
+    size: tuple[int, int],
+    to_output: float = 1.0,
+    smooth_window: int = 5,
+    progress: Callable[[int], None] | None = None,
+) -> TrackResult:
+    """Track a stream of frame descriptors and refine the trajectories.
+
+    ``to_output`` scales working-resolution pixels to output pixels (1 / working scale).
+    """
+    joints, confidence, keys, distances, quality, scales = [], [], [], [], [], []
+    for i, descriptor in enumerate(descriptors):
+        result = tracker.track(descriptor)
+        joints.append(result.joints)
+        confidence.append(result.confidence)
+        keys.append(result.keyframe)
+        distances.append(result.distance)
+        quality.append(descriptor.silhouette.quality)
+        if descriptor.silhouette.quality > 0.2:
+            scales.append(descriptor.silhouette.scale)
+        if progress is not None:
+            progress(i + 1)
+    if not joints:
+        raise InvalidInputError("the trial has no frame to track", field="video")
+    raw = np.stack(joints)
+    conf = np.stack(confidence)
+    scale = float(np.median(scales)) if scales else float(size[1])
+    refined, filled = refine_trajectories(raw, conf, scale, smooth_window=smooth_window)
+    conf = np.where(filled, 0.0, conf)
+    return TrackResult(
+        joints=refined * to_output,
+        confidence=conf,
+        undecidable=filled,
+        keyframe=np.asarray(keys, dtype=np.intp),
+        keyframe_distance=np.asarray(distances),
+        quality=np.asarray(quality),
+        fps=fps,
+        size=size,
+    )

@@ -1,0 +1,251 @@
+"""Streaming video input: metadata probing and frame iteration without holding the clip in memory."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import (
+    CorruptVideoError,
+    EmptyVideoError,
+    NotAVideoError,
+    VideoTooLargeError,
+    VideoTooLongError,
+)
+
+# Leading bytes of the containers phones and cameras write; used only to tell a damaged video
+# ("corrupt") from a file that never was one ("not a video").
+_CONTAINER_SIGNATURES: tuple[tuple[int, bytes], ...] = (
+    (4, b"ftyp"),  # MP4, MOV, 3GP
+    (0, b"RIFF"),  # AVI
+    (0, b"\x1a\x45\xdf\xa3"),  # Matroska, WebM
+    (0, b"\x00\x00\x01\xba"),  # MPEG-PS
+    (0, b"\x47"),  # MPEG-TS (sync byte)
+    (0, b"OggS"),
+)
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """What a video is, as decoded.
+
+    Attributes
+    ----------
+    path : str
+    fps : float
+        Frames per second declared by the container.
+    width, height : int
+        Size in pixels of the decoded (display-oriented) frames.
+    n_frames : int
+        Frames that actually decode, counted by decoding.
+    declared_frames : int
+        Frame count the container claims (0 when it claims none).
+    rotation : int
+        Display rotation in degrees from the container's metadata; frames are delivered upright.
+    """
+
+    path: str
+    fps: float
+    width: int
+    height: int
+    n_frames: int
+    declared_frames: int
+    rotation: int
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_frames / self.fps if self.fps > 0 else 0.0
+
+
+def _looks_like_container(path: Path) -> bool:
+    try:
+        with path.open("rb") as handle:
+            head = handle.read(16)
+    except OSError:
+        return False
+    return any(head[offset : offset + len(sig)] == sig for offset, sig in _CONTAINER_SIGNATURES)
+
+
+def _open(path: Path) -> cv2.VideoCapture:
+    if not path.is_file():
+        raise NotAVideoError(f"no such file: {path}", field="video")
+    if path.stat().st_size == 0:
+        raise EmptyVideoError(f"{path.name} is an empty file (0 bytes)", field="video")
+    capture = cv2.VideoCapture(str(path))
+    if not capture.isOpened():
+        capture.release()
+        if _looks_like_container(path):
+            raise CorruptVideoError(
+                f"{path.name} has a video container header but cannot be opened: the file is "
+                "truncated or corrupt",
+                field="video",
+            )
+        raise NotAVideoError(
+            f"{path.name} is not a video this service can decode (allowed: MP4/MOV, AVI, "
+            "Matroska/WebM, MPEG)",
+            field="video",
+        )
+    return capture
+
+
+def working_scale(width: int, height: int, max_side: int | None) -> float:
+    """Scale factor that brings a ``width`` x ``height`` frame's longer side to ``max_side``.
+
+    Never enlarges: returns 1.0 when ``max_side`` is None or the frame is already small enough.
+    """
+    if max_side is None or max(width, height) <= max_side:
+        return 1.0
+    return max_side / max(width, height)
+
+
+def probe_video(
+    path: str | os.PathLike[str],
+    *,
+    max_duration_s: float | None = None,
+    max_pixels: int | None = None,
+    max_frames: int | None = None,
+) -> VideoInfo:
+    """Read a video's metadata and count the frames that really decode.
+
+    Parameters
+    ----------
+    path : path-like
+    max_duration_s : float, optional
+        Longest accepted clip, in seconds of video time.
+    max_pixels : int, optional
+        Largest accepted frame, ``width * height``.
+    max_frames : int, optional
+        Largest accepted number of frames.
+
+    Raises
+    ------
+    NotAVideoError, CorruptVideoError, EmptyVideoError, VideoTooLongError, VideoTooLargeError
+    """
+    source = Path(path)
+    capture = _open(source)
+    try:
+        fps = float(capture.get(cv2.CAP_PROP_FPS) or 0.0)
+        declared = int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        rotation = int(capture.get(cv2.CAP_PROP_ORIENTATION_META) or 0)
+        if fps <= 0 or not np.isfinite(fps):
+            raise CorruptVideoError(f"{source.name} declares no frame rate", field="video")
+        if declared > 0 and max_duration_s is not None and declared / fps > max_duration_s * 1.05:
+            raise VideoTooLongError(
+                f"{source.name} lasts {declared / fps:.1f} s; the limit is {max_duration_s:.1f} s",
+                field="video",
+            )
+        ok, frame = capture.read()
+        if not ok or frame is None:
+            if _looks_like_container(source):
+                raise CorruptVideoError(
+                    f"{source.name} opens but no frame decodes: the stream is corrupt",
+                    field="video",
+                )
+            raise EmptyVideoError(f"{source.name} holds no decodable frame", field="video")
+        height, width = frame.shape[:2]
+        if max_pixels is not None and width * height > max_pixels:
+            raise VideoTooLargeError(
+                f"{source.name} is {width}x{height} ({width * height} pixels); the limit is "
+                f"{max_pixels} pixels",
+                field="video",
+            )
+        count = 1
+        frame_limit = max_frames
+        if max_duration_s is not None:
+            by_time = int(np.floor(max_duration_s * fps)) + 1
+            frame_limit = by_time if frame_limit is None else min(frame_limit, by_time)
+        while capture.grab():
+            count += 1
+            if frame_limit is not None and count > frame_limit:
+                raise VideoTooLongError(
+                    f"{source.name} has more than {frame_limit} frames "
+                    f"({frame_limit / fps:.1f} s); the limit is "
+                    + (f"{max_duration_s:.1f} s" if max_duration_s is not None else "")
+                    + (f" / {max_frames} frames" if max_frames is not None else ""),
+                    field="video",
+                )
+    finally:
+        capture.release()
+    if declared > 10 and count < 0.9 * declared:
+        raise CorruptVideoError(
+            f"{source.name} declares {declared} frames but only {count} decode: the stream is "
+            "truncated or corrupt",
+            field="video",
+        )
+    return VideoInfo(
+        path=str(source),
+        fps=fps,
+        width=width,
+        height=height,
+        n_frames=count,
+        declared_frames=declared,
+        rotation=rotation,
+    )
+
+
+def iter_frames(
+    path: str | os.PathLike[str],
+    *,
+    max_side: int | None = None,
+    start: int = 0,
+    stop: int | None = None,
+) -> Iterator[NDArray[np.uint8]]:
+    """Yield BGR frames of shape ``(height, width, 3)``, one at a time, optionally downscaled.
+
+    Parameters
+    ----------
+    path : path-like
+    max_side : int, optional
+        Working resolution: frames whose longer side exceeds it are shrunk to it (area filter).
+    start, stop : int
+        Half-open range of frame indices to deliver.
+    """
+    capture = _open(Path(path))
+    try:
+        index = 0
+        while stop is None or index < stop:
+            if index < start:
+                if not capture.grab():
+                    return
+                index += 1
+                continue
+            ok, frame = capture.read()
+            if not ok or frame is None:
+                return
+            scale = working_scale(frame.shape[1], frame.shape[0], max_side)
+            if scale != 1.0:
+                size = (round(frame.shape[1] * scale), round(frame.shape[0] * scale))
+                frame = cv2.resize(frame, size, interpolation=cv2.INTER_AREA)
+            yield frame
+            index += 1
+    finally:
+        capture.release()
+
+
+def write_video(
+    path: str | os.PathLike[str], frames: Iterator[NDArray[np.uint8]], fps: float
+) -> int:
+    """Write BGR frames to an MP4 file; returns the number written."""
+    writer: cv2.VideoWriter | None = None
+    count = 0
+    try:
+        for frame in frames:
+            if writer is None:
+                height, width = frame.shape[:2]
+                writer = cv2.VideoWriter(
+                    str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, (width, height)
+                )
+                if not writer.isOpened():
+                    raise OSError(f"cannot open {path} for writing")
+            writer.write(frame)
+            count += 1
+    finally:
+        if writer is not None:
+            writer.release()
+    return count
