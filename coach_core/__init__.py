@@ -24,7 +24,7 @@ from .errors import (
     VideoTooLargeError,
     VideoTooLongError,
 )
-from .joint_transfer import apply_homography, fit_affine, fit_homography, transfer_joint
+from .joint_transfer import apply_homography, fit_affine, fit_homography, transfer_joints
 from .keyframes import KeyFrameSet, association_strength, propose_keyframes
 from .postprocess import fill_gaps, refine_trajectories
 from .reference import (
@@ -104,5 +104,5 @@ __all__ = [
     "shape_context",
     "track_frames",
     "track_video",
-    "transfer_joint",
+    "transfer_joints",
 ]

@@ -21,6 +21,19 @@ from .errors import InvalidInputError
 Image = NDArray[np.uint8]
 
 
+def channel_max(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """Largest of the three channels of ``image`` (..., 3); much faster than ``max(axis=-1)``."""
+    return np.asarray(
+        np.maximum(np.maximum(image[..., 0], image[..., 1]), image[..., 2]), dtype=image.dtype
+    )
+
+
+def abs_diff_max(stack: NDArray[np.uint8], reference: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """Per pixel, the largest absolute channel difference between ``stack`` and ``reference``."""
+    spread = np.maximum(stack, reference) - np.minimum(stack, reference)
+    return np.asarray(channel_max(spread), dtype=np.uint8)
+
+
 def _colour_index(pixels: NDArray[np.uint8], bins: int) -> NDArray[np.intp]:
     quant = (pixels.astype(np.intp) * bins) // 256
     return (quant[..., 0] * bins + quant[..., 1]) * bins + quant[..., 2]
@@ -53,7 +66,7 @@ def shift_image(image: Image, dx: float, dy: float) -> Image:
     """Translate ``image`` by ``(dx, dy)`` pixels, replicating the border."""
     if dx == 0.0 and dy == 0.0:
         return image
-    matrix = np.float32([[1, 0, dx], [0, 1, dy]])
+    matrix = np.array([[1, 0, dx], [0, 1, dy]], dtype=np.float32)
     return cv2.warpAffine(
         image, matrix, (image.shape[1], image.shape[0]), borderMode=cv2.BORDER_REPLICATE
     )
@@ -116,10 +129,12 @@ def estimate_background(
         # Register every sample onto the rough median through the static scene, then redo.
         static = cv2.dilate(moving, kernel, iterations=4) == 0
         shifts = [estimate_shift(median, frame, static) for frame in stack]
-        stack = np.stack([shift_image(f, dx, dy) for f, (dx, dy) in zip(stack, shifts, strict=True)])
+        stack = np.stack(
+            [shift_image(f, dx, dy) for f, (dx, dy) in zip(stack, shifts, strict=True)]
+        )
         median, moving = _median_and_motion(stack, motion_threshold, min_motion_frames, kernel)
     height, width = median.shape[:2]
-    diff = np.abs(stack.astype(np.int16) - median.astype(np.int16)).max(axis=-1)
+    diff = abs_diff_max(stack, median)
     # The athlete is the largest moving blob (with any blob of comparable size); small blobs
     # are compression flicker and camera jitter on high-contrast scenery.
     n_blobs, blobs, stats, _ = cv2.connectedComponentsWithStats(moving, connectivity=8)
@@ -153,7 +168,7 @@ def estimate_background(
     candidate = athlete_like[_colour_index(median, colour_bins)].astype(np.uint8)
     candidate &= region
     candidate = cv2.morphologyEx(candidate, cv2.MORPH_CLOSE, kernel)
-    n_labels, labels = cv2.connectedComponents(candidate, connectivity=8)
+    _, labels = cv2.connectedComponents(candidate, connectivity=8)
     touching = np.unique(labels[(cv2.dilate(moving, kernel) > 0) & (candidate > 0)])
     static_person = np.isin(labels, touching[touching > 0])
     if not static_person.any():
@@ -168,7 +183,7 @@ def _median_and_motion(
     stack: NDArray[np.uint8], threshold: float, min_frames: int, kernel: NDArray[np.uint8]
 ) -> tuple[Image, NDArray[np.uint8]]:
     median = np.median(stack, axis=0).astype(np.uint8)
-    diff = np.abs(stack.astype(np.int16) - median.astype(np.int16)).max(axis=-1)
+    diff = abs_diff_max(stack, median)
     moving = ((diff > threshold).sum(axis=0) >= min_frames).astype(np.uint8)
     return median, cv2.morphologyEx(moving, cv2.MORPH_OPEN, kernel)
 

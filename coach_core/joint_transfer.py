@@ -85,36 +85,91 @@ def apply_homography(h: FloatArray, points: FloatArray) -> FloatArray:
     return mapped
 
 
+MODELS = ("none", "translation", "affine", "homography")
+
+
 @dataclass(frozen=True)
 class Transfer:
-    """A transferred joint.
+    """Joints carried from a key frame to a new frame.
 
     Attributes
     ----------
-    position : ndarray of shape (2,)
-        Pixel ``(x, y)`` in the new frame, NaN when undecidable.
-    confidence : float
+    positions : ndarray of shape (n_joints, 2)
+        Pixel ``(x, y)`` in the new frame, NaN where undecidable.
+    confidence : ndarray of shape (n_joints,)
         In ``[0, 1]``.
-    support : float
-        Sum of the weights of the correspondences used.
-    residual : float
-        Weighted RMS residual of the fit, in units of the athlete's height.
-    model : str
-        "homography", "affine", "translation" or "none".
+    support : ndarray of shape (n_joints,)
+        Sum of the weights of the correspondences near each joint.
+    residual : ndarray of shape (n_joints,)
+        Weighted RMS residual of each fit, in units of the athlete's height (inf when none).
+    model : ndarray of shape (n_joints,), int
+        Index into :data:`MODELS` of the map used per joint.
     """
 
-    position: FloatArray
-    confidence: float
-    support: float
-    residual: float
-    model: str
+    positions: FloatArray
+    confidence: FloatArray
+    support: FloatArray
+    residual: FloatArray
+    model: NDArray[np.intp]
 
 
-_NONE = Transfer(np.full(2, np.nan), 0.0, 0.0, float("inf"), "none")
+def _batched_normaliser(points: FloatArray, weights: FloatArray) -> FloatArray:
+    """Per-joint Hartley normalisation matrices, shape (n_joints, 3, 3)."""
+    w = weights / np.maximum(weights.sum(axis=1, keepdims=True), 1e-300)
+    centre = w @ points
+    spread = (
+        np.hypot(points[None, :, 0] - centre[:, None, 0], points[None, :, 1] - centre[:, None, 1])
+        * w
+    ).sum(axis=1)
+    s = np.sqrt(2.0) / np.maximum(spread, 1e-12)
+    t = np.zeros((len(s), 3, 3))
+    t[:, 0, 0] = t[:, 1, 1] = s
+    t[:, 0, 2] = -s * centre[:, 0]
+    t[:, 1, 2] = -s * centre[:, 1]
+    t[:, 2, 2] = 1.0
+    return t
 
 
-def transfer_joint(
-    joint: FloatArray,
+def _batched_homographies(p: FloatArray, q: FloatArray, w: FloatArray) -> FloatArray:
+    """Weighted normalised-DLT homographies for every weight row of ``w`` (n_joints, k)."""
+    tp, tq = _batched_normaliser(p, w), _batched_normaliser(q, w)
+    ones = np.ones((len(p), 1))
+    ph = np.einsum("jab,kb->jka", tp, np.hstack([p, ones]))
+    qh = np.einsum("jab,kb->jka", tq, np.hstack([q, ones]))
+    zeros = np.zeros_like(ph)
+    upper = np.concatenate([zeros, -qh[..., 2:3] * ph, qh[..., 1:2] * ph], axis=2)
+    lower = np.concatenate([qh[..., 2:3] * ph, zeros, -qh[..., 0:1] * ph], axis=2)
+    normal = np.einsum("jki,jk,jkl->jil", upper, w, upper) + np.einsum(
+        "jki,jk,jkl->jil", lower, w, lower
+    )
+    _, vectors = np.linalg.eigh(normal)
+    h = vectors[:, :, 0].reshape(-1, 3, 3)
+    h = np.linalg.inv(tq) @ h @ tp
+    scale = h[:, 2:3, 2:3]
+    return np.where(np.abs(scale) > 1e-12, h / np.where(np.abs(scale) > 1e-12, scale, 1.0), h)
+
+
+def _batched_affines(p: FloatArray, q: FloatArray, w: FloatArray) -> FloatArray:
+    x = np.hstack([p, np.ones((len(p), 1))])
+    normal = np.einsum("ka,jk,kb->jab", x, w, x) + 1e-9 * np.eye(3)
+    rhs = np.einsum("ka,jk,kb->jab", x, w, q)
+    solution = np.linalg.solve(normal, rhs)
+    out = np.zeros((w.shape[0], 3, 3))
+    out[:, :2, :] = solution.transpose(0, 2, 1)
+    out[:, 2, 2] = 1.0
+    return out
+
+
+def _map(h: FloatArray, points: FloatArray) -> FloatArray:
+    """Map ``points`` (k, 2) through every ``h`` (n, 3, 3): shape (n, k, 2), NaN at infinity."""
+    homogeneous = np.einsum("jab,kb->jka", h, np.hstack([points, np.ones((len(points), 1))]))
+    z = homogeneous[..., 2:3]
+    safe = np.where(np.abs(z) < 1e-12, np.nan, z)
+    return homogeneous[..., :2] / safe
+
+
+def transfer_joints(
+    joints: FloatArray,
     key_points: FloatArray,
     frame_points: FloatArray,
     scale: float,
@@ -124,16 +179,19 @@ def transfer_joint(
     full_support: float = 12.0,
     residual_scale: float = 0.03,
 ) -> Transfer:
-    """Carry one labelled joint from a key frame to a new frame.
+    """Carry labelled joints from a key frame to a new frame (thesis 7.1, fig. 7.5).
 
-    The correspondences near the joint (Gaussian weights of width ``radius`` times ``scale``)
-    fit a homography; with too few, or a fit that is unstable, an affine map, then a pure
-    translation. Confidence grows with the support and falls with the fit residual.
+    For each joint, the correspondences near it (Gaussian weights of width ``radius`` times
+    ``scale``) fit a least-squares homography ``q_i x H p_i = 0``. With fewer than 8 points near
+    the joint, or a homography that throws the joint much farther than its neighbours move
+    (a near-degenerate fit), an affine map is used, and failing that a translation. Confidence
+    grows with the support and falls with the fit residual; with support under ``min_support``
+    the joint is undecidable (2.5) and NaN.
 
     Parameters
     ----------
-    joint : ndarray of shape (2,)
-        The labelled joint in the key frame, pixels.
+    joints : ndarray of shape (n_joints, 2)
+        Labelled joints in the key frame, pixels; NaN for hidden ones.
     key_points, frame_points : ndarray of shape (k, 2)
         Matched silhouette points: key frame and new frame, pixels, row by row.
     scale : float
@@ -141,41 +199,71 @@ def transfer_joint(
     radius : float
         Neighbourhood size as a share of ``scale``.
     min_support : float
-        Below this total weight the joint is undecidable (2.5).
+        Least total weight of the correspondences near a joint for it to be decidable.
     full_support : float
         Total weight at which support no longer limits confidence.
     residual_scale : float
         Residual (share of ``scale``) at which confidence falls to exp(-1/2).
     """
-    if not np.all(np.isfinite(joint)) or key_points.shape[0] == 0:
-        return _NONE
+    joints = np.asarray(joints, dtype=np.float64).reshape(-1, 2)
+    n = joints.shape[0]
+    positions = np.full((n, 2), np.nan)
+    confidence = np.zeros(n)
+    residual = np.full(n, np.inf)
+    model = np.zeros(n, dtype=np.intp)
+    support = np.zeros(n)
+    labelled = np.all(np.isfinite(joints), axis=1)
+    k = key_points.shape[0]
+    if k < 3 or not labelled.any():
+        return Transfer(positions, confidence, support, residual, model)
     sigma = radius * scale
-    d2 = ((key_points - joint) ** 2).sum(axis=1)
+    d2 = ((key_points[None, :, :] - np.where(labelled[:, None], joints, 0.0)[:, None, :]) ** 2).sum(
+        axis=2
+    )
     weights = np.exp(-0.5 * d2 / (sigma * sigma))
-    near = weights > 0.02
-    support = float(weights[near].sum())
-    if support < min_support or near.sum() < 3:
-        return Transfer(np.full(2, np.nan), 0.0, support, float("inf"), "none")
-    src, dst, w = key_points[near], frame_points[near], weights[near]
-    candidates: list[tuple[str, FloatArray]] = []
-    if near.sum() >= 8:
-        candidates.append(("homography", fit_homography(src, dst, w)))
-    candidates.append(("affine", fit_affine(src, dst, w)))
-    shift = ((dst - src) * w[:, None]).sum(axis=0) / w.sum()
-    candidates.append(("translation", np.array([[1, 0, shift[0]], [0, 1, shift[1]], [0, 0, 1.0]])))
-    for model, h in candidates:
-        mapped = apply_homography(h, src)
-        position = apply_homography(h, joint[None, :])[0]
-        if not np.all(np.isfinite(position)) or not np.all(np.isfinite(mapped)):
-            continue
-        # A local map may only move the joint about as far as its neighbours move; a wild
-        # extrapolation (a near-degenerate fit) falls back to the next, simpler model.
-        reach = float(np.hypot(*(position - joint - shift)))
-        if model != "translation" and reach > 2.0 * sigma:
-            continue
-        residual = float(np.sqrt((((mapped - dst) ** 2).sum(axis=1) * w).sum() / w.sum())) / scale
-        confidence = min(support / full_support, 1.0) * float(
-            np.exp(-0.5 * (residual / residual_scale) ** 2)
-        )
-        return Transfer(position, confidence, support, residual, model)
-    return Transfer(np.full(2, np.nan), 0.0, support, float("inf"), "none")
+    weights[weights < 0.02] = 0.0
+    weights[~labelled] = 0.0
+    support = weights.sum(axis=1)
+    near = (weights > 0).sum(axis=1)
+    decidable = labelled & (support >= min_support) & (near >= 3)
+    if not decidable.any():
+        return Transfer(positions, confidence, support, residual, model)
+    idx = np.flatnonzero(decidable)
+    w = weights[idx]
+    src = joints[idx]
+    shift = (w @ (frame_points - key_points)) / w.sum(axis=1, keepdims=True)
+    translation = np.tile(np.eye(3), (len(idx), 1, 1))
+    translation[:, :2, 2] = shift
+    candidates = [(1, translation), (2, _batched_affines(key_points, frame_points, w))]
+    homography_ok = near[idx] >= 8
+    if homography_ok.any():
+        candidates.append((3, _batched_homographies(key_points, frame_points, w)))
+    chosen = np.zeros(len(idx), dtype=np.intp)
+    best = np.full((len(idx), 2), np.nan)
+    fit_residual = np.full(len(idx), np.inf)
+    for code, h in candidates:
+        joint_at = np.einsum("jab,jb->ja", h, np.hstack([src, np.ones((len(idx), 1))]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            moved = joint_at[:, :2] / joint_at[:, 2:3]
+        mapped = _map(h, key_points)
+        error = ((mapped - frame_points[None]) ** 2).sum(axis=2)
+        with np.errstate(invalid="ignore"):
+            rms = np.sqrt((np.nan_to_num(error, nan=np.inf) * w).sum(axis=1) / w.sum(axis=1))
+        reach = np.hypot(*(moved - src - shift).T)
+        ok = np.all(np.isfinite(moved), axis=1) & np.isfinite(rms)
+        if code > 1:
+            ok &= reach <= 2.0 * sigma
+        if code == 3:
+            ok &= homography_ok
+        # Later (richer) models replace earlier ones wherever they are sound.
+        best[ok] = moved[ok]
+        fit_residual[ok] = rms[ok] / scale
+        chosen[ok] = code
+    positions[idx] = best
+    residual[idx] = fit_residual
+    model[idx] = chosen
+    confidence[idx] = np.minimum(support[idx] / full_support, 1.0) * np.exp(
+        -0.5 * (fit_residual / residual_scale) ** 2
+    )
+    confidence[idx[chosen == 0]] = 0.0
+    return Transfer(positions, confidence, support, residual, model)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -127,7 +128,7 @@ def propose_keyframes(
             match_silhouettes(
                 descriptors[a], descriptors[b], threshold=threshold, weights=weights
             ).distance
-            for a, b in zip(usable[:-1], usable[1:], strict=True)
+            for a, b in itertools.pairwise(usable)
         ]
         finite = np.asarray([s for s in steps if np.isfinite(s)])
         gamma = gamma_factor * float(np.median(finite)) if finite.size else 1.0
@@ -136,7 +137,9 @@ def propose_keyframes(
     for i in usable[1:]:
         if len(keys) >= max_keyframes:
             break
-        _, d = _nearest(descriptors[i], [descriptors[k] for k in keys], shortlist, threshold, weights)
+        _, d = _nearest(
+            descriptors[i], [descriptors[k] for k in keys], shortlist, threshold, weights
+        )
         if d > gamma:
             keys.append(i)
     key_descriptors = [descriptors[k] for k in keys]

@@ -68,7 +68,9 @@ def fill_gaps(joints: FloatArray, max_gap: int | None = None) -> FloatArray:
     return out
 
 
-def temporal_outliers(joints: FloatArray, scale: float, *, window: int = 5, tolerance: float = 0.08) -> NDArray[np.bool_]:
+def temporal_outliers(
+    joints: FloatArray, scale: float, *, window: int = 5, tolerance: float = 0.08
+) -> NDArray[np.bool_]:
     """Joints that jump away from their temporal median, shape (n_frames, n_joints).
 
     A joint is an outlier when it lies farther than ``tolerance * scale`` pixels from the median
@@ -79,7 +81,9 @@ def temporal_outliers(joints: FloatArray, scale: float, *, window: int = 5, tole
     return np.asarray(deviation > tolerance * scale)
 
 
-def limb_length_bounds(joints: FloatArray, weights: FloatArray, percentile: float = 90.0) -> FloatArray:
+def limb_length_bounds(
+    joints: FloatArray, weights: FloatArray, percentile: float = 90.0
+) -> FloatArray:
     """Upper bound on each limb's projected length, shape (n_limbs,).
 
     The ``percentile`` of the observed lengths, over frames where both ends are confident
@@ -145,7 +149,9 @@ def refine_trajectories(
     filled = undecidable.copy()
     first = fill_gaps(raw)
     if raw.shape[0] >= outlier_window:
-        outliers = temporal_outliers(first, scale, window=outlier_window, tolerance=outlier_tolerance)
+        outliers = temporal_outliers(
+            first, scale, window=outlier_window, tolerance=outlier_tolerance
+        )
         outliers &= ~undecidable
         raw[outliers] = np.nan
         filled |= outliers

@@ -1,4 +1,4 @@
-"""References: a clip's key frames with their silhouettes and labels, and tracking trials against it.
+"""References (a clip's key frames, their silhouettes and labels) and tracking trials against them.
 
 Everything here works on frame iterables; the ``*_video`` functions stream frames from a file.
 Coordinates convert at one boundary: labels and returned joints are in the clip's full-resolution
@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .background import estimate_background
+from .background import abs_diff_max, estimate_background
 from .errors import InvalidInputError, LabelError
 from .keyframes import KeyFrameSet, propose_keyframes
 from .shape_matching import SilhouetteDescriptor
@@ -76,7 +76,7 @@ class Reference:
 def background_from_frames(frames: Sequence[Image]) -> tuple[BackgroundModel, NDArray[np.bool_]]:
     """Background model estimated from sampled frames, and the mask of the static scene."""
     image, _ = estimate_background(frames)
-    diff = np.abs(np.asarray(frames).astype(np.int16) - image.astype(np.int16)).max(axis=-1)
+    diff = abs_diff_max(np.asarray(frames), image)
     static = (diff > 30).sum(axis=0) < 2
     return BackgroundModel(image), static
 
@@ -90,11 +90,15 @@ def describe_frames(
 ) -> Iterator[SilhouetteDescriptor]:
     """Silhouette descriptors of a stream of frames, one at a time."""
     for frame in frames:
-        silhouette = extract_silhouette(frame, background, n_points=n_points, static_mask=static_mask)
+        silhouette = extract_silhouette(
+            frame, background, n_points=n_points, static_mask=static_mask
+        )
         yield SilhouetteDescriptor.of(silhouette)
 
 
-def _sample_video(path: str | os.PathLike[str], n_frames: int, count: int, max_side: int | None) -> list[Image]:
+def _sample_video(
+    path: str | os.PathLike[str], n_frames: int, count: int, max_side: int | None
+) -> list[Image]:
     wanted = set(np.linspace(0, n_frames - 1, min(count, n_frames)).round().astype(int).tolist())
     return [f for i, f in enumerate(iter_frames(path, max_side=max_side)) if i in wanted]
 
@@ -153,7 +157,9 @@ def build_reference_video(
     info = probe_video(path)
     scale = working_scale(info.width, info.height, max_side)
     frames = list(iter_frames(path, max_side=max_side))
-    reference, _ = build_reference(frames, fps=info.fps, scale=scale, background=background, **keyframe_options)
+    reference, _ = build_reference(
+        frames, fps=info.fps, scale=scale, background=background, **keyframe_options
+    )
     reference.size = (info.width, info.height)
     return reference
 
@@ -192,7 +198,9 @@ def track_frames(
         assert background_samples is not None
         model, static = background_from_frames(list(background_samples))
     descriptors = describe_frames(stream, model, static)
-    return track_descriptors(tracker, descriptors, fps=fps, size=size, to_output=1.0 / scale, progress=progress)
+    return track_descriptors(
+        tracker, descriptors, fps=fps, size=size, to_output=1.0 / scale, progress=progress
+    )
 
 
 def _chain(first: Image, rest: Iterator[Image]) -> Iterator[Image]:
@@ -254,14 +262,18 @@ def parse_labels(
         try:
             frame = int(key)
         except (TypeError, ValueError):
-            raise LabelError(f"key frame id {key!r} is not a frame number", field=f"keyframes.{key}") from None
+            raise LabelError(
+                f"key frame id {key!r} is not a frame number", field=f"keyframes.{key}"
+            ) from None
         if frame not in allowed:
             raise LabelError(
                 f"frame {frame} is not a key frame (key frames: {sorted(allowed)})",
                 field=f"keyframes.{key}",
             )
         if not isinstance(joints, Mapping):
-            raise LabelError(f"key frame {frame}: joints must be an object", field=f"keyframes.{key}")
+            raise LabelError(
+                f"key frame {frame}: joints must be an object", field=f"keyframes.{key}"
+            )
         array = np.full((N_JOINTS, 2), np.nan)
         for name, point in joints.items():
             where = f"keyframes.{key}.{name}"
@@ -292,7 +304,11 @@ def labels_document(labels: Mapping[int, FloatArray]) -> dict[str, Any]:
     return {
         "keyframes": {
             str(frame): {
-                name: (None if not np.all(np.isfinite(joints[i])) else [round(float(v), 2) for v in joints[i]])
+                name: (
+                    None
+                    if not np.all(np.isfinite(joints[i]))
+                    else [round(float(v), 2) for v in joints[i]]
+                )
                 for i, name in enumerate(JOINT_NAMES)
             }
             for frame, joints in sorted(labels.items())
@@ -326,22 +342,28 @@ def save_reference(reference: Reference, directory: str | os.PathLike[str]) -> P
         arrays[f"{frame}_points"] = s.points
         arrays[f"{frame}_orientation"] = s.orientation
         arrays[f"{frame}_frame"] = np.array([*s.centre, s.scale, s.quality, *s.shift])
-    np.savez_compressed(folder / "keyframes.npz", **arrays)
+    np.savez_compressed(folder / "keyframes.npz", allow_pickle=False, **arrays)
     cv2.imwrite(str(folder / "background.png"), reference.background)
     if reference.labels:
         (folder / "labels.json").write_text(json.dumps(labels_document(reference.labels), indent=1))
     return folder
 
 
-def load_reference(directory: str | os.PathLike[str], *, labels: Mapping[str, Any] | None = None) -> Reference:
+def load_reference(
+    directory: str | os.PathLike[str], *, labels: Mapping[str, Any] | None = None
+) -> Reference:
     """Read a reference folder; labels from ``labels`` or else the folder's labels.json."""
     folder = Path(directory)
     meta_path = folder / "reference.json"
     if not meta_path.is_file():
-        raise InvalidInputError(f"{folder} is not a reference folder (no reference.json)", field="reference")
+        raise InvalidInputError(
+            f"{folder} is not a reference folder (no reference.json)", field="reference"
+        )
     meta = json.loads(meta_path.read_text())
     if meta.get("format") != FORMAT_VERSION:
-        raise InvalidInputError(f"{meta_path} has unsupported format {meta.get('format')!r}", field="reference")
+        raise InvalidInputError(
+            f"{meta_path} has unsupported format {meta.get('format')!r}", field="reference"
+        )
     data = np.load(folder / "keyframes.npz")
     descriptors = {}
     for frame in meta["keyframes"]:
@@ -356,6 +378,8 @@ def load_reference(directory: str | os.PathLike[str], *, labels: Mapping[str, An
         )
         descriptors[int(frame)] = SilhouetteDescriptor.of(silhouette)
     background = cv2.imread(str(folder / "background.png"), cv2.IMREAD_COLOR)
+    if background is None:
+        raise InvalidInputError(f"{folder} has no readable background.png", field="reference")
     keys = KeyFrameSet(
         indices=np.asarray(meta["keyframes"], dtype=np.intp),
         association=np.asarray(meta["association"], dtype=np.intp),

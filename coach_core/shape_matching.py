@@ -91,11 +91,19 @@ class SilhouetteDescriptor:
     normalised: FloatArray
     context: FloatArray
     coarse: FloatArray
+    doubled_angle: FloatArray
 
     @classmethod
     def of(cls, silhouette: Silhouette) -> SilhouetteDescriptor:
         normalised = silhouette.normalised
-        return cls(silhouette, normalised, shape_context(normalised), coarse_descriptor(normalised))
+        twice = 2.0 * silhouette.orientation
+        return cls(
+            silhouette,
+            normalised,
+            shape_context(normalised),
+            coarse_descriptor(normalised),
+            np.column_stack([np.cos(twice), np.sin(twice)]),
+        )
 
 
 def coarse_descriptor(normalised: FloatArray, *, grid: int = 10, extent: float = 0.8) -> FloatArray:
@@ -132,13 +140,24 @@ def coarse_descriptor(normalised: FloatArray, *, grid: int = 10, extent: float =
 def point_costs(
     a: SilhouetteDescriptor, b: SilhouetteDescriptor, weights: MatchWeights = MatchWeights()
 ) -> FloatArray:
-    """Cost of matching every point of ``a`` with every point of ``b``, shape (n_a, n_b)."""
+    """Cost of matching every point of ``a`` with every point of ``b``, shape (n_a, n_b).
+
+    All three terms reduce to matrix products (the orientation term through
+    ``cos 2(x - y) = cos 2x cos 2y + sin 2x sin 2y``), so one comparison costs a few BLAS calls.
+    """
     shape = 1.0 - a.context @ b.context.T
-    delta = a.normalised[:, None, :] - b.normalised[None, :, :]
-    position = np.hypot(delta[..., 0], delta[..., 1])
-    turn = a.silhouette.orientation[:, None] - b.silhouette.orientation[None, :]
-    orientation = 0.5 * (1.0 - np.cos(2.0 * turn))
-    return weights.shape * shape + weights.position * position + weights.orientation * orientation
+    squared = (
+        (a.normalised**2).sum(axis=1)[:, None]
+        + (b.normalised**2).sum(axis=1)[None, :]
+        - 2.0 * (a.normalised @ b.normalised.T)
+    )
+    position = np.sqrt(np.maximum(squared, 0.0))
+    parallel = a.doubled_angle @ b.doubled_angle.T
+    return (
+        weights.shape * shape
+        + weights.position * position
+        + (0.5 * weights.orientation) * (1.0 - parallel)
+    )
 
 
 def greedy_match(costs: FloatArray, threshold: float) -> tuple[IntArray, IntArray]:

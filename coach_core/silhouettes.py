@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .background import estimate_shift, shift_image
+from .background import channel_max, estimate_shift, shift_image
 from .errors import InvalidInputError
 
 FloatArray = NDArray[np.float64]
@@ -142,7 +142,7 @@ def extract_silhouette(
         if abs(shift[0]) > 0.25 or abs(shift[1]) > 0.25:
             frame = shift_image(frame, -shift[0], -shift[1])
     blurred = cv2.GaussianBlur(frame, (5, 5), 0)
-    diff = cv2.absdiff(blurred, background.blurred).max(axis=2)
+    diff = channel_max(cv2.absdiff(blurred, background.blurred))
     mask = (diff > diff_threshold).astype(np.uint8)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((7, 7), np.uint8))

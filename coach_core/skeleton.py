@@ -68,8 +68,6 @@ SYMMETRIC_LIMBS: tuple[tuple[int, int], ...] = tuple(
 
 #: The image of each joint under a left/right mirror of the body.
 MIRROR_PERMUTATION: tuple[int, ...] = tuple(
-    JOINT_INDEX[
-        name.replace("right_", "@").replace("left_", "right_").replace("@", "left_")
-    ]
+    JOINT_INDEX[name.replace("right_", "@").replace("left_", "right_").replace("@", "left_")]
     for name in JOINT_NAMES
 )

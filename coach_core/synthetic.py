@@ -226,9 +226,7 @@ def _jack_pose(t: float, period: float, body: float, base: FloatArray) -> FloatA
     return joints
 
 
-def make_background(
-    width: int, height: int, seed: int = 0
-) -> NDArray[np.uint8]:
+def make_background(width: int, height: int, seed: int = 0) -> NDArray[np.uint8]:
     """A static textured scene: sky, a tree line, mottled grass and a few posts (BGR)."""
     rng = np.random.default_rng(seed)
     image = np.zeros((height, width, 3), np.float32)
@@ -247,12 +245,16 @@ def make_background(
         cv2.circle(image, (x, horizon), r, shade, -1)
     for _ in range(3):
         x = int(rng.integers(0, width))
-        cv2.rectangle(image, (x, horizon - height // 20), (x + 3, horizon + height // 12), (200, 200, 200), -1)
+        cv2.rectangle(
+            image, (x, horizon - height // 20), (x + 3, horizon + height // 12), (200, 200, 200), -1
+        )
     cv2.line(image, (0, int(0.8 * height)), (width, int(0.74 * height)), (80, 175, 105), 3)
     return np.clip(image, 0, 255).astype(np.uint8)
 
 
-def _capsule(img: NDArray[np.uint8], a: FloatArray, b: FloatArray, width: float, colour: tuple[int, int, int]) -> None:
+def _capsule(
+    img: NDArray[np.uint8], a: FloatArray, b: FloatArray, width: float, colour: tuple[int, int, int]
+) -> None:
     pa = (round(float(a[0]) * 4), round(float(a[1]) * 4))
     pb = (round(float(b[0]) * 4), round(float(b[1]) * 4))
     cv2.line(img, pa, pb, colour, max(int(width), 1), cv2.LINE_AA, shift=2)
@@ -287,7 +289,7 @@ def draw_figure(
     _capsule(image, hips[0], hips[1], 0.05 * body, look.trousers)
     _capsule(image, j[J["neck"]], j[J["head"]], 0.05 * body, look.skin)
     centre = j[J["head"]]
-    radius = int(round(0.058 * body * 4))
+    radius = round(0.058 * body * 4)
     c4 = (round(float(centre[0]) * 4), round(float(centre[1]) * 4))
     cv2.circle(image, c4, radius, look.skin, -1, cv2.LINE_AA, shift=2)
     cv2.ellipse(image, c4, (radius, radius), 0, 180, 360, look.hair, -1, cv2.LINE_AA, shift=2)
@@ -369,7 +371,7 @@ def render_clip(
     look = look or Appearance()
     if duration_s is None:
         duration_s = swing.duration_s if motion == "golf" else 3.0
-    n_frames = max(int(round(duration_s * fps)), 1)
+    n_frames = max(round(duration_s * fps), 1)
     body = look.body_height * height
     base = np.array([width / 2.0 + offset_px[0], 0.93 * height + offset_px[1]])
     rng = np.random.default_rng(seed)
@@ -402,10 +404,14 @@ def render_clip(
     def frames() -> Iterator[NDArray[np.uint8]]:
         frame_rng = np.random.default_rng(seed + 1)
         for i in range(n_frames):
-            matrix = np.float32([[1, 0, shake[i, 0]], [0, 1, shake[i, 1]]])
-            image = cv2.warpAffine(background, matrix, (width, height), borderMode=cv2.BORDER_REFLECT)
+            matrix = np.array([[1, 0, shake[i, 0]], [0, 1, shake[i, 1]]], dtype=np.float32)
+            image = cv2.warpAffine(
+                background, matrix, (width, height), borderMode=cv2.BORDER_REFLECT
+            )
             figure_joints = joints[i]
-            draw_figure(image, figure_joints, body, look, clubs[i] + shake[i] if motion == "golf" else None)
+            draw_figure(
+                image, figure_joints, body, look, clubs[i] + shake[i] if motion == "golf" else None
+            )
             if noise > 0:
                 grain = frame_rng.normal(0.0, noise, image.shape)
                 image = np.clip(image + grain, 0, 255).astype(np.uint8)

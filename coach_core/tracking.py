@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InvalidInputError
-from .joint_transfer import transfer_joint
+from .joint_transfer import transfer_joints
 from .postprocess import refine_trajectories
 from .shape_matching import MatchWeights, SilhouetteDescriptor, match_silhouettes
 from .skeleton import N_JOINTS
@@ -132,23 +132,21 @@ class KeyFrameTracker:
         key = self.keyframes[k]
         key_points = key.descriptor.silhouette.points[match.rows]
         frame_points = frame.silhouette.points[match.cols]
-        joints = np.full((N_JOINTS, 2), np.nan)
-        confidence = np.zeros(N_JOINTS)
         similarity = float(np.exp(-0.5 * (match.distance / self.distance_scale) ** 2))
         quality = min(frame.silhouette.quality / 0.5, 1.0)
         scale = key.descriptor.silhouette.scale
-        for j in range(N_JOINTS):
-            moved = transfer_joint(key.joints[j], key_points, frame_points, scale, radius=self.radius)
-            if moved.model == "none" and np.all(np.isfinite(key.joints[j])):
-                # No silhouette near the joint (a limb that never moves can merge into the
-                # estimated background): carry it with its wider surroundings, at half the trust.
-                moved = transfer_joint(
-                    key.joints[j], key_points, frame_points, scale, radius=3.0 * self.radius
-                )
-                moved = type(moved)(moved.position, 0.5 * moved.confidence, moved.support,
-                                    moved.residual, moved.model)
-            joints[j] = moved.position
-            confidence[j] = moved.confidence * similarity * quality
+        moved = transfer_joints(key.joints, key_points, frame_points, scale, radius=self.radius)
+        joints, confidence = moved.positions, moved.confidence
+        lost = (moved.model == 0) & np.all(np.isfinite(key.joints), axis=1)
+        if lost.any():
+            # No silhouette near the joint (a limb that never moves can merge into the
+            # estimated background): carry it with its wider surroundings, at half the trust.
+            wide = transfer_joints(
+                key.joints[lost], key_points, frame_points, scale, radius=3.0 * self.radius
+            )
+            joints[lost] = wide.positions
+            confidence[lost] = 0.5 * wide.confidence
+        confidence = confidence * similarity * quality
         return FrameTrack(joints, confidence, key.frame, match.distance)
 
 

@@ -1,4 +1,4 @@
-"""Streaming video input: metadata probing and frame iteration without holding the clip in memory."""
+"""Streaming video input: probing metadata and iterating frames without holding the whole clip."""
 
 from __future__ import annotations
 

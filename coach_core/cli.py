@@ -1,0 +1,216 @@
+"""The ``coach`` command line: propose key frames, track trials, render demo clips."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .errors import CoachError
+from .overlay import draw_skeleton
+from .reference import (
+    build_reference,
+    build_reference_video,
+    labels_document,
+    load_reference,
+    save_reference,
+    track_frames,
+    track_video,
+)
+from .skeleton import JOINT_NAMES
+from .synthetic import SwingParams, render_clip
+from .tracking import TrackResult
+from .video import iter_frames, write_video
+
+
+class Progress:
+    """A one-line progress bar on stderr, for clips long enough to wait for."""
+
+    def __init__(self, label: str, enabled: bool = True) -> None:
+        self.label = label
+        self.enabled = enabled and sys.stderr.isatty()
+        self.start = time.perf_counter()
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled or total <= 0:
+            return
+        share = done / total
+        bar = "#" * int(30 * share)
+        rate = done / max(time.perf_counter() - self.start, 1e-9)
+        sys.stderr.write(f"\r{self.label} [{bar:<30}] {done}/{total} {rate:5.1f} frames/s")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _read_image(path: str | None) -> np.ndarray | None:
+    if path is None:
+        return None
+    image = cv2.imread(path, cv2.IMREAD_COLOR)
+    if image is None:
+        raise CoachError(f"cannot read background image {path}", field="background")
+    return image
+
+
+def result_document(result: TrackResult) -> dict[str, Any]:
+    """The JSON document of a tracking result."""
+
+    def rounded(values: np.ndarray) -> Any:
+        return np.round(values, 2).tolist()
+
+    return {
+        "fps": result.fps,
+        "size": list(result.size),
+        "joint_names": list(JOINT_NAMES),
+        "n_frames": int(result.joints.shape[0]),
+        "joints": rounded(result.joints),
+        "confidence": rounded(result.confidence),
+        "undecidable": result.undecidable.astype(int).tolist(),
+        "keyframe": result.keyframe.tolist(),
+        "keyframe_distance": [
+            None if not np.isfinite(d) else round(float(d), 4) for d in result.keyframe_distance
+        ],
+        "silhouette_quality": rounded(result.quality),
+    }
+
+
+def write_overlay(video: str, result: TrackResult, out: str) -> int:
+    frames = (
+        draw_skeleton(frame, result.joints[i], result.confidence[i])
+        for i, frame in enumerate(iter_frames(video))
+        if i < result.joints.shape[0]
+    )
+    return write_video(out, frames, result.fps)
+
+
+def cmd_keyframes(args: argparse.Namespace) -> int:
+    reference = build_reference_video(
+        args.video,
+        background=_read_image(args.background),
+        max_side=args.max_side,
+        max_keyframes=args.max_keyframes,
+        **({"gamma": args.gamma} if args.gamma is not None else {}),
+    )
+    folder = save_reference(reference, args.out)
+    wanted = {int(k) for k in reference.keyframes.indices}
+    for i, frame in enumerate(iter_frames(args.video)):
+        if i in wanted:
+            cv2.imwrite(str(folder / f"keyframe_{i:05d}.png"), frame)
+    template = labels_document({k: np.full((len(JOINT_NAMES), 2), np.nan) for k in sorted(wanted)})
+    (folder / "labels.template.json").write_text(json.dumps(template, indent=1))
+    print(f"{len(wanted)} key frames (gamma {reference.keyframes.gamma:.3f}): {sorted(wanted)}")
+    print(f"thumbnails and labels.template.json in {folder}; fill in labels.json there to track")
+    return 0
+
+
+def cmd_track(args: argparse.Namespace) -> int:
+    labels = json.loads(Path(args.labels).read_text()) if args.labels else None
+    reference = load_reference(args.reference, labels=labels)
+    result = track_video(
+        args.video,
+        reference,
+        background=_read_image(args.background),
+        max_side=args.max_side,
+        progress=Progress("tracking", not args.quiet),
+    )
+    Path(args.out).write_text(json.dumps(result_document(result)))
+    measured = 1.0 - float(result.undecidable.mean())
+    print(
+        f"tracked {result.joints.shape[0]} frames; "
+        f"{100 * measured:.1f}% of joints measured, the rest filled"
+    )
+    print(f"joints written to {args.out}")
+    if args.overlay:
+        count = write_overlay(args.video, result, args.overlay)
+        print(f"overlay of {count} frames written to {args.overlay}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Synthetic reference and trial: label key frames from the truth, track, score."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ref_clip, ref_stream = render_clip("golf", noise=2.0, seed=1)
+    ref_frames = list(ref_stream)
+    write_video(out / "reference.mp4", iter(ref_frames), ref_clip.fps)
+    reference, _ = build_reference(ref_frames, fps=ref_clip.fps, background=ref_clip.background)
+    reference.labels = {int(k): ref_clip.joints[int(k)] for k in reference.keyframes.indices}
+    save_reference(reference, out / "reference")
+    swing = SwingParams(backswing_s=0.75 * args.tempo, downswing_s=0.25 * args.tempo)
+    trial_clip, trial_stream = render_clip("golf", swing=swing, noise=2.0, shake_px=0.5, seed=2)
+    trial_frames = list(trial_stream)
+    write_video(out / "trial.mp4", iter(trial_frames), trial_clip.fps)
+    result = track_frames(
+        reference,
+        trial_frames,
+        fps=trial_clip.fps,
+        size=trial_clip.size,
+        background=trial_clip.background,
+    )
+    (out / "joints.json").write_text(json.dumps(result_document(result)))
+    overlay = (
+        draw_skeleton(f, result.joints[i], result.confidence[i]) for i, f in enumerate(trial_frames)
+    )
+    write_video(out / "overlay.mp4", overlay, trial_clip.fps)
+    truth = trial_clip.joints
+    torso = np.linalg.norm(truth[:, 1] - truth[:, 8], axis=1)
+    error = np.linalg.norm(result.joints - truth, axis=2)
+    pck = float((error < 0.2 * torso[:, None]).mean())
+    print(
+        f"{len(reference.keyframes.indices)} key frames; trial tracked: PCK@0.2 {100 * pck:.1f}%, "
+        f"mean error {error.mean():.1f} px"
+    )
+    print(f"reference, trial, joints.json and overlay.mp4 in {out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="coach", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    keyframes = sub.add_parser("keyframes", help="propose key frames of a reference clip")
+    keyframes.add_argument("video")
+    keyframes.add_argument("--out", required=True, help="reference folder to write")
+    keyframes.add_argument("--background", help="background plate image (optional)")
+    keyframes.add_argument("--max-keyframes", type=int, default=40)
+    keyframes.add_argument("--gamma", type=float, help="similarity threshold (default: automatic)")
+    keyframes.add_argument("--max-side", type=int, default=640, help="working resolution")
+    keyframes.set_defaults(run=cmd_keyframes)
+
+    track = sub.add_parser("track", help="track a trial against a labelled reference")
+    track.add_argument("video")
+    track.add_argument("--reference", required=True, help="reference folder (from 'keyframes')")
+    track.add_argument("--labels", help="labels JSON (default: REFERENCE/labels.json)")
+    track.add_argument("--background", help="background plate image (optional)")
+    track.add_argument("--out", required=True, help="joints JSON to write")
+    track.add_argument("--overlay", help="write the trial with joints drawn to this MP4")
+    track.add_argument("--max-side", type=int, default=640, help="working resolution")
+    track.add_argument("--quiet", action="store_true", help="no progress bar")
+    track.set_defaults(run=cmd_track)
+
+    demo = sub.add_parser("demo", help="track a synthetic swing end to end and score it")
+    demo.add_argument("--out", default="out/demo")
+    demo.add_argument("--tempo", type=float, default=1.0, help="trial swing duration / reference's")
+    demo.set_defaults(run=cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.run(args))
+    except CoachError as error:
+        where = f" [{error.field}]" if error.field else ""
+        print(f"coach: error{where}: {error.message}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,48 @@
+"""Drawing tracked joints on frames."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from .skeleton import LIMBS
+
+Image = NDArray[np.uint8]
+
+
+def draw_skeleton(
+    frame: Image,
+    joints: NDArray[np.float64],
+    confidence: NDArray[np.float64] | None = None,
+    *,
+    radius: int = 4,
+    thickness: int = 2,
+) -> Image:
+    """A copy of ``frame`` with the skeleton drawn: limbs in white, joints coloured by confidence.
+
+    Joint colour runs from red (confidence 0, filled in) through yellow to green (confidence 1).
+
+    Parameters
+    ----------
+    frame : ndarray of shape (height, width, 3)
+    joints : ndarray of shape (15, 2)
+    confidence : ndarray of shape (15,), optional
+    """
+    out = frame.copy()
+    conf = np.ones(len(joints)) if confidence is None else np.clip(confidence, 0.0, 1.0)
+    finite = np.all(np.isfinite(joints), axis=1)
+    for a, b in LIMBS:
+        if finite[a] and finite[b]:
+            pa = tuple(round(float(v)) for v in joints[a])
+            pb = tuple(round(float(v)) for v in joints[b])
+            cv2.line(out, pa, pb, (255, 255, 255), thickness, cv2.LINE_AA)
+    for j, point in enumerate(joints):
+        if not finite[j]:
+            continue
+        c = float(conf[j])
+        colour = (0, int(255 * min(2 * c, 1.0)), int(255 * min(2 * (1 - c), 1.0)))
+        centre = (round(float(point[0])), round(float(point[1])))
+        cv2.circle(out, centre, radius, colour, -1, cv2.LINE_AA)
+        cv2.circle(out, centre, radius, (0, 0, 0), 1, cv2.LINE_AA)
+    return out
