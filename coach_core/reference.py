@@ -24,7 +24,7 @@ from .keyframes import KeyFrameSet, propose_keyframes
 from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
 from .skeleton import JOINT_INDEX, JOINT_NAMES, N_JOINTS
-from .tracking import KeyFrame, KeyFrameTracker, TrackResult, track_descriptors
+from .tracking import KeyFrame, KeyFrameTracker, StageTimes, TrackResult, track_descriptors
 from .video import iter_frames, probe_video, working_scale
 
 FloatArray = NDArray[np.float64]
@@ -87,13 +87,18 @@ def describe_frames(
     static_mask: NDArray[np.bool_] | None = None,
     *,
     n_points: int = 200,
+    timings: StageTimes | None = None,
 ) -> Iterator[SilhouetteDescriptor]:
     """Silhouette descriptors of a stream of frames, one at a time."""
+    clock = timings if timings is not None else StageTimes()
     for frame in frames:
-        silhouette = extract_silhouette(
-            frame, background, n_points=n_points, static_mask=static_mask
-        )
-        yield SilhouetteDescriptor.of(silhouette)
+        with clock.measure("silhouette"):
+            silhouette = extract_silhouette(
+                frame, background, n_points=n_points, static_mask=static_mask
+            )
+        with clock.measure("descriptors"):
+            descriptor = SilhouetteDescriptor.of(silhouette)
+        yield descriptor
 
 
 def _sample_video(
@@ -172,18 +177,20 @@ def track_frames(
     size: tuple[int, int],
     scale: float = 1.0,
     background: Image | None = None,
-    background_samples: Sequence[Image] | None = None,
+    background_samples: Sequence[Image] | Callable[[], Sequence[Image]] | None = None,
     progress: Callable[[int], None] | None = None,
+    timings: StageTimes | None = None,
     **tracker_options: Any,
 ) -> TrackResult:
     """Track frames (working resolution ``scale``) against a labelled reference.
 
     The trial's background comes from ``background`` (a plate), else is estimated from
-    ``background_samples`` (frames spread over the trial).
+    ``background_samples`` (frames spread over the trial, or a function that reads them).
+    ``timings``, when given, receives the seconds spent per stage.
     """
+    clock = timings if timings is not None else StageTimes()
     tracker = reference.tracker(**tracker_options)
-    first = None
-    stream = iter(frames)
+    stream = clock.timed("decode", frames)
     if background is None and background_samples is None:
         raise InvalidInputError("give a background plate or background samples", field="background")
     if background is not None:
@@ -196,10 +203,18 @@ def track_frames(
         stream = _chain(first, stream)
     else:
         assert background_samples is not None
-        model, static = background_from_frames(list(background_samples))
-    descriptors = describe_frames(stream, model, static)
+        with clock.measure("background"):
+            samples = background_samples() if callable(background_samples) else background_samples
+            model, static = background_from_frames(list(samples))
+    descriptors = describe_frames(stream, model, static, timings=clock)
     return track_descriptors(
-        tracker, descriptors, fps=fps, size=size, to_output=1.0 / scale, progress=progress
+        tracker,
+        descriptors,
+        fps=fps,
+        size=size,
+        to_output=1.0 / scale,
+        progress=progress,
+        timings=clock,
     )
 
 
@@ -216,12 +231,21 @@ def track_video(
     max_side: int | None = 640,
     max_duration_s: float | None = None,
     progress: Callable[[int, int], None] | None = None,
+    timings: StageTimes | None = None,
+    background_frames: int = 30,
     **tracker_options: Any,
 ) -> TrackResult:
-    """Track a trial video, streaming its frames (two passes: background samples, then tracking)."""
+    """Track a trial video, streaming its frames.
+
+    Without a background plate the video is read twice: ``background_frames`` frames spread
+    over the clip for the background estimate, then every frame for tracking.
+    """
     info = probe_video(path, max_duration_s=max_duration_s)
     scale = working_scale(info.width, info.height, max_side)
-    samples = None if background is not None else _sample_video(path, info.n_frames, 40, max_side)
+
+    def samples() -> list[Image]:
+        return _sample_video(path, info.n_frames, background_frames, max_side)
+
     report = None if progress is None else (lambda done: progress(done, info.n_frames))
     return track_frames(
         reference,
@@ -230,8 +254,9 @@ def track_video(
         size=(info.width, info.height),
         scale=scale,
         background=background,
-        background_samples=samples,
+        background_samples=None if background is not None else samples,
         progress=report,
+        timings=timings,
         **tracker_options,
     )
 

@@ -218,13 +218,16 @@ class Match:
 
 
 def eq72_distance(
-    p: FloatArray, q: FloatArray, rows: IntArray, cols: IntArray
+    p: FloatArray, q: FloatArray, rows: IntArray, cols: IntArray, *, alpha_offset: float = 0.0
 ) -> tuple[float, float]:
     """Silhouette distance of eq. 7.2 and its weight alpha.
 
-    ``d = alpha * sum_i ||p_i - q_C(i)||`` over the matched pairs, with ``alpha`` the ratio of
-    unmatched to matched points (counting the points of both silhouettes). No match at all gives
-    ``inf``.
+    ``d = alpha * sum_i ||p_i - q_C(i)||`` over the matched pairs, with
+    ``alpha = alpha_offset + unmatched / matched`` (points of both silhouettes counted). The
+    default is the thesis's alpha, the bare ratio. It vanishes whenever every point finds a
+    match, so all silhouettes within the matching threshold of each other are at distance 0;
+    ``alpha_offset=1`` keeps eq. 7.1's sum as the measure then, at the price of a distance that
+    shrinks again as fewer points match. No match at all gives ``inf``.
 
     Parameters
     ----------
@@ -236,7 +239,7 @@ def eq72_distance(
     if k == 0:
         return float("inf"), float("inf")
     unmatched = p.shape[0] + q.shape[0] - 2 * k
-    alpha = unmatched / (2.0 * k)
+    alpha = alpha_offset + unmatched / (2.0 * k)
     total = float(np.hypot(*(p[rows] - q[cols]).T).sum())
     return alpha * total, alpha
 
@@ -247,6 +250,7 @@ def match_silhouettes(
     *,
     threshold: float = 0.45,
     weights: MatchWeights = MatchWeights(),
+    alpha_offset: float = 0.0,
 ) -> Match:
     """Match the points of two silhouettes and measure their distance (eq. 7.2).
 
@@ -257,5 +261,7 @@ def match_silhouettes(
         empty = np.zeros(0, np.intp)
         return Match(empty, empty, float("inf"), float("inf"))
     rows, cols = greedy_match(point_costs(a, b, weights), threshold)
-    distance, alpha = eq72_distance(a.normalised, b.normalised, rows, cols)
+    distance, alpha = eq72_distance(
+        a.normalised, b.normalised, rows, cols, alpha_offset=alpha_offset
+    )
     return Match(rows, cols, distance, alpha)

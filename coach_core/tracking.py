@@ -8,8 +8,11 @@ cost per frame does not grow with the number of key frames.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,6 +25,7 @@ from .skeleton import N_JOINTS
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -54,12 +58,33 @@ class FrameTrack:
 
 @dataclass
 class StageTimes:
-    """Seconds spent per stage, summed over frames (for benchmarks)."""
+    """Seconds spent per stage, summed over frames (for benchmarks and progress reports)."""
 
     seconds: dict[str, float] = field(default_factory=dict)
 
     def add(self, stage: str, value: float) -> None:
         self.seconds[stage] = self.seconds.get(stage, 0.0) + value
+
+    @contextmanager
+    def measure(self, stage: str) -> Iterator[None]:
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.add(stage, time.perf_counter() - start)
+
+    def timed(self, stage: str, items: Iterable[T]) -> Iterator[T]:
+        """Iterate ``items``, charging the time spent producing each one to ``stage``."""
+        iterator = iter(items)
+        while True:
+            with self.measure(stage):
+                item = next(iterator, _END)
+            if item is _END:
+                return
+            yield item  # type: ignore[misc]
+
+
+_END = object()
 
 
 class KeyFrameTracker:
@@ -191,14 +216,17 @@ def track_descriptors(
     to_output: float = 1.0,
     smooth_window: int = 5,
     progress: Callable[[int], None] | None = None,
+    timings: StageTimes | None = None,
 ) -> TrackResult:
     """Track a stream of frame descriptors and refine the trajectories.
 
     ``to_output`` scales working-resolution pixels to output pixels (1 / working scale).
     """
     joints, confidence, keys, distances, quality, scales = [], [], [], [], [], []
+    clock = timings if timings is not None else StageTimes()
     for i, descriptor in enumerate(descriptors):
-        result = tracker.track(descriptor)
+        with clock.measure("match and transfer"):
+            result = tracker.track(descriptor)
         joints.append(result.joints)
         confidence.append(result.confidence)
         keys.append(result.keyframe)
@@ -213,7 +241,8 @@ def track_descriptors(
     raw = np.stack(joints)
     conf = np.stack(confidence)
     scale = float(np.median(scales)) if scales else float(size[1])
-    refined, filled = refine_trajectories(raw, conf, scale, smooth_window=smooth_window)
+    with clock.measure("refine trajectories"):
+        refined, filled = refine_trajectories(raw, conf, scale, smooth_window=smooth_window)
     conf = np.where(filled, 0.0, conf)
     return TrackResult(
         joints=refined * to_output,

@@ -1,0 +1,75 @@
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from coach_core.cli import main
+from coach_core.synthetic import write_clip
+from coach_core.video import probe_video
+
+from .conftest import pck
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory: pytest.TempPathFactory):
+    folder = tmp_path_factory.mktemp("cli")
+    reference = write_clip(folder / "reference.mp4", motion="golf", noise=2.0, seed=1)
+    trial = write_clip(folder / "trial.mp4", motion="golf", noise=2.0, seed=2)
+    cv2.imwrite(str(folder / "reference_plate.png"), reference.background)
+    cv2.imwrite(str(folder / "trial_plate.png"), trial.background)
+    return folder, reference, trial
+
+
+def test_keyframes_then_track_from_the_command_line(clips, capsys):
+    folder, reference, trial = clips
+    ref_dir = folder / "ref"
+    code = main([
+        "keyframes", str(folder / "reference.mp4"), "--out", str(ref_dir),
+        "--background", str(folder / "reference_plate.png"),
+    ])  # fmt: skip
+    assert code == 0
+    meta = json.loads((ref_dir / "reference.json").read_text())
+    keys = meta["keyframes"]
+    assert len(keys) >= 4
+    for k in keys:
+        assert (ref_dir / f"keyframe_{k:05d}.png").is_file()
+    template = json.loads((ref_dir / "labels.template.json").read_text())
+    assert sorted(int(k) for k in template["keyframes"]) == keys
+
+    # The coach's part: joints clicked on every key frame (here, the renderer's truth).
+    names = template["keyframes"][str(keys[0])].keys()
+    labels = {
+        "keyframes": {
+            str(k): {n: [float(v) for v in reference.joints[k][i]] for i, n in enumerate(names)}
+            for k in keys
+        }
+    }
+    (ref_dir / "labels.json").write_text(json.dumps(labels))
+    out = folder / "joints.json"
+    overlay = folder / "overlay.mp4"
+    code = main([
+        "track", str(folder / "trial.mp4"), "--reference", str(ref_dir), "--out", str(out),
+        "--background", str(folder / "trial_plate.png"), "--overlay", str(overlay), "--quiet",
+    ])  # fmt: skip
+    assert code == 0
+    result = json.loads(out.read_text())
+    joints = np.asarray(result["joints"])
+    assert joints.shape == trial.joints.shape
+    assert result["joint_names"][0] == "head"
+    # Decoding the compressed clips costs a little accuracy against the in-memory frames.
+    assert pck(joints, trial.joints, 0.2) >= 0.93
+    assert probe_video(overlay).n_frames == joints.shape[0]
+    assert "joints written" in capsys.readouterr().out
+
+
+def test_bad_input_exits_2_with_a_message(clips, tmp_path: Path, capsys):
+    folder, _, _ = clips
+    not_video = tmp_path / "swing.mp4"
+    not_video.write_text("hello")
+    assert main(["keyframes", str(not_video), "--out", str(tmp_path / "r")]) == 2
+    assert "not a video" in capsys.readouterr().err
+    assert main(["track", str(folder / "trial.mp4"), "--reference", str(tmp_path),
+                 "--out", str(tmp_path / "j.json")]) == 2  # fmt: skip
+    assert "not a reference folder" in capsys.readouterr().err

@@ -1,0 +1,79 @@
+import numpy as np
+import pytest
+
+from coach_core.errors import InvalidInputError
+from coach_core.keyframes import association_strength, propose_keyframes
+from coach_core.reference import build_reference
+
+from .conftest import Rendered
+
+
+def test_association_strength_follows_section_4_2():
+    in_w = np.array([1, 1, 0, 0, 0, 0, 0, 0, 0, 1], dtype=bool)
+    # Frames 2-4 are within 3 frames of frame 1; 6-8 within 3 of frame 9; frame 5 of neither.
+    np.testing.assert_array_equal(association_strength(in_w), [0, 0, 1, 1, 1, 2, 1, 1, 1, 0])
+    np.testing.assert_array_equal(association_strength(np.zeros(3, bool)), [2, 2, 2])
+
+
+@pytest.fixture(scope="module")
+def proposal(reference_clip: Rendered):
+    reference, descriptors = build_reference(
+        reference_clip.frames,
+        fps=reference_clip.clip.fps,
+        background=reference_clip.clip.background,
+    )
+    return reference.keyframes, descriptors
+
+
+def test_keyframes_summarise_the_clip(proposal):
+    keys, descriptors = proposal
+    n = len(descriptors)
+    assert 4 <= keys.indices.size <= 40
+    assert keys.indices[0] == 0
+    assert np.all(np.diff(keys.indices) > 0)
+    # Every key frame represents itself; every frame in W_K is associated with a key frame
+    # closer than gamma (eq. 4.1).
+    np.testing.assert_array_equal(keys.association[keys.indices], keys.indices)
+    in_w = keys.association >= 0
+    assert np.all(np.isin(keys.association[in_w], keys.indices))
+    assert np.all(keys.distance[in_w] < keys.gamma + 1e-12)
+    assert keys.association.shape == keys.strength.shape == (n,)
+    np.testing.assert_array_equal(keys.strength, association_strength(in_w))
+
+
+def test_the_fast_downswing_needs_more_keyframes_than_the_still_address(proposal, reference_clip):
+    keys, _ = proposal
+    fps = reference_clip.clip.fps
+    events = reference_clip.clip.events
+    address = keys.indices[keys.indices < events["address"] * fps].size
+    swing = keys.indices[
+        (keys.indices >= events["top"] * fps) & (keys.indices <= events["finish"] * fps)
+    ].size
+    assert address <= 2
+    assert swing >= 4
+
+
+def test_a_larger_gamma_gives_fewer_keyframes(proposal):
+    _, descriptors = proposal
+    counts = [propose_keyframes(descriptors, gamma=g).indices.size for g in (0.3, 1.0, 3.0, 30.0)]
+    assert counts == sorted(counts, reverse=True)
+    assert counts[0] > counts[-1]
+
+
+def test_max_keyframes_leaves_unrepresented_frames_out_of_w(proposal):
+    _, descriptors = proposal
+    keys = propose_keyframes(descriptors, gamma=0.3, max_keyframes=3)
+    assert keys.indices.size == 3
+    assert (keys.association == -1).any()
+    assert set(np.unique(keys.strength)) <= {0, 1, 2}
+    assert (keys.strength[keys.association == -1] > 0).all()
+
+
+def test_bad_parameters_are_named(proposal):
+    _, descriptors = proposal
+    with pytest.raises(InvalidInputError, match="descriptors is empty"):
+        propose_keyframes([])
+    with pytest.raises(InvalidInputError, match="gamma"):
+        propose_keyframes(descriptors, gamma=-1.0)
+    with pytest.raises(InvalidInputError, match="max_keyframes"):
+        propose_keyframes(descriptors, max_keyframes=0)

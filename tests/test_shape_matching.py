@@ -1,0 +1,131 @@
+import numpy as np
+import pytest
+
+from coach_core.shape_matching import (
+    SilhouetteDescriptor,
+    eq72_distance,
+    greedy_match,
+    match_silhouettes,
+    shape_context,
+)
+from coach_core.silhouettes import Silhouette
+
+
+def greedy_match_slow(costs: np.ndarray, threshold: float) -> list[tuple[int, int]]:
+    """The four steps of thesis 7.1, literally."""
+    d = costs.astype(float).copy()
+    pairs = []
+    while True:
+        r, c = np.unravel_index(np.argmin(d), d.shape)
+        s = d[r, c]
+        if not np.isfinite(s) or s > threshold:
+            return pairs
+        pairs.append((int(r), int(c)))
+        d[r, :] = np.inf
+        d[:, c] = np.inf
+
+
+def test_greedy_match_on_a_hand_made_matrix():
+    costs = np.array(
+        [
+            [0.1, 0.5, 0.9],
+            [0.2, 0.3, 0.8],
+            [0.7, 0.6, 0.95],
+        ]
+    )
+    rows, cols = greedy_match(costs, threshold=0.9)
+    # 0.1 takes (0, 0); 0.2 and 0.5 are struck out; 0.3 takes (1, 1); then 0.95 > 0.9 stops
+    # before (2, 2), as do all of row 2's free entries.
+    assert list(zip(rows.tolist(), cols.tolist(), strict=True)) == [(0, 0), (1, 1)]
+    rows, cols = greedy_match(costs, threshold=1.0)
+    assert list(zip(rows.tolist(), cols.tolist(), strict=True)) == [(0, 0), (1, 1), (2, 2)]
+    rows, _ = greedy_match(costs, threshold=0.05)
+    assert rows.size == 0
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("shape", [(7, 7), (12, 5), (5, 12)])
+def test_greedy_match_agrees_with_the_literal_procedure(seed: int, shape: tuple[int, int]):
+    rng = np.random.default_rng(seed)
+    costs = rng.random(shape)
+    threshold = float(rng.uniform(0.3, 1.0))
+    rows, cols = greedy_match(costs, threshold)
+    assert list(zip(rows.tolist(), cols.tolist(), strict=True)) == greedy_match_slow(
+        costs, threshold
+    )
+
+
+def test_eq72_hand_computed():
+    p = np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 5.0]])
+    q = np.array([[0.0, 1.0], [1.0, 0.5], [9.0, 9.0], [8.0, 8.0]])
+    rows, cols = np.array([0, 1]), np.array([0, 1])
+    distance, alpha = eq72_distance(p, q, rows, cols)
+    # 7 points, 4 matched, 3 unmatched: the thesis's alpha = 3 / 4; matched distances 1 + 0.5.
+    assert alpha == pytest.approx(0.75)
+    assert distance == pytest.approx(0.75 * 1.5)
+    distance, alpha = eq72_distance(p, q, rows, cols, alpha_offset=1.0)
+    assert alpha == pytest.approx(1.75)
+    assert distance == pytest.approx(1.75 * 1.5)
+    assert eq72_distance(p, q, np.array([], int), np.array([], int))[0] == np.inf
+
+
+def _silhouette(points: np.ndarray, scale: float = 1.0) -> SilhouetteDescriptor:
+    orientation = np.mod(np.arange(len(points)) * 0.37, np.pi)
+    centre = np.median(points, axis=0)
+    return SilhouetteDescriptor.of(Silhouette(points, orientation, centre, scale, 1.0))
+
+
+def test_shape_context_is_invariant_to_translation_and_scale():
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(60, 2))
+    base = shape_context(points)
+    np.testing.assert_allclose(shape_context(points * 3.5 + [10.0, -4.0]), base, atol=1e-12)
+    rows_sum = (base**2).sum(axis=1)
+    np.testing.assert_allclose(rows_sum, 1.0)
+
+
+def test_identical_silhouettes_match_completely_at_zero_distance():
+    rng = np.random.default_rng(5)
+    a = _silhouette(rng.normal(size=(80, 2)))
+    match = match_silhouettes(a, a)
+    assert match.rows.size == 80
+    np.testing.assert_array_equal(match.rows, match.cols)
+    assert match.distance == 0.0
+
+
+def test_a_moved_and_scaled_silhouette_matches_itself_point_for_point():
+    rng = np.random.default_rng(6)
+    points = rng.normal(size=(80, 2)) * 40
+    a = _silhouette(points, scale=100.0)
+    b = _silhouette(points * 1.5 + [200.0, 50.0], scale=150.0)
+    match = match_silhouettes(a, b)
+    assert match.rows.size == 80
+    np.testing.assert_array_equal(match.rows, match.cols)
+    assert match.distance == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("alpha_offset", [0.0, 1.0])
+def test_distance_grows_with_deformation(alpha_offset: float):
+    rng = np.random.default_rng(7)
+    points = rng.normal(size=(100, 2)) * 30
+    a = _silhouette(points, 100.0)
+    distances = []
+    for amount in (0.0, 3.0, 8.0, 20.0, 40.0):
+        moved = points.copy()
+        moved[:50] += [amount, 0.0]
+        match = match_silhouettes(a, _silhouette(moved, 100.0), alpha_offset=alpha_offset)
+        distances.append(match.distance)
+    assert distances == sorted(distances)
+    assert distances[0] == 0.0
+    assert distances[-1] > 0.0
+
+
+def test_thesis_alpha_is_blind_while_every_point_matches():
+    rng = np.random.default_rng(8)
+    points = rng.normal(size=(100, 2)) * 30
+    moved = points.copy()
+    moved[:50] += [3.0, 0.0]
+    a, b = _silhouette(points, 100.0), _silhouette(moved, 100.0)
+    assert match_silhouettes(a, b).rows.size == 100
+    assert match_silhouettes(a, b).distance == 0.0
+    assert match_silhouettes(a, b, alpha_offset=1.0).distance > 0.0

@@ -1,0 +1,134 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coach_core.errors import InvalidInputError, LabelError
+from coach_core.reference import (
+    Reference,
+    labels_document,
+    load_reference,
+    parse_labels,
+    save_reference,
+    track_frames,
+)
+from coach_core.skeleton import JOINT_NAMES, N_JOINTS
+
+from .conftest import Rendered, pck
+
+
+@pytest.fixture(scope="module")
+def tracked(labelled_reference: Reference, trial_clip: Rendered):
+    return track_frames(
+        labelled_reference,
+        trial_clip.frames,
+        fps=trial_clip.clip.fps,
+        size=trial_clip.clip.size,
+        background=trial_clip.clip.background,
+    )
+
+
+def test_tracking_meets_the_accuracy_floor(tracked, trial_clip: Rendered):
+    truth = trial_clip.clip.joints
+    assert tracked.joints.shape == truth.shape
+    assert pck(tracked.joints, truth, 0.2) >= 0.95
+    wrists = [JOINT_NAMES.index("right_wrist"), JOINT_NAMES.index("left_wrist")]
+    assert pck(tracked.joints, truth, 0.2, joints=wrists) >= 0.9
+    assert pck(tracked.joints, truth, 0.1) >= 0.85
+
+
+def test_tracking_outputs_are_consistent(tracked, labelled_reference: Reference, trial_clip):
+    n = len(trial_clip.frames)
+    assert tracked.confidence.shape == (n, N_JOINTS)
+    assert np.all((tracked.confidence >= 0) & (tracked.confidence <= 1))
+    assert np.all(np.isfinite(tracked.joints))
+    assert np.all(tracked.confidence[tracked.undecidable] == 0)
+    assert set(tracked.keyframe.tolist()) <= set(labelled_reference.labels)
+    assert np.all(tracked.keyframe_distance[tracked.keyframe >= 0] >= 0)
+
+
+def test_a_trial_at_another_tempo_is_tracked_nearly_as_well(
+    labelled_reference: Reference, slow_trial_clip: Rendered, tracked, trial_clip
+):
+    slow = track_frames(
+        labelled_reference,
+        slow_trial_clip.frames,
+        fps=slow_trial_clip.clip.fps,
+        size=slow_trial_clip.clip.size,
+        background=slow_trial_clip.clip.background,
+    )
+    same_tempo = pck(tracked.joints, trial_clip.clip.joints, 0.2)
+    other_tempo = pck(slow.joints, slow_trial_clip.clip.joints, 0.2)
+    assert other_tempo >= same_tempo - 0.03
+
+
+def test_the_keyframe_assignment_follows_the_swing(tracked, trial_clip: Rendered):
+    # The trial and the reference share their tempo: the assigned key frame is never far from
+    # the trial frame in time, except where poses repeat (address and the return to it).
+    frames = np.arange(len(trial_clip.frames))
+    events = trial_clip.clip.events
+    fps = trial_clip.clip.fps
+    swing = (frames > events["address"] * fps + 3) & (frames < events["finish"] * fps)
+    lag = np.abs(tracked.keyframe[swing] - frames[swing])
+    assert np.median(lag) <= 2
+
+
+def test_no_labels_is_an_error(labelled_reference: Reference, trial_clip: Rendered):
+    unlabelled = Reference(**{**labelled_reference.__dict__, "labels": {}})
+    with pytest.raises(LabelError, match="no key frame is labelled"):
+        track_frames(
+            unlabelled,
+            trial_clip.frames[:3],
+            fps=30.0,
+            size=(360, 480),
+            background=trial_clip.clip.background,
+        )
+    with pytest.raises(InvalidInputError, match="background"):
+        track_frames(labelled_reference, trial_clip.frames[:3], fps=30.0, size=(360, 480))
+
+
+def test_reference_round_trips_through_its_folder(labelled_reference: Reference, tmp_path: Path):
+    save_reference(labelled_reference, tmp_path / "ref")
+    loaded = load_reference(tmp_path / "ref")
+    np.testing.assert_array_equal(loaded.keyframes.indices, labelled_reference.keyframes.indices)
+    np.testing.assert_array_equal(
+        loaded.keyframes.association, labelled_reference.keyframes.association
+    )
+    assert loaded.keyframes.gamma == pytest.approx(labelled_reference.keyframes.gamma)
+    for frame, joints in labelled_reference.labels.items():
+        np.testing.assert_allclose(loaded.labels[frame], joints, atol=0.01)
+        a = loaded.descriptors[frame]
+        b = labelled_reference.descriptors[frame]
+        np.testing.assert_allclose(a.context, b.context)
+        np.testing.assert_allclose(a.silhouette.points, b.silhouette.points)
+
+
+def test_label_document_errors_name_the_field():
+    keys = [0, 10]
+    size = (360, 480)
+    good = {"keyframes": {"10": {"head": [100, 50], "neck": None}}}
+    parsed = parse_labels(good, size=size, keyframes=keys)
+    assert parsed[10][0].tolist() == [100.0, 50.0]
+    assert np.isnan(parsed[10][1]).all()
+    cases = [
+        ({"frames": {}}, "keyframes", '"keyframes" object'),
+        ({"keyframes": {"5": {}}}, "keyframes.5", "not a key frame"),
+        ({"keyframes": {"ten": {}}}, "keyframes.ten", "not a frame number"),
+        ({"keyframes": {"10": {"nose": [1, 1]}}}, "keyframes.10.nose", "unknown joint 'nose'"),
+        ({"keyframes": {"10": {"head": [400, 10]}}}, "keyframes.10.head", "outside the 360x480"),
+        ({"keyframes": {"10": {"head": [1, 2, 3]}}}, "keyframes.10.head", r"\[x, y\] or null"),
+        ({"keyframes": {"10": {"head": ["a", 2]}}}, "keyframes.10.head", r"\[x, y\] or null"),
+    ]
+    for document, field, message in cases:
+        with pytest.raises(LabelError, match=message) as caught:
+            parse_labels(document, size=size, keyframes=keys)
+        assert caught.value.field == field
+
+
+def test_labels_document_round_trip():
+    labels = {3: np.arange(30, dtype=float).reshape(15, 2)}
+    labels[3][4] = np.nan
+    document = json.loads(json.dumps(labels_document(labels)))
+    back = parse_labels(document, size=(100, 100), keyframes=[3])
+    np.testing.assert_array_equal(back[3], labels[3])
