@@ -39,27 +39,61 @@ def _colour_index(pixels: NDArray[np.uint8], bins: int) -> NDArray[np.intp]:
     return (quant[..., 0] * bins + quant[..., 1]) * bins + quant[..., 2]
 
 
+class ShiftEstimator:
+    """Camera translation of frames against one reference image (see :func:`estimate_shift`).
+
+    Everything about the reference (its grey levels at the working scale, the static-scene
+    weights, the window) is prepared once, so each frame costs one phase correlation.
+    """
+
+    def __init__(
+        self, reference: Image, static_mask: NDArray[np.bool_] | None = None, *, max_side: int = 320
+    ) -> None:
+        grey = cv2.cvtColor(reference, cv2.COLOR_BGR2GRAY)
+        weight = None if static_mask is None else static_mask.astype(np.float32)
+        self.levels = 0
+        while max(grey.shape) > 2 * max_side:
+            grey = cv2.pyrDown(grey)
+            if weight is not None:
+                weight = cv2.pyrDown(weight)
+            self.levels += 1
+        self.weight = weight
+        self.weight_sum = 1.0 if weight is None else max(float(weight.sum()), 1.0)
+        self.reference = self._prepare(grey)
+        self.window = cv2.createHanningWindow((grey.shape[1], grey.shape[0]), cv2.CV_32F)
+
+    def _prepare(self, grey: NDArray[np.uint8]) -> NDArray[np.float32]:
+        values = grey.astype(np.float32)
+        if self.weight is None:
+            return values
+        mean = float((values * self.weight).sum()) / self.weight_sum
+        return np.asarray((values - mean) * self.weight, dtype=np.float32)
+
+    def __call__(self, frame: Image) -> tuple[float, float]:
+        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        for _ in range(self.levels):
+            grey = cv2.pyrDown(grey)
+        (dx, dy), _ = cv2.phaseCorrelate(self.reference, self._prepare(grey), self.window)
+        factor = 2**self.levels
+        return float(dx) * factor, float(dy) * factor
+
+
 def estimate_shift(
-    frame: Image, reference: Image, static_mask: NDArray[np.bool_] | None = None
+    frame: Image,
+    reference: Image,
+    static_mask: NDArray[np.bool_] | None = None,
+    *,
+    max_side: int = 320,
 ) -> tuple[float, float]:
     """Camera translation ``(dx, dy)`` in pixels that takes ``reference`` onto ``frame``.
 
     Phone clips on a tripod still drift by a few pixels (wind, touch, stabilisation); uncorrected,
     every background edge would survive subtraction. Phase correlation of the two images, with
     the region the athlete moves through blanked out by ``static_mask`` (True where the scene is
-    static), gives the shift to sub-pixel accuracy.
+    static), gives the shift to sub-pixel accuracy. Images larger than twice ``max_side``
+    are halved (repeatedly) first: drift is a few pixels, and a quarter of the pixels find it.
     """
-    a = cv2.cvtColor(reference, cv2.COLOR_BGR2GRAY).astype(np.float32)
-    b = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY).astype(np.float32)
-    if static_mask is not None:
-        weight = static_mask.astype(np.float32)
-        mean_a = float((a * weight).sum() / max(weight.sum(), 1.0))
-        mean_b = float((b * weight).sum() / max(weight.sum(), 1.0))
-        a = (a - mean_a) * weight
-        b = (b - mean_b) * weight
-    window = cv2.createHanningWindow((a.shape[1], a.shape[0]), cv2.CV_32F)
-    (dx, dy), _ = cv2.phaseCorrelate(a, b, window)
-    return float(dx), float(dy)
+    return ShiftEstimator(reference, static_mask, max_side=max_side)(frame)
 
 
 def shift_image(image: Image, dx: float, dy: float) -> Image:

@@ -134,25 +134,27 @@ def _batched_homographies(p: FloatArray, q: FloatArray, w: FloatArray) -> FloatA
     """Weighted normalised-DLT homographies for every weight row of ``w`` (n_joints, k)."""
     tp, tq = _batched_normaliser(p, w), _batched_normaliser(q, w)
     ones = np.ones((len(p), 1))
-    ph = np.einsum("jab,kb->jka", tp, np.hstack([p, ones]))
-    qh = np.einsum("jab,kb->jka", tq, np.hstack([q, ones]))
+    ph = np.hstack([p, ones]) @ tp.transpose(0, 2, 1)  # (n_joints, k, 3)
+    qh = np.hstack([q, ones]) @ tq.transpose(0, 2, 1)
     zeros = np.zeros_like(ph)
     upper = np.concatenate([zeros, -qh[..., 2:3] * ph, qh[..., 1:2] * ph], axis=2)
     lower = np.concatenate([qh[..., 2:3] * ph, zeros, -qh[..., 0:1] * ph], axis=2)
-    normal = np.einsum("jki,jk,jkl->jil", upper, w, upper) + np.einsum(
-        "jki,jk,jkl->jil", lower, w, lower
-    )
+    weighted_upper = upper * w[..., None]
+    weighted_lower = lower * w[..., None]
+    normal = weighted_upper.transpose(0, 2, 1) @ upper + weighted_lower.transpose(0, 2, 1) @ lower
     _, vectors = np.linalg.eigh(normal)
     h = vectors[:, :, 0].reshape(-1, 3, 3)
     h = np.linalg.inv(tq) @ h @ tp
-    scale = h[:, 2:3, 2:3]
-    return np.where(np.abs(scale) > 1e-12, h / np.where(np.abs(scale) > 1e-12, scale, 1.0), h)
+    corner = h[:, 2:3, 2:3]
+    usable = np.abs(corner) > 1e-12
+    return np.where(usable, h / np.where(usable, corner, 1.0), h)
 
 
 def _batched_affines(p: FloatArray, q: FloatArray, w: FloatArray) -> FloatArray:
     x = np.hstack([p, np.ones((len(p), 1))])
-    normal = np.einsum("ka,jk,kb->jab", x, w, x) + 1e-9 * np.eye(3)
-    rhs = np.einsum("ka,jk,kb->jab", x, w, q)
+    weighted = w[:, :, None] * x[None]  # (n_joints, k, 3)
+    normal = weighted.transpose(0, 2, 1) @ x + 1e-9 * np.eye(3)
+    rhs = weighted.transpose(0, 2, 1) @ q
     solution = np.linalg.solve(normal, rhs)
     out = np.zeros((w.shape[0], 3, 3))
     out[:, :2, :] = solution.transpose(0, 2, 1)
@@ -162,7 +164,7 @@ def _batched_affines(p: FloatArray, q: FloatArray, w: FloatArray) -> FloatArray:
 
 def _map(h: FloatArray, points: FloatArray) -> FloatArray:
     """Map ``points`` (k, 2) through every ``h`` (n, 3, 3): shape (n, k, 2), NaN at infinity."""
-    homogeneous = np.einsum("jab,kb->jka", h, np.hstack([points, np.ones((len(points), 1))]))
+    homogeneous = np.hstack([points, np.ones((len(points), 1))]) @ h.transpose(0, 2, 1)
     z = homogeneous[..., 2:3]
     safe = np.where(np.abs(z) < 1e-12, np.nan, z)
     return homogeneous[..., :2] / safe
@@ -242,7 +244,7 @@ def transfer_joints(
     best = np.full((len(idx), 2), np.nan)
     fit_residual = np.full(len(idx), np.inf)
     for code, h in candidates:
-        joint_at = np.einsum("jab,jb->ja", h, np.hstack([src, np.ones((len(idx), 1))]))
+        joint_at = (h @ np.hstack([src, np.ones((len(idx), 1))])[:, :, None])[:, :, 0]
         with np.errstate(divide="ignore", invalid="ignore"):
             moved = joint_at[:, :2] / joint_at[:, 2:3]
         mapped = _map(h, key_points)

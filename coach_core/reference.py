@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import json
 import os
+import queue
+import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -31,6 +33,7 @@ FloatArray = NDArray[np.float64]
 Image = NDArray[np.uint8]
 
 FORMAT_VERSION = 1
+T = TypeVar("T")
 
 
 @dataclass
@@ -104,8 +107,8 @@ def describe_frames(
 def _sample_video(
     path: str | os.PathLike[str], n_frames: int, count: int, max_side: int | None
 ) -> list[Image]:
-    wanted = set(np.linspace(0, n_frames - 1, min(count, n_frames)).round().astype(int).tolist())
-    return [f for i, f in enumerate(iter_frames(path, max_side=max_side)) if i in wanted]
+    wanted = np.linspace(0, n_frames - 1, min(count, n_frames)).round().astype(int).tolist()
+    return list(iter_frames(path, max_side=max_side, only=sorted(set(wanted))))
 
 
 def _plate(image: Image | None, shape: tuple[int, ...]) -> Image | None:
@@ -180,13 +183,16 @@ def track_frames(
     background_samples: Sequence[Image] | Callable[[], Sequence[Image]] | None = None,
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
+    pipeline: bool = True,
     **tracker_options: Any,
 ) -> TrackResult:
     """Track frames (working resolution ``scale``) against a labelled reference.
 
     The trial's background comes from ``background`` (a plate), else is estimated from
     ``background_samples`` (frames spread over the trial, or a function that reads them).
-    ``timings``, when given, receives the seconds spent per stage.
+    ``timings``, when given, receives the seconds spent per stage. With ``pipeline``, decoding
+    and silhouette extraction run in a second thread, ahead of matching and transfer (both
+    spend most of their time in OpenCV and NumPy, outside the interpreter lock).
     """
     clock = timings if timings is not None else StageTimes()
     tracker = reference.tracker(**tracker_options)
@@ -206,7 +212,11 @@ def track_frames(
         with clock.measure("background"):
             samples = background_samples() if callable(background_samples) else background_samples
             model, static = background_from_frames(list(samples))
-    descriptors = describe_frames(stream, model, static, timings=clock)
+    descriptors: Iterator[SilhouetteDescriptor] = describe_frames(
+        stream, model, static, timings=clock
+    )
+    if pipeline:
+        descriptors = prefetch(descriptors)
     return track_descriptors(
         tracker,
         descriptors,
@@ -216,6 +226,48 @@ def track_frames(
         progress=progress,
         timings=clock,
     )
+
+
+_DONE = object()
+
+
+def prefetch(items: Iterator[T], depth: int = 8) -> Iterator[T]:
+    """Produce ``items`` in a background thread, up to ``depth`` ahead of the consumer.
+
+    An exception in the producer is raised in the consumer, at the item where it happened.
+    Abandoning the iterator stops the producer at its next item.
+    """
+    buffer: queue.Queue[Any] = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def produce() -> None:
+        try:
+            for item in items:
+                while not stop.is_set():
+                    try:
+                        buffer.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            buffer.put(_DONE)
+        except BaseException as error:  # handed to the consumer, re-raised there
+            buffer.put(error)
+
+    worker = threading.Thread(target=produce, name="coach-prefetch", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = buffer.get()
+            if item is _DONE:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        worker.join(timeout=5.0)
 
 
 def _chain(first: Image, rest: Iterator[Image]) -> Iterator[Image]:
@@ -232,7 +284,8 @@ def track_video(
     max_duration_s: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     timings: StageTimes | None = None,
-    background_frames: int = 30,
+    background_frames: int = 24,
+    pipeline: bool = True,
     **tracker_options: Any,
 ) -> TrackResult:
     """Track a trial video, streaming its frames.
@@ -257,6 +310,7 @@ def track_video(
         background_samples=None if background is not None else samples,
         progress=report,
         timings=timings,
+        pipeline=pipeline,
         **tracker_options,
     )
 

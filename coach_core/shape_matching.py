@@ -165,8 +165,12 @@ def greedy_match(costs: FloatArray, threshold: float) -> tuple[IntArray, IntArra
 
     Repeatedly take the smallest remaining cost ``D(r, c)``, match row ``r`` with column ``c``,
     and strike out row ``r`` and column ``c``, until the smallest remaining cost exceeds
-    ``threshold``. Implemented as one pass over the costs in ascending order, which takes the
-    same pairs in the same order.
+    ``threshold``.
+
+    Implemented in rounds: every pair whose cost is the smallest of both its row and its column
+    among what remains is one the sequential procedure takes too (nothing it conflicts with is
+    smaller), so a round takes all of them at once. With distinct costs the pairs are exactly
+    the sequential procedure's; they are returned in its order (ascending cost).
 
     Parameters
     ----------
@@ -176,31 +180,46 @@ def greedy_match(costs: FloatArray, threshold: float) -> tuple[IntArray, IntArra
     Returns
     -------
     rows, cols : ndarray of shape (k,)
-        Matched index pairs, in the order they were taken (ascending cost).
+        Matched index pairs, in the order the sequential procedure takes them.
     """
-    d = np.asarray(costs, dtype=np.float64)
+    d = np.array(costs, dtype=np.float64)
     if d.ndim != 2:
         raise InvalidInputError(f"costs must be 2-D, got ndim={d.ndim}", field="costs")
-    flat = d.ravel()
-    candidates = np.flatnonzero(flat <= threshold)
-    # Stable sort: among equal costs the first in row-major order wins, as a scan would.
-    order = candidates[np.argsort(flat[candidates], kind="stable")]
+    d[~(d <= threshold)] = np.inf  # also strikes out NaN
     n_rows, n_cols = d.shape
-    row_free = np.ones(n_rows, bool)
-    col_free = np.ones(n_cols, bool)
-    rows: list[int] = []
-    cols: list[int] = []
-    limit = min(n_rows, n_cols)
-    for index in order.tolist():
-        r, c = divmod(index, n_cols)
-        if row_free[r] and col_free[c]:
-            row_free[r] = False
-            col_free[c] = False
-            rows.append(r)
-            cols.append(c)
-            if len(rows) == limit:
-                break
-    return np.asarray(rows, dtype=np.intp), np.asarray(cols, dtype=np.intp)
+    rows_out: list[IntArray] = []
+    cols_out: list[IntArray] = []
+    if n_rows == 0 or n_cols == 0:
+        empty = np.zeros(0, dtype=np.intp)
+        return empty, empty
+    live_rows = np.arange(n_rows)
+    row_taken = np.zeros(n_rows, dtype=bool)
+    while live_rows.size:
+        sub = d[live_rows]
+        best_col = np.argmin(sub, axis=1)
+        best = sub[np.arange(live_rows.size), best_col]
+        finite = np.isfinite(best)
+        if not finite.any():
+            break
+        live_rows, best_col, best = live_rows[finite], best_col[finite], best[finite]
+        # Each column's smallest remaining cost, over the rows still live.
+        col_best_row = np.argmin(d[live_rows][:, best_col], axis=0)
+        mutual = col_best_row == np.arange(live_rows.size)
+        taken_rows, taken_cols = live_rows[mutual], best_col[mutual]
+        # A column is mutual for one row only: argmin over the column picks a single row.
+        rows_out.append(taken_rows)
+        cols_out.append(taken_cols)
+        d[:, taken_cols] = np.inf
+        d[taken_rows] = np.inf
+        row_taken[taken_rows] = True
+        live_rows = live_rows[~row_taken[live_rows]]
+    if not rows_out:
+        empty = np.zeros(0, dtype=np.intp)
+        return empty, empty
+    rows = np.concatenate(rows_out)
+    cols = np.concatenate(cols_out)
+    order = np.argsort(np.asarray(costs, dtype=np.float64)[rows, cols], kind="stable")
+    return rows[order].astype(np.intp), cols[order].astype(np.intp)
 
 
 @dataclass(frozen=True)

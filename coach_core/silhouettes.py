@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .background import channel_max, estimate_shift, shift_image
+from .background import ShiftEstimator, channel_max, shift_image
 from .errors import InvalidInputError
 
 FloatArray = NDArray[np.float64]
@@ -70,6 +70,15 @@ class BackgroundModel:
         self.blurred = cv2.GaussianBlur(image, (5, 5), 0)
         edges = colour_canny(self.blurred, canny_low, canny_high)
         self.edges = cv2.dilate(edges, np.ones((3, 3), np.uint8)) > 0
+        self._shift: tuple[int, ShiftEstimator] | None = None
+
+    def shift_estimator(self, static_mask: NDArray[np.bool_] | None) -> ShiftEstimator:
+        """The drift estimator against this plate (kept while ``static_mask`` is the same)."""
+        if self._shift is None or self._shift[0] != id(static_mask):
+            # Half a pixel of drift is harmless to edge subtraction (background edges are
+            # dilated by a pixel), so a coarse scale serves.
+            self._shift = (id(static_mask), ShiftEstimator(self.image, static_mask, max_side=160))
+        return self._shift[1]
 
 
 def colour_canny(image: Image, low: float, high: float) -> NDArray[np.uint8]:
@@ -138,7 +147,7 @@ def extract_silhouette(
         raise InvalidInputError(f"n_points must be at least 8, got {n_points}", field="n_points")
     shift = (0.0, 0.0)
     if stabilise:
-        shift = estimate_shift(frame, background.image, static_mask)
+        shift = background.shift_estimator(static_mask)(frame)
         if abs(shift[0]) > 0.25 or abs(shift[1]) > 0.25:
             frame = shift_image(frame, -shift[0], -shift[1])
     blurred = cv2.GaussianBlur(frame, (5, 5), 0)
@@ -153,28 +162,62 @@ def extract_silhouette(
     areas = stats[1:, cv2.CC_STAT_AREA]
     largest = float(areas.max())
     keep = 1 + np.flatnonzero(areas >= max(0.05 * largest, 20))
-    foreground = np.isin(blobs, keep)
+    member = np.zeros(n_blobs, dtype=np.uint8)
+    member[keep] = 1
     dominance = largest / float(areas[keep - 1].sum())
 
-    edges = colour_canny(blurred, canny_low, canny_high) > 0
-    near_foreground = cv2.dilate(foreground.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    core = cv2.erode(foreground.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    # Everything after this point only concerns the athlete's bounding box (plus a margin).
+    height, width = mask.shape
+    margin = 4
+    x0 = max(int(stats[keep, cv2.CC_STAT_LEFT].min()) - margin, 0)
+    y0 = max(int(stats[keep, cv2.CC_STAT_TOP].min()) - margin, 0)
+    x1 = min(
+        int((stats[keep, cv2.CC_STAT_LEFT] + stats[keep, cv2.CC_STAT_WIDTH]).max()) + margin, width
+    )
+    y1 = min(
+        int((stats[keep, cv2.CC_STAT_TOP] + stats[keep, cv2.CC_STAT_HEIGHT]).max()) + margin, height
+    )
+    foreground = member[blobs[y0:y1, x0:x1]]
+    box = blurred[y0:y1, x0:x1]
+    edges = colour_canny(box, canny_low, canny_high) > 0
+    near_foreground = cv2.dilate(foreground, np.ones((5, 5), np.uint8)) > 0
+    core = cv2.erode(foreground, np.ones((3, 3), np.uint8)) > 0
     # A background edge is subtracted unless the frame clearly differs from the background there.
-    silhouette_edges = edges & near_foreground & (~background.edges | core)
+    silhouette_edges = edges & near_foreground & (~background.edges[y0:y1, x0:x1] | core)
     ys, xs = np.nonzero(silhouette_edges)
     if xs.size < 8:
         return empty
     chosen = _grid_sample(xs, ys, n_points)
     xs, ys = xs[chosen], ys[chosen]
-    grey = cv2.cvtColor(blurred, cv2.COLOR_BGR2GRAY)
-    gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3)[ys, xs]
-    gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)[ys, xs]
-    orientation = np.mod(np.arctan2(gy, gx), np.pi).astype(np.float64)
-    fy, fx = np.nonzero(foreground)
-    centre = np.array([np.median(fx), np.median(fy)], dtype=np.float64)
-    low, high = np.percentile(fy, [2.0, 98.0])
-    scale = max(float(high - low), 8.0)
+    orientation = _orientation_at(cv2.cvtColor(box, cv2.COLOR_BGR2GRAY), xs, ys)
+    rows = foreground.sum(axis=1, dtype=np.int64)
+    cols = foreground.sum(axis=0, dtype=np.int64)
+    centre = np.array([_quantile(cols, 0.5) + x0, _quantile(rows, 0.5) + y0], dtype=np.float64)
+    scale = max(_quantile(rows, 0.98) - _quantile(rows, 0.02), 8.0)
     coverage = min(xs.size / n_points, 1.0)
     quality = float(coverage * dominance)
-    points = np.column_stack([xs, ys]).astype(np.float64)
+    points = np.column_stack([xs + x0, ys + y0]).astype(np.float64)
     return Silhouette(points, orientation, centre, scale, quality, shift)
+
+
+def _quantile(counts: NDArray[np.int64], q: float) -> float:
+    """The ``q`` quantile of an index whose histogram is ``counts``."""
+    cumulative = np.cumsum(counts)
+    return float(np.searchsorted(cumulative, q * cumulative[-1]))
+
+
+def _orientation_at(
+    grey: NDArray[np.uint8], xs: NDArray[np.intp], ys: NDArray[np.intp]
+) -> FloatArray:
+    """Sobel gradient orientation in ``[0, pi)`` at the given pixels only."""
+    height, width = grey.shape
+    g = grey
+    x = np.clip(xs, 1, width - 2)
+    y = np.clip(ys, 1, height - 2)
+    gx = (g[y - 1, x + 1] + 2 * g[y, x + 1] + g[y + 1, x + 1]) - (
+        g[y - 1, x - 1] + 2 * g[y, x - 1] + g[y + 1, x - 1]
+    )
+    gy = (g[y + 1, x - 1] + 2 * g[y + 1, x] + g[y + 1, x + 1]) - (
+        g[y - 1, x - 1] + 2 * g[y - 1, x] + g[y - 1, x + 1]
+    )
+    return np.asarray(np.mod(np.arctan2(gy, gx), np.pi), dtype=np.float64)

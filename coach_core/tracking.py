@@ -108,7 +108,7 @@ class KeyFrameTracker:
         self,
         keyframes: Sequence[KeyFrame],
         *,
-        shortlist: int = 4,
+        shortlist: int = 3,
         threshold: float = 0.45,
         weights: MatchWeights = MatchWeights(),
         radius: float = 0.12,

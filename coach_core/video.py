@@ -195,6 +195,7 @@ def iter_frames(
     max_side: int | None = None,
     start: int = 0,
     stop: int | None = None,
+    only: list[int] | None = None,
 ) -> Iterator[NDArray[np.uint8]]:
     """Yield BGR frames of shape ``(height, width, 3)``, one at a time, optionally downscaled.
 
@@ -205,12 +206,19 @@ def iter_frames(
         Working resolution: frames whose longer side exceeds it are shrunk to it (area filter).
     start, stop : int
         Half-open range of frame indices to deliver.
+    only : list of int, optional
+        Deliver just these frame indices (ascending); the others are skipped without decoding
+        their pictures.
     """
     capture = _open(Path(path))
+    wanted = None if only is None else set(only)
+    last = None if only is None else max(only, default=-1)
     try:
         index = 0
         while stop is None or index < stop:
-            if index < start:
+            if last is not None and index > last:
+                return
+            if index < start or (wanted is not None and index not in wanted):
                 if not capture.grab():
                     return
                 index += 1

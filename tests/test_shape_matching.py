@@ -44,7 +44,7 @@ def test_greedy_match_on_a_hand_made_matrix():
 
 
 @pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("shape", [(7, 7), (12, 5), (5, 12)])
+@pytest.mark.parametrize("shape", [(7, 7), (12, 5), (5, 12), (40, 55), (200, 180)])
 def test_greedy_match_agrees_with_the_literal_procedure(seed: int, shape: tuple[int, int]):
     rng = np.random.default_rng(seed)
     costs = rng.random(shape)

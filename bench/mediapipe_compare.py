@@ -1,0 +1,152 @@
+"""Speed and agreement against MediaPipe Pose on the real sample clip, side by side in one run.
+
+    .venv/bin/python bench/mediapipe_compare.py [VIDEO] [--repeats 3]
+
+Creates (once) a virtualenv with mediapipe==0.10.14 under bench/.venv-mediapipe (MediaPipe pulls
+its own OpenCV build, so it cannot share the project's environment), then on the same clip:
+
+1. runs MediaPipe Pose, model complexity 1, and measures its frames/s (decode + inference);
+2. proposes the clip's key frames with the engine and labels them from MediaPipe's landmarks;
+3. tracks every frame with the engine and measures its frames/s (decode, background estimate,
+   silhouettes, matching, transfer, refinement: everything a trial costs), split by stage;
+4. compares the engine's joints with MediaPipe's per-frame landmarks: PCK@0.2 of MediaPipe's
+   torso length, per joint, worst joints named.
+
+Prints medians over the repeats and the ratio; writes the labelled reference folder, the joints
+and an overlay video to bench/out/sample/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from coach_core.cli import result_document, write_overlay
+from coach_core.reference import build_reference_video, save_reference, track_video
+from coach_core.skeleton import JOINT_NAMES
+from coach_core.tracking import StageTimes
+
+HERE = Path(__file__).resolve().parent
+DEFAULT_VIDEO = HERE.parent.parent / "shared" / "data" / "golf_swing_dtl_30fps.mp4"
+MEDIAPIPE = "mediapipe==0.10.14"
+
+
+def mediapipe_python() -> Path:
+    override = os.environ.get("MEDIAPIPE_PYTHON")
+    if override:
+        return Path(override)
+    venv = HERE / ".venv-mediapipe"
+    python = venv / "bin" / "python"
+    if not python.exists():
+        print(f"creating {venv} with {MEDIAPIPE} (once)...", flush=True)
+        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+        subprocess.run([str(python), "-m", "pip", "install", "--quiet", MEDIAPIPE], check=True)
+    return python
+
+
+def run_mediapipe(video: Path, repeats: int) -> dict:
+    completed = subprocess.run(
+        [str(mediapipe_python()), str(HERE / "_mediapipe_pose.py"), str(video), str(repeats)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return json.loads(completed.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("video", nargs="?", default=str(DEFAULT_VIDEO))
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", default=str(HERE / "out" / "sample"))
+    args = parser.parse_args()
+    video = Path(args.video)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"clip: {video}")
+
+    mp = run_mediapipe(video, args.repeats)
+    mp_joints = np.array(
+        [[[np.nan, np.nan] if p[0] is None else p for p in frame] for frame in mp["joints"]],
+        dtype=float,
+    )
+    mp_visibility = np.asarray(mp["visibility"])
+
+    start = time.perf_counter()
+    reference = build_reference_video(video)
+    reference_seconds = time.perf_counter() - start
+    keys = [int(k) for k in reference.keyframes.indices]
+    labels = {}
+    for k in keys:
+        joints = mp_joints[k].copy()
+        joints[mp_visibility[k] < 0.3] = np.nan  # MediaPipe's own "not visible"
+        labels[k] = joints
+    reference.labels = labels
+    save_reference(reference, out / "reference")
+
+    rates, result = [], None
+    for _ in range(args.repeats):
+        timings = StageTimes()
+        start = time.perf_counter()
+        result = track_video(video, reference, timings=timings)
+        rates.append(result.joints.shape[0] / (time.perf_counter() - start))
+    assert result is not None
+    # One more run without the two-thread pipeline gives a clean per-stage split (with it, the
+    # stages overlap and their wall times include waiting for each other).
+    serial = StageTimes()
+    start = time.perf_counter()
+    track_video(video, reference, timings=serial, pipeline=False)
+    serial_rate = result.joints.shape[0] / (time.perf_counter() - start)
+    (out / "joints.json").write_text(json.dumps(result_document(result)))
+    write_overlay(str(video), result, str(out / "overlay.mp4"))
+
+    ours = statistics.median(rates)
+    theirs = statistics.median(mp["fps_runs"])
+    n = result.joints.shape[0]
+    print(
+        f"\nframes: {n}; key frames proposed: {len(keys)} {keys} "
+        f"(reference built in {reference_seconds:.1f} s, once per reference)"
+    )
+    print(f"\n== speed (frames/s, median of {args.repeats} runs, same clip and machine) ==")
+    mp_runs = [round(r, 1) for r in mp["fps_runs"]]
+    print(f"MediaPipe Pose (complexity 1): {theirs:7.1f}   runs {mp_runs}")
+    print(f"key-framed silhouette engine:  {ours:7.1f}   runs {[round(r, 1) for r in rates]}")
+    print(f"ratio engine / MediaPipe:      {ours / theirs:7.2f}x")
+    print(f"single-threaded engine:        {serial_rate:7.1f}   (one run, for the split below)")
+    print("\ncost by stage, single-threaded run (ms per frame):")
+    for stage, seconds in serial.seconds.items():
+        print(f"  {stage:<22} {seconds / n * 1000:6.2f}")
+    print(f"  {'total':<22} {sum(serial.seconds.values()) / n * 1000:6.2f}")
+
+    torso = np.linalg.norm(mp_joints[:, 1] - mp_joints[:, 8], axis=1)
+    error = np.linalg.norm(result.joints - mp_joints, axis=2)
+    valid = np.isfinite(error) & np.isfinite(torso)[:, None]
+    within = (error < 0.2 * torso[:, None]) & valid
+    overall = within.sum() / valid.sum()
+    print("\n== agreement with MediaPipe's per-frame landmarks (PCK@0.2 of its torso length) ==")
+    print(
+        f"all joints: {100 * overall:.1f}%   (frames where MediaPipe found a pose: "
+        f"{int(np.isfinite(torso).sum())}/{n})"
+    )
+    per_joint = within.sum(axis=0) / np.maximum(valid.sum(axis=0), 1)
+    order = np.argsort(per_joint)
+    for j in order:
+        print(
+            f"  {JOINT_NAMES[j]:<15} {100 * per_joint[j]:5.1f}%   "
+            f"median error {np.nanmedian(error[:, j]):5.1f} px"
+        )
+    worst = ", ".join(JOINT_NAMES[j] for j in order[:3])
+    print(f"worst joints: {worst}")
+    print(f"\nwritten: {out}/reference (labels.json from MediaPipe), joints.json, overlay.mp4")
+
+
+if __name__ == "__main__":
+    main()
