@@ -115,7 +115,7 @@ def estimate_background(
     likelihood_ratio: float = 8.0,
     inpaint_radius: int = 7,
     stabilise: bool = True,
-    rare_colour: float = 0.0,
+    rare_colour: float = 0.02,
 ) -> tuple[Image, NDArray[np.bool_]]:
     """Estimate the empty scene behind an athlete from frames of the clip.
 
@@ -135,9 +135,9 @@ def estimate_background(
     inpaint_radius : int
         Radius in pixels of the inpainting neighbourhood.
     rare_colour : float
-        A colour bin holding less than ``rare_colour / colour_bins**3`` of the scene's pixels is
-        foreign to the scene: near the athlete it is taken as the athlete. 0 disables this
-        (scenery near the athlete, a post or a tree, is often rare too).
+        A colour holding less than ``rare_colour`` times a uniform share of the scene's pixels
+        (on 8 smoothed bins per channel) is foreign to the scene: where legs stand it is taken
+        as the athlete. 0 disables this.
     stabilise : bool
         Register the frames onto each other first (camera drift of a few pixels).
 
@@ -185,9 +185,17 @@ def estimate_background(
     region = np.zeros_like(moving)
     region[y0:, max(x0 - pad, 0) : min(x1 + pad + 1, width)] = 1
 
+    # Where legs stand: below the middle of the moving region, within the central columns of
+    # its lower half (a club or racket sweeps far wider than the legs ever stand).
+    mid = int(np.median(ys))
+    lower = ys >= mid
+    lx0, lx1 = np.percentile(xs[lower], [15.0, 85.0]).astype(int)
+    low_pad = int(0.25 * (lx1 - lx0 + 1))
+    legs = np.zeros_like(moving)
+    legs[mid:, max(lx0 - low_pad, 0) : min(lx1 + low_pad + 1, width)] = 1
+
     # Colour models: the athlete from moving pixels in the frames they move in; the scene from
-    # the median outside the moving region (which includes any motionless part of the athlete:
-    # the likelihood ratio, not a hard rule, keeps such colours on the athlete's side).
+    # the median outside the moving region.
     moving_now = (diff > motion_threshold) & moving.astype(bool)[None]
     person_pixels = stack[moving_now]
     outside = cv2.dilate(moving, kernel, iterations=2) == 0
@@ -197,9 +205,29 @@ def estimate_background(
     scene_hist = np.bincount(_colour_index(scene_pixels, colour_bins), minlength=n_bins) + 1.0
     scene_prob = scene_hist / scene_hist.sum()
     ratio = (person_hist / person_hist.sum()) / scene_prob
-    # Athlete-like, or a colour the scene hardly has at all (clothing that never moves).
-    athlete_like = (ratio > likelihood_ratio) | (scene_prob < rare_colour / n_bins)
-    candidate = athlete_like[_colour_index(median, colour_bins)].astype(np.uint8)
+    candidate = ratio[_colour_index(median, colour_bins)] > likelihood_ratio
+    if rare_colour > 0:
+        # Clothing that never moves never enters the athlete's colour model; it shows instead
+        # as a colour the scene does not have. The scene model for this comes from outside the
+        # legs' region too (motionless legs would otherwise lend it their colour), on coarse,
+        # smoothed bins so that textured scenery (grass, foliage) is well covered, and the
+        # search stays low, where legs stand: rare-coloured scenery (a post, a flag) is as
+        # likely higher up.
+        coarse = 8
+        far_scene = median[outside & (legs == 0)]
+        if far_scene.shape[0] >= 500:
+            hist = np.bincount(_colour_index(far_scene, coarse), minlength=coarse**3)
+            hist = hist.reshape(coarse, coarse, coarse).astype(np.float64)
+            for axis in range(3):
+                hist = hist + np.roll(hist, 1, axis) + np.roll(hist, -1, axis)
+            prob = hist / hist.sum()
+            rare = prob[np.unravel_index(_colour_index(median, coarse), prob.shape)]
+            candidate |= (rare < rare_colour / coarse**3) & (legs > 0)
+    # Above the legs, a part of the athlete that stays put (a head held still) is rarer than
+    # scenery the moving arms and club uncover, which lends the athlete's colour model its
+    # colours: trust the colour models only where legs stand.
+    candidate &= legs > 0
+    candidate = candidate.astype(np.uint8)
     candidate &= region
     candidate = cv2.morphologyEx(candidate, cv2.MORPH_CLOSE, kernel)
     _, labels = cv2.connectedComponents(candidate, connectivity=8)

@@ -17,18 +17,21 @@ def test_shift_is_recovered_to_subpixel_accuracy(trial_clip: Rendered, dx: float
     assert found == pytest.approx((dx, dy), abs=0.35)
 
 
-def test_the_swinging_athlete_is_removed_from_the_estimate(trial_clip: Rendered):
+def test_the_motionless_legs_are_removed_from_the_estimate(trial_clip: Rendered):
     truth = trial_clip.clip.background.astype(float)
     estimate, _ = estimate_background(trial_clip.frames[::2])
     median = np.median(np.asarray(trial_clip.frames[::2]), axis=0)
     error = np.abs(estimate - truth).max(axis=2)
     median_error = np.abs(median - truth).max(axis=2)
-    # Where the plain median still shows the athlete, the estimate shows the scene.
-    athlete = median_error > 40
-    assert athlete.sum() > 2000
-    assert np.mean(error[athlete] > 40) < 0.25
+    # The plain median keeps the legs, which barely move; the estimate shows the scene there.
+    pelvis_y = int(trial_clip.clip.joints[0, 8, 1])
+    legs = median_error > 40
+    legs[:pelvis_y] = False
+    assert legs.sum() > 2000
+    assert np.mean(error[legs] > 40) < 0.1
     # Elsewhere it stays the scene (sharp scenery edges move with the camera shake).
-    assert np.mean(error[~athlete] > 40) < 0.08
+    scene = median_error <= 40
+    assert np.mean(error[scene] > 40) < 0.08
 
 
 def test_a_motionless_frame_stack_is_its_own_background():
