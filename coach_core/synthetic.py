@@ -327,6 +327,7 @@ def render_clip(
     offset_px: tuple[float, float] = (0.0, 0.0),
     seed: int = 0,
     keep_frames: bool = True,
+    loop: bool = False,
 ) -> tuple[SyntheticClip, Iterator[NDArray[np.uint8]]]:
     """Render a synthetic clip.
 
@@ -351,6 +352,8 @@ def render_clip(
     seed : int
     keep_frames : bool
         Store the frames in ``clip.frames`` as they are generated.
+    loop : bool
+        Repeat the swing for the whole ``duration_s`` (events then describe the first one).
 
     Returns
     -------
@@ -383,6 +386,8 @@ def render_clip(
     clubs = np.zeros((n_frames, 2))
     for i in range(n_frames):
         t = i / fps
+        if loop and motion == "golf":
+            t = t % swing.duration_s
         if motion == "golf":
             joints[i], clubs[i] = _golf_pose(t, swing, body, base)
         else:
