@@ -85,11 +85,15 @@ def main() -> None:
     print(f"{f'track, working side {max_side} px':<34} {result['peak_mb']:7.0f} MB {rate:9.1f}")
     full = child("track", trial, reference_dir, "none")
     full_rate = full["frames"] / full["seconds"]
-    print(f"{'track, full 1280x720':<34} {full['peak_mb']:7.0f} MB {full_rate:9.1f}  "
-          "(reference at 640 px: joints only, for the memory figure)")
+    print(
+        f"{'track, full 1280x720':<34} {full['peak_mb']:7.0f} MB {full_rate:9.1f}  "
+        "(reference at 640 px: joints only, for the memory figure)"
+    )
     verdict = "meets" if result["peak_mb"] < 400 else "misses"
-    print(f"\ntarget peak RSS < 400 MB at the default working resolution: {verdict} "
-          f"({result['peak_mb']:.0f} MB, {result['frames']} frames)")
+    print(
+        f"\ntarget peak RSS < 400 MB at the default working resolution: {verdict} "
+        f"({result['peak_mb']:.0f} MB, {result['frames']} frames)"
+    )
 
 
 if __name__ == "__main__":
