@@ -92,19 +92,20 @@ def main() -> None:
     reference.labels = labels
     save_reference(reference, out / "reference")
 
-    rates, result = [], None
+    rates, result, serial = [], None, StageTimes()
     for _ in range(args.repeats):
         timings = StageTimes()
         start = time.perf_counter()
-        result = track_video(video, reference, timings=timings)
+        result = track_video(video, reference, timings=timings, pipeline=False)
         rates.append(result.joints.shape[0] / (time.perf_counter() - start))
+        serial = timings
     assert result is not None
-    # One more run without the two-thread pipeline gives a clean per-stage split (with it, the
-    # stages overlap and their wall times include waiting for each other).
-    serial = StageTimes()
-    start = time.perf_counter()
-    track_video(video, reference, timings=serial, pipeline=False)
-    serial_rate = result.joints.shape[0] / (time.perf_counter() - start)
+    # The same runs with decoding and silhouettes in a second thread (stages then overlap).
+    piped = []
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        track_video(video, reference, pipeline=True)
+        piped.append(result.joints.shape[0] / (time.perf_counter() - start))
     (out / "joints.json").write_text(json.dumps(result_document(result)))
     write_overlay(str(video), result, str(out / "overlay.mp4"))
 
@@ -120,8 +121,11 @@ def main() -> None:
     print(f"MediaPipe Pose (complexity 1): {theirs:7.1f}   runs {mp_runs}")
     print(f"key-framed silhouette engine:  {ours:7.1f}   runs {[round(r, 1) for r in rates]}")
     print(f"ratio engine / MediaPipe:      {ours / theirs:7.2f}x")
-    print(f"single-threaded engine:        {serial_rate:7.1f}   (one run, for the split below)")
-    print("\ncost by stage, single-threaded run (ms per frame):")
+    print(
+        f"engine, two-thread pipeline:   {statistics.median(piped):7.1f}   "
+        f"runs {[round(r, 1) for r in piped]}"
+    )
+    print("\ncost by stage, last single-threaded run (ms per frame):")
     for stage, seconds in serial.seconds.items():
         print(f"  {stage:<22} {seconds / n * 1000:6.2f}")
     print(f"  {'total':<22} {sum(serial.seconds.values()) / n * 1000:6.2f}")

@@ -82,7 +82,7 @@ def propose_keyframes(
     descriptors: Sequence[SilhouetteDescriptor],
     *,
     gamma: float | None = None,
-    gamma_factor: float = 3.0,
+    gamma_factor: float = 2.0,
     max_keyframes: int = 40,
     shortlist: int = 4,
     threshold: float = 0.45,

@@ -183,7 +183,7 @@ def track_frames(
     background_samples: Sequence[Image] | Callable[[], Sequence[Image]] | None = None,
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
-    pipeline: bool = True,
+    pipeline: bool = False,
     **tracker_options: Any,
 ) -> TrackResult:
     """Track frames (working resolution ``scale``) against a labelled reference.
@@ -191,8 +191,8 @@ def track_frames(
     The trial's background comes from ``background`` (a plate), else is estimated from
     ``background_samples`` (frames spread over the trial, or a function that reads them).
     ``timings``, when given, receives the seconds spent per stage. With ``pipeline``, decoding
-    and silhouette extraction run in a second thread, ahead of matching and transfer (both
-    spend most of their time in OpenCV and NumPy, outside the interpreter lock).
+    and silhouette extraction run in a second thread, ahead of matching and transfer. On two
+    cores it does not pay (OpenCV already spreads its work over both), hence off by default.
     """
     clock = timings if timings is not None else StageTimes()
     tracker = reference.tracker(**tracker_options)
@@ -285,7 +285,7 @@ def track_video(
     progress: Callable[[int, int], None] | None = None,
     timings: StageTimes | None = None,
     background_frames: int = 24,
-    pipeline: bool = True,
+    pipeline: bool = False,
     **tracker_options: Any,
 ) -> TrackResult:
     """Track a trial video, streaming its frames.

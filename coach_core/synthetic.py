@@ -36,7 +36,7 @@ class SwingParams:
     address_s: float = 0.5
     backswing_s: float = 0.75
     downswing_s: float = 0.25
-    follow_s: float = 0.5
+    follow_s: float = 0.45
     hold_s: float = 0.4
     top_angle: float = 165.0
     finish_angle: float = -215.0
@@ -115,12 +115,16 @@ def _swing_angle(t: FloatArray, p: SwingParams) -> FloatArray:
     a[back] = p.top_angle * _smoothstep((t[back] - ev["address"]) / p.backswing_s)
     down = (t >= ev["top"]) & (t < ev["impact"])
     u = (t[down] - ev["top"]) / p.downswing_s
-    # Downswing: a short transition, then accelerating to impact (angle 0).
-    a[down] = p.top_angle * (1.0 - (0.35 * u + 0.65 * u * u))
+    # Downswing: from rest at the top, accelerating all the way to impact (angle 0).
+    a[down] = p.top_angle * (1.0 - u * u)
     follow = (t >= ev["impact"]) & (t < ev["finish"])
     u = (t[follow] - ev["impact"]) / p.follow_s
-    # Follow-through: fast out of impact, decelerating into the finish.
-    a[follow] = p.finish_angle * (1.0 - (1.0 - u) ** 2)
+    # Follow-through: leaves impact at the downswing's speed (cubic Hermite), decelerating to
+    # rest in the finish.
+    impact_speed = 2.0 * p.top_angle / p.downswing_s
+    # A cubic Hermite stays monotone (no overshoot past the finish) up to 3x the mean speed.
+    launch = min(impact_speed * p.follow_s, 2.9 * abs(p.finish_angle))
+    a[follow] = -launch * (u**3 - 2 * u**2 + u) + p.finish_angle * (3 * u**2 - 2 * u**3)
     a[t >= ev["finish"]] = p.finish_angle
     return a
 

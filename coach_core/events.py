@@ -1,0 +1,216 @@
+"""Swing events and tempo, handedness and camera view, from tracked joints.
+
+Events (address = takeaway start, top of the backswing, impact, finish) are found on the hands'
+path with sub-frame timing, since 30 fps cannot resolve a 3:1 tempo to one frame:
+
+- top: the highest hand point *before* the downswing (the finish, where hands often go higher,
+  comes after the fastest hand motion and is never a candidate), refined by a parabola;
+- impact: the lowest hand point between the top and the finish, refined by a parabola;
+- address and finish: where the hands leave and come back to rest. A hand starting from rest
+  moves away quadratically in time, so the square root of its displacement grows linearly:
+  a line fitted to it over the first part of the takeaway meets zero at the onset (likewise,
+  backwards, at the finish).
+
+For motions other than golf, :func:`transfer_events` carries the event frames a coach marked on
+the reference over to the trial through the temporal alignment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InvalidInputError
+from .pace import Alignment, body_height, check_joints, hand_height, smooth
+from .skeleton import JOINT_INDEX
+
+FloatArray = NDArray[np.float64]
+
+EVENT_NAMES = ("address", "top", "impact", "finish")
+_WRISTS = [JOINT_INDEX["right_wrist"], JOINT_INDEX["left_wrist"]]
+J = JOINT_INDEX
+
+
+@dataclass(frozen=True)
+class Tempo:
+    """Backswing and downswing durations (seconds) and their ratio."""
+
+    backswing_s: float
+    downswing_s: float
+
+    @property
+    def ratio(self) -> float:
+        return self.backswing_s / self.downswing_s if self.downswing_s > 0 else float("inf")
+
+
+@dataclass(frozen=True)
+class SwingEvents:
+    """Event times in (sub-)frames of the trial, and what they imply.
+
+    Attributes
+    ----------
+    frames : dict of str to float
+        address, top, impact, finish (sub-frame indices).
+    fps : float
+    method : str
+        "detected" (from the hands' path) or "transferred" (from reference marks).
+    """
+
+    frames: dict[str, float]
+    fps: float
+    method: str = "detected"
+
+    @property
+    def seconds(self) -> dict[str, float]:
+        return {name: frame / self.fps for name, frame in self.frames.items()}
+
+    @property
+    def tempo(self) -> Tempo:
+        f = self.frames
+        return Tempo((f["top"] - f["address"]) / self.fps, (f["impact"] - f["top"]) / self.fps)
+
+
+def _parabola_peak(values: FloatArray, index: int) -> float:
+    """Sub-frame position of the extremum of ``values`` at ``index`` (3-point parabola)."""
+    if index <= 0 or index >= values.size - 1:
+        return float(index)
+    left, centre, right = values[index - 1], values[index], values[index + 1]
+    denominator = left - 2 * centre + right
+    if denominator == 0:
+        return float(index)
+    offset = 0.5 * (left - right) / denominator
+    return float(index + np.clip(offset, -0.5, 0.5))
+
+
+def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float = 0.15) -> float:
+    """Sub-frame time at which ``distance`` (from rest, non-decreasing start) leaves zero.
+
+    Fits a line to sqrt(distance) where distance lies between ``low`` and ``high`` times
+    ``travel``, up to the first frame beyond ``high``, and returns where the line meets zero.
+    """
+    beyond = np.flatnonzero(distance > high * travel)
+    end = int(beyond[0]) if beyond.size else distance.size - 1
+    window = np.arange(end + 1)
+    usable = window[distance[: end + 1] >= low * travel]
+    if usable.size < 2:
+        return float(max(end - 1, 0))
+    root = np.sqrt(distance[usable])
+    slope, intercept = np.polyfit(usable.astype(np.float64), root, 1)
+    if slope <= 0:
+        return float(usable[0])
+    return float(np.clip(-intercept / slope, 0.0, float(end)))
+
+
+def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.03) -> SwingEvents:
+    """Address, top, impact and finish of a golf swing from the tracked joints.
+
+    Parameters
+    ----------
+    joints : ndarray of shape (n_frames, 15, 2)
+    fps : float
+    rest_speed : float
+        Share of the peak hand speed under which the hands count as at rest.
+
+    Raises
+    ------
+    InvalidInputError
+        If the clip holds no swing (no clear top between address and a faster downswing).
+    """
+    j = check_joints(joints, min_frames=8)
+    if fps <= 0:
+        raise InvalidInputError(f"fps must be positive, got {fps}", field="fps")
+    hands = j[:, _WRISTS].mean(axis=1)
+    scale = body_height(j)
+    raw_height = hand_height(j, centre="torso", window=1)
+    height = smooth(raw_height, 5)
+    speed = np.linalg.norm(np.gradient(smooth(hands, 5), axis=0), axis=1) / scale
+    peak = int(np.argmax(speed))
+    if peak < 3 or speed[peak] <= 0:
+        raise InvalidInputError("no swing found: the hands never move fast", field="joints")
+    # The top: highest hands before the fastest motion (the downswing).
+    before = height[: peak + 1]
+    top_index = int(np.argmax(before))
+    if top_index < 2:
+        raise InvalidInputError("no swing found: no backswing before the downswing", field="joints")
+    top = _parabola_peak(raw_height, top_index)
+    # The hands at rest after the swing: the first still frame after the peak (or the
+    # stillest one, in a clip that stops before the athlete does).
+    resting = np.flatnonzero(speed[peak:] < rest_speed * speed[peak])
+    rest_index = peak + (int(resting[0]) if resting.size else int(np.argmin(speed[peak:])))
+    # Impact: the lowest hands between the top and the finish.
+    impact_index = top_index + int(np.argmin(height[top_index : rest_index + 1]))
+    impact = _parabola_peak(raw_height, impact_index)
+    # Address: the hands leave their rest position.
+    still = hands[: max(top_index // 3, 1)]
+    start = np.median(still, axis=0)
+    travel = float(np.linalg.norm(hands[top_index] - start))
+    away = np.linalg.norm(hands[: top_index + 1] - start, axis=1)
+    away = np.maximum.accumulate(away)
+    address = _onset(away, travel)
+    # Finish: mirror image of the address, from the final rest position backwards. The still
+    # frame found above can precede the true rest (smoothing spreads motion), so the search
+    # starts a little later, while the athlete still holds the finish.
+    hold_end = min(j.shape[0] - 1, rest_index + max(3, (rest_index - impact_index) // 2))
+    final = np.median(hands[rest_index : hold_end + 1], axis=0)
+    tail = np.linalg.norm(hands[impact_index : hold_end + 1][::-1] - final, axis=1)
+    tail = np.maximum.accumulate(tail)
+    follow_travel = float(np.linalg.norm(hands[impact_index] - final))
+    finish = hold_end - _onset(tail, follow_travel)
+    frames = {"address": address, "top": top, "impact": impact, "finish": float(finish)}
+    return SwingEvents(frames, fps)
+
+
+def transfer_events(
+    reference_events: dict[str, float], alignment: Alignment, fps: float
+) -> SwingEvents:
+    """Events marked on the reference (reference frames), carried to the trial's timeline."""
+    frames = {name: alignment.to_trial_time(frame) for name, frame in reference_events.items()}
+    return SwingEvents(frames, fps, method="transferred")
+
+
+@dataclass(frozen=True)
+class ViewEstimate:
+    """Camera view and handedness, with a confidence in [0, 1] each.
+
+    view: "face-on", "down-the-line" or "other"; handed: "right" or "left".
+    """
+
+    view: str
+    view_confidence: float
+    handed: str
+    handed_confidence: float
+    shoulder_width: float
+
+
+def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
+    """Which side the camera films from, and which hand leads.
+
+    Face-on, both shoulders show apart at address; down the line, one hides the other. Face-on,
+    the hands of a right-handed golfer go to the viewer's left in the backswing; down the line
+    (camera behind the hands), a right-handed golfer faces the viewer's right, leaning the head
+    towards the ball.
+    """
+    j = check_joints(joints)
+    at = int(round(np.clip(events.frames["address"], 0, j.shape[0] - 1)))
+    top = int(round(np.clip(events.frames["top"], 0, j.shape[0] - 1)))
+    scale = body_height(j)
+    width = abs(j[at, J["right_shoulder"], 0] - j[at, J["left_shoulder"], 0]) / scale
+    if width > 0.15:
+        view, view_conf = "face-on", float(min((width - 0.15) / 0.05, 1.0))
+    elif width < 0.08:
+        view, view_conf = "down-the-line", float(min((0.08 - width) / 0.04, 1.0))
+    else:
+        view, view_conf = "other", 0.5
+    if view == "down-the-line":
+        lean = (j[at, J["head"], 0] - j[at, J["pelvis"], 0]) / scale
+        handed = "right" if lean > 0 else "left"
+        handed_conf = float(min(abs(lean) / 0.1, 1.0))
+    else:
+        hands_at = j[at, _WRISTS].mean(axis=0)
+        hands_top = j[top, _WRISTS].mean(axis=0)
+        sideways = (hands_top[0] - hands_at[0]) / scale
+        handed = "right" if sideways < 0 else "left"
+        handed_conf = float(min(abs(sideways) / 0.1, 1.0))
+    return ViewEstimate(view, view_conf, handed, handed_conf, float(width))
