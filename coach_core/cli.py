@@ -13,8 +13,10 @@ from typing import Any
 import cv2
 import numpy as np
 
+from .assess import Motion, assess
 from .errors import CoachError
 from .overlay import draw_skeleton
+from .plots import write_plots
 from .reference import (
     build_reference,
     build_reference_video,
@@ -171,6 +173,69 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def load_motion(path: str | Path) -> Motion:
+    """A joints document (from ``coach track``, or with an "events" object of frame marks)."""
+    document = json.loads(Path(path).read_text())
+    try:
+        joints = np.asarray(document["joints"], dtype=float)
+        fps = float(document["fps"])
+    except (KeyError, TypeError, ValueError) as error:
+        raise CoachError(f"{path} is not a joints document ({error})", field="joints") from None
+    confidence = document.get("confidence")
+    keyframe = document.get("keyframe")
+    return Motion(
+        joints=joints,
+        fps=fps,
+        confidence=None if confidence is None else np.asarray(confidence, dtype=float),
+        keyframe=None if keyframe is None else np.asarray(keyframe, dtype=np.intp),
+        reference_frames=document.get("reference_frames"),
+        events={k: float(v) for k, v in (document.get("events") or {}).items()},
+    )
+
+
+def cmd_assess(args: argparse.Namespace) -> int:
+    trial = load_motion(args.joints)
+    references: dict[str, Motion] = {}
+    for folder in args.reference or []:
+        path = Path(folder)
+        files = sorted(path.glob("*.json")) if path.is_dir() else [path]
+        for file in files:
+            try:
+                references[file.stem] = load_motion(file)
+            except CoachError:
+                continue
+    assessment = assess(trial, references, motion=args.motion, primary=args.primary)
+    document = assessment.document()
+    Path(args.out).write_text(json.dumps(document, indent=1))
+    ev = assessment.events
+    print("events (frame, s): " + ", ".join(
+        f"{n} {f:.2f} ({f / trial.fps:.3f})" for n, f in ev.frames.items()))  # fmt: skip
+    tempo = ev.tempo
+    print(f"tempo: backswing {tempo.backswing_s:.3f} s, downswing {tempo.downswing_s:.3f} s, "
+          f"ratio {tempo.ratio:.2f}:1")  # fmt: skip
+    view = assessment.view
+    print(f"view: {view.view} ({view.view_confidence:.2f}), {view.handed}-handed "
+          f"({view.handed_confidence:.2f})")  # fmt: skip
+    if assessment.view_mismatch:
+        print(f"warning: {assessment.view_mismatch}")
+    for metric in assessment.metrics.values():
+        shown = f"{metric.value:.3f} {metric.unit}" if metric.value is not None else "-"
+        extra = f" ({metric.reason})" if metric.reason else f" (confidence {metric.confidence:.2f})"
+        print(f"  {metric.name:<24} {shown}{extra}")
+    if assessment.similarity:
+        s = assessment.similarity
+        ranking = ", ".join(f"{n} {d:.4f}" for n, d in s.ranking)
+        print(f"similarity ({s.measure}), nearest first: {ranking}; rank {s.rank}")
+        joints = ", ".join(f"{k} {100 * v:.0f}%" for k, v in list(s.difference.joints.items())[:3])
+        phases = ", ".join(f"{k} {100 * v:.0f}%" for k, v in s.difference.phases.items())
+        print(f"  differs most in: {joints}; by phase: {phases}")
+    if args.plots:
+        written = write_plots(assessment, trial.fps, args.plots)
+        print("plots: " + ", ".join(str(p) for p in written))
+    print(f"assessment written to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="coach", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -194,6 +259,17 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("--max-side", type=int, default=640, help="working resolution")
     track.add_argument("--quiet", action="store_true", help="no progress bar")
     track.set_defaults(run=cmd_track)
+
+    assess_cmd = sub.add_parser("assess", help="events, tempo, metrics and similarity of a trial")
+    assess_cmd.add_argument("joints", help="trial joints JSON (from 'coach track')")
+    assess_cmd.add_argument(
+        "--reference", action="append", help="reference joints JSON, or a folder of them"
+    )
+    assess_cmd.add_argument("--primary", help="reference to measure the pace against")
+    assess_cmd.add_argument("--motion", choices=["golf", "other"], default="golf")
+    assess_cmd.add_argument("--out", default="assessment.json")
+    assess_cmd.add_argument("--plots", help="folder for hand_height.png and pace.png")
+    assess_cmd.set_defaults(run=cmd_assess)
 
     demo = sub.add_parser("demo", help="track a synthetic swing end to end and score it")
     demo.add_argument("--out", default="out/demo")

@@ -92,8 +92,12 @@ def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float =
     """
     beyond = np.flatnonzero(distance > high * travel)
     end = int(beyond[0]) if beyond.size else distance.size - 1
-    window = np.arange(end + 1)
-    usable = window[distance[: end + 1] >= low * travel]
+    # Only the final departure counts: small motions before it (a waggle, tracking jitter)
+    # come back under the low mark.
+    under = np.flatnonzero(distance[: end + 1] < low * travel)
+    begin = int(under[-1]) + 1 if under.size else 0
+    window = np.arange(begin, end + 1)
+    usable = window[distance[begin : end + 1] >= low * travel]
     if usable.size < 2:
         return float(max(end - 1, 0))
     root = np.sqrt(distance[usable])
@@ -118,7 +122,7 @@ def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.
     InvalidInputError
         If the clip holds no swing (no clear top between address and a faster downswing).
     """
-    j = check_joints(joints, min_frames=8)
+    j = check_joints(joints, "joints", 8)
     if fps <= 0:
         raise InvalidInputError(f"fps must be positive, got {fps}", field="fps")
     hands = j[:, _WRISTS].mean(axis=1)
@@ -135,19 +139,26 @@ def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.
     if top_index < 2:
         raise InvalidInputError("no swing found: no backswing before the downswing", field="joints")
     top = _parabola_peak(raw_height, top_index)
-    # The hands at rest after the swing: the first still frame after the peak (or the
-    # stillest one, in a clip that stops before the athlete does).
-    resting = np.flatnonzero(speed[peak:] < rest_speed * speed[peak])
-    rest_index = peak + (int(resting[0]) if resting.size else int(np.argmin(speed[peak:])))
-    # Impact: the lowest hands between the top and the finish.
-    impact_index = top_index + int(np.argmin(height[top_index : rest_index + 1]))
+    # Impact: the lowest hands between the top and the hands' rise into the follow-through.
+    halfway = height[top_index] - 0.5 * np.ptp(before)
+    below = np.flatnonzero(height[peak:] < halfway)
+    low_start = peak + (int(below[0]) if below.size else 0)
+    above = np.flatnonzero(height[low_start:] >= halfway)
+    rise = low_start + (int(above[0]) if above.size else int(height.size - 1 - low_start))
+    rise = max(rise, low_start + 1)
+    impact_index = top_index + int(np.argmin(height[top_index : rise + 1]))
     impact = _parabola_peak(raw_height, impact_index)
+    # The hands at rest after the swing: the first still stretch (a tenth of a second) once they
+    # have risen into the follow-through, or the stillest frame, in a clip that stops first.
+    still = speed < rest_speed * speed[peak]
+    span = max(int(round(0.1 * fps)), 2)
+    run = np.convolve(still[rise:].astype(int), np.ones(span, dtype=int), mode="valid")
+    settled = np.flatnonzero(run == span)
+    rest_index = rise + (int(settled[0]) if settled.size else int(np.argmin(speed[rise:])))
     # Address: the hands leave their rest position.
-    still = hands[: max(top_index // 3, 1)]
-    start = np.median(still, axis=0)
+    start = np.median(hands[: max(top_index // 3, 1)], axis=0)
     travel = float(np.linalg.norm(hands[top_index] - start))
     away = np.linalg.norm(hands[: top_index + 1] - start, axis=1)
-    away = np.maximum.accumulate(away)
     address = _onset(away, travel)
     # Finish: mirror image of the address, from the final rest position backwards. The still
     # frame found above can precede the true rest (smoothing spreads motion), so the search
@@ -155,7 +166,6 @@ def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.
     hold_end = min(j.shape[0] - 1, rest_index + max(3, (rest_index - impact_index) // 2))
     final = np.median(hands[rest_index : hold_end + 1], axis=0)
     tail = np.linalg.norm(hands[impact_index : hold_end + 1][::-1] - final, axis=1)
-    tail = np.maximum.accumulate(tail)
     follow_travel = float(np.linalg.norm(hands[impact_index] - final))
     finish = hold_end - _onset(tail, follow_travel)
     frames = {"address": address, "top": top, "impact": impact, "finish": float(finish)}
@@ -193,8 +203,8 @@ def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
     towards the ball.
     """
     j = check_joints(joints)
-    at = int(round(np.clip(events.frames["address"], 0, j.shape[0] - 1)))
-    top = int(round(np.clip(events.frames["top"], 0, j.shape[0] - 1)))
+    at = round(np.clip(events.frames["address"], 0, j.shape[0] - 1))
+    top = round(np.clip(events.frames["top"], 0, j.shape[0] - 1))
     scale = body_height(j)
     width = abs(j[at, J["right_shoulder"], 0] - j[at, J["left_shoulder"], 0]) / scale
     if width > 0.15:

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -152,13 +153,14 @@ def dtw(cost: FloatArray, *, band: float | None = None) -> tuple[IntArray, float
     n, m = c.shape
     if band is not None:
         width = max(int(np.ceil(band * max(n, m))), abs(n - m) + 1)
-        i, j = np.ogrid[:n, :m]
+        row_index, col_index = np.ogrid[:n, :m]
         # Band around the diagonal scaled to the two lengths.
-        c = np.where(np.abs(i * (m - 1) / max(n - 1, 1) - j) <= width, c, np.inf)
-    total = np.full((n + 1, m + 1), np.inf)
-    total[0, 0] = 0.0
+        diagonal = row_index * (m - 1) / max(n - 1, 1)
+        c = np.where(np.abs(diagonal - col_index) <= width, c, np.inf)
+    start = np.full((n + 1, m + 1), np.inf)
+    start[0, 0] = 0.0
     rows = c.tolist()
-    acc = total.tolist()
+    acc = start.tolist()
     for i in range(1, n + 1):
         row = rows[i - 1]
         above = acc[i - 1]
@@ -249,7 +251,7 @@ def phase_speeds(alignment: Alignment, events: dict[str, float]) -> dict[str, fl
     """
     names = sorted(events, key=events.__getitem__)
     out: dict[str, float] = {}
-    for start, stop in zip(names[:-1], names[1:], strict=True):
+    for start, stop in itertools.pairwise(names):
         t0, t1 = events[start], events[stop]
         if t1 - t0 < 1e-9:
             continue

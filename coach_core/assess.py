@@ -1,0 +1,216 @@
+"""A whole trial assessed: events and tempo, view, pace curves, backswing metrics, similarity."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .backswing import Metric, backswing_metrics, pose_at
+from .errors import InvalidInputError
+from .events import SwingEvents, ViewEstimate, detect_golf_events, detect_view, transfer_events
+from .pace import Alignment, align, check_joints, hand_height, keyframe_progress, phase_speeds
+from .similarity import Comparison, compare_to_references, explain_difference
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Motion:
+    """Joints of one trial with what tracking says about them.
+
+    ``confidence`` defaults to ones; ``keyframe`` (reference frame per trial frame, -1 none) and
+    ``reference_frames`` enable the key-frame pace curve; ``events`` are marks in this motion's
+    own frames (a coach's marks on a reference).
+    """
+
+    joints: FloatArray
+    fps: float
+    confidence: FloatArray | None = None
+    keyframe: NDArray[np.intp] | None = None
+    reference_frames: int | None = None
+    events: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Assessment:
+    events: SwingEvents
+    view: ViewEstimate
+    metrics: dict[str, Metric]
+    hand_height: FloatArray
+    keyframe_progress: FloatArray | None
+    reference: str | None
+    alignment: Alignment | None
+    reference_hand_height: FloatArray | None
+    phase_speed: dict[str, float]
+    view_mismatch: str | None
+    similarity: Comparison | None
+    top_similarity: Comparison | None
+
+    def document(self) -> dict[str, Any]:
+        """A JSON-ready summary (curves as lists, rounded)."""
+
+        def r(x: float | None, digits: int = 4) -> float | None:
+            return None if x is None or not np.isfinite(x) else round(float(x), digits)
+
+        def comparison(c: Comparison | None) -> dict[str, Any] | None:
+            if c is None:
+                return None
+            return {
+                "measure": c.measure,
+                "ranking": [{"reference": n, "distance": r(d, 6)} for n, d in c.ranking],
+                "rank": c.rank,
+                "joints": {k: r(v) for k, v in list(c.difference.joints.items())[:5]},
+                "phases": {k: r(v) for k, v in c.difference.phases.items()},
+            }
+
+        tempo = self.events.tempo
+        return {
+            "events": {
+                "method": self.events.method,
+                "frames": {k: r(v, 2) for k, v in self.events.frames.items()},
+                "seconds": {k: r(v, 4) for k, v in self.events.seconds.items()},
+            },
+            "tempo": {
+                "backswing_s": r(tempo.backswing_s),
+                "downswing_s": r(tempo.downswing_s),
+                "ratio": r(tempo.ratio, 3),
+            },
+            "view": {
+                "view": self.view.view,
+                "view_confidence": r(self.view.view_confidence, 2),
+                "handed": self.view.handed,
+                "handed_confidence": r(self.view.handed_confidence, 2),
+                "mismatch": self.view_mismatch,
+            },
+            "metrics": {
+                m.name: {
+                    "value": r(m.value),
+                    "unit": m.unit,
+                    "confidence": r(m.confidence, 2),
+                    "event": m.event,
+                    "reason": m.reason,
+                    "description": m.description,
+                }
+                for m in self.metrics.values()
+            },
+            "pace": {
+                "reference": self.reference,
+                "hand_height": [r(v) for v in self.hand_height],
+                "keyframe_progress": None
+                if self.keyframe_progress is None
+                else [r(v) for v in self.keyframe_progress],
+                "reference_time": None
+                if self.alignment is None
+                else [r(v, 2) for v in self.alignment.reference_time],
+                "phase_speed": {k: r(v, 3) for k, v in self.phase_speed.items()},
+            },
+            "similarity": comparison(self.similarity),
+            "top_similarity": comparison(self.top_similarity),
+        }
+
+
+def assess(
+    trial: Motion,
+    references: Mapping[str, Motion] | None = None,
+    *,
+    motion: str = "golf",
+    primary: str | None = None,
+) -> Assessment:
+    """Assess a trial, against stored references when given.
+
+    Parameters
+    ----------
+    trial : Motion
+    references : mapping of name to Motion, optional
+        Reference trials. The pace is measured against ``primary`` (default: the nearest by
+        whole-motion dissimilarity).
+    motion : {"golf", "other"}
+        Golf events are detected from the hands' path; for other motions the events marked on
+        the primary reference are carried over through the temporal alignment.
+    """
+    joints = check_joints(trial.joints, "trial", 8)
+    if motion not in ("golf", "other"):
+        raise InvalidInputError(f"motion must be 'golf' or 'other', got {motion!r}", field="motion")
+    confidence = (
+        np.ones(joints.shape[:2]) if trial.confidence is None else np.asarray(trial.confidence)
+    )
+    refs = dict(references or {})
+    similarity = (
+        compare_to_references(joints, {n: m.joints for n, m in refs.items()}) if refs else None
+    )
+    chosen = primary or (similarity.ranking[0][0] if similarity else None)
+    if chosen is not None and chosen not in refs:
+        raise InvalidInputError(f"unknown reference {chosen!r}", field="primary")
+    alignment = align(joints, refs[chosen].joints) if chosen else None
+    if motion == "golf":
+        events = detect_golf_events(joints, trial.fps)
+    else:
+        if chosen is None or not refs[chosen].events or alignment is None:
+            raise InvalidInputError(
+                "for motions other than golf, a reference with marked events is needed",
+                field="references",
+            )
+        events = transfer_events(refs[chosen].events, alignment, trial.fps)
+    view = detect_view(joints, events)
+    mismatch = None
+    reference_hands = None
+    if chosen is not None:
+        ref = refs[chosen]
+        ref_events = ref.events or (
+            detect_golf_events(ref.joints, ref.fps).frames if motion == "golf" else {}
+        )
+        if ref_events:
+            ref_view = detect_view(ref.joints, SwingEvents(dict(ref_events), ref.fps))
+            if ref_view.view != view.view:
+                mismatch = (
+                    f"trial filmed {view.view}, reference {chosen!r} {ref_view.view}: 2D "
+                    "comparisons hold only from the same view"
+                )
+        reference_hands = hand_height(ref.joints)
+    metrics = backswing_metrics(joints, confidence, events, view)
+    progress = None
+    if trial.keyframe is not None and trial.reference_frames:
+        progress = keyframe_progress(trial.keyframe, trial.reference_frames)
+    speeds = phase_speeds(alignment, events.frames) if alignment is not None else {}
+    top_similarity = None
+    if refs:
+        tops = {}
+        for name, ref in refs.items():
+            ref_top = ref.events.get("top") if ref.events else None
+            if ref_top is None and motion == "golf":
+                ref_top = detect_golf_events(ref.joints, ref.fps).frames["top"]
+            if ref_top is not None:
+                tops[name] = pose_at(ref.joints, ref_top)
+        if tops:
+            top_similarity = compare_to_references(pose_at(joints, events.frames["top"]), tops)
+    if similarity is not None and alignment is not None:
+        f = events.frames
+        phases = {
+            "address": (0.0, f["address"]),
+            "backswing": (f["address"], f["top"]),
+            "downswing": (f["top"], f["impact"]),
+            "follow-through": (f["impact"], f["finish"]),
+            "finish": (f["finish"], float(joints.shape[0])),
+        }
+        nearest = similarity.ranking[0][0]
+        difference = explain_difference(joints, refs[nearest].joints, phases)
+        similarity = dataclasses.replace(similarity, difference=difference)
+    return Assessment(
+        events=events,
+        view=view,
+        metrics=metrics,
+        hand_height=hand_height(joints),
+        keyframe_progress=progress,
+        reference=chosen,
+        alignment=alignment,
+        reference_hand_height=reference_hands,
+        phase_speed=speeds,
+        view_mismatch=mismatch,
+        similarity=similarity,
+        top_similarity=top_similarity,
+    )

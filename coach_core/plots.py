@@ -1,0 +1,88 @@
+"""Pace and hand-height plots as PNG files (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from .assess import Assessment
+
+_COLOURS = {"address": "#4c72b0", "top": "#dd8452", "impact": "#c44e52", "finish": "#55a868"}
+
+
+def _mark_events(axis: Axes, assessment: Assessment, fps: float) -> None:
+    for name, frame in assessment.events.frames.items():
+        axis.axvline(frame / fps, color=_COLOURS.get(name, "grey"), lw=1, ls="--")
+        axis.text(frame / fps, 1.0, f" {name}", transform=axis.get_xaxis_transform(),
+                  rotation=90, va="top", fontsize=8, color=_COLOURS.get(name, "grey"))  # fmt: skip
+
+
+def write_plots(
+    assessment: Assessment,
+    fps: float,
+    folder: str | os.PathLike[str],
+    *,
+    reference_fps: float | None = None,
+) -> list[Path]:
+    """Write hand_height.png and pace.png into ``folder``; returns their paths."""
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    t = np.arange(assessment.hand_height.size) / fps
+    figure = Figure(figsize=(8, 4), dpi=110)
+    axis = figure.add_subplot()
+    axis.plot(t, assessment.hand_height, color="black", lw=2, label="trial")
+    if assessment.reference_hand_height is not None and assessment.alignment is not None:
+        # The reference's curve on the trial's clock, through the alignment (fig. 7.8 overlay).
+        r = assessment.alignment.reference_time
+        ref = np.interp(
+            r, np.arange(assessment.reference_hand_height.size), assessment.reference_hand_height
+        )
+        axis.plot(t, ref, color="grey", lw=1.5, ls="-", alpha=0.8,
+                  label=f"reference {assessment.reference} (aligned)")  # fmt: skip
+        rf = reference_fps or fps
+        tr = np.arange(assessment.reference_hand_height.size) / rf
+        axis.plot(tr, assessment.reference_hand_height, color="grey", lw=1, ls=":",
+                  label=f"reference {assessment.reference} (own clock)")  # fmt: skip
+    _mark_events(axis, assessment, fps)
+    axis.set_xlabel("trial time (s)")
+    axis.set_ylabel("hands above body centre (body heights)")
+    axis.set_title("Vertical motion of the hands relative to the body")
+    axis.legend(loc="lower right", fontsize=8)
+    axis.grid(alpha=0.3)
+    figure.tight_layout()
+    path = out / "hand_height.png"
+    figure.savefig(path)
+    written.append(path)
+
+    figure = Figure(figsize=(8, 4), dpi=110)
+    axis = figure.add_subplot()
+    drew = False
+    if assessment.alignment is not None:
+        rf = reference_fps or fps
+        axis.plot(t, assessment.alignment.reference_time / rf, color="black", lw=2,
+                  label="aligned reference time (DTW)")  # fmt: skip
+        drew = True
+    if assessment.keyframe_progress is not None:
+        # Fig. 7.7: where in the reference each frame's matched key frame lies.
+        share = axis.twinx()
+        share.plot(t, assessment.keyframe_progress, ".", ms=4, color="#dd8452")
+        share.set_ylabel("matched key frame (share of reference)", color="#dd8452")
+        share.set_ylim(-0.05, 1.05)
+        drew = True
+    axis.plot(t, t, color="grey", lw=1, ls=":", label="same pace")
+    _mark_events(axis, assessment, fps)
+    axis.set_xlabel("trial time (s)")
+    axis.set_ylabel("reference time (s)")
+    axis.set_title("Pace against the reference" if drew else "Pace (no reference)")
+    axis.legend(loc="upper left", fontsize=8)
+    axis.grid(alpha=0.3)
+    figure.tight_layout()
+    path = out / "pace.png"
+    figure.savefig(path)
+    written.append(path)
+    return written
