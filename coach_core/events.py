@@ -151,7 +151,7 @@ def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.
     # The hands at rest after the swing: the first still stretch (a tenth of a second) once they
     # have risen into the follow-through, or the stillest frame, in a clip that stops first.
     still = speed < rest_speed * speed[peak]
-    span = max(int(round(0.1 * fps)), 2)
+    span = max(round(0.1 * fps), 2)
     run = np.convolve(still[rise:].astype(int), np.ones(span, dtype=int), mode="valid")
     settled = np.flatnonzero(run == span)
     rest_index = rise + (int(settled[0]) if settled.size else int(np.argmin(speed[rise:])))

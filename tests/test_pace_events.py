@@ -1,0 +1,173 @@
+import numpy as np
+import pytest
+
+from coach_core.assess import Motion, assess
+from coach_core.backswing import pose_at
+from coach_core.errors import InvalidInputError
+from coach_core.events import detect_golf_events, detect_view, transfer_events
+from coach_core.pace import align, dtw, hand_height, keyframe_progress, phase_speeds
+from coach_core.synthetic import SwingParams, mirror_joints, render_clip
+
+
+def swing_clip(fps: float = 30.0, tempo: float = 1.0, **kwargs):
+    swing = SwingParams(backswing_s=0.75 * tempo, downswing_s=0.25 * tempo, **kwargs)
+    clip, _ = render_clip("golf", swing=swing, fps=fps, keep_frames=False)
+    return clip, swing
+
+
+def test_dtw_on_a_hand_computed_case():
+    a = np.array([0.0, 1.0, 2.0])
+    b = np.array([0.0, 0.0, 1.0, 2.0])
+    cost = np.abs(a[:, None] - b[None, :])
+    path, total = dtw(cost)
+    assert total == 0.0
+    assert path.tolist() == [[0, 0], [0, 1], [1, 2], [2, 3]]
+    # Every path is monotone and joins the corners.
+    rng = np.random.default_rng(0)
+    path, total = dtw(rng.random((6, 9)))
+    assert path[0].tolist() == [0, 0] and path[-1].tolist() == [5, 8]
+    assert np.all(np.diff(path, axis=0) >= 0) and np.all(np.diff(path, axis=0).sum(axis=1) >= 1)
+
+
+def test_dtw_total_matches_brute_force_on_small_matrices():
+    rng = np.random.default_rng(1)
+    cost = rng.random((4, 5))
+
+    def best(i: int, j: int) -> float:
+        if i == 0 and j == 0:
+            return cost[0, 0]
+        options = []
+        if i > 0:
+            options.append(best(i - 1, j))
+        if j > 0:
+            options.append(best(i, j - 1))
+        if i > 0 and j > 0:
+            options.append(best(i - 1, j - 1))
+        return cost[i, j] + min(options)
+
+    assert dtw(cost)[1] == pytest.approx(best(3, 4))
+
+
+def test_pace_recovers_a_known_time_warp():
+    reference, _ = swing_clip()
+    # The trial runs the reference's motion through a known smooth warp of time.
+    n = reference.joints.shape[0]
+    t = np.arange(int(n * 1.25))
+    warp = (n - 1) * (t / t[-1]) ** 1.3
+    frames = np.arange(n)
+    trial = np.stack(
+        [np.stack([np.interp(warp, frames, reference.joints[:, j, k]) for k in (0, 1)], -1)
+         for j in range(15)], axis=1,
+    )  # fmt: skip
+    alignment = align(trial, reference.joints)
+    moving = (warp > 14) & (warp < 62)  # where poses change (address and finish hold still)
+    error = np.abs(alignment.reference_time - warp)[moving]
+    assert error.mean() <= 1.0
+
+
+def test_events_and_tempo_on_synthetic_swings():
+    for fps in (30.0, 60.0):
+        for tempo in (1.0, 1.3):
+            clip, swing = swing_clip(fps, tempo)
+            events = detect_golf_events(clip.joints, fps)
+            for name in ("address", "top", "impact"):
+                assert events.seconds[name] == pytest.approx(clip.events[name], abs=1.0 / fps)
+            assert events.seconds["finish"] == pytest.approx(clip.events["finish"], abs=2.5 / fps)
+            true_ratio = swing.backswing_s / swing.downswing_s
+            assert events.tempo.ratio == pytest.approx(true_ratio, rel=0.05)
+
+
+def test_the_top_is_not_confused_with_a_higher_finish():
+    # A short backswing and the hands straight up at the finish.
+    clip, _ = swing_clip(top_angle=130.0, finish_angle=-180.0)
+    events = detect_golf_events(clip.joints, 30.0)
+    height = hand_height(clip.joints, centre="torso", window=1)
+    assert height[int(events.frames["finish"])] > height[int(events.frames["top"])]
+    assert events.seconds["top"] == pytest.approx(clip.events["top"], abs=1.0 / 30)
+
+
+def test_a_left_handed_swing_gives_the_same_tempo_and_metrics():
+    clip, _ = swing_clip()
+    width = clip.size[0]
+    lefty = mirror_joints(clip.joints, width)
+    right = assess(Motion(clip.joints, clip.fps))
+    left = assess(Motion(lefty, clip.fps))
+    assert right.view.handed == "right" and left.view.handed == "left"
+    assert left.events.tempo.ratio == pytest.approx(right.events.tempo.ratio, rel=1e-9)
+    for name, metric in right.metrics.items():
+        assert metric.value is not None
+        assert left.metrics[name].value == pytest.approx(metric.value, abs=1e-9), name
+
+
+def test_spatial_measures_do_not_depend_on_playback_speed():
+    normal, _ = swing_clip(30.0)
+    fast, _ = swing_clip(60.0)  # the same swing sampled twice as often
+    a = assess(Motion(normal.joints, 30.0)).metrics
+    b = assess(Motion(fast.joints, 60.0)).metrics
+    for name in ("backswing_height", "lead_arm_angle", "spine_tilt_top", "head_sway_top"):
+        assert b[name].value == pytest.approx(
+            a[name].value, abs=0.02 * max(abs(a[name].value), 1)
+        ), name
+
+
+def test_backswing_height_follows_the_swing():
+    high, _ = swing_clip(top_angle=170.0)
+    low, _ = swing_clip(top_angle=120.0)
+    h_high = assess(Motion(high.joints, 30.0)).metrics["backswing_height"].value
+    h_low = assess(Motion(low.joints, 30.0)).metrics["backswing_height"].value
+    assert h_high > h_low + 0.1
+
+
+def test_undecidable_joints_give_a_reason_instead_of_a_number():
+    clip, _ = swing_clip()
+    confidence = np.ones(clip.joints.shape[:2])
+    confidence[:, 6] = 0.0  # the left (lead) elbow never decidable
+    result = assess(Motion(clip.joints, 30.0, confidence=confidence))
+    metric = result.metrics["lead_arm_angle"]
+    assert metric.value is None and "left_elbow undecidable at top" in metric.reason
+    assert result.metrics["backswing_height"].value is not None
+
+
+def test_view_detection_and_mismatch_flag():
+    clip, _ = swing_clip()
+    events = detect_golf_events(clip.joints, 30.0)
+    assert detect_view(clip.joints, events).view == "face-on"
+    # Down the line the shoulders overlap: squash the figure sideways about its centre.
+    dtl = clip.joints.copy()
+    centre = dtl[..., 0].mean()
+    dtl[..., 0] = centre + 0.15 * (dtl[..., 0] - centre)
+    assert detect_view(dtl, events).view == "down-the-line"
+    result = assess(Motion(clip.joints, 30.0), {"dtl": Motion(dtl, 30.0)})
+    assert result.view_mismatch is not None and "same view" in result.view_mismatch
+
+
+def test_events_transfer_through_the_alignment():
+    reference, _ = swing_clip()
+    trial, _ = swing_clip(tempo=1.3)
+    marks = {k: v * 30.0 for k, v in reference.events.items()}
+    alignment = align(trial.joints, reference.joints)
+    events = transfer_events(marks, alignment, 30.0)
+    for name in ("top", "impact"):
+        assert events.seconds[name] == pytest.approx(trial.events[name], abs=1.5 / 30)
+    speeds = phase_speeds(alignment, events.frames)
+    assert speeds["address-top"] == pytest.approx(1 / 1.3, rel=0.1)
+
+
+def test_keyframe_progress_and_bad_input():
+    progress = keyframe_progress(np.array([0, 5, -1, 9]), 10)
+    np.testing.assert_allclose(progress[[0, 1, 3]], [0.0, 5 / 9, 1.0])
+    assert np.isnan(progress[2])
+    with pytest.raises(InvalidInputError, match="shape"):
+        hand_height(np.zeros((10, 14, 2)))
+    with pytest.raises(InvalidInputError, match="NaN"):
+        hand_height(np.full((10, 15, 2), np.nan))
+    with pytest.raises(InvalidInputError, match="no swing"):
+        detect_golf_events(np.zeros((20, 15, 2)) + np.arange(15)[None, :, None], 30.0)
+
+
+def test_pose_at_interpolates_between_frames():
+    joints = np.zeros((3, 15, 2))
+    joints[1] = 1.0
+    joints[2] = 3.0
+    np.testing.assert_allclose(pose_at(joints, 1.5), 2.0)
+    np.testing.assert_allclose(pose_at(joints, 5.0), 3.0)
