@@ -41,9 +41,9 @@ def test_rank_inconsistency_agrees_with_a_literal_count():
         bad = total = 0
         for p in range(len(pairs)):
             for q in range(p + 1, len(pairs)):
-                (i, j), (k, l) = pairs[p], pairs[q]
+                (i, j), (k, m) = pairs[p], pairs[q]
                 total += 1
-                bad += (a[i, j] - a[k, l]) * (b[i, j] - b[k, l]) < 0
+                bad += (a[i, j] - a[k, m]) * (b[i, j] - b[k, m]) < 0
         assert rank_inconsistency(a, b) == pytest.approx(bad / total)
 
 
@@ -135,7 +135,7 @@ def test_compare_ranks_references_and_names_the_arms():
     trial = _swing(150.0)
     references = {"high": _swing(170.0), "low": _swing(120.0), "close": _swing(148.0)}
     result = compare_to_references(trial, references)
-    assert [name for name, _ in result.ranking][0] == "close"
+    assert result.ranking[0][0] == "close"
     assert result.rank == 1
     top_joints = list(result.difference.joints)[:2]
     assert set(top_joints) <= {"right_wrist", "left_wrist", "right_elbow", "left_elbow"}
