@@ -72,16 +72,22 @@ class SwingEvents:
         return Tempo((f["top"] - f["address"]) / self.fps, (f["impact"] - f["top"]) / self.fps)
 
 
-def _parabola_peak(values: FloatArray, index: int) -> float:
-    """Sub-frame position of the extremum of ``values`` at ``index`` (3-point parabola)."""
-    if index <= 0 or index >= values.size - 1:
+def _parabola_peak(values: FloatArray, index: int, half_window: int = 1) -> float:
+    """Sub-frame position of the extremum of ``values`` near ``index``.
+
+    A parabola is fitted by least squares to the ``2 * half_window + 1`` samples around
+    ``index`` (3 samples: the classic three-point vertex); its vertex, kept within one frame of
+    ``index``, is returned. A wider window rides over the small plateaus that key-frame matching
+    leaves at high frame rates.
+    """
+    lo, hi = max(index - half_window, 0), min(index + half_window, values.size - 1)
+    if hi - lo < 2:
         return float(index)
-    left, centre, right = values[index - 1], values[index], values[index + 1]
-    denominator = left - 2 * centre + right
-    if denominator == 0:
+    t = np.arange(lo, hi + 1, dtype=np.float64) - index
+    a, b, _ = np.polyfit(t, values[lo : hi + 1], 2)
+    if a == 0:
         return float(index)
-    offset = 0.5 * (left - right) / denominator
-    return float(index + np.clip(offset, -0.5, 0.5))
+    return float(index + np.clip(-b / (2 * a), -1.0, 1.0))
 
 
 def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float = 0.15) -> float:
@@ -138,7 +144,8 @@ def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.
     top_index = int(np.argmax(before))
     if top_index < 2:
         raise InvalidInputError("no swing found: no backswing before the downswing", field="joints")
-    top = _parabola_peak(raw_height, top_index)
+    half_window = max(1, round(0.035 * fps))
+    top = _parabola_peak(raw_height, top_index, half_window)
     # Impact: the lowest hands between the top and the hands' rise into the follow-through.
     halfway = height[top_index] - 0.5 * np.ptp(before)
     below = np.flatnonzero(height[peak:] < halfway)
@@ -147,7 +154,7 @@ def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.
     rise = low_start + (int(above[0]) if above.size else int(height.size - 1 - low_start))
     rise = max(rise, low_start + 1)
     impact_index = top_index + int(np.argmin(height[top_index : rise + 1]))
-    impact = _parabola_peak(raw_height, impact_index)
+    impact = _parabola_peak(raw_height, impact_index, half_window)
     # The hands at rest after the swing: the first still stretch (a tenth of a second) once they
     # have risen into the follow-through, or the stillest frame, in a clip that stops first.
     still = speed < rest_speed * speed[peak]

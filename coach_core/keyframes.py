@@ -66,13 +66,16 @@ def _nearest(
     shortlist: int,
     threshold: float,
     weights: MatchWeights,
+    alpha_offset: float = 0.0,
 ) -> tuple[int, float]:
     coarse = np.stack([c.coarse for c in candidates])
     prefilter = np.linalg.norm(coarse - frame.coarse, axis=1)
     order = np.argsort(prefilter, kind="stable")[:shortlist]
     best, best_d = -1, float("inf")
     for k in order.tolist():
-        d = match_silhouettes(frame, candidates[k], threshold=threshold, weights=weights).distance
+        d = match_silhouettes(
+            frame, candidates[k], threshold=threshold, weights=weights, alpha_offset=alpha_offset
+        ).distance
         if d < best_d:
             best, best_d = k, d
     return best, best_d
@@ -88,6 +91,7 @@ def propose_keyframes(
     threshold: float = 0.45,
     weights: MatchWeights = MatchWeights(),
     min_quality: float = 0.2,
+    alpha_offset: float = 0.0,
 ) -> KeyFrameSet:
     """Propose key frames for a reference clip and associate every frame with one.
 
@@ -126,7 +130,11 @@ def propose_keyframes(
     if gamma is None:
         steps = [
             match_silhouettes(
-                descriptors[a], descriptors[b], threshold=threshold, weights=weights
+                descriptors[a],
+                descriptors[b],
+                threshold=threshold,
+                weights=weights,
+                alpha_offset=alpha_offset,
             ).distance
             for a, b in itertools.pairwise(usable)
         ]
@@ -138,7 +146,12 @@ def propose_keyframes(
         if len(keys) >= max_keyframes:
             break
         _, d = _nearest(
-            descriptors[i], [descriptors[k] for k in keys], shortlist, threshold, weights
+            descriptors[i],
+            [descriptors[k] for k in keys],
+            shortlist,
+            threshold,
+            weights,
+            alpha_offset,
         )
         if d > gamma:
             keys.append(i)
@@ -146,7 +159,9 @@ def propose_keyframes(
     association = np.full(n, -1, dtype=np.intp)
     distance = np.full(n, np.inf)
     for i in range(n):
-        k, d = _nearest(descriptors[i], key_descriptors, shortlist, threshold, weights)
+        k, d = _nearest(
+            descriptors[i], key_descriptors, shortlist, threshold, weights, alpha_offset
+        )
         distance[i] = d
         if k >= 0 and d < gamma:
             association[i] = keys[k]

@@ -1,0 +1,169 @@
+"""Events, tempo, pace and similarity measured against synthetic truth, and on the real clip.
+
+    .venv/bin/python bench/assessment.py
+
+1. Event timing and tempo ratio from tracked joints of synthetic swings of known tempo, at
+   30 and 60 fps (median and worst error, frames and ms).
+2. The pace curve against a known time warp (a trial at another tempo): mean error in frames.
+3. The thesis's validity test (7, "preliminary experiment"): 12 synthetic trials with controlled
+   variation (tempo, backswing height, arm path) tracked by the engine; rank inconsistency
+   (eq. 6.2) between the dissimilarity matrices of tracked and of true joints, for the whole
+   motion and for the backswing top (the thesis measured 14%; the target is 5% or less).
+4. The real sample clip: events and tempo with frame numbers; plots written as PNG.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import statistics
+from pathlib import Path
+
+import numpy as np
+
+from coach_core.assess import Motion, assess
+from coach_core.backswing import pose_at
+from coach_core.events import detect_golf_events
+from coach_core.pace import align
+from coach_core.plots import write_plots
+from coach_core.reference import build_reference, track_frames
+from coach_core.similarity import (
+    dissimilarity_matrix,
+    motion_dissimilarity,
+    pose_dissimilarity,
+    rank_inconsistency,
+)
+from coach_core.synthetic import SwingParams, render_clip
+
+HERE = Path(__file__).resolve().parent
+SAMPLE_JOINTS = HERE / "out" / "sample" / "joints.json"
+
+
+def labelled_reference(fps: float):
+    clip, frames = render_clip("golf", fps=fps, noise=2.0, seed=1)
+    frames = list(frames)
+    reference, _ = build_reference(frames, fps=fps, background=clip.background)
+    reference.labels = {int(k): clip.joints[int(k)] for k in reference.keyframes.indices}
+    return clip, reference
+
+
+def track(reference, swing: SwingParams, fps: float, seed: int):
+    clip, frames = render_clip("golf", swing=swing, fps=fps, noise=2.0, shake_px=0.5, seed=seed)
+    frames = list(frames)
+    result = track_frames(reference, frames, fps=fps, size=clip.size, background=clip.background)
+    return clip, result
+
+
+def events_and_tempo() -> None:
+    print("== 1. event timing from tracked joints (error = found - true) ==")
+    for fps in (30.0, 60.0):
+        _, reference = labelled_reference(fps)
+        errors: dict[str, list[float]] = {k: [] for k in ("address", "top", "impact", "finish")}
+        ratio_errors = []
+        for i, tempo in enumerate((0.8, 1.0, 1.2, 1.4)):
+            swing = SwingParams(backswing_s=0.75 * tempo, downswing_s=0.25 * tempo)
+            clip, result = track(reference, swing, fps, seed=10 + i)
+            events = detect_golf_events(result.joints, fps)
+            for name, frames in errors.items():
+                frames.append(events.frames[name] - clip.events[name] * fps)
+            true_ratio = swing.backswing_s / swing.downswing_s
+            ratio_errors.append(abs(events.tempo.ratio - true_ratio) / true_ratio)
+        print(f"{fps:.0f} fps, 4 swings (tempo x0.8 to x1.4):")
+        for name, frames in errors.items():
+            absolute = [abs(f) for f in frames]
+            print(f"  {name:<8} median {statistics.median(absolute):5.2f} frames "
+                  f"({1000 * statistics.median(absolute) / fps:5.1f} ms), worst "
+                  f"{max(absolute):5.2f} frames ({1000 * max(absolute) / fps:5.1f} ms)")  # fmt: skip
+        print(f"  tempo ratio error: median {100 * statistics.median(ratio_errors):.1f}%, "
+              f"worst {100 * max(ratio_errors):.1f}% (target 5%)")  # fmt: skip
+
+
+def pace_warp() -> None:
+    print("\n== 2. pace curve against a known time warp ==")
+    fps = 30.0
+    ref_clip, reference = labelled_reference(fps)
+    _, ref_track = track(reference, SwingParams(), fps, seed=20)
+    for tempo in (0.8, 1.3):
+        swing = SwingParams(backswing_s=0.75 * tempo, downswing_s=0.25 * tempo)
+        clip, result = track(reference, swing, fps, seed=21)
+        # The true warp: each phase of the swing is the reference's, uniformly rescaled.
+        names = ("address", "top", "impact", "finish")
+        trial_marks = [clip.events[n] * fps for n in names]
+        ref_marks = [ref_clip.events[n] * fps for n in names]
+        t = np.arange(result.joints.shape[0], dtype=float)
+        truth = np.interp(t, trial_marks, ref_marks)
+        moving = (t > trial_marks[0] + 1) & (t < trial_marks[-1] - 1)
+        alignment = align(result.joints, ref_track.joints)
+        error = np.abs(alignment.reference_time - truth)[moving]
+        print(f"tempo x{tempo}: mean error {error.mean():.2f} frames, worst {error.max():.2f} "
+              f"(target: mean 1 frame or less)")  # fmt: skip
+
+
+def validity() -> None:
+    print("\n== 3. rank inconsistency, tracked vs true joints, 12 trials ==")
+    fps = 30.0
+    _, reference = labelled_reference(fps)
+    variations = list(itertools.product((0.9, 1.15), (140.0, 155.0, 170.0), (0.86, 0.94)))
+    tracked, truth, tops_tracked, tops_truth = [], [], [], []
+    for i, (tempo, top, reach) in enumerate(variations):
+        swing = SwingParams(
+            backswing_s=0.75 * tempo, downswing_s=0.25 * tempo, top_angle=top, arm_reach=reach
+        )
+        clip, result = track(reference, swing, fps, seed=30 + i)
+        tracked.append(result.joints)
+        truth.append(clip.joints)
+        tops_tracked.append(
+            pose_at(result.joints, detect_golf_events(result.joints, fps).frames["top"])
+        )
+        tops_truth.append(pose_at(clip.joints, clip.events["top"] * fps))
+
+    def motion(a, b):
+        return motion_dissimilarity(a, b)[0]
+
+    whole = rank_inconsistency(
+        dissimilarity_matrix(tracked, motion), dissimilarity_matrix(truth, motion)
+    )
+    top = rank_inconsistency(
+        dissimilarity_matrix(tops_tracked, pose_dissimilarity),
+        dissimilarity_matrix(tops_truth, pose_dissimilarity),
+    )
+    print("variations: tempo x(0.9, 1.15) x backswing top (140, 155, 170 deg) x arm reach "
+          "(0.86, 0.94)")  # fmt: skip
+    print(f"whole motion (eq. 6.1 after DTW): {100 * whole:.1f}% inconsequent pairs")
+    print(f"backswing top pose:               {100 * top:.1f}% inconsequent pairs")
+    print("(thesis, tracked tennis strokes: 14%; target 5% or less)")
+
+
+def real_clip() -> None:
+    print("\n== 4. the real sample clip ==")
+    if not SAMPLE_JOINTS.is_file():
+        print(f"no {SAMPLE_JOINTS}: run bench/mediapipe_compare.py first (it tracks the clip)")
+        return
+    document = json.loads(SAMPLE_JOINTS.read_text())
+    motion = Motion(
+        np.asarray(document["joints"]), float(document["fps"]), np.asarray(document["confidence"])
+    )
+    result = assess(motion)
+    fps = motion.fps
+    for name, frame in result.events.frames.items():
+        print(f"  {name:<8} frame {frame:7.2f}   {frame / fps:6.3f} s")
+    tempo = result.events.tempo
+    print(f"  tempo: backswing {tempo.backswing_s:.3f} s, downswing {tempo.downswing_s:.3f} s, "
+          f"ratio {tempo.ratio:.2f}:1 (the clip is slowed down; the ratio is not)")  # fmt: skip
+    print(f"  view: {result.view.view}, {result.view.handed}-handed")
+    for metric in result.metrics.values():
+        shown = f"{metric.value:.3f} {metric.unit}" if metric.value is not None else metric.reason
+        print(f"  {metric.name:<24} {shown}")
+    written = write_plots(result, fps, HERE / "out" / "assessment")
+    print("  plots: " + ", ".join(str(p) for p in written))
+
+
+def main() -> None:
+    events_and_tempo()
+    pace_warp()
+    validity()
+    real_clip()
+
+
+if __name__ == "__main__":
+    main()
