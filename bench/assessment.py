@@ -71,9 +71,9 @@ def events_and_tempo() -> None:
         print(f"{fps:.0f} fps, 4 swings (tempo x0.8 to x1.4):")
         for name, frames in errors.items():
             absolute = [abs(f) for f in frames]
-            print(f"  {name:<8} median {statistics.median(absolute):5.2f} frames "
-                  f"({1000 * statistics.median(absolute) / fps:5.1f} ms), worst "
-                  f"{max(absolute):5.2f} frames ({1000 * max(absolute) / fps:5.1f} ms)")  # fmt: skip
+            median, worst = statistics.median(absolute), max(absolute)
+            print(f"  {name:<8} median {median:5.2f} frames ({1000 * median / fps:5.1f} ms), "
+                  f"worst {worst:5.2f} frames ({1000 * worst / fps:5.1f} ms)")  # fmt: skip
         print(f"  tempo ratio error: median {100 * statistics.median(ratio_errors):.1f}%, "
               f"worst {100 * max(ratio_errors):.1f}% (target 5%)")  # fmt: skip
 
