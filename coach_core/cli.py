@@ -52,6 +52,16 @@ class Progress:
         sys.stderr.flush()
 
 
+def read_json(path: str | Path, what: str) -> Any:
+    """A JSON file's content, or a CoachError naming the file and the problem."""
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise CoachError(f"no such file: {path}", field=what) from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise CoachError(f"{path} is not valid JSON ({error})", field=what) from None
+
+
 def _read_image(path: str | None) -> np.ndarray | None:
     if path is None:
         return None
@@ -113,7 +123,7 @@ def cmd_keyframes(args: argparse.Namespace) -> int:
 
 
 def cmd_track(args: argparse.Namespace) -> int:
-    labels = json.loads(Path(args.labels).read_text()) if args.labels else None
+    labels = read_json(args.labels, "labels") if args.labels else None
     reference = load_reference(args.reference, labels=labels)
     result = track_video(
         args.video,
@@ -175,7 +185,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def load_motion(path: str | Path) -> Motion:
     """A joints document (from ``coach track``, or with an "events" object of frame marks)."""
-    document = json.loads(Path(path).read_text())
+    document = read_json(path, "joints")
     try:
         joints = np.asarray(document["joints"], dtype=float)
         fps = float(document["fps"])

@@ -438,7 +438,7 @@ def load_reference(
         raise InvalidInputError(
             f"{folder} is not a reference folder (no reference.json)", field="reference"
         )
-    meta = json.loads(meta_path.read_text())
+    meta = _json_file(meta_path, "reference")
     if meta.get("format") != FORMAT_VERSION:
         raise InvalidInputError(
             f"{meta_path} has unsupported format {meta.get('format')!r}", field="reference"
@@ -468,7 +468,7 @@ def load_reference(
     )
     size = (int(meta["size"][0]), int(meta["size"][1]))
     if labels is None and (folder / "labels.json").is_file():
-        labels = json.loads((folder / "labels.json").read_text())
+        labels = _json_file(folder / "labels.json", "labels")
     parsed = parse_labels(labels, size=size, keyframes=keys.indices) if labels is not None else {}
     return Reference(
         fps=float(meta["fps"]),
@@ -479,3 +479,10 @@ def load_reference(
         descriptors=descriptors,
         labels=parsed,
     )
+
+
+def _json_file(path: Path, field: str) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise InvalidInputError(f"{path} is not valid JSON ({error})", field=field) from None

@@ -73,3 +73,9 @@ def test_bad_input_exits_2_with_a_message(clips, tmp_path: Path, capsys):
     assert main(["track", str(folder / "trial.mp4"), "--reference", str(tmp_path),
                  "--out", str(tmp_path / "j.json")]) == 2  # fmt: skip
     assert "not a reference folder" in capsys.readouterr().err
+    garbage = tmp_path / "labels.json"
+    garbage.write_text("{not json")
+    assert main(["assess", str(garbage)]) == 2
+    assert "not valid JSON" in capsys.readouterr().err
+    assert main(["assess", str(tmp_path / "absent.json")]) == 2
+    assert "no such file" in capsys.readouterr().err
