@@ -103,7 +103,18 @@ def validity() -> None:
     print("\n== 3. rank inconsistency, tracked vs true joints, 12 trials ==")
     fps = 30.0
     _, reference = labelled_reference(fps)
-    variations = list(itertools.product((0.9, 1.15), (140.0, 155.0, 170.0), (0.86, 0.94)))
+    # Every trial differs in its shape: trials equal but for tempo would have a true top-pose
+    # distance of zero, whose order against other near-zero distances is noise in both matrices.
+    tops = np.linspace(135.0, 175.0, 12)
+    variations = [
+        (tempo, float(top), reach)
+        for tempo, top, reach in zip(
+            itertools.cycle((0.9, 1.0, 1.15)),
+            tops,
+            itertools.cycle((0.86, 0.9, 0.94, 0.88)),
+            strict=False,
+        )
+    ]
     tracked, truth, tops_tracked, tops_truth = [], [], [], []
     for i, (tempo, top, reach) in enumerate(variations):
         swing = SwingParams(
@@ -127,8 +138,8 @@ def validity() -> None:
         dissimilarity_matrix(tops_tracked, pose_dissimilarity),
         dissimilarity_matrix(tops_truth, pose_dissimilarity),
     )
-    print("variations: tempo x(0.9, 1.15) x backswing top (140, 155, 170 deg) x arm reach "
-          "(0.86, 0.94)")  # fmt: skip
+    print("variations: backswing top 135 to 175 deg in 12 steps, tempo cycling x0.9/x1.0/x1.15, "
+          "arm reach cycling 0.86/0.90/0.94/0.88")  # fmt: skip
     print(f"whole motion (eq. 6.1 after DTW): {100 * whole:.1f}% inconsequent pairs")
     print(f"backswing top pose:               {100 * top:.1f}% inconsequent pairs")
     print("(thesis, tracked tennis strokes: 14%; target 5% or less)")

@@ -140,6 +140,10 @@ def main() -> None:
         f"all joints: {100 * overall:.1f}%   (frames where MediaPipe found a pose: "
         f"{int(np.isfinite(torso).sum())}/{n})"
     )
+    tracked_only = np.ones(n, dtype=bool)
+    tracked_only[keys] = False
+    share = within[tracked_only].sum() / valid[tracked_only].sum()
+    print(f"frames that are not key frames (whose labels are MediaPipe's own): {100 * share:.1f}%")
     per_joint = within.sum(axis=0) / np.maximum(valid.sum(axis=0), 1)
     order = np.argsort(per_joint)
     for j in order:
