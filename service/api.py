@@ -1,0 +1,281 @@
+"""HTTP layer: routes, authentication, problem documents. No business logic here."""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Iterator
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, File, Form, Header, Request, Response, UploadFile
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse
+from sqlalchemy.orm import Session
+
+from . import services
+from .errors import NotFound, ServiceError
+from .models import Coach, Job, PracticeSession, Reference, Trial
+from .schemas import (
+    AthleteIn,
+    AthleteOut,
+    CoachIn,
+    ComparisonIn,
+    JobOut,
+    KeyFrameOut,
+    LabelsIn,
+    NewCoachOut,
+    Problem,
+    ReanalyseIn,
+    ReferenceAccepted,
+    ReferenceOut,
+    SessionIn,
+    SessionOut,
+    TrialAccepted,
+    TrialOut,
+)  # fmt: skip
+
+PROBLEMS: dict[int | str, dict[str, Any]] = {
+    code: {"model": Problem, "content": {"application/problem+json": {}}}
+    for code in (400, 401, 403, 404, 409, 413, 415, 422)
+}
+
+
+def problem_response(
+    status: int, type_: str, title: str, detail: str, field: str | None
+) -> JSONResponse:
+    body = {"type": type_, "title": title, "status": status, "detail": detail, "field": field}
+    return JSONResponse(body, status_code=status, media_type="application/problem+json")
+
+
+def install_handlers(app: Any) -> None:
+    @app.exception_handler(ServiceError)
+    async def _service_error(_: Request, error: ServiceError) -> JSONResponse:
+        return problem_response(error.status, error.type, error.title, error.detail, error.field)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(_: Request, error: RequestValidationError) -> JSONResponse:
+        first = error.errors()[0] if error.errors() else {"loc": [], "msg": "invalid request"}
+        location = [
+            str(p) for p in first.get("loc", []) if p not in ("body", "query", "path", "header")
+        ]
+        field = ".".join(location) or None
+        return problem_response(
+            422, "/problems/invalid", "Invalid input", str(first.get("msg")), field
+        )
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    with request.app.state.database.session_scope() as session:
+        yield session
+
+
+SessionDep = Annotated[Session, Depends(get_session)]
+
+
+def get_coach(
+    session: SessionDep,
+    authorization: Annotated[str | None, Header()] = None,
+    x_api_key: Annotated[str | None, Header()] = None,
+) -> Coach:
+    key = x_api_key
+    if authorization and authorization.lower().startswith("bearer "):
+        key = authorization[7:].strip()
+    return services.authenticate(session, key)
+
+
+CoachDep = Annotated[Coach, Depends(get_coach)]
+
+
+def _commit_and_enqueue(request: Request, session: Session, job: Job | None) -> None:
+    """Commit the request's work, then hand the job to the workers: a job never runs before
+    the rows and files it needs are durable, and a crash between the two leaves a queued job
+    that the next start (or a retry) picks up."""
+    session.commit()
+    if job is not None:
+        request.app.state.dispatcher.enqueue(job.id)
+
+
+def job_out(request: Request, job: Job | None) -> JobOut | None:
+    if job is None:
+        return None
+    out = JobOut.model_validate(job)
+    out.url = str(request.url_for("get_job", job_id=job.id))
+    return out
+
+
+def reference_out(request: Request, reference: Reference) -> ReferenceOut:
+    labelled = set(((reference.labels or {}).get("keyframes") or {}).keys())
+    frames = [
+        KeyFrameOut(
+            frame=k,
+            thumbnail_url=str(
+                request.url_for("keyframe_thumbnail", reference_id=reference.id, frame=k)
+            ),
+            labelled=str(k) in labelled,
+        )
+        for k in reference.keyframes or []
+    ]
+    return ReferenceOut(
+        id=reference.id, name=reference.name, motion=reference.motion, status=reference.status,
+        fps=reference.fps, width=reference.width, height=reference.height,
+        n_frames=reference.n_frames, keyframes=frames, events=reference.events,
+        error=reference.error, created_at=reference.created_at,
+    )  # fmt: skip
+
+
+def _chunks(upload: UploadFile, size: int = 1 << 20) -> Iterator[bytes]:
+    while chunk := upload.file.read(size):
+        yield chunk
+
+
+router = APIRouter(prefix="/v1", responses=PROBLEMS)
+
+
+@router.post("/coaches", status_code=201, response_model=NewCoachOut, tags=["coaches"])
+def create_coach(
+    body: CoachIn, request: Request, session: SessionDep,
+    x_admin_token: Annotated[str | None, Header()] = None,
+) -> Any:  # fmt: skip
+    created = services.create_coach(session, request.app.state.settings, body.name, x_admin_token)
+    return {"coach": created.coach, "api_key": created.api_key}
+
+
+@router.post("/athletes", status_code=201, response_model=AthleteOut, tags=["athletes"])
+def create_athlete(body: AthleteIn, session: SessionDep, coach: CoachDep) -> Any:
+    return services.create_athlete(session, coach, body.name, body.handed)
+
+
+@router.get("/athletes", response_model=list[AthleteOut], tags=["athletes"])
+def list_athletes(session: SessionDep, coach: CoachDep) -> Any:
+    from .models import Athlete
+    from .repository import list_owned
+
+    return list_owned(session, Athlete, coach.id)
+
+
+@router.post("/sessions", status_code=201, response_model=SessionOut, tags=["sessions"])
+def create_session(body: SessionIn, session: SessionDep, coach: CoachDep) -> Any:
+    return services.create_session(session, coach, body.athlete_id, body.name)
+
+
+@router.get("/sessions/{session_id}", response_model=SessionOut, tags=["sessions"])
+def get_practice_session(session_id: uuid.UUID, session: SessionDep, coach: CoachDep) -> Any:
+    return services.get_owned(session, PracticeSession, coach, session_id, "session")
+
+
+@router.post("/references", status_code=202, response_model=ReferenceAccepted, tags=["references"])
+def create_reference(
+    request: Request, response: Response, session: SessionDep, coach: CoachDep,
+    video: Annotated[UploadFile, File(description="the reference trial, MP4/MOV/AVI/MKV")],
+    name: Annotated[str, Form(min_length=1, max_length=200)],
+    motion: Annotated[str, Form(max_length=40)] = "golf",
+    background: Annotated[UploadFile | None, File(description="empty-scene plate")] = None,
+) -> Any:  # fmt: skip
+    state = request.app.state
+    reference, job = services.create_reference(
+        session, state.storage, state.settings, coach, name=name, motion=motion,
+        video=_chunks(video), video_type=video.content_type,
+        background=_chunks(background) if background is not None else None,
+        background_type=background.content_type if background is not None else None,
+    )  # fmt: skip
+    _commit_and_enqueue(request, session, job)
+    return {"reference": reference_out(request, reference), "job": job_out(request, job)}
+
+
+@router.get("/references", response_model=list[ReferenceOut], tags=["references"])
+def list_references(request: Request, session: SessionDep, coach: CoachDep) -> Any:
+    from .repository import list_owned
+
+    return [reference_out(request, r) for r in list_owned(session, Reference, coach.id)]
+
+
+@router.get("/references/{reference_id}", response_model=ReferenceOut, tags=["references"])
+def get_reference(
+    reference_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
+) -> Any:
+    return reference_out(
+        request, services.get_owned(session, Reference, coach, reference_id, "reference")
+    )
+
+
+@router.get(
+    "/references/{reference_id}/keyframes/{frame}/thumbnail",
+    response_class=FileResponse, tags=["references"], name="keyframe_thumbnail",
+)  # fmt: skip
+def keyframe_thumbnail(
+    reference_id: uuid.UUID, frame: int, request: Request, session: SessionDep, coach: CoachDep
+) -> Any:
+    reference = services.get_owned(session, Reference, coach, reference_id, "reference")
+    if frame not in (reference.keyframes or []):
+        raise NotFound(
+            f"frame {frame} is not a key frame of reference {reference_id}", field="frame"
+        )
+    path = request.app.state.storage.path(f"{reference.folder_key}/keyframe_{frame:05d}.png")
+    return FileResponse(path, media_type="image/png")
+
+
+@router.put(
+    "/references/{reference_id}/labels",
+    status_code=202,
+    response_model=ReferenceAccepted,
+    tags=["references"],
+)
+def put_labels(
+    reference_id: uuid.UUID, body: LabelsIn, request: Request, response: Response,
+    session: SessionDep, coach: CoachDep,
+) -> Any:  # fmt: skip
+    reference, job = services.set_labels(session, coach, reference_id, body.model_dump())
+    _commit_and_enqueue(request, session, job)
+    return {"reference": reference_out(request, reference), "job": job_out(request, job)}
+
+
+@router.post("/trials", status_code=202, response_model=TrialAccepted, tags=["trials"])
+def create_trial(
+    request: Request, response: Response, session: SessionDep, coach: CoachDep,
+    video: Annotated[UploadFile, File(description="the trial, MP4/MOV/AVI/MKV")],
+    athlete_id: Annotated[uuid.UUID, Form()],
+    reference_id: Annotated[uuid.UUID, Form()],
+    session_id: Annotated[uuid.UUID | None, Form()] = None,
+    idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+) -> Any:  # fmt: skip
+    state = request.app.state
+    trial, job, created = services.create_trial(
+        session, state.storage, state.settings, coach, athlete_id=athlete_id,
+        reference_id=reference_id, session_id=session_id, video=_chunks(video),
+        video_type=video.content_type, idempotency_key=idempotency_key,
+    )  # fmt: skip
+    if not created:
+        response.status_code = 200
+    _commit_and_enqueue(request, session, job)
+    return {"trial": trial, "job": job_out(request, job)}
+
+
+@router.get("/trials/{trial_id}", response_model=TrialOut, tags=["trials"])
+def get_trial(trial_id: uuid.UUID, session: SessionDep, coach: CoachDep) -> Any:
+    return services.get_owned(session, Trial, coach, trial_id, "trial")
+
+
+@router.post(
+    "/trials/{trial_id}/reanalyse", status_code=202, response_model=TrialAccepted, tags=["trials"]
+)
+def reanalyse_trial(
+    trial_id: uuid.UUID, body: ReanalyseIn, request: Request, response: Response,
+    session: SessionDep, coach: CoachDep,
+) -> Any:  # fmt: skip
+    job = services.reanalyse(session, coach, trial_id, body.reference_id)
+    _commit_and_enqueue(request, session, job)
+    trial = services.get_owned(session, Trial, coach, trial_id, "trial")
+    return {"trial": trial, "job": job_out(request, job)}
+
+
+@router.get("/jobs/{job_id}", response_model=JobOut, tags=["jobs"], name="get_job")
+def get_job(job_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep) -> Any:
+    return job_out(request, services.get_owned(session, Job, coach, job_id, "job"))
+
+
+@router.post("/comparisons", tags=["comparisons"])
+def create_comparison(
+    body: ComparisonIn, request: Request, session: SessionDep, coach: CoachDep
+) -> Any:
+    return services.compare(
+        session, request.app.state.storage, coach, body.trial_ids, body.reference_ids, body.pose
+    )

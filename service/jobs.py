@@ -1,0 +1,239 @@
+"""Job bodies. Each takes ids, opens its own database session, and is directly callable.
+
+A job is claimed (queued or abandoned-running -> running) in its own transaction, works, and
+records the outcome in another; a worker that dies mid-job leaves the job running, and the next
+delivery (Celery's late acknowledgement, or the embedded pool's recovery at start) claims it
+again. Results are written before the state changes to done, so a repeat overwrites, never
+duplicates.
+"""
+
+from __future__ import annotations
+
+import json
+import traceback
+import uuid
+from concurrent.futures import Executor, ProcessPoolExecutor
+from typing import Any
+
+import cv2
+import numpy as np
+
+from coach_core.assess import Motion, assess
+from coach_core.cli import result_document
+from coach_core.errors import CoachError
+from coach_core.reference import build_reference_video, load_reference, save_reference, track_video
+from coach_core.video import iter_frames
+
+from . import repository as repo
+from .db import Database
+from .settings import Settings
+from .storage import LocalStorage
+
+
+def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
+    """Run one job to its end; returns its final state. Safe to call again for the same job."""
+    settings = Settings(**(settings_values or {}))
+    database = Database(settings.database_url)
+    storage = LocalStorage(settings.storage_dir)
+    identifier = uuid.UUID(job_id)
+    try:
+        with database.session_scope() as session:
+            if not repo.claim_job(session, identifier):
+                job = repo.job(session, identifier)
+                return job.state if job else "missing"
+            job = repo.job(session, identifier)
+            assert job is not None
+            kind, target = job.kind, job.target_id
+
+        def progress(done: int, total: int) -> None:
+            if done % 10 == 0 or done == total:
+                with database.session_scope() as s:
+                    repo.set_progress(s, identifier, done, total)
+
+        try:
+            if kind == "propose_keyframes":
+                _propose(database, storage, settings, target)
+            elif kind == "track_reference":
+                _track_reference(database, storage, settings, target, progress)
+            elif kind == "analyse_trial":
+                _analyse(database, storage, settings, target, progress)
+            else:
+                raise ValueError(f"unknown job kind {kind!r}")
+        except Exception as error:
+            message = error.message if isinstance(error, CoachError) else repr(error)
+            _fail(database, identifier, kind, target, message, traceback.format_exc())
+            return "failed"
+        with database.session_scope() as session:
+            job = repo.job(session, identifier)
+            assert job is not None
+            job.state = "done"
+            if job.progress_total == 0:
+                job.progress_total = job.progress_done = 1
+        return "done"
+    finally:
+        database.engine.dispose()
+
+
+def _fail(
+    database: Database, job_id: uuid.UUID, kind: str, target: uuid.UUID, message: str, trace: str
+) -> None:
+    with database.session_scope() as session:
+        job = repo.job(session, job_id)
+        if job is not None:
+            job.state = "failed"
+            job.error = message
+        if kind == "analyse_trial":
+            trial = repo.trial(session, target)
+            if trial is not None:
+                trial.status, trial.error = "failed", message
+        else:
+            reference = repo.reference(session, target)
+            if reference is not None:
+                reference.status, reference.error = "failed", message
+
+
+def _background(storage: LocalStorage, key: str | None) -> np.ndarray | None:
+    if key is None:
+        return None
+    return cv2.imread(str(storage.path(key)), cv2.IMREAD_COLOR)
+
+
+def _propose(
+    database: Database, storage: LocalStorage, settings: Settings, reference_id: uuid.UUID
+) -> None:
+    with database.session_scope() as session:
+        row = repo.reference(session, reference_id)
+        assert row is not None
+        video, background_key, folder = row.video_key, row.background_key, row.folder_key
+    assert folder is not None
+    model = build_reference_video(
+        storage.path(video), background=_background(storage, background_key),
+        max_side=settings.working_max_side,
+    )  # fmt: skip
+    target = storage.path(folder)
+    save_reference(model, target)
+    wanted = {int(k) for k in model.keyframes.indices}
+    for i, frame in enumerate(iter_frames(storage.path(video))):
+        if i in wanted:
+            cv2.imwrite(str(target / f"keyframe_{i:05d}.png"), frame)
+    with database.session_scope() as session:
+        row = repo.reference(session, reference_id)
+        assert row is not None
+        row.keyframes = sorted(wanted)
+        row.status = "labelling"
+
+
+def _track_reference(database, storage, settings, reference_id, progress):
+    with database.session_scope() as session:
+        row = repo.reference(session, reference_id)
+        assert row is not None
+        video, folder, labels = row.video_key, row.folder_key, row.labels
+        background_key, events = row.background_key, row.events
+    model = load_reference(storage.path(folder), labels=labels)
+    result = track_video(
+        storage.path(video), model, background=_background(storage, background_key),
+        max_side=settings.working_max_side, progress=progress,
+    )  # fmt: skip
+    document = result_document(result)
+    document["events"] = events or {}
+    joints_key = f"{folder}/joints.json"
+    storage.write_stream(joints_key, [json.dumps(document).encode()])
+    with database.session_scope() as session:
+        row = repo.reference(session, reference_id)
+        assert row is not None
+        row.joints_key = joints_key
+        row.status = "ready"
+        row.error = None
+
+
+def _analyse(database, storage, settings, trial_id, progress):
+    with database.session_scope() as session:
+        trial = repo.trial(session, trial_id)
+        assert trial is not None
+        trial.status = "processing"
+        reference = repo.reference(session, trial.reference_id)
+        assert reference is not None
+        video, folder, labels = trial.video_key, reference.folder_key, reference.labels
+        motion_kind = reference.motion
+        others = {
+            str(r.id): (r.joints_key, r.name)
+            for r in repo.ready_references(session, trial.coach_id, reference.motion)
+        }
+        primary = str(reference.id)
+    model = load_reference(storage.path(folder), labels=labels)
+    result = track_video(
+        storage.path(video), model, max_side=settings.working_max_side, progress=progress
+    )
+    document = result_document(result)
+    document["reference_frames"] = int(model.keyframes.association.size)
+    joints_key = f"{video.rsplit('/', 1)[0]}/joints.json"
+    storage.write_stream(joints_key, [json.dumps(document).encode()])
+    references: dict[str, Motion] = {}
+    for ref_id, (key, _name) in others.items():
+        data = json.loads(storage.path(key).read_text())
+        references[ref_id] = Motion(
+            np.asarray(data["joints"], float), float(data["fps"]),
+            np.asarray(data["confidence"], float),
+            events={k: float(v) for k, v in (data.get("events") or {}).items()},
+        )  # fmt: skip
+    trial_motion = Motion(
+        result.joints, result.fps, result.confidence, keyframe=result.keyframe,
+        reference_frames=document["reference_frames"],
+    )  # fmt: skip
+    motion = "golf" if motion_kind == "golf" else "other"
+    try:
+        assessment = assess(trial_motion, references, motion=motion, primary=primary).document()
+        assessment_error = None
+    except CoachError as error:
+        assessment, assessment_error = None, error.message
+    results = {
+        "tracking": {
+            "frames": int(result.joints.shape[0]),
+            "fps": result.fps,
+            "measured_share": round(1.0 - float(result.undecidable.mean()), 4),
+            "joints_url": None,
+        },
+        "assessment": assessment,
+        "assessment_error": assessment_error,
+        "reference_names": {k: n for k, (_, n) in others.items()},
+    }
+    with database.session_scope() as session:
+        trial = repo.trial(session, trial_id)
+        assert trial is not None
+        trial.joints_key = joints_key
+        trial.results = results
+        trial.status = "done"
+        trial.error = None
+
+
+class Dispatcher:
+    """Hands committed jobs to workers."""
+
+    def enqueue(self, job_id: uuid.UUID) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+
+class InProcessDispatcher(Dispatcher):
+    """The embedded mode: a pool of worker processes beside the API (never its event loop)."""
+
+    def __init__(self, settings: Settings, executor: Executor | None = None) -> None:
+        self.settings_values = settings.model_dump(mode="json")
+        self.executor = executor or ProcessPoolExecutor(max_workers=settings.worker_processes)
+
+    def enqueue(self, job_id: uuid.UUID) -> None:
+        self.executor.submit(run_job, str(job_id), self.settings_values)
+
+    def close(self) -> None:
+        self.executor.shutdown(wait=False, cancel_futures=False)
+
+
+class CeleryDispatcher(Dispatcher):
+    """Production: jobs go to Celery workers through the broker."""
+
+    def enqueue(self, job_id: uuid.UUID) -> None:
+        from .worker import analyse
+
+        analyse.delay(str(job_id))

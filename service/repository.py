@@ -1,0 +1,118 @@
+"""Every SQL statement of the service. Functions flush; the caller commits."""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Sequence
+from typing import Any
+
+from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+
+from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial, now
+
+
+def add(session: Session, row: Any) -> Any:
+    session.add(row)
+    session.flush()
+    return row
+
+
+def coach_by_key_digest(session: Session, digest: str) -> Coach | None:
+    statement = (
+        select(Coach)
+        .join(ApiKey, ApiKey.coach_id == Coach.id)
+        .where(ApiKey.digest == digest, ApiKey.revoked_at.is_(None))
+    )
+    return session.scalars(statement).first()
+
+
+def owned(session: Session, model: type[Any], coach_id: uuid.UUID, row_id: uuid.UUID) -> Any:
+    """The row of ``model`` with ``row_id`` if it belongs to ``coach_id``, else None."""
+    statement = select(model).where(model.id == row_id, model.coach_id == coach_id)
+    return session.scalars(statement).first()
+
+
+def list_owned(session: Session, model: type[Any], coach_id: uuid.UUID) -> Sequence[Any]:
+    statement = select(model).where(model.coach_id == coach_id).order_by(model.created_at)
+    return session.scalars(statement).all()
+
+
+def trial_by_idempotency_key(session: Session, coach_id: uuid.UUID, key: str) -> Trial | None:
+    statement = select(Trial).where(Trial.coach_id == coach_id, Trial.idempotency_key == key)
+    return session.scalars(statement).first()
+
+
+def ready_references(session: Session, coach_id: uuid.UUID, motion: str) -> Sequence[Reference]:
+    statement = select(Reference).where(
+        Reference.coach_id == coach_id, Reference.motion == motion, Reference.status == "ready"
+    )
+    return session.scalars(statement).all()
+
+
+def session_trials(session: Session, coach_id: uuid.UUID, session_id: uuid.UUID) -> Sequence[Trial]:
+    statement = (
+        select(Trial)
+        .where(Trial.coach_id == coach_id, Trial.session_id == session_id)
+        .order_by(Trial.created_at)
+    )
+    return session.scalars(statement).all()
+
+
+def job(session: Session, job_id: uuid.UUID) -> Job | None:
+    return session.get(Job, job_id)
+
+
+def claim_job(session: Session, job_id: uuid.UUID) -> bool:
+    """Move a queued (or abandoned running) job to running; False if another worker has it done."""
+    statement = (
+        update(Job)
+        .where(Job.id == job_id, Job.state.in_(("queued", "running")))
+        .values(state="running", attempts=Job.attempts + 1, updated_at=now())
+    )
+    result = session.execute(statement)
+    return bool(getattr(result, "rowcount", 0))
+
+
+def set_progress(session: Session, job_id: uuid.UUID, done: int, total: int) -> None:
+    session.execute(
+        update(Job)
+        .where(Job.id == job_id)
+        .values(progress_done=done, progress_total=total, updated_at=now())
+    )
+
+
+def unfinished_jobs(session: Session) -> Sequence[Job]:
+    return session.scalars(select(Job).where(Job.state.in_(("queued", "running")))).all()
+
+
+def trial(session: Session, trial_id: uuid.UUID) -> Trial | None:
+    return session.get(Trial, trial_id)
+
+
+def reference(session: Session, reference_id: uuid.UUID) -> Reference | None:
+    return session.get(Reference, reference_id)
+
+
+def api_key_rows(session: Session, coach_id: uuid.UUID) -> Sequence[ApiKey]:
+    return session.scalars(select(ApiKey).where(ApiKey.coach_id == coach_id)).all()
+
+
+__all__ = [
+    "Athlete",
+    "PracticeSession",
+    "add",
+    "api_key_rows",
+    "claim_job",
+    "coach_by_key_digest",
+    "job",
+    "list_owned",
+    "owned",
+    "ready_references",
+    "reference",
+    "session_trials",
+    "set_progress",
+    "trial",
+    "trial_by_idempotency_key",
+    "unfinished_jobs",
+]

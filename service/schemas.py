@@ -1,0 +1,135 @@
+"""Pydantic schemas of the HTTP API (separate from the ORM models)."""
+
+from __future__ import annotations
+
+import uuid
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class Problem(BaseModel):
+    type: str = Field(examples=["/problems/invalid"])
+    title: str = Field(examples=["Invalid input"])
+    status: int = Field(examples=[422])
+    detail: str = Field(examples=["unknown joint 'nose'"])
+    field: str | None = Field(None, examples=["keyframes.12.nose"])
+
+
+class CoachIn(BaseModel):
+    name: str = Field(min_length=1, max_length=200, examples=["Ann Coach"])
+
+
+class CoachOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+    id: uuid.UUID
+    name: str
+    created_at: datetime
+
+
+class NewCoachOut(BaseModel):
+    coach: CoachOut
+    api_key: str = Field(description="Shown once; only its hash is stored.")
+
+
+class AthleteIn(BaseModel):
+    name: str = Field(min_length=1, max_length=200, examples=["Sam"])
+    handed: Literal["right", "left"] | None = None
+
+
+class AthleteOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+    id: uuid.UUID
+    name: str
+    handed: str | None
+    created_at: datetime
+
+
+class SessionIn(BaseModel):
+    athlete_id: uuid.UUID
+    name: str = Field(min_length=1, max_length=200, examples=["Tuesday range"])
+
+
+class SessionOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+    id: uuid.UUID
+    athlete_id: uuid.UUID
+    name: str
+    created_at: datetime
+
+
+class JobOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+    id: uuid.UUID
+    kind: str
+    target_id: uuid.UUID
+    state: str
+    progress_done: int
+    progress_total: int
+    attempts: int
+    error: str | None
+    url: str | None = None
+
+
+class KeyFrameOut(BaseModel):
+    frame: int
+    thumbnail_url: str
+    labelled: bool
+
+
+class ReferenceOut(BaseModel):
+    id: uuid.UUID
+    name: str
+    motion: str
+    status: str
+    fps: float | None
+    width: int | None
+    height: int | None
+    n_frames: int | None
+    keyframes: list[KeyFrameOut]
+    events: dict[str, float] | None
+    error: str | None
+    created_at: datetime
+
+
+class LabelsIn(BaseModel):
+    keyframes: dict[str, dict[str, list[float] | None]] = Field(
+        examples=[{"12": {"head": [180.5, 96.0], "neck": [182.0, 130.5], "left_wrist": None}}],
+        description="Per key frame, joint name to [x, y] (full-resolution pixels) or null.",
+    )
+    events: dict[str, float] | None = Field(None, examples=[{"top": 121, "impact": 143}])
+
+
+class Accepted(BaseModel):
+    job: JobOut | None
+
+
+class ReferenceAccepted(Accepted):
+    reference: ReferenceOut
+
+
+class TrialOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+    id: uuid.UUID
+    athlete_id: uuid.UUID
+    session_id: uuid.UUID | None
+    reference_id: uuid.UUID
+    status: str
+    results: dict[str, Any] | None
+    error: str | None
+    created_at: datetime
+
+
+class TrialAccepted(Accepted):
+    trial: TrialOut
+
+
+class ReanalyseIn(BaseModel):
+    reference_id: uuid.UUID
+
+
+class ComparisonIn(BaseModel):
+    trial_ids: list[uuid.UUID] = Field(default_factory=list)
+    reference_ids: list[uuid.UUID] = Field(default_factory=list)
+    pose: Literal["top", "motion"] = "top"

@@ -1,0 +1,349 @@
+"""Use cases of the service. No FastAPI here: inputs are plain values and streams."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import secrets
+import uuid
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from coach_core.errors import CoachError, LabelError
+from coach_core.reference import load_reference, parse_labels, save_reference
+from coach_core.similarity import (
+    classical_mds,
+    dissimilarity_matrix,
+    order_type_distance,
+    pose_dissimilarity,
+    rank_inconsistency,
+)
+from coach_core.video import VideoInfo, probe_video
+
+from . import repository as repo
+from .errors import BadVideo, Conflict, Forbidden, Invalid, NotFound, TooLarge, UnsupportedMedia
+from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial
+from .settings import Settings
+from .storage import LocalStorage, StorageError
+
+VIDEO_TYPES = ("video/", "application/octet-stream")
+IMAGE_TYPES = ("image/png", "image/jpeg", "application/octet-stream")
+
+
+def digest(key: str) -> str:
+    return hashlib.sha256(key.encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class NewCoach:
+    coach: Coach
+    api_key: str
+
+
+def create_coach(
+    session: Session, settings: Settings, name: str, admin_token: str | None
+) -> NewCoach:
+    if settings.admin_token is not None and not secrets.compare_digest(
+        admin_token or "", settings.admin_token
+    ):
+        raise Forbidden("creating coaches needs the X-Admin-Token of this service")
+    coach = repo.add(session, Coach(name=name))
+    key = issue_key(session, coach)
+    return NewCoach(coach, key)
+
+
+def issue_key(session: Session, coach: Coach) -> str:
+    key = "vc_" + secrets.token_urlsafe(32)
+    repo.add(session, ApiKey(coach_id=coach.id, prefix=key[:10], digest=digest(key)))
+    return key
+
+
+def authenticate(session: Session, key: str | None) -> Coach:
+    from .errors import Unauthorised
+
+    if not key:
+        raise Unauthorised("send the coach's API key as 'Authorization: Bearer <key>'")
+    coach = repo.coach_by_key_digest(session, digest(key))
+    if coach is None:
+        raise Unauthorised("unknown or revoked API key")
+    return coach
+
+
+def get_owned(
+    session: Session, model: type[Any], coach: Coach, row_id: uuid.UUID, what: str
+) -> Any:
+    row = repo.owned(session, model, coach.id, row_id)
+    if row is None:
+        raise NotFound(f"no {what} {row_id}", field=f"{what}_id")
+    return row
+
+
+def create_athlete(session: Session, coach: Coach, name: str, handed: str | None) -> Athlete:
+    return repo.add(session, Athlete(coach_id=coach.id, name=name, handed=handed))
+
+
+def create_session(
+    session: Session, coach: Coach, athlete_id: uuid.UUID, name: str
+) -> PracticeSession:
+    get_owned(session, Athlete, coach, athlete_id, "athlete")
+    return repo.add(session, PracticeSession(coach_id=coach.id, athlete_id=athlete_id, name=name))
+
+
+# --- uploads ---------------------------------------------------------------------------------
+
+
+def _check_type(content_type: str | None, allowed: tuple[str, ...], field: str) -> None:
+    kind = (content_type or "").split(";")[0].strip().lower()
+    if not any(kind.startswith(a) for a in allowed):
+        raise UnsupportedMedia(
+            f"{field} has content type {kind or 'none'!r}; allowed: {', '.join(allowed)}",
+            field=field,
+        )
+
+
+def store_video(
+    storage: LocalStorage,
+    settings: Settings,
+    key: str,
+    chunks: Iterable[bytes],
+    content_type: str | None,
+) -> VideoInfo:
+    """Stream an upload to ``key`` and check it is a usable video; nothing is left on failure."""
+    _check_type(content_type, VIDEO_TYPES, "video")
+    try:
+        storage.write_stream(key, chunks, limit=settings.max_upload_bytes)
+    except StorageError:
+        raise TooLarge(
+            f"video is larger than the limit of {settings.max_upload_bytes} bytes", field="video"
+        ) from None
+    try:
+        return probe_video(
+            storage.path(key),
+            max_duration_s=settings.max_video_seconds,
+            max_pixels=settings.max_video_pixels,
+        )
+    except CoachError as error:
+        storage.delete(key)
+        raise BadVideo(error.message, field="video") from None
+
+
+def store_image(
+    storage: LocalStorage, key: str, chunks: Iterable[bytes], content_type: str | None
+) -> None:
+    import cv2
+
+    _check_type(content_type, IMAGE_TYPES, "background")
+    storage.write_stream(key, chunks, limit=50 * 1024 * 1024)
+    if cv2.imread(str(storage.path(key)), cv2.IMREAD_COLOR) is None:
+        storage.delete(key)
+        raise Invalid("background is not a readable PNG or JPEG image", field="background")
+
+
+def create_reference(
+    session: Session,
+    storage: LocalStorage,
+    settings: Settings,
+    coach: Coach,
+    *,
+    name: str,
+    motion: str,
+    video: Iterable[bytes],
+    video_type: str | None,
+    background: Iterable[bytes] | None = None,
+    background_type: str | None = None,
+) -> tuple[Reference, Job]:
+    reference_id = uuid.uuid4()
+    base = f"coaches/{coach.id}/references/{reference_id}"
+    written: list[str] = []
+    try:
+        info = store_video(storage, settings, f"{base}/video.mp4", video, video_type)
+        written.append(f"{base}/video.mp4")
+        background_key = None
+        if background is not None:
+            background_key = f"{base}/background.png"
+            store_image(storage, background_key, background, background_type)
+            written.append(background_key)
+        reference = repo.add(
+            session,
+            Reference(
+                id=reference_id, coach_id=coach.id, name=name, motion=motion,
+                video_key=f"{base}/video.mp4", background_key=background_key,
+                folder_key=f"{base}/model", fps=info.fps, width=info.width,
+                height=info.height, n_frames=info.n_frames,
+            ),
+        )  # fmt: skip
+        job = repo.add(
+            session, Job(coach_id=coach.id, kind="propose_keyframes", target_id=reference.id)
+        )
+    except BaseException:
+        session.rollback()
+        for key in written:
+            storage.delete(key)
+        storage.delete(base)
+        raise
+    return reference, job
+
+
+def set_labels(
+    session: Session, coach: Coach, reference_id: uuid.UUID, document: dict[str, Any]
+) -> tuple[Reference, Job]:
+    reference = get_owned(session, Reference, coach, reference_id, "reference")
+    if reference.status not in ("labelling", "ready", "failed") or not reference.keyframes:
+        raise Conflict(
+            f"reference {reference_id} is {reference.status}: its key frames are not proposed yet"
+        )
+    try:
+        parse_labels(
+            {"keyframes": document.get("keyframes")},
+            size=(reference.width, reference.height),
+            keyframes=reference.keyframes,
+        )
+    except LabelError as error:
+        raise Invalid(error.message, field=error.field) from None
+    events = document.get("events") or {}
+    for name, frame in events.items():
+        if not isinstance(frame, int | float) or not 0 <= frame <= (reference.n_frames or 0) - 1:
+            raise Invalid(
+                f"event {name!r} must be a frame number in the clip", field=f"events.{name}"
+            )
+    labelled = document.get("keyframes") or {}
+    missing = [k for k in reference.keyframes if str(k) not in labelled]
+    reference.labels = {"keyframes": labelled}
+    reference.events = {k: float(v) for k, v in events.items()} or None
+    if missing:
+        reference.status = "labelling"
+        session.flush()
+        return reference, None  # type: ignore[return-value]
+    reference.status = "tracking"
+    session.flush()
+    job = repo.add(session, Job(coach_id=coach.id, kind="track_reference", target_id=reference.id))
+    return reference, job
+
+
+def create_trial(
+    session: Session,
+    storage: LocalStorage,
+    settings: Settings,
+    coach: Coach,
+    *,
+    athlete_id: uuid.UUID,
+    reference_id: uuid.UUID,
+    session_id: uuid.UUID | None,
+    video: Iterable[bytes],
+    video_type: str | None,
+    idempotency_key: str | None,
+) -> tuple[Trial, Job | None, bool]:
+    """Store a trial and its job; returns (trial, job, created). A repeated idempotency key
+    returns the first trial and created False."""
+    if idempotency_key:
+        existing = repo.trial_by_idempotency_key(session, coach.id, idempotency_key)
+        if existing is not None:
+            return existing, None, False
+    get_owned(session, Athlete, coach, athlete_id, "athlete")
+    if session_id is not None:
+        practice = get_owned(session, PracticeSession, coach, session_id, "session")
+        if practice.athlete_id != athlete_id:
+            raise Invalid("the session belongs to another athlete", field="session_id")
+    reference = get_owned(session, Reference, coach, reference_id, "reference")
+    if reference.status != "ready":
+        raise Conflict(
+            f"reference {reference_id} is {reference.status}, not ready", field="reference_id"
+        )
+    trial_id = uuid.uuid4()
+    key = f"coaches/{coach.id}/trials/{trial_id}/video.mp4"
+    try:
+        store_video(storage, settings, key, video, video_type)
+        trial = repo.add(
+            session,
+            Trial(
+                id=trial_id, coach_id=coach.id, athlete_id=athlete_id, session_id=session_id,
+                reference_id=reference_id, idempotency_key=idempotency_key, video_key=key,
+            ),
+        )  # fmt: skip
+        job = repo.add(session, Job(coach_id=coach.id, kind="analyse_trial", target_id=trial.id))
+    except BaseException:
+        session.rollback()
+        storage.delete(f"coaches/{coach.id}/trials/{trial_id}")
+        raise
+    return trial, job, True
+
+
+def reanalyse(session: Session, coach: Coach, trial_id: uuid.UUID, reference_id: uuid.UUID) -> Job:
+    trial = get_owned(session, Trial, coach, trial_id, "trial")
+    reference = get_owned(session, Reference, coach, reference_id, "reference")
+    if reference.status != "ready":
+        raise Conflict(
+            f"reference {reference_id} is {reference.status}, not ready", field="reference_id"
+        )
+    if trial.status in ("queued", "processing"):
+        raise Conflict(f"trial {trial_id} is still {trial.status}")
+    trial.reference_id = reference.id
+    trial.status = "queued"
+    session.flush()
+    return repo.add(session, Job(coach_id=coach.id, kind="analyse_trial", target_id=trial.id))
+
+
+# --- comparisons ---------------------------------------------------------------------------
+
+
+def compare(
+    session: Session, storage: LocalStorage, coach: Coach, trial_ids: list[uuid.UUID],
+    reference_ids: list[uuid.UUID], pose: str,
+) -> dict[str, Any]:  # fmt: skip
+    """Dissimilarity matrices (eq. 6.1 and the order-type distance), MDS, rank inconsistency."""
+    from coach_core.backswing import pose_at
+
+    items: list[tuple[str, dict[str, Any]]] = []
+    for trial_id in trial_ids:
+        trial = get_owned(session, Trial, coach, trial_id, "trial")
+        if trial.status != "done" or not trial.joints_key:
+            raise Conflict(f"trial {trial_id} has no results yet", field="trial_ids")
+        items.append((f"trial:{trial_id}", _joints(storage, trial.joints_key)))
+    for reference_id in reference_ids:
+        reference = get_owned(session, Reference, coach, reference_id, "reference")
+        if reference.status != "ready" or not reference.joints_key:
+            raise Conflict(f"reference {reference_id} is not ready", field="reference_ids")
+        items.append((f"reference:{reference_id}", _joints(storage, reference.joints_key)))
+    if len(items) < 3:
+        raise Invalid(
+            "a comparison needs at least 3 trials and references in all", field="trial_ids"
+        )
+    if pose == "top":
+        from coach_core.events import detect_golf_events
+
+        shapes = []
+        for name, joints in items:
+            try:
+                top = detect_golf_events(joints["joints"], joints["fps"]).frames["top"]
+            except CoachError as error:
+                raise Invalid(f"{name}: {error.message}", field="pose") from None
+            shapes.append(pose_at(joints["joints"], top))
+        metric = dissimilarity_matrix(shapes, pose_dissimilarity)
+        qualitative = dissimilarity_matrix(shapes, order_type_distance)
+    else:
+        from coach_core.similarity import motion_dissimilarity, qualitative_motion_distance
+
+        motions = [j["joints"] for _, j in items]
+        metric = dissimilarity_matrix(motions, lambda a, b: motion_dissimilarity(a, b)[0])
+        qualitative = dissimilarity_matrix(motions, qualitative_motion_distance)
+    coordinates = classical_mds(np.sqrt(metric))
+    return {
+        "items": [name for name, _ in items],
+        "pose": pose,
+        "dissimilarity": np.round(metric, 6).tolist(),
+        "order_type_distance": np.round(qualitative, 3).tolist(),
+        "mds": np.round(coordinates, 5).tolist(),
+        "rank_inconsistency": round(rank_inconsistency(metric, qualitative), 4),
+    }
+
+
+def _joints(storage: LocalStorage, key: str) -> dict[str, Any]:
+    document = json.loads(storage.path(key).read_text())
+    return {"joints": np.asarray(document["joints"], dtype=float), "fps": float(document["fps"])}
+
+
+__all__ = ["load_reference", "save_reference"]

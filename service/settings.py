@@ -1,0 +1,36 @@
+"""Service settings, read from the environment (prefix ``COACH_``).
+
+The defaults are the embedded mode: a SQLite file and a storage folder under ``./coach-data``,
+and an in-process worker pool. Production sets ``COACH_DATABASE_URL`` (PostgreSQL),
+``COACH_WORKER=celery`` and ``COACH_BROKER_URL`` (Redis).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="COACH_", extra="ignore")
+
+    database_url: str = "sqlite:///./coach-data/coach.db"
+    storage_dir: Path = Path("./coach-data/storage")
+    worker: Literal["inprocess", "celery"] = "inprocess"
+    worker_processes: int = Field(1, ge=1, le=64)
+    broker_url: str = "redis://127.0.0.1:6379/0"
+    admin_token: str | None = None
+    max_upload_bytes: int = Field(200 * 1024 * 1024, ge=1)
+    max_video_seconds: float = Field(120.0, gt=0)
+    max_video_pixels: int = Field(1920 * 1080, ge=1)
+    working_max_side: int = Field(640, ge=64)
+    public_url: str = "http://127.0.0.1:8000"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

@@ -1,0 +1,214 @@
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from fastapi.testclient import TestClient
+
+from coach_core.skeleton import JOINT_NAMES
+
+from ..conftest import pck
+
+
+def upload_reference(
+    client: TestClient, headers: dict[str, str], clips: dict[str, Any]
+) -> dict[str, Any]:
+    path: Path = clips["folder"] / "reference.mp4"
+    with path.open("rb") as handle:
+        response = client.post(
+            "/v1/references", headers=headers, data={"name": "model swing", "motion": "golf"},
+            files={"video": ("reference.mp4", handle, "video/mp4")},
+        )  # fmt: skip
+    assert response.status_code == 202, response.text
+    return response.json()
+
+
+def label_from_truth(
+    client: TestClient, headers: dict[str, str], reference: dict[str, Any], truth: np.ndarray
+) -> dict[str, Any]:
+    labels = {
+        str(k["frame"]): {
+            n: [float(v) for v in truth[k["frame"]][i]] for i, n in enumerate(JOINT_NAMES)
+        }
+        for k in reference["keyframes"]
+    }
+    response = client.put(
+        f"/v1/references/{reference['id']}/labels", headers=headers, json={"keyframes": labels}
+    )
+    assert response.status_code == 202, response.text
+    return response.json()
+
+
+def ready_reference(
+    client: TestClient, headers: dict[str, str], clips: dict[str, Any]
+) -> dict[str, Any]:
+    created = upload_reference(client, headers, clips)
+    reference = client.get(f"/v1/references/{created['reference']['id']}", headers=headers).json()
+    assert reference["status"] == "labelling", reference
+    labelled = label_from_truth(client, headers, reference, clips["reference"].joints)
+    reference = client.get(f"/v1/references/{labelled['reference']['id']}", headers=headers).json()
+    assert reference["status"] == "ready", reference
+    return reference
+
+
+def athlete_and_session(client: TestClient, headers: dict[str, str]) -> tuple[str, str]:
+    athlete = client.post("/v1/athletes", headers=headers, json={"name": "Sam"}).json()
+    practice = client.post(
+        "/v1/sessions", headers=headers, json={"athlete_id": athlete["id"], "name": "range"}
+    )
+    assert practice.status_code == 201, practice.text
+    return athlete["id"], practice.json()["id"]
+
+
+def upload_trial(client, headers, clips, athlete_id, reference_id, session_id=None, key=None):  # type: ignore[no-untyped-def]
+    path: Path = clips["folder"] / "trial.mp4"
+    extra = {"Idempotency-Key": key} if key else {}
+    data = {"athlete_id": athlete_id, "reference_id": reference_id}
+    if session_id:
+        data["session_id"] = session_id
+    with path.open("rb") as handle:
+        return client.post(
+            "/v1/trials", headers={**headers, **extra}, data=data,
+            files={"video": ("trial.mp4", handle, "video/mp4")},
+        )  # fmt: skip
+
+
+def test_reference_and_trial_workflow_end_to_end(client: TestClient, coach_headers, clips):
+    reference = ready_reference(client, coach_headers, clips)
+    thumb = client.get(reference["keyframes"][0]["thumbnail_url"], headers=coach_headers)
+    assert thumb.status_code == 200 and thumb.headers["content-type"] == "image/png"
+    athlete_id, session_id = athlete_and_session(client, coach_headers)
+    response = upload_trial(client, coach_headers, clips, athlete_id, reference["id"], session_id)
+    assert response.status_code == 202, response.text
+    accepted = response.json()
+    job = client.get(accepted["job"]["url"], headers=coach_headers).json()
+    assert job["state"] == "done" and job["progress_done"] == job["progress_total"] > 0
+    trial = client.get(f"/v1/trials/{accepted['trial']['id']}", headers=coach_headers).json()
+    assert trial["status"] == "done", trial
+    results = trial["results"]
+    assert results["tracking"]["frames"] == clips["trial"].joints.shape[0]
+    events = results["assessment"]["events"]["seconds"]
+    for name in ("top", "impact"):
+        # Small clip, background estimated: the engine's timing is measured in bench/.
+        assert abs(events[name] - clips["trial"].events[name]) < 4.0 / 30
+    assert results["assessment"]["similarity"]["ranking"][0]["reference"] == reference["id"]
+
+
+def test_tracked_joints_match_the_truth(client: TestClient, coach_headers, clips, settings):
+    import json
+
+    reference = ready_reference(client, coach_headers, clips)
+    athlete_id, _ = athlete_and_session(client, coach_headers)
+    accepted = upload_trial(client, coach_headers, clips, athlete_id, reference["id"]).json()
+    from service.db import Database
+    from service.models import Trial
+
+    database = Database(settings.database_url)
+    with database.session_scope() as session:
+        key = session.get(Trial, __import__("uuid").UUID(accepted["trial"]["id"])).joints_key
+    database.engine.dispose()
+    joints = np.asarray(json.loads((settings.storage_dir / key).read_text())["joints"])
+    assert pck(joints, clips["trial"].joints, 0.2) >= 0.9
+
+
+def test_idempotency_key_returns_the_first_trial(client: TestClient, coach_headers, clips):
+    reference = ready_reference(client, coach_headers, clips)
+    athlete_id, _ = athlete_and_session(client, coach_headers)
+    first = upload_trial(client, coach_headers, clips, athlete_id, reference["id"], key="upload-1")
+    again = upload_trial(client, coach_headers, clips, athlete_id, reference["id"], key="upload-1")
+    assert first.status_code == 202 and again.status_code == 200
+    assert first.json()["trial"]["id"] == again.json()["trial"]["id"]
+    assert again.json()["job"] is None
+
+
+def test_another_coach_sees_404_for_foreign_ids(client: TestClient, coach_headers, clips):
+    reference = ready_reference(client, coach_headers, clips)
+    other = client.post("/v1/coaches", json={"name": "Bob"}).json()["api_key"]
+    response = client.get(
+        f"/v1/references/{reference['id']}", headers={"Authorization": f"Bearer {other}"}
+    )
+    assert response.status_code == 404
+    body = response.json()
+    assert body["status"] == 404 and body["field"] == "reference_id"
+    assert response.headers["content-type"].startswith("application/problem+json")
+
+
+def test_missing_or_wrong_key_is_401(client: TestClient):
+    assert client.get("/v1/athletes").status_code == 401
+    response = client.get("/v1/athletes", headers={"Authorization": "Bearer vc_nope"})
+    assert response.status_code == 401 and response.json()["title"] == "Missing or unknown API key"
+
+
+def test_bad_uploads_get_problems_and_leave_nothing(
+    client: TestClient, coach_headers, clips, settings, tmp_path
+):
+    storage = settings.storage_dir
+    before = sorted(p for p in storage.rglob("*") if p.is_file())
+    cases = [
+        (b"these are not frames", "video/mp4", 422, "/problems/bad-video"),
+        (b"hello", "text/plain", 415, "/problems/unsupported-media-type"),
+        (
+            (clips["folder"] / "reference.mp4").read_bytes()[:3000],
+            "video/mp4",
+            422,
+            "/problems/bad-video",
+        ),
+    ]
+    for content, kind, status, problem in cases:
+        response = client.post(
+            "/v1/references", headers=coach_headers, data={"name": "x"},
+            files={"video": ("clip.mp4", content, kind)},
+        )  # fmt: skip
+        assert response.status_code == status, response.text
+        assert response.json()["type"] == problem and response.json()["field"] == "video"
+    assert sorted(p for p in storage.rglob("*") if p.is_file()) == before
+    assert client.get("/v1/references", headers=coach_headers).json() == []
+
+
+def test_trial_against_a_reference_that_is_not_ready_is_409(
+    client: TestClient, coach_headers, clips
+):
+    created = upload_reference(client, coach_headers, clips)
+    athlete_id, _ = athlete_and_session(client, coach_headers)
+    response = upload_trial(client, coach_headers, clips, athlete_id, created["reference"]["id"])
+    assert response.status_code == 409
+    assert response.json()["field"] == "reference_id"
+
+
+def test_labels_with_unknown_joints_or_outside_points_are_422(
+    client: TestClient, coach_headers, clips
+):
+    created = upload_reference(client, coach_headers, clips)
+    reference_id = created["reference"]["id"]
+    frame = str(
+        client.get(f"/v1/references/{reference_id}", headers=coach_headers).json()["keyframes"][0][
+            "frame"
+        ]
+    )
+    for joints, field in (
+        ({"nose": [1, 1]}, f"keyframes.{frame}.nose"),
+        ({"head": [999, 5]}, f"keyframes.{frame}.head"),
+    ):
+        response = client.put(
+            f"/v1/references/{reference_id}/labels",
+            headers=coach_headers,
+            json={"keyframes": {frame: joints}},
+        )
+        assert response.status_code == 422, response.text
+        assert response.json()["field"] == field
+    # Nothing was stored: the reference still waits for labels.
+    assert (
+        client.get(f"/v1/references/{reference_id}", headers=coach_headers).json()["status"]
+        == "labelling"
+    )
+
+
+def test_validation_errors_are_problem_documents(client: TestClient, coach_headers):
+    response = client.post("/v1/athletes", headers=coach_headers, json={"name": ""})
+    assert response.status_code == 422
+    assert response.json()["field"] == "name"
+    response = client.post(
+        "/v1/sessions", headers=coach_headers, json={"athlete_id": "not-a-uuid", "name": "x"}
+    )
+    assert response.status_code == 422 and response.json()["field"] == "athlete_id"
