@@ -21,7 +21,9 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.dispatcher = dispatcher or (
-            CeleryDispatcher() if settings.worker == "celery" else InProcessDispatcher(settings)
+            CeleryDispatcher(settings)
+            if settings.worker == "celery"
+            else InProcessDispatcher(settings)
         )
         if settings.worker == "inprocess" and dispatcher is None:
             # Jobs a previous run left queued or running are picked up again.

@@ -231,9 +231,17 @@ class InProcessDispatcher(Dispatcher):
 
 
 class CeleryDispatcher(Dispatcher):
-    """Production: jobs go to Celery workers through the broker."""
+    """Production: jobs go to Celery workers through the broker (by task name, so the API
+    process never imports the worker's configuration)."""
+
+    def __init__(self, settings: Settings) -> None:
+        from celery import Celery
+
+        self.queue = settings.queue
+        self.client = Celery("virtual_coach", broker=settings.broker_url)
+        self.client.conf.broker_transport_options = {
+            "visibility_timeout": settings.visibility_timeout_s
+        }
 
     def enqueue(self, job_id: uuid.UUID) -> None:
-        from .worker import analyse
-
-        analyse.delay(str(job_id))
+        self.client.send_task("virtual_coach.run_job", args=[str(job_id)], queue=self.queue)

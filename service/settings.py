@@ -23,6 +23,9 @@ class Settings(BaseSettings):
     worker: Literal["inprocess", "celery"] = "inprocess"
     worker_processes: int = Field(1, ge=1, le=64)
     broker_url: str = "redis://127.0.0.1:6379/0"
+    queue: str = "virtual-coach"
+    #: Seconds before the broker hands an unacknowledged job (its worker died) to another.
+    visibility_timeout_s: int = Field(3600, ge=1)
     admin_token: str | None = None
     max_upload_bytes: int = Field(200 * 1024 * 1024, ge=1)
     max_video_seconds: float = Field(120.0, gt=0)

@@ -1,0 +1,214 @@
+"""Real processes: the service under uvicorn with its embedded worker pool, and Celery workers
+on the machine's Redis and PostgreSQL, one of them killed mid-job."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+import sqlalchemy as sa
+from alembic import command
+
+from coach_core.skeleton import JOINT_NAMES
+from coach_core.synthetic import write_clip
+
+from .conftest import POSTGRES_ADMIN, ROOT, alembic_config
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_for(predicate, timeout: float, what: str):  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.25)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def start(args: list[str], env: dict[str, str], log: Path) -> subprocess.Popen[bytes]:
+    with log.open("wb") as handle:  # the child keeps its own copy of the descriptor
+        return subprocess.Popen(args, cwd=ROOT, env=env, stdout=handle, stderr=subprocess.STDOUT,
+                                start_new_session=True)  # fmt: skip
+
+
+def stop(process: subprocess.Popen[bytes], sig: int = signal.SIGTERM) -> None:
+    if process.poll() is None:
+        os.killpg(process.pid, sig)
+        try:
+            process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+
+
+def serve(env: dict[str, str], tmp_path: Path) -> tuple[subprocess.Popen[bytes], str]:
+    port = free_port()
+    process = start(
+        [sys.executable, "-m", "service", "--port", str(port)], env, tmp_path / "api.log"
+    )
+    base = f"http://127.0.0.1:{port}"
+
+    def healthy() -> bool:
+        try:
+            return httpx.get(f"{base}/health", timeout=1.0).status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    wait_for(healthy, 60, "the API to answer")
+    return process, base
+
+
+def make_reference(base: str, headers: dict[str, str], path: Path, truth: np.ndarray) -> str:
+    with path.open("rb") as handle:
+        created = httpx.post(f"{base}/v1/references", headers=headers, data={"name": "model"},
+                             files={"video": ("r.mp4", handle, "video/mp4")}, timeout=60).json()  # fmt: skip
+    reference_id = created["reference"]["id"]
+    job_url = created["job"]["url"]
+    wait_for(
+        lambda: httpx.get(job_url, headers=headers).json()["state"] == "done", 120, "key frames"
+    )
+    reference = httpx.get(f"{base}/v1/references/{reference_id}", headers=headers).json()
+    labels = {
+        str(k["frame"]): {
+            n: [float(v) for v in truth[k["frame"]][i]] for i, n in enumerate(JOINT_NAMES)
+        }
+        for k in reference["keyframes"]
+    }
+    response = httpx.put(f"{base}/v1/references/{reference_id}/labels", headers=headers,
+                         json={"keyframes": labels}, timeout=60)  # fmt: skip
+    assert response.status_code == 202, response.text
+    wait_for(lambda: httpx.get(f"{base}/v1/references/{reference_id}", headers=headers).json()["status"] == "ready",
+             120, "the reference to be ready")  # fmt: skip
+    return reference_id
+
+
+def upload_trial(
+    base: str, headers: dict[str, str], path: Path, athlete: str, reference: str
+) -> dict[str, Any]:
+    with path.open("rb") as handle:
+        response = httpx.post(f"{base}/v1/trials", headers=headers,
+                              data={"athlete_id": athlete, "reference_id": reference},
+                              files={"video": ("t.mp4", handle, "video/mp4")}, timeout=60)  # fmt: skip
+    assert response.status_code == 202, response.text
+    return response.json()
+
+
+@pytest.fixture(scope="module")
+def swing_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    folder = tmp_path_factory.mktemp("process_clips")
+    reference = write_clip(folder / "reference.mp4", motion="golf", width=240, height=320, seed=1)
+    trial = write_clip(folder / "trial.mp4", motion="golf", width=240, height=320, seed=2)
+    long = write_clip(folder / "long.mp4", motion="golf", width=240, height=320, seed=3,
+                      duration_s=12.0, loop=True)  # fmt: skip
+    return {"folder": folder, "reference": reference, "trial": trial, "long": long}
+
+
+def test_uvicorn_with_the_embedded_worker_pool(tmp_path: Path, swing_files):
+    env = {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
+           "COACH_STORAGE_DIR": str(tmp_path / "storage"), "COACH_WORKING_MAX_SIDE": "320"}  # fmt: skip
+    process, base = serve(env, tmp_path)
+    try:
+        key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
+        headers = {"Authorization": f"Bearer {key}"}
+        folder = swing_files["folder"]
+        reference = make_reference(
+            base, headers, folder / "reference.mp4", swing_files["reference"].joints
+        )
+        athlete = httpx.post(f"{base}/v1/athletes", headers=headers, json={"name": "Sam"}).json()[
+            "id"
+        ]
+        accepted = upload_trial(base, headers, folder / "trial.mp4", athlete, reference)
+        trial_url = f"{base}/v1/trials/{accepted['trial']['id']}"
+        trial = wait_for(lambda: (t := httpx.get(trial_url, headers=headers).json())["status"] == "done" and t,
+                         120, "the trial")  # fmt: skip
+        assert trial["results"]["assessment"]["tempo"]["ratio"] > 2.0
+    finally:
+        stop(process)
+
+
+@pytest.fixture
+def postgres_url() -> Any:
+    name = f"coach_celery_{uuid.uuid4().hex[:10]}"
+    admin = sa.create_engine(POSTGRES_ADMIN, isolation_level="AUTOCOMMIT")
+    with admin.connect() as connection:
+        connection.execute(sa.text(f'CREATE DATABASE "{name}"'))
+    url = f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
+    command.upgrade(alembic_config(url), "head")
+    yield url
+    with admin.connect() as connection:
+        connection.execute(sa.text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+    admin.dispose()
+
+
+def celery_env(tmp_path: Path, database_url: str) -> dict[str, str]:
+    return {
+        **os.environ,
+        "COACH_DATABASE_URL": database_url,
+        "COACH_STORAGE_DIR": str(tmp_path / "storage"),
+        "COACH_WORKER": "celery",
+        "COACH_BROKER_URL": "redis://127.0.0.1:6379/0",
+        "COACH_QUEUE": f"test-{uuid.uuid4().hex[:8]}",
+        "COACH_VISIBILITY_TIMEOUT_S": "5",
+        "COACH_WORKING_MAX_SIDE": "320",
+    }
+
+
+def start_worker(env: dict[str, str], log: Path) -> subprocess.Popen[bytes]:
+    return start([sys.executable, "-m", "celery", "-A", "service.worker", "worker", "--pool=solo",
+                  "--concurrency=1", "--loglevel=INFO", "--without-gossip", "--without-mingle"],
+                 env, log)  # fmt: skip
+
+
+def test_celery_worker_killed_mid_job_still_completes_the_trial_once(
+    tmp_path: Path, postgres_url, swing_files
+):
+    env = celery_env(tmp_path, postgres_url)
+    worker = start_worker(env, tmp_path / "worker1.log")
+    process, base = serve(env, tmp_path)
+    try:
+        key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
+        headers = {"Authorization": f"Bearer {key}"}
+        folder = swing_files["folder"]
+        reference = make_reference(
+            base, headers, folder / "reference.mp4", swing_files["reference"].joints
+        )
+        athlete = httpx.post(f"{base}/v1/athletes", headers=headers, json={"name": "Sam"}).json()[
+            "id"
+        ]
+        accepted = upload_trial(base, headers, folder / "long.mp4", athlete, reference)
+        job_url = accepted["job"]["url"]
+        wait_for(lambda: httpx.get(job_url, headers=headers).json()["progress_done"] >= 20, 120,
+                 "the job to be under way")  # fmt: skip
+        stop(worker, signal.SIGKILL)  # the worker dies mid-job
+        assert httpx.get(job_url, headers=headers).json()["state"] == "running"
+        worker = start_worker(env, tmp_path / "worker2.log")
+        job = wait_for(lambda: (j := httpx.get(job_url, headers=headers).json())["state"] == "done" and j,
+                       240, "the retried job")  # fmt: skip
+        assert job["attempts"] >= 2
+        trial = httpx.get(f"{base}/v1/trials/{accepted['trial']['id']}", headers=headers).json()
+        assert trial["status"] == "done"
+        assert trial["results"]["tracking"]["frames"] == swing_files["long"].joints.shape[0]
+        engine = sa.create_engine(postgres_url)
+        with engine.connect() as connection:
+            trials = connection.execute(sa.text("select count(*) from trial")).scalar_one()
+        engine.dispose()
+        assert trials == 1
+    finally:
+        stop(process)
+        stop(worker)
