@@ -54,10 +54,12 @@ def install_handlers(app: Any) -> None:
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, error: RequestValidationError) -> JSONResponse:
         first = error.errors()[0] if error.errors() else {"loc": [], "msg": "invalid request"}
-        location = [
-            str(p) for p in first.get("loc", []) if p not in ("body", "query", "path", "header")
-        ]
-        field = ".".join(location) or None
+        parts = list(first.get("loc", []))
+        if first.get("type") == "json_invalid":
+            parts = ["body"]  # the location's number is a character offset, not a field
+        else:
+            parts = [p for p in parts if p not in ("body", "query", "path", "header")]
+        field = ".".join(str(p) for p in parts) or None
         return problem_response(
             422, "/problems/invalid", "Invalid input", str(first.get("msg")), field
         )
