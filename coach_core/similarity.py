@@ -330,3 +330,80 @@ def compare_to_references(
     else:
         difference = explain_difference(trial, references[nearest], phases)
     return Comparison(measure, ranking, rank, difference)
+
+
+# --- many references at once --------------------------------------------------------------
+
+
+def shape_vector(points: FloatArray) -> NDArray[np.complex128]:
+    """A point set as a centred, unit-norm complex vector (x + iy per point).
+
+    For such vectors a and b, eq. 6.1 with both sets at unit size is ``1 - |<a, b>|^2``: the
+    best rotation and scale of b onto a are the phase and modulus of their inner product. This
+    turns comparing one shape with many into one complex matrix-vector product.
+    """
+    p = _points(points, "points")
+    z = p[:, 0] + 1j * p[:, 1]
+    z = z - z.mean()
+    norm = np.linalg.norm(z)
+    if norm <= 0:
+        raise InvalidInputError("a point set of zero size cannot be compared", field="points")
+    return np.asarray(z / norm)
+
+
+def bank_dissimilarities(query: FloatArray, bank: NDArray[np.complex128]) -> FloatArray:
+    """Eq. 6.1 between one point set and every row of a bank of shape vectors.
+
+    Parameters
+    ----------
+    query : ndarray of shape (n, 2) (or (..., 2), flattened)
+    bank : ndarray of shape (m, n), complex
+        Rows made by :func:`shape_vector`.
+
+    Returns
+    -------
+    ndarray of shape (m,)
+        The same values as :func:`pose_dissimilarity` gives pair by pair.
+    """
+    q = shape_vector(query)
+    b = np.asarray(bank)
+    if b.ndim != 2 or b.shape[1] != q.size:
+        raise InvalidInputError(f"bank must have shape (m, {q.size}), got {b.shape}", field="bank")
+    return np.asarray(np.clip(1.0 - np.abs(b.conj() @ q) ** 2, 0.0, None))
+
+
+def motion_signature(
+    joints: FloatArray, marks: Sequence[float], samples: Sequence[int] = (8, 4, 4)
+) -> FloatArray:
+    """A motion resampled phase by phase, so that motions of any tempo line up pose for pose.
+
+    Parameters
+    ----------
+    joints : ndarray of shape (n_frames, 15, 2)
+    marks : sequence of float
+        Sub-frame event times bounding the phases, ascending (for golf: address, top, impact,
+        finish).
+    samples : sequence of int
+        Evenly spaced samples per phase (``len(marks) - 1`` entries); the last mark is added.
+
+    Returns
+    -------
+    ndarray of shape (sum(samples) + 1, 15, 2)
+    """
+    j = check_joints(joints, "joints", 2)
+    m = [float(v) for v in marks]
+    if len(m) != len(samples) + 1 or any(b <= a for a, b in itertools.pairwise(m)):
+        raise InvalidInputError(
+            f"marks must be {len(samples) + 1} ascending times, got {m}", field="marks"
+        )
+    times = [
+        np.linspace(a, b, k, endpoint=False)
+        for (a, b), k in zip(itertools.pairwise(m), samples, strict=True)
+    ]
+    t = np.concatenate([*times, [m[-1]]])
+    frames = np.arange(j.shape[0], dtype=np.float64)
+    out = np.empty((t.size, j.shape[1], 2))
+    for joint in range(j.shape[1]):
+        for axis in range(2):
+            out[:, joint, axis] = np.interp(t, frames, j[:, joint, axis])
+    return out

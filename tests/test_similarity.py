@@ -143,3 +143,34 @@ def test_compare_ranks_references_and_names_the_arms():
     assert qualitative.ranking[-1][0] in ("high", "low")
     with pytest.raises(InvalidInputError, match="measure"):
         compare_to_references(trial, references, measure="cosine")
+
+
+def test_bank_dissimilarities_agree_with_the_pairwise_measure():
+    from coach_core.similarity import bank_dissimilarities, shape_vector
+
+    rng = np.random.default_rng(9)
+    query = rng.normal(size=(15, 2))
+    shapes = [query + s * rng.normal(size=(15, 2)) for s in (0.0, 0.05, 0.2, 1.0)]
+    shapes.append(3.0 * query @ rotation(0.4).T + [5.0, 1.0])
+    bank = np.stack([shape_vector(s) for s in shapes])
+    fast = bank_dissimilarities(query, bank)
+    slow = [pose_dissimilarity(query, s) for s in shapes]
+    np.testing.assert_allclose(fast, slow, atol=1e-12)
+    assert fast[0] == pytest.approx(0.0, abs=1e-12) and fast[-1] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_motion_signature_removes_tempo():
+    from coach_core.similarity import motion_signature
+
+    def signature(top: float, tempo: float) -> np.ndarray:
+        swing = SwingParams(top_angle=top, backswing_s=0.75 * tempo, downswing_s=0.25 * tempo)
+        events = swing.events_s()
+        marks = [events[n] * 30.0 for n in ("address", "top", "impact", "finish")]
+        return motion_signature(_swing(top, tempo), marks)
+
+    same = pose_dissimilarity(signature(160.0, 1.0), signature(160.0, 1.4))
+    other = pose_dissimilarity(signature(160.0, 1.0), signature(120.0, 1.0))
+    # (the synthetic follow-through leaves impact at a tempo-dependent speed, so not quite 0)
+    assert same < 0.2 * other
+    with pytest.raises(InvalidInputError, match="ascending"):
+        motion_signature(_swing(160.0), [10.0, 5.0, 20.0, 30.0])
