@@ -14,7 +14,13 @@ from .backswing import Metric, backswing_metrics, pose_at
 from .errors import InvalidInputError
 from .events import SwingEvents, ViewEstimate, detect_golf_events, detect_view, transfer_events
 from .pace import Alignment, align, check_joints, hand_height, keyframe_progress, phase_speeds
-from .similarity import Comparison, compare_to_references, explain_difference
+from .similarity import (
+    Comparison,
+    compare_to_references,
+    explain_difference,
+    motion_signature,
+    shape_vector,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -214,3 +220,18 @@ def assess(
         similarity=similarity,
         top_similarity=top_similarity,
     )
+
+
+def similarity_features(
+    joints: FloatArray, events: SwingEvents
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Shape vectors of a motion for similarity queries against many references at once.
+
+    Returns the backswing-top pose and the phase-normalised motion (address, top, impact,
+    finish), each as :func:`coach_core.similarity.shape_vector`.
+    """
+    f = events.frames
+    top = shape_vector(pose_at(joints, f["top"]))
+    marks = [f["address"], f["top"], f["impact"], f["finish"]]
+    motion = shape_vector(motion_signature(joints, marks))
+    return top, motion

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import uuid
 from collections.abc import Iterator
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, File, Form, Header, Request, Response, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, Response, UploadFile
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
 from sqlalchemy.orm import Session
@@ -267,6 +267,18 @@ def reanalyse_trial(
     _commit_and_enqueue(request, session, job)
     trial = services.get_owned(session, Trial, coach, trial_id, "trial")
     return {"trial": trial, "job": job_out(request, job)}
+
+
+@router.get("/trials/{trial_id}/similar", tags=["trials"])
+def similar_to_trial(
+    trial_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep,
+    pose: Literal["top", "motion"] = "top", limit: Annotated[int, Query(ge=1, le=100)] = 10,
+) -> Any:  # fmt: skip
+    """The coach's stored references nearest to a trial: its backswing top or whole motion."""
+    state = request.app.state
+    return services.similar_references(
+        session, state.storage, state.features, coach, trial_id, pose, limit
+    )
 
 
 @router.get("/jobs/{job_id}", response_model=JobOut, tags=["jobs"], name="get_job")

@@ -11,6 +11,7 @@ from . import repository as repo
 from .api import install_handlers, router
 from .db import Database
 from .jobs import CeleryDispatcher, Dispatcher, InProcessDispatcher
+from .services import FeatureIndex
 from .settings import Settings, get_settings
 from .storage import LocalStorage
 
@@ -45,6 +46,7 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
     app.state.settings = settings
     app.state.database = Database(settings.database_url)
     app.state.storage = LocalStorage(settings.storage_dir)
+    app.state.features = FeatureIndex()
     install_handlers(app)
     app.include_router(router)
 

@@ -18,9 +18,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from coach_core.assess import Motion, assess
+from coach_core.assess import Motion, assess, similarity_features
 from coach_core.cli import result_document
 from coach_core.errors import CoachError
+from coach_core.events import SwingEvents, detect_golf_events
 from coach_core.reference import build_reference_video, load_reference, save_reference, track_video
 from coach_core.video import iter_frames
 
@@ -138,10 +139,12 @@ def _track_reference(database, storage, settings, reference_id, progress):
     document["events"] = events or {}
     joints_key = f"{folder}/joints.json"
     storage.write_stream(joints_key, [json.dumps(document).encode()])
+    features = _features(result.joints, result.fps, events)
     with database.session_scope() as session:
         row = repo.reference(session, reference_id)
         assert row is not None
         row.joints_key = joints_key
+        row.top_features, row.motion_features = features
         row.status = "ready"
         row.error = None
 
@@ -204,6 +207,23 @@ def _analyse(database, storage, settings, trial_id, progress):
         trial.results = results
         trial.status = "done"
         trial.error = None
+
+
+def _features(
+    joints: np.ndarray, fps: float, marks: dict[str, float] | None
+) -> tuple[bytes | None, bytes | None]:
+    """Stored shape vectors of a reference (None when its events cannot be found)."""
+    try:
+        if marks and all(k in marks for k in ("address", "top", "impact", "finish")):
+            events = SwingEvents(
+                {k: float(marks[k]) for k in ("address", "top", "impact", "finish")}, fps
+            )
+        else:
+            events = detect_golf_events(joints, fps)
+        top, motion = similarity_features(joints, events)
+    except CoachError:
+        return None, None
+    return top.astype(np.complex64).tobytes(), motion.astype(np.complex64).tobytes()
 
 
 class Dispatcher:

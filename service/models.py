@@ -6,7 +6,17 @@ import uuid
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, String, Text, UniqueConstraint
+from sqlalchemy import (
+    JSON,
+    DateTime,
+    Float,
+    ForeignKey,
+    Integer,
+    LargeBinary,
+    String,
+    Text,
+    UniqueConstraint,
+)
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from .db import Base
@@ -86,7 +96,12 @@ class Reference(Timestamped, Base):
     labels: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     events: Mapped[dict[str, float] | None] = mapped_column(JSON)
     joints_key: Mapped[str | None] = mapped_column(String(300))
+    #: Shape vectors for similarity queries (complex64 bytes): the backswing-top pose and the
+    #: phase-normalised motion (coach_core.similarity.shape_vector).
+    top_features: Mapped[bytes | None] = mapped_column(LargeBinary)
+    motion_features: Mapped[bytes | None] = mapped_column(LargeBinary)
     error: Mapped[str | None] = mapped_column(Text)
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=now, onupdate=now)
 
 
 class Trial(Timestamped, Base):

@@ -116,3 +116,29 @@ __all__ = [
     "trial_by_idempotency_key",
     "unfinished_jobs",
 ]
+
+
+def reference_features_version(
+    session: Session, coach_id: uuid.UUID, motion: str
+) -> tuple[int, Any]:
+    """(count, latest update) of a coach's ready references of one motion: changes whenever the
+    set of stored features does."""
+    from sqlalchemy import func
+
+    statement = select(func.count(Reference.id), func.max(Reference.updated_at)).where(
+        Reference.coach_id == coach_id, Reference.motion == motion, Reference.status == "ready"
+    )
+    count, latest = session.execute(statement).one()
+    return int(count), latest
+
+
+def reference_features(session: Session, coach_id: uuid.UUID, motion: str) -> Sequence[Any]:
+    statement = select(
+        Reference.id, Reference.name, Reference.top_features, Reference.motion_features
+    ).where(
+        Reference.coach_id == coach_id,
+        Reference.motion == motion,
+        Reference.status == "ready",
+        Reference.top_features.is_not(None),
+    )
+    return session.execute(statement).all()

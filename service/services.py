@@ -347,3 +347,91 @@ def _joints(storage: LocalStorage, key: str) -> dict[str, Any]:
 
 
 __all__ = ["load_reference", "save_reference"]
+
+
+# --- similarity queries over stored references ------------------------------------------------
+
+
+@dataclass
+class FeatureBank:
+    version: tuple[int, Any]
+    ids: list[str]
+    names: list[str]
+    top: np.ndarray
+    motion: np.ndarray
+
+
+class FeatureIndex:
+    """Per coach and motion, the stored reference features as two complex matrices, reloaded
+    only when the set of ready references changes."""
+
+    def __init__(self) -> None:
+        self.banks: dict[tuple[uuid.UUID, str], FeatureBank] = {}
+
+    def bank(self, session: Session, coach_id: uuid.UUID, motion: str) -> FeatureBank:
+        version = repo.reference_features_version(session, coach_id, motion)
+        cached = self.banks.get((coach_id, motion))
+        if cached is not None and cached.version == version:
+            return cached
+        rows = repo.reference_features(session, coach_id, motion)
+
+        def matrix(column: int) -> np.ndarray:
+            if not rows:
+                return np.zeros((0, 0), np.complex128)
+            return np.stack([np.frombuffer(r[column], dtype=np.complex64) for r in rows]).astype(
+                np.complex128
+            )
+
+        bank = FeatureBank(
+            version, [str(r[0]) for r in rows], [r[1] for r in rows], matrix(2), matrix(3)
+        )
+        self.banks[(coach_id, motion)] = bank
+        return bank
+
+
+def similar_references(
+    session: Session, storage: LocalStorage, index: FeatureIndex, coach: Coach,
+    trial_id: uuid.UUID, pose: str, limit: int,
+) -> dict[str, Any]:  # fmt: skip
+    """The coach's stored references of the trial's motion nearest to the trial (eq. 6.1)."""
+    from coach_core.assess import similarity_features
+    from coach_core.events import SwingEvents
+
+    trial = get_owned(session, Trial, coach, trial_id, "trial")
+    if trial.status != "done" or not trial.joints_key or not trial.results:
+        raise Conflict(f"trial {trial_id} has no results yet", field="trial_id")
+    assessment = trial.results.get("assessment") or {}
+    frames = (assessment.get("events") or {}).get("frames")
+    if not frames:
+        raise Conflict(f"trial {trial_id} has no swing events to compare", field="trial_id")
+    reference = repo.reference(session, trial.reference_id)
+    assert reference is not None
+    data = _joints(storage, trial.joints_key)
+    events = SwingEvents({k: float(v) for k, v in frames.items()}, data["fps"])
+    top, motion = similarity_features(data["joints"], events)
+    bank = index.bank(session, coach.id, reference.motion)
+    if not bank.ids:
+        return {"measure": "procrustes", "pose": pose, "references": [], "rank": None}
+    matrix = bank.top if pose == "top" else bank.motion
+    query = top if pose == "top" else motion
+    # The complex form of eq. 6.1 (coach_core.similarity.bank_dissimilarities), on the cache.
+    distances = np.clip(1.0 - np.abs(matrix.conj() @ query) ** 2, 0.0, None)
+    order = np.argsort(distances, kind="stable")[:limit]
+    nearest = int(order[0])
+    among = np.clip(1.0 - np.abs(matrix.conj() @ matrix[nearest]) ** 2, 0.0, None)
+    among[nearest] = np.inf
+    rank = 1 + int((among < distances[nearest]).sum())
+    return {
+        "measure": "procrustes",
+        "pose": pose,
+        "rank": rank,
+        "searched": len(bank.ids),
+        "references": [
+            {
+                "reference_id": bank.ids[i],
+                "name": bank.names[i],
+                "distance": round(float(distances[i]), 6),
+            }
+            for i in order
+        ],
+    }
