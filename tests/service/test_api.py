@@ -94,7 +94,9 @@ def test_reference_and_trial_workflow_end_to_end(client: TestClient, coach_heade
         assert abs(events[name] - clips["trial"].events[name]) < 4.0 / 30
     assert results["assessment"]["similarity"]["ranking"][0]["reference"] == reference["id"]
     for pose in ("top", "motion"):
-        similar = client.get(f"/v1/trials/{trial['id']}/similar", headers=coach_headers, params={"pose": pose})
+        similar = client.get(
+            f"/v1/trials/{trial['id']}/similar", headers=coach_headers, params={"pose": pose}
+        )
         assert similar.status_code == 200, similar.text
         body = similar.json()
         assert body["searched"] == 1 and body["rank"] == 1
