@@ -256,6 +256,32 @@ def get_trial(trial_id: uuid.UUID, session: SessionDep, coach: CoachDep) -> Any:
     return services.get_owned(session, Trial, coach, trial_id, "trial")
 
 
+@router.get("/trials/{trial_id}/joints", tags=["trials"], response_class=FileResponse)
+def trial_joints(
+    trial_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
+) -> Any:
+    """The tracked joints: per frame the 15 joints [x, y], confidence, undecidable flags, the
+    matched key frame and its distance."""
+    trial = services.get_owned(session, Trial, coach, trial_id, "trial")
+    if not trial.joints_key:
+        raise NotFound(f"trial {trial_id} has no joints yet", field="trial_id")
+    path = request.app.state.storage.path(trial.joints_key)
+    return FileResponse(path, media_type="application/json")
+
+
+@router.get("/trials/{trial_id}/plots/{name}.png", tags=["trials"], response_class=FileResponse)
+def trial_plot(
+    trial_id: uuid.UUID, name: str, request: Request, session: SessionDep, coach: CoachDep
+) -> Any:
+    """A plot of the trial: ``hand_height`` or ``pace``."""
+    trial = services.get_owned(session, Trial, coach, trial_id, "trial")
+    if name not in ((trial.results or {}).get("plots") or []):
+        raise NotFound(f"trial {trial_id} has no plot {name!r}", field="name")
+    folder = trial.video_key.rsplit("/", 1)[0]
+    path = request.app.state.storage.path(f"{folder}/{name}.png")
+    return FileResponse(path, media_type="image/png")
+
+
 @router.post(
     "/trials/{trial_id}/reanalyse", status_code=202, response_model=TrialAccepted, tags=["trials"]
 )

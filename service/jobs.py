@@ -22,6 +22,7 @@ from coach_core.assess import Motion, assess, similarity_features
 from coach_core.cli import result_document
 from coach_core.errors import CoachError
 from coach_core.events import SwingEvents, detect_golf_events
+from coach_core.plots import write_plots
 from coach_core.reference import build_reference_video, load_reference, save_reference, track_video
 from coach_core.video import iter_frames
 
@@ -184,9 +185,17 @@ def _analyse(database, storage, settings, trial_id, progress):
         reference_frames=document["reference_frames"],
     )  # fmt: skip
     motion = "golf" if motion_kind == "golf" else "other"
+    plots: list[str] = []
     try:
-        assessment = assess(trial_motion, references, motion=motion, primary=primary).document()
+        result_of_assessment = assess(trial_motion, references, motion=motion, primary=primary)
+        assessment = result_of_assessment.document()
         assessment_error = None
+        folder_key = video.rsplit("/", 1)[0]
+        primary_fps = references[primary].fps if primary in references else None
+        for path in write_plots(
+            result_of_assessment, result.fps, storage.path(folder_key), reference_fps=primary_fps
+        ):
+            plots.append(path.stem)
     except CoachError as error:
         assessment, assessment_error = None, error.message
     results = {
@@ -194,11 +203,11 @@ def _analyse(database, storage, settings, trial_id, progress):
             "frames": int(result.joints.shape[0]),
             "fps": result.fps,
             "measured_share": round(1.0 - float(result.undecidable.mean()), 4),
-            "joints_url": None,
         },
         "assessment": assessment,
         "assessment_error": assessment_error,
         "reference_names": {k: n for k, (_, n) in others.items()},
+        "plots": plots,
     }
     with database.session_scope() as session:
         trial = repo.trial(session, trial_id)

@@ -93,6 +93,16 @@ def test_reference_and_trial_workflow_end_to_end(client: TestClient, coach_heade
         # Small clip, background estimated: the engine's timing is measured in bench/.
         assert abs(events[name] - clips["trial"].events[name]) < 4.0 / 30
     assert results["assessment"]["similarity"]["ranking"][0]["reference"] == reference["id"]
+    joints = client.get(f"/v1/trials/{trial['id']}/joints", headers=coach_headers).json()
+    assert np.asarray(joints["joints"]).shape == clips["trial"].joints.shape
+    assert sorted(results["plots"]) == ["hand_height", "pace"]
+    for name in results["plots"]:
+        image = client.get(f"/v1/trials/{trial['id']}/plots/{name}.png", headers=coach_headers)
+        assert image.status_code == 200 and image.content[:4] == b"\x89PNG"
+    assert (
+        client.get(f"/v1/trials/{trial['id']}/plots/other.png", headers=coach_headers).status_code
+        == 404
+    )
     for pose in ("top", "motion"):
         similar = client.get(
             f"/v1/trials/{trial['id']}/similar", headers=coach_headers, params={"pose": pose}
