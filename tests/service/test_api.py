@@ -231,3 +231,49 @@ def test_validation_errors_are_problem_documents(client: TestClient, coach_heade
         "/v1/sessions", headers=coach_headers, json={"athlete_id": "not-a-uuid", "name": "x"}
     )
     assert response.status_code == 422 and response.json()["field"] == "athlete_id"
+
+
+def test_reanalyse_against_another_reference_and_compare(
+    client: TestClient, coach_headers, clips, tmp_path
+):
+    import cv2
+
+    first = ready_reference(client, coach_headers, clips)
+    # A second reference of the same swing, uploaded with its background plate.
+    plate = tmp_path / "plate.png"
+    cv2.imwrite(str(plate), clips["reference"].background)
+    with (clips["folder"] / "reference.mp4").open("rb") as video, plate.open("rb") as image:
+        response = client.post(
+            "/v1/references", headers=coach_headers, data={"name": "with plate"},
+            files={"video": ("r.mp4", video, "video/mp4"), "background": ("p.png", image, "image/png")},
+        )  # fmt: skip
+    assert response.status_code == 202, response.text
+    second = client.get(
+        f"/v1/references/{response.json()['reference']['id']}", headers=coach_headers
+    ).json()
+    label_from_truth(client, coach_headers, second, clips["reference"].joints)
+    athlete_id, _ = athlete_and_session(client, coach_headers)
+    trial = upload_trial(client, coach_headers, clips, athlete_id, first["id"]).json()["trial"]
+    again = client.post(
+        f"/v1/trials/{trial['id']}/reanalyse",
+        headers=coach_headers,
+        json={"reference_id": second["id"]},
+    )
+    assert again.status_code == 202, again.text
+    done = client.get(f"/v1/trials/{trial['id']}", headers=coach_headers).json()
+    assert done["status"] == "done" and done["reference_id"] == second["id"]
+    assert done["results"]["assessment"]["pace"]["reference"] == second["id"]
+
+    comparison = client.post("/v1/comparisons", headers=coach_headers, json={
+        "trial_ids": [trial["id"]], "reference_ids": [first["id"], second["id"]], "pose": "top",
+    })  # fmt: skip
+    assert comparison.status_code == 200, comparison.text
+    body = comparison.json()
+    matrix = np.asarray(body["dissimilarity"])
+    assert matrix.shape == (3, 3) and np.allclose(matrix, matrix.T) and np.all(np.diag(matrix) == 0)
+    assert np.asarray(body["mds"]).shape == (3, 2)
+    assert 0.0 <= body["rank_inconsistency"] <= 1.0
+    too_few = client.post(
+        "/v1/comparisons", headers=coach_headers, json={"trial_ids": [trial["id"]]}
+    )
+    assert too_few.status_code == 422 and too_few.json()["field"] == "trial_ids"
