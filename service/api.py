@@ -8,10 +8,10 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, Response, UploadFile
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 from sqlalchemy.orm import Session
 
-from . import services
+from . import reports, services
 from .errors import NotFound, ServiceError
 from .models import Coach, Job, PracticeSession, Reference, Trial
 from .schemas import (
@@ -164,6 +164,27 @@ def get_practice_session(session_id: uuid.UUID, session: SessionDep, coach: Coac
     return services.get_owned(session, PracticeSession, coach, session_id, "session")
 
 
+@router.get("/sessions/{session_id}/report", tags=["sessions"])
+def session_report(
+    session_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
+) -> Any:
+    """The session's report as JSON: per trial events, tempo and metrics; consistency; the
+    trials most and least like the reference; the MDS map of backswing tops."""
+    return reports.public(
+        reports.session_report(session, request.app.state.storage, coach, session_id)
+    )
+
+
+@router.get("/sessions/{session_id}/report.html", tags=["sessions"], response_class=HTMLResponse)
+def session_report_html(
+    session_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
+) -> Any:
+    """The same report as a self-contained HTML page (plots embedded)."""
+    report = reports.session_report(session, request.app.state.storage, coach, session_id)
+    trial_url = str(request.url_for("get_trial", trial_id="TRIAL")).replace("TRIAL", "{trial_id}")
+    return HTMLResponse(reports.render_html(report, trial_url))
+
+
 @router.post("/references", status_code=202, response_model=ReferenceAccepted, tags=["references"])
 def create_reference(
     request: Request, response: Response, session: SessionDep, coach: CoachDep,
@@ -251,7 +272,7 @@ def create_trial(
     return {"trial": trial, "job": job_out(request, job)}
 
 
-@router.get("/trials/{trial_id}", response_model=TrialOut, tags=["trials"])
+@router.get("/trials/{trial_id}", response_model=TrialOut, tags=["trials"], name="get_trial")
 def get_trial(trial_id: uuid.UUID, session: SessionDep, coach: CoachDep) -> Any:
     return services.get_owned(session, Trial, coach, trial_id, "trial")
 

@@ -4,6 +4,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 from fastapi.testclient import TestClient
 
 from coach_core.skeleton import JOINT_NAMES
@@ -277,3 +278,29 @@ def test_reanalyse_against_another_reference_and_compare(
         "/v1/comparisons", headers=coach_headers, json={"trial_ids": [trial["id"]]}
     )
     assert too_few.status_code == 422 and too_few.json()["field"] == "trial_ids"
+
+
+def test_session_report_json_and_html_agree(client: TestClient, coach_headers, clips):
+    reference = ready_reference(client, coach_headers, clips)
+    athlete_id, session_id = athlete_and_session(client, coach_headers)
+    assert client.get(f"/v1/sessions/{session_id}/report", headers=coach_headers).status_code == 409
+    for key in ("a", "b"):
+        response = upload_trial(
+            client, coach_headers, clips, athlete_id, reference["id"], session_id, key=key
+        )
+        assert response.status_code == 202
+    report = client.get(f"/v1/sessions/{session_id}/report", headers=coach_headers)
+    assert report.status_code == 200, report.text
+    body = report.json()
+    assert len(body["trials"]) == 2 and body["pending"] == []
+    ratios = [t["tempo"]["ratio"] for t in body["trials"]]
+    assert body["consistency"]["tempo_ratio"]["mean"] == pytest.approx(np.mean(ratios))
+    assert body["most_like_reference"]["trial_id"] in {t["trial_id"] for t in body["trials"]}
+    assert len(body["mds_backswing_tops"]["coordinates"]) == 3  # two trials and the reference
+    page = client.get(f"/v1/sessions/{session_id}/report.html", headers=coach_headers)
+    assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+    text = page.text
+    for trial in body["trials"]:
+        assert f'data-trial="{trial["trial_id"]}"' in text
+        assert f'<td data-field="tempo_ratio">{trial["tempo"]["ratio"]:.2f}</td>' in text
+    assert text.count("data:image/png;base64,") == 2

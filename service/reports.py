@@ -1,0 +1,294 @@
+"""Per-session reports: the same figures as JSON and as a self-contained HTML page.
+
+No FastAPI here; the API renders what these functions return.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import uuid
+from string import Template
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+from sqlalchemy.orm import Session
+
+from coach_core.backswing import pose_at
+from coach_core.errors import CoachError
+from coach_core.events import detect_golf_events
+from coach_core.pace import hand_height
+from coach_core.similarity import classical_mds, dissimilarity_matrix, pose_dissimilarity
+
+from . import repository as repo
+from .errors import Conflict
+from .models import Athlete, Coach, PracticeSession
+from .services import get_owned
+from .storage import LocalStorage
+
+COLUMNS = (
+    ("backswing_s", "backswing (s)", 2),
+    ("downswing_s", "downswing (s)", 2),
+    ("tempo_ratio", "tempo", 2),
+    ("backswing_height", "backswing height", 3),
+    ("lead_arm_angle", "lead arm (deg)", 1),
+    ("spine_tilt_top", "spine tilt at top (deg)", 1),
+    ("distance", "distance to reference", 5),
+)
+
+PAGE = Template("""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>Session report: $title</title>
+<style>
+body { font-family: system-ui, sans-serif; margin: 2em; max-width: 1000px }
+table { border-collapse: collapse } td, th { border: 1px solid #ccc; padding: 4px 8px }
+td { text-align: right } img { max-width: 100% }
+</style></head>
+<body><h1>$title</h1>
+<p id="count">$count</p>
+<h2>Trials</h2>
+<table id="trials"><tr><th>trial</th>$headers</tr>
+$rows
+</table>
+<h2>Consistency</h2>
+<p id="tempo-spread">Tempo ratio: $tempo_spread.</p>
+<p id="height-spread">Backswing height: $height_spread.</p>
+<h2>Against the reference</h2>
+<p id="most">Most like the reference: $most.</p>
+<p id="least">Least like the reference: $least.</p>
+$images
+</body></html>""")
+
+
+def _joints(storage: LocalStorage, key: str) -> dict[str, Any]:
+    document = json.loads(storage.path(key).read_text())
+    return {"joints": np.asarray(document["joints"], dtype=float), "fps": float(document["fps"])}
+
+
+def _spread(values: list[float]) -> dict[str, float | None]:
+    if not values:
+        return {"mean": None, "std": None, "min": None, "max": None}
+    a = np.asarray(values, dtype=float)
+    return {
+        "mean": float(a.mean()),
+        "std": float(a.std()),
+        "min": float(a.min()),
+        "max": float(a.max()),
+    }
+
+
+def _trial_row(trial: Any) -> dict[str, Any]:
+    a = trial.results["assessment"]
+    similarity = a.get("similarity") or {}
+    ranking = similarity.get("ranking") or []
+    own = str(trial.reference_id)
+    distance = next((r["distance"] for r in ranking if r["reference"] == own), None)
+    metrics = {
+        name: {key: value[key] for key in ("value", "confidence", "unit", "reason")}
+        for name, value in a["metrics"].items()
+    }
+    return {
+        "trial_id": str(trial.id),
+        "created_at": trial.created_at.isoformat(),
+        "reference_id": own,
+        "events_s": a["events"]["seconds"],
+        "tempo": a["tempo"],
+        "metrics": metrics,
+        "distance_to_reference": distance,
+        "differs_most_in": {"joints": similarity.get("joints"), "phases": similarity.get("phases")},
+        "view": a["view"],
+    }
+
+
+def _extreme(rows: list[dict[str, Any]], pick: Any) -> dict[str, Any] | None:
+    candidates = [r for r in rows if r["distance_to_reference"] is not None]
+    if not candidates:
+        return None
+    row = pick(candidates, key=lambda r: r["distance_to_reference"])
+    return {
+        "trial_id": row["trial_id"],
+        "distance": row["distance_to_reference"],
+        "differs_most_in": row["differs_most_in"],
+    }
+
+
+def session_report(
+    session: Session, storage: LocalStorage, coach: Coach, session_id: uuid.UUID
+) -> dict[str, Any]:
+    """The report of one practice session. Keys starting with "_" carry plotting data."""
+    practice = get_owned(session, PracticeSession, coach, session_id, "session")
+    athlete = get_owned(session, Athlete, coach, practice.athlete_id, "athlete")
+    trials = list(repo.session_trials(session, coach.id, session_id))
+    done = [
+        t for t in trials
+        if t.status == "done" and t.joints_key and (t.results or {}).get("assessment")
+    ]  # fmt: skip
+    if not done:
+        raise Conflict(f"session {session_id} has no analysed trial yet", field="session_id")
+    rows = [_trial_row(t) for t in done]
+    tops: list[np.ndarray] = []
+    names: list[str] = []
+    curves = []
+    for number, trial in enumerate(done, 1):
+        assessment = (trial.results or {})["assessment"]
+        data = _joints(storage, str(trial.joints_key))
+        tops.append(pose_at(data["joints"], assessment["events"]["frames"]["top"]))
+        names.append(f"trial {number}")
+        curve = np.asarray(assessment["pace"]["hand_height"], dtype=float)
+        curves.append((curve, data["fps"], assessment["events"]["seconds"]["top"]))
+    reference_curves = []
+    for reference_id in sorted({t.reference_id for t in done}, key=str):
+        reference = repo.reference(session, reference_id)
+        if reference is None or not reference.joints_key:
+            continue
+        data = _joints(storage, reference.joints_key)
+        try:
+            events = detect_golf_events(data["joints"], data["fps"])
+        except CoachError:
+            continue
+        tops.append(pose_at(data["joints"], events.frames["top"]))
+        names.append(f"reference {reference.name}")
+        curve = hand_height(data["joints"])
+        reference_curves.append((curve, data["fps"], events.seconds["top"], reference.name))
+    mds = None
+    if len(tops) >= 3:
+        matrix = dissimilarity_matrix(tops, pose_dissimilarity)
+        coordinates = np.round(classical_mds(np.sqrt(matrix)), 5).tolist()
+        mds = {"items": names, "coordinates": coordinates}
+    ratios = [r["tempo"]["ratio"] for r in rows if r["tempo"]["ratio"] is not None]
+    heights = [
+        r["metrics"]["backswing_height"]["value"]
+        for r in rows
+        if r["metrics"]["backswing_height"]["value"] is not None
+    ]
+    return {
+        "session": {"id": str(practice.id), "name": practice.name, "athlete": athlete.name},
+        "trials": rows,
+        "pending": [str(t.id) for t in trials if t not in done],
+        "consistency": {"tempo_ratio": _spread(ratios), "backswing_height": _spread(heights)},
+        "most_like_reference": _extreme(rows, min),
+        "least_like_reference": _extreme(rows, max),
+        "mds_backswing_tops": mds,
+        "_curves": curves,
+        "_reference_curves": reference_curves,
+    }
+
+
+def public(report: dict[str, Any]) -> dict[str, Any]:
+    """The JSON document (without the plotting data)."""
+    return {k: v for k, v in report.items() if not k.startswith("_")}
+
+
+def _png(figure: Figure) -> str:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    return base64.b64encode(buffer.getvalue()).decode()
+
+
+def report_plots(report: dict[str, Any]) -> dict[str, str]:
+    """Base64 PNGs: every trial's hand-height curve aligned at its top, over the reference's;
+    and the MDS map of the backswing tops (figs. 7.8-7.10)."""
+    plots = {}
+    figure = Figure(figsize=(8, 4), dpi=100)
+    axis = figure.add_subplot()
+    for i, (curve, fps, top) in enumerate(report["_curves"], 1):
+        axis.plot(np.arange(curve.size) / fps - top, curve, lw=1.5, label=f"trial {i}")
+    for curve, fps, top, name in report["_reference_curves"]:
+        t = np.arange(curve.size) / fps - top
+        axis.plot(t, curve, color="black", lw=2.5, ls="--", label=f"reference {name}")
+    axis.axvline(0.0, color="grey", lw=1, ls=":")
+    axis.set_xlabel("time from the top of the backswing (s)")
+    axis.set_ylabel("hands above body centre (body heights)")
+    axis.set_title("Pace: the hands' height through every trial of the session")
+    axis.legend(fontsize=8)
+    axis.grid(alpha=0.3)
+    figure.tight_layout()
+    plots["pace"] = _png(figure)
+    mds = report["mds_backswing_tops"]
+    if mds:
+        figure = Figure(figsize=(5, 5), dpi=100)
+        axis = figure.add_subplot()
+        for (x, y), name in zip(np.asarray(mds["coordinates"]), mds["items"], strict=True):
+            is_reference = name.startswith("reference")
+            axis.scatter(
+                [x], [y], marker="*" if is_reference else "o", s=160 if is_reference else 50,
+                color="black" if is_reference else "#dd8452",
+            )  # fmt: skip
+            axis.annotate(name, (x, y), textcoords="offset points", xytext=(5, 5), fontsize=8)
+        axis.set_title("Backswing tops, multidimensional scaling (eq. 6.1)")
+        axis.set_aspect("equal", adjustable="datalim")
+        axis.grid(alpha=0.3)
+        figure.tight_layout()
+        plots["mds"] = _png(figure)
+    return plots
+
+
+def _number(value: Any, digits: int) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def _cells(row: dict[str, Any]) -> dict[str, Any]:
+    m = row["metrics"]
+    return {
+        "backswing_s": row["tempo"]["backswing_s"],
+        "downswing_s": row["tempo"]["downswing_s"],
+        "tempo_ratio": row["tempo"]["ratio"],
+        "backswing_height": m["backswing_height"]["value"],
+        "lead_arm_angle": m["lead_arm_angle"]["value"],
+        "spine_tilt_top": m["spine_tilt_top"]["value"],
+        "distance": row["distance_to_reference"],
+    }
+
+
+def render_html(report: dict[str, Any], trial_url: str) -> str:
+    """A self-contained HTML page of the report (plots embedded as data URLs)."""
+    e = html.escape
+    order = [r["trial_id"] for r in report["trials"]]
+    rows = []
+    for i, row in enumerate(report["trials"], 1):
+        link = e(trial_url.format(trial_id=row["trial_id"]))
+        values = _cells(row)
+        cells = "".join(
+            f'<td data-field="{key}">{_number(values[key], digits)}</td>'
+            for key, _, digits in COLUMNS
+        )
+        head = f'<th><a href="{link}">trial {i}</a></th>'
+        rows.append(f'<tr data-trial="{row["trial_id"]}">{head}{cells}</tr>')
+
+    def spread(d: dict[str, Any], digits: int) -> str:
+        return (
+            f"mean {_number(d['mean'], digits)}, standard deviation {_number(d['std'], digits)}, "
+            f"range {_number(d['min'], digits)} to {_number(d['max'], digits)}"
+        )
+
+    def which(entry: dict[str, Any] | None) -> str:
+        if not entry:
+            return "-"
+        joints = list((entry["differs_most_in"]["joints"] or {}).items())[:3]
+        where = ", ".join(f"{e(k)} {100 * v:.0f}%" for k, v in joints)
+        index = 1 + order.index(entry["trial_id"])
+        return f"trial {index} (distance {entry['distance']:.5f}); differs most in {where}"
+
+    pending = len(report["pending"])
+    count = f"{len(report['trials'])} analysed trials" + (
+        f", {pending} still processing" if pending else ""
+    )
+    images = "".join(
+        f'<figure><img alt="{name}" src="data:image/png;base64,{data}"></figure>'
+        for name, data in report_plots(report).items()
+    )
+    consistency = report["consistency"]
+    s = report["session"]
+    return PAGE.substitute(
+        title=e(f"{s['athlete']}: {s['name']}"),
+        count=count,
+        headers="".join(f"<th>{label}</th>" for _, label, _ in COLUMNS),
+        rows="\n".join(rows),
+        tempo_spread=spread(consistency["tempo_ratio"], 2),
+        height_spread=spread(consistency["backswing_height"], 3),
+        most=which(report["most_like_reference"]),
+        least=which(report["least_like_reference"]),
+        images=images,
+    )
