@@ -46,3 +46,29 @@ def draw_skeleton(
         cv2.circle(out, centre, radius, colour, -1, cv2.LINE_AA)
         cv2.circle(out, centre, radius, (0, 0, 0), 1, cv2.LINE_AA)
     return out
+
+
+def side_by_side(
+    trial_frame: Image,
+    reference_frame: Image,
+    trial_joints: NDArray[np.float64] | None = None,
+    reference_joints: NDArray[np.float64] | None = None,
+    *,
+    height: int | None = None,
+) -> Image:
+    """Trial and reference frames next to each other at one height, skeletons drawn.
+
+    Joints are in each frame's own pixels; both frames are scaled to ``height`` (default: the
+    trial frame's height).
+    """
+    target = height or trial_frame.shape[0]
+    panels = []
+    for frame, joints in ((trial_frame, trial_joints), (reference_frame, reference_joints)):
+        scale = target / frame.shape[0]
+        resized = cv2.resize(
+            frame, (round(frame.shape[1] * scale), target), interpolation=cv2.INTER_AREA
+        )
+        if joints is not None:
+            resized = draw_skeleton(resized, joints * scale)
+        panels.append(resized)
+    return np.hstack(panels)

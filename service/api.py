@@ -290,6 +290,20 @@ def trial_joints(
     return FileResponse(path, media_type="application/json")
 
 
+@router.get("/trials/{trial_id}/videos/{name}.mp4", tags=["trials"], response_class=FileResponse)
+def trial_video(
+    trial_id: uuid.UUID, name: str, request: Request, session: SessionDep, coach: CoachDep
+) -> Any:
+    """``overlay`` (joints drawn on the trial) or ``side_by_side`` (trial and reference, the
+    reference played at the trial's pace through the temporal alignment)."""
+    trial = services.get_owned(session, Trial, coach, trial_id, "trial")
+    if name not in ((trial.results or {}).get("videos") or []):
+        raise NotFound(f"trial {trial_id} has no video {name!r}", field="name")
+    folder = trial.video_key.rsplit("/", 1)[0]
+    path = request.app.state.storage.path(f"{folder}/{name}.mp4")
+    return FileResponse(path, media_type="video/mp4")
+
+
 @router.get("/trials/{trial_id}/plots/{name}.png", tags=["trials"], response_class=FileResponse)
 def trial_plot(
     trial_id: uuid.UUID, name: str, request: Request, session: SessionDep, coach: CoachDep

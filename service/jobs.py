@@ -158,6 +158,7 @@ def _analyse(database, storage, settings, trial_id, progress):
         reference = repo.reference(session, trial.reference_id)
         assert reference is not None
         video, folder, labels = trial.video_key, reference.folder_key, reference.labels
+        reference_video = reference.video_key
         motion_kind = reference.motion
         others = {
             str(r.id): (r.joints_key, r.name)
@@ -186,9 +187,11 @@ def _analyse(database, storage, settings, trial_id, progress):
     )  # fmt: skip
     motion = "golf" if motion_kind == "golf" else "other"
     plots: list[str] = []
+    alignment = None
     try:
         result_of_assessment = assess(trial_motion, references, motion=motion, primary=primary)
         assessment = result_of_assessment.document()
+        alignment = result_of_assessment.alignment
         assessment_error = None
         folder_key = video.rsplit("/", 1)[0]
         primary_fps = references[primary].fps if primary in references else None
@@ -198,6 +201,8 @@ def _analyse(database, storage, settings, trial_id, progress):
             plots.append(path.stem)
     except CoachError as error:
         assessment, assessment_error = None, error.message
+    reference_time = alignment.reference_time if alignment is not None else None
+    videos = _write_videos(storage, video, reference_video, result, reference_time)
     results = {
         "tracking": {
             "frames": int(result.joints.shape[0]),
@@ -208,6 +213,7 @@ def _analyse(database, storage, settings, trial_id, progress):
         "assessment_error": assessment_error,
         "reference_names": {k: n for k, (_, n) in others.items()},
         "plots": plots,
+        "videos": videos,
     }
     with database.session_scope() as session:
         trial = repo.trial(session, trial_id)
@@ -216,6 +222,47 @@ def _analyse(database, storage, settings, trial_id, progress):
         trial.results = results
         trial.status = "done"
         trial.error = None
+
+
+def _write_videos(
+    storage: LocalStorage, video: str, reference_video: str, result: Any,
+    reference_time: np.ndarray | None,
+) -> list[str]:  # fmt: skip
+    """The skeleton overlay of the trial and, given the alignment, the side-by-side with the
+    reference played at the trial's pace."""
+    from coach_core.overlay import draw_skeleton, side_by_side
+    from coach_core.video import write_video
+
+    folder = video.rsplit("/", 1)[0]
+    written = []
+    frames = (
+        draw_skeleton(frame, result.joints[i], result.confidence[i])
+        for i, frame in enumerate(iter_frames(storage.path(video)))
+        if i < result.joints.shape[0]
+    )
+    write_video(storage.path(f"{folder}/overlay.mp4"), frames, result.fps)
+    written.append("overlay")
+    if reference_time is not None:
+        wanted = np.clip(np.round(reference_time).astype(int), 0, None)
+        needed = sorted(set(wanted.tolist()))
+        reference_frames = dict(
+            zip(needed, iter_frames(storage.path(reference_video), only=needed), strict=False)
+        )
+        last = max(reference_frames) if reference_frames else 0
+
+        def pairs() -> Any:
+            for i, frame in enumerate(iter_frames(storage.path(video))):
+                if i >= wanted.size:
+                    return
+                other = reference_frames.get(int(wanted[i]), reference_frames.get(last))
+                if other is None:
+                    return
+                yield side_by_side(frame, other, result.joints[i])
+
+        if reference_frames:
+            write_video(storage.path(f"{folder}/side_by_side.mp4"), pairs(), result.fps)
+            written.append("side_by_side")
+    return written
 
 
 def _features(

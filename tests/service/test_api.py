@@ -75,7 +75,9 @@ def upload_trial(client, headers, clips, athlete_id, reference_id, session_id=No
         )  # fmt: skip
 
 
-def test_reference_and_trial_workflow_end_to_end(client: TestClient, coach_headers, clips):
+def test_reference_and_trial_workflow_end_to_end(
+    client: TestClient, coach_headers, clips, tmp_path
+):
     reference = ready_reference(client, coach_headers, clips)
     thumb = client.get(reference["keyframes"][0]["thumbnail_url"], headers=coach_headers)
     assert thumb.status_code == 200 and thumb.headers["content-type"] == "image/png"
