@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import uuid
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, Response, UploadFile
@@ -120,6 +121,7 @@ def reference_out(request: Request, reference: Reference) -> ReferenceOut:
         id=reference.id, name=reference.name, motion=reference.motion, status=reference.status,
         fps=reference.fps, width=reference.width, height=reference.height,
         n_frames=reference.n_frames, keyframes=frames, events=reference.events,
+        labels=reference.labels,
         error=reference.error, created_at=reference.created_at,
     )  # fmt: skip
 
@@ -354,3 +356,13 @@ def create_comparison(
     return services.compare(
         session, request.app.state.storage, coach, body.trial_ids, body.reference_ids, body.pose
     )
+
+
+PAGES = Path(__file__).resolve().parent / "pages"
+pages = APIRouter(prefix="/pages", tags=["pages"])
+
+
+@pages.get("/references/{reference_id}/label", response_class=HTMLResponse)
+def labelling_page(reference_id: uuid.UUID) -> Any:
+    """The key-frame labelling page (asks for the coach's API key, then uses the API)."""
+    return HTMLResponse((PAGES / "label.html").read_text())

@@ -8,7 +8,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from . import repository as repo
-from .api import install_handlers, router
+from .api import install_handlers, pages, router
 from .db import Database
 from .jobs import CeleryDispatcher, Dispatcher, InProcessDispatcher
 from .services import FeatureIndex
@@ -49,6 +49,7 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
     app.state.features = FeatureIndex()
     install_handlers(app)
     app.include_router(router)
+    app.include_router(pages)
 
     @app.get("/health", tags=["health"])
     def health() -> dict[str, str]:

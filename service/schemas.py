@@ -89,6 +89,7 @@ class ReferenceOut(BaseModel):
     n_frames: int | None
     keyframes: list[KeyFrameOut]
     events: dict[str, float] | None
+    labels: dict[str, Any] | None = None
     error: str | None
     created_at: datetime
 

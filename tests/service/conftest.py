@@ -6,6 +6,7 @@ from __future__ import annotations
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 import sqlalchemy as sa
@@ -89,3 +90,13 @@ def clips(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
         folder / "trial.mp4", motion="golf", width=240, height=320, noise=2.0, seed=2
     )
     return {"folder": folder, "reference": reference, "trial": trial}
+
+
+@pytest.fixture(scope="session")
+def swing_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    folder = tmp_path_factory.mktemp("process_clips")
+    reference = write_clip(folder / "reference.mp4", motion="golf", width=240, height=320, seed=1)
+    trial = write_clip(folder / "trial.mp4", motion="golf", width=240, height=320, seed=2)
+    long = write_clip(folder / "long.mp4", motion="golf", width=240, height=320, seed=3,
+                      duration_s=12.0, loop=True)  # fmt: skip
+    return {"folder": folder, "reference": reference, "trial": trial, "long": long}

@@ -20,7 +20,6 @@ import sqlalchemy as sa
 from alembic import command
 
 from coach_core.skeleton import JOINT_NAMES
-from coach_core.synthetic import write_clip
 
 from .conftest import POSTGRES_ADMIN, ROOT, alembic_config
 
@@ -107,16 +106,6 @@ def upload_trial(
                               files={"video": ("t.mp4", handle, "video/mp4")}, timeout=60)  # fmt: skip
     assert response.status_code == 202, response.text
     return response.json()
-
-
-@pytest.fixture(scope="module")
-def swing_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    folder = tmp_path_factory.mktemp("process_clips")
-    reference = write_clip(folder / "reference.mp4", motion="golf", width=240, height=320, seed=1)
-    trial = write_clip(folder / "trial.mp4", motion="golf", width=240, height=320, seed=2)
-    long = write_clip(folder / "long.mp4", motion="golf", width=240, height=320, seed=3,
-                      duration_s=12.0, loop=True)  # fmt: skip
-    return {"folder": folder, "reference": reference, "trial": trial, "long": long}
 
 
 def test_uvicorn_with_the_embedded_worker_pool(tmp_path: Path, swing_files):

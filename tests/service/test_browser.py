@@ -1,0 +1,89 @@
+"""The labelling page in a real headless Chromium (Debian's package, driven by Playwright),
+against a real server: click every joint of every key frame at its true position, save, and
+check the reference becomes ready with those labels. Screenshots go to test-artifacts/."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from coach_core.skeleton import JOINT_NAMES
+
+from .conftest import ROOT
+from .test_processes import serve, stop, wait_for
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+ARTIFACTS = ROOT / "test-artifacts"
+
+pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed")
+
+
+def test_label_every_key_frame_in_the_browser(tmp_path: Path, swing_files):
+    from playwright.sync_api import sync_playwright
+
+    ARTIFACTS.mkdir(exist_ok=True)
+    env = {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
+           "COACH_STORAGE_DIR": str(tmp_path / "storage"), "COACH_WORKING_MAX_SIDE": "320"}  # fmt: skip
+    process, base = serve(env, tmp_path)
+    try:
+        key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
+        headers = {"Authorization": f"Bearer {key}"}
+        with (swing_files["folder"] / "reference.mp4").open("rb") as handle:
+            created = httpx.post(f"{base}/v1/references", headers=headers, data={"name": "model"},
+                                 files={"video": ("r.mp4", handle, "video/mp4")}, timeout=60).json()  # fmt: skip
+        reference_id = created["reference"]["id"]
+        wait_for(
+            lambda: httpx.get(created["job"]["url"], headers=headers).json()["state"] == "done",
+            120,
+            "key frames",
+        )
+        frames = [
+            k["frame"]
+            for k in httpx.get(f"{base}/v1/references/{reference_id}", headers=headers).json()[
+                "keyframes"
+            ]
+        ]
+        truth = swing_files["reference"].joints
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+                "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--no-first-run"])  # fmt: skip
+            page = browser.new_page(viewport={"width": 1000, "height": 800})
+            page.goto(f"{base}/pages/references/{reference_id}/label")
+            page.fill("#api-key", key)
+            page.click("#use-key")
+            page.wait_for_selector("body[data-ready=true]", timeout=30_000)
+            canvas = page.locator("#canvas")
+            for i, frame in enumerate(frames):
+                assert page.inner_text("#frame-number") == str(frame)
+                box = canvas.bounding_box()
+                assert box is not None
+                for j, name in enumerate(JOINT_NAMES):
+                    assert name.replace("_", " ") in page.inner_text("#prompt")
+                    x, y = truth[frame, j]
+                    page.mouse.click(
+                        box["x"] + x * box["width"] / 240, box["y"] + y * box["height"] / 320
+                    )
+                if i == 0:
+                    page.screenshot(path=str(ARTIFACTS / "labelling_page.png"))
+                page.click("#next-frame")
+            page.click("#save")
+            page.wait_for_selector("#status[data-state=saved]", timeout=30_000)
+            browser.close()
+        wait_for(lambda: httpx.get(f"{base}/v1/references/{reference_id}", headers=headers).json()["status"] == "ready",
+                 120, "the reference to be ready")  # fmt: skip
+        saved = httpx.get(f"{base}/v1/references/{reference_id}", headers=headers).json()["labels"][
+            "keyframes"
+        ]
+        assert sorted(int(k) for k in saved) == frames
+        for frame in frames:
+            clicked = np.array([saved[str(frame)][name] for name in JOINT_NAMES])
+            # Mouse events and the layout land on whole CSS pixels: a click is within 2 px.
+            assert np.abs(clicked - truth[frame]).max() <= 2.5
+    finally:
+        stop(process)
