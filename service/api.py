@@ -183,7 +183,10 @@ def session_report_html(
 ) -> Any:
     """The same report as a self-contained HTML page (plots embedded)."""
     report = reports.session_report(session, request.app.state.storage, coach, session_id)
-    trial_url = str(request.url_for("get_trial", trial_id="TRIAL")).replace("TRIAL", "{trial_id}")
+    # Trials link to their pages (a browser opening the report has the coach's key there).
+    trial_url = str(request.url_for("trial_page", trial_id=uuid.UUID(int=0))).replace(
+        str(uuid.UUID(int=0)), "{trial_id}"
+    )
     return HTMLResponse(reports.render_html(report, trial_url))
 
 
@@ -366,3 +369,15 @@ pages = APIRouter(prefix="/pages", tags=["pages"])
 def labelling_page(reference_id: uuid.UUID) -> Any:
     """The key-frame labelling page (asks for the coach's API key, then uses the API)."""
     return HTMLResponse((PAGES / "label.html").read_text())
+
+
+@pages.get("/trials/{trial_id}", response_class=HTMLResponse)
+def trial_page(trial_id: uuid.UUID) -> Any:
+    """A trial's page: events, tempo, metrics, the overlay and side-by-side videos, plots."""
+    return HTMLResponse((PAGES / "view.html").read_text())
+
+
+@pages.get("/sessions/{session_id}/report", response_class=HTMLResponse)
+def report_page(session_id: uuid.UUID) -> Any:
+    """A session's report in the browser (the page fetches report.html with the coach's key)."""
+    return HTMLResponse((PAGES / "view.html").read_text())

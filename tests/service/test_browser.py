@@ -87,3 +87,72 @@ def test_label_every_key_frame_in_the_browser(tmp_path: Path, swing_files):
             assert np.abs(clicked - truth[frame]).max() <= 2.5
     finally:
         stop(process)
+
+
+def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, swing_files):
+    from playwright.sync_api import sync_playwright
+
+    from .test_processes import make_reference
+
+    ARTIFACTS.mkdir(exist_ok=True)
+    env = {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
+           "COACH_STORAGE_DIR": str(tmp_path / "storage"), "COACH_WORKING_MAX_SIDE": "320"}  # fmt: skip
+    process, base = serve(env, tmp_path)
+    try:
+        key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
+        headers = {"Authorization": f"Bearer {key}"}
+        folder = swing_files["folder"]
+        reference = make_reference(
+            base, headers, folder / "reference.mp4", swing_files["reference"].joints
+        )
+        athlete = httpx.post(f"{base}/v1/athletes", headers=headers, json={"name": "Sam"}).json()[
+            "id"
+        ]
+        practice = httpx.post(
+            f"{base}/v1/sessions", headers=headers, json={"athlete_id": athlete, "name": "range"}
+        ).json()["id"]
+        trial_ids = []
+        for path in (folder / "trial.mp4", folder / "reference.mp4"):
+            with path.open("rb") as handle:
+                response = httpx.post(f"{base}/v1/trials", headers=headers,
+                                      data={"athlete_id": athlete, "reference_id": reference, "session_id": practice},
+                                      files={"video": ("t.mp4", handle, "video/mp4")}, timeout=60)  # fmt: skip
+            trial_ids.append(response.json()["trial"]["id"])
+        for trial_id in trial_ids:
+            wait_for(lambda t=trial_id: httpx.get(f"{base}/v1/trials/{t}", headers=headers).json()["status"] == "done",
+                     180, "the trials")  # fmt: skip
+        report = httpx.get(f"{base}/v1/sessions/{practice}/report", headers=headers).json()
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+                "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--no-first-run"])  # fmt: skip
+            page = browser.new_page(viewport={"width": 1100, "height": 1400})
+            page.goto(f"{base}/pages/sessions/{practice}/report")
+            page.fill("#api-key", key)
+            page.click("#use-key")
+            page.wait_for_selector("body[data-ready=true]", timeout=30_000)
+            frame = page.frame_locator("#report")
+            for trial in report["trials"]:
+                row = frame.locator(f'tr[data-trial="{trial["trial_id"]}"]')
+                assert (
+                    row.locator('td[data-field="tempo_ratio"]').inner_text()
+                    == f"{trial['tempo']['ratio']:.2f}"
+                )
+                height = trial["metrics"]["backswing_height"]["value"]
+                assert (
+                    row.locator('td[data-field="backswing_height"]').inner_text() == f"{height:.3f}"
+                )
+            spread = report["consistency"]["tempo_ratio"]["std"]
+            assert f"standard deviation {spread:.2f}" in frame.locator("#tempo-spread").inner_text()
+            page.screenshot(path=str(ARTIFACTS / "session_report.png"), full_page=True)
+            # The report links each trial to its page.
+            frame.locator(f'tr[data-trial="{trial_ids[0]}"] a').click()
+            page.wait_for_url(f"**/pages/trials/{trial_ids[0]}", timeout=30_000)
+            page.wait_for_selector("body[data-ready=true]", timeout=30_000)
+            assert page.inner_text("#trial-status") == "done"
+            first = next(t for t in report["trials"] if t["trial_id"] == trial_ids[0])
+            assert f"ratio {first['tempo']['ratio']:.2f}:1" in page.inner_text("#tempo")
+            page.screenshot(path=str(ARTIFACTS / "trial_page.png"), full_page=True)
+            browser.close()
+    finally:
+        stop(process)
