@@ -222,6 +222,9 @@ def _analyse(database, storage, settings, trial_id, progress):
         trial.results = results
         trial.status = "done"
         trial.error = None
+        session_id, coach_id = trial.session_id, trial.coach_id
+    if session_id is not None:
+        _write_session_report(database, storage, settings, coach_id, session_id)
 
 
 def _write_videos(
@@ -280,6 +283,31 @@ def _features(
     except CoachError:
         return None, None
     return top.astype(np.complex64).tobytes(), motion.astype(np.complex64).tobytes()
+
+
+def _write_session_report(
+    database: Database, storage: LocalStorage, settings: Settings, coach_id: uuid.UUID,
+    session_id: uuid.UUID,
+) -> None:  # fmt: skip
+    """Once a session's last pending trial is analysed, its report is written to storage
+    (sessions/<id>/report.json and report.html) for whoever reads it next."""
+    from .models import Coach
+    from .reports import public, render_html, session_report
+
+    with database.session_scope() as session:
+        trials = repo.session_trials(session, coach_id, session_id)
+        if any(t.status in ("queued", "processing") for t in trials):
+            return
+        coach = session.get(Coach, coach_id)
+        assert coach is not None
+        try:
+            report = session_report(session, storage, coach, session_id)
+        except Exception:  # a report is a convenience; the trial's own results stand
+            return
+    folder = f"coaches/{coach_id}/sessions/{session_id}"
+    storage.write_stream(f"{folder}/report.json", [json.dumps(public(report)).encode()])
+    trial_url = settings.public_url.rstrip("/") + "/pages/trials/{trial_id}"
+    storage.write_stream(f"{folder}/report.html", [render_html(report, trial_url).encode()])
 
 
 class Dispatcher:

@@ -282,7 +282,7 @@ def test_reanalyse_against_another_reference_and_compare(
     assert too_few.status_code == 422 and too_few.json()["field"] == "trial_ids"
 
 
-def test_session_report_json_and_html_agree(client: TestClient, coach_headers, clips):
+def test_session_report_json_and_html_agree(client: TestClient, coach_headers, clips, settings):
     reference = ready_reference(client, coach_headers, clips)
     athlete_id, session_id = athlete_and_session(client, coach_headers)
     assert client.get(f"/v1/sessions/{session_id}/report", headers=coach_headers).status_code == 409
@@ -299,6 +299,12 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
     assert body["consistency"]["tempo_ratio"]["mean"] == pytest.approx(np.mean(ratios))
     assert body["most_like_reference"]["trial_id"] in {t["trial_id"] for t in body["trials"]}
     assert len(body["mds_backswing_tops"]["coordinates"]) == 3  # two trials and the reference
+    # Written by itself once the session's last trial was analysed.
+    stored = list(settings.storage_dir.glob(f"coaches/*/sessions/{session_id}/report.json"))
+    assert len(stored) == 1
+    import json as json_module
+
+    assert json_module.loads(stored[0].read_text())["trials"] == body["trials"]
     page = client.get(f"/v1/sessions/{session_id}/report.html", headers=coach_headers)
     assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
     text = page.text
