@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import shutil
 from pathlib import Path
+from typing import Any
 
 import httpx
 import numpy as np
@@ -23,13 +24,23 @@ ARTIFACTS = ROOT / "test-artifacts"
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed")
 
 
+def embedded_env(tmp_path: Path) -> dict[str, str]:
+    return {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
+            "COACH_STORAGE_DIR": str(tmp_path / "storage"), "COACH_WORKING_MAX_SIDE": "320"}  # fmt: skip
+
+
+def launch(playwright: Any) -> Any:
+    """Debian's Chromium, headless, with the flags a closed network needs."""
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=[
+        "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"])  # fmt: skip
+
+
 def test_label_every_key_frame_in_the_browser(tmp_path: Path, swing_files):
     from playwright.sync_api import sync_playwright
 
     ARTIFACTS.mkdir(exist_ok=True)
-    env = {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
-           "COACH_STORAGE_DIR": str(tmp_path / "storage"), "COACH_WORKING_MAX_SIDE": "320"}  # fmt: skip
-    process, base = serve(env, tmp_path)
+    process, base = serve(embedded_env(tmp_path), tmp_path)
     try:
         key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
         headers = {"Authorization": f"Bearer {key}"}
@@ -50,9 +61,7 @@ def test_label_every_key_frame_in_the_browser(tmp_path: Path, swing_files):
         ]
         truth = swing_files["reference"].joints
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-                "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                "--disable-component-update", "--disable-sync", "--no-first-run"])  # fmt: skip
+            browser = launch(p)
             page = browser.new_page(viewport={"width": 1000, "height": 800})
             page.goto(f"{base}/pages/references/{reference_id}/label")
             page.fill("#api-key", key)
@@ -95,9 +104,7 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
     from .test_processes import make_reference
 
     ARTIFACTS.mkdir(exist_ok=True)
-    env = {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
-           "COACH_STORAGE_DIR": str(tmp_path / "storage"), "COACH_WORKING_MAX_SIDE": "320"}  # fmt: skip
-    process, base = serve(env, tmp_path)
+    process, base = serve(embedded_env(tmp_path), tmp_path)
     try:
         key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
         headers = {"Authorization": f"Bearer {key}"}
@@ -123,9 +130,7 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
                      180, "the trials")  # fmt: skip
         report = httpx.get(f"{base}/v1/sessions/{practice}/report", headers=headers).json()
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-                "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                "--disable-component-update", "--disable-sync", "--no-first-run"])  # fmt: skip
+            browser = launch(p)
             page = browser.new_page(viewport={"width": 1100, "height": 1400})
             page.goto(f"{base}/pages/sessions/{practice}/report")
             page.fill("#api-key", key)
