@@ -11,12 +11,20 @@ from alembic.config import Config
 
 from .settings import get_settings
 
-ROOT = Path(__file__).resolve().parent.parent
+
+def project_root() -> Path:
+    """Where alembic.ini and migrations/ are: beside the package in a checkout, else the
+    working directory (an installed package, as in the Docker image)."""
+    for folder in (Path(__file__).resolve().parent.parent, Path.cwd()):
+        if (folder / "alembic.ini").is_file():
+            return folder
+    raise SystemExit("alembic.ini not found: run from the project folder")
 
 
 def upgrade(database_url: str) -> None:
-    config = Config(str(ROOT / "alembic.ini"))
-    config.set_main_option("script_location", str(ROOT / "migrations"))
+    root = project_root()
+    config = Config(str(root / "alembic.ini"))
+    config.set_main_option("script_location", str(root / "migrations"))
     config.set_main_option("sqlalchemy.url", database_url)
     command.upgrade(config, "head")
 
