@@ -146,8 +146,11 @@ def assess(
         np.ones(joints.shape[:2]) if trial.confidence is None else np.asarray(trial.confidence)
     )
     refs = dict(references or {})
+    # Ranked now, explained below once the events give the phases.
     similarity = (
-        compare_to_references(joints, {n: m.joints for n, m in refs.items()}) if refs else None
+        compare_to_references(joints, {n: m.joints for n, m in refs.items()}, explain=False)
+        if refs
+        else None
     )
     chosen = primary or (similarity.ranking[0][0] if similarity else None)
     if chosen is not None and chosen not in refs:
@@ -204,7 +207,9 @@ def assess(
             "finish": (f["finish"], float(joints.shape[0])),
         }
         nearest = similarity.ranking[0][0]
-        difference = explain_difference(joints, refs[nearest].joints, phases)
+        # The primary reference's alignment is already at hand when it is also the nearest.
+        pairs = alignment.path if nearest == chosen else None
+        difference = explain_difference(joints, refs[nearest].joints, phases, pairs=pairs)
         similarity = dataclasses.replace(similarity, difference=difference)
     return Assessment(
         events=events,

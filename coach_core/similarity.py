@@ -254,15 +254,19 @@ def explain_difference(
     trial: FloatArray,
     reference: FloatArray,
     phases: Mapping[str, tuple[float, float]] | None = None,
+    *,
+    pairs: NDArray[np.intp] | None = None,
 ) -> Difference:
     """Which joints and phases contribute most to the eq. 6.1 distance of two motions.
 
     The motions are aligned in time (DTW) and in space (one similarity transform, eq. 6.1);
     the squared residual is split by joint and, given ``phases`` as trial-frame intervals
-    (e.g. {"backswing": (address, top)}), by phase.
+    (e.g. {"backswing": (address, top)}), by phase. ``pairs``, the DTW path of the two motions,
+    is computed when not given.
     """
     ja, jb = check_joints(trial, "trial", 2), check_joints(reference, "reference", 2)
-    pairs = align(ja, jb).path
+    if pairs is None:
+        pairs = align(ja, jb).path
     pa = ja[pairs[:, 0]].reshape(-1, 2)
     pb = jb[pairs[:, 1]].reshape(-1, 2)
     mean_a = pa.mean(axis=0)
@@ -289,6 +293,7 @@ def compare_to_references(
     *,
     measure: str = "procrustes",
     phases: Mapping[str, tuple[float, float]] | None = None,
+    explain: bool = True,
 ) -> Comparison:
     """Rank references by their distance to a trial and say what differed from the nearest.
 
@@ -299,6 +304,9 @@ def compare_to_references(
     measure : {"procrustes", "order-type"}
         Eq. 6.1 after temporal alignment, or the qualitative distance of eq. 5.7.
     phases : mapping of phase name to (start, stop) trial frames, optional
+    explain : bool
+        Say what differed from the nearest reference; False leaves ``difference`` empty for a
+        caller that explains with an alignment it already has.
     """
     if not references:
         raise InvalidInputError("references is empty", field="references")
@@ -323,7 +331,9 @@ def compare_to_references(
     nearest = ranking[0][0]
     others = [distance(references[nearest], references[n]) for n in names if n != nearest]
     rank = 1 + sum(d < ranking[0][1] for d in others)
-    if single_pose:
+    if not explain:
+        difference = Difference({}, {})
+    elif single_pose:
         t = np.asarray(trial, dtype=np.float64)[None]
         r = np.asarray(references[nearest], dtype=np.float64)[None]
         difference = explain_difference(np.repeat(t, 2, 0), np.repeat(r, 2, 0))

@@ -8,7 +8,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-import json
 import uuid
 from string import Template
 from typing import Any
@@ -26,7 +25,7 @@ from coach_core.similarity import classical_mds, dissimilarity_matrix, pose_diss
 from . import repository as repo
 from .errors import Conflict
 from .models import Athlete, Coach, PracticeSession
-from .services import get_owned
+from .services import get_owned, load_joints
 from .storage import LocalStorage
 
 COLUMNS = (
@@ -60,11 +59,6 @@ $rows
 <p id="least">Least like the reference: $least.</p>
 $images
 </body></html>""")
-
-
-def _joints(storage: LocalStorage, key: str) -> dict[str, Any]:
-    document = json.loads(storage.path(key).read_text())
-    return {"joints": np.asarray(document["joints"], dtype=float), "fps": float(document["fps"])}
 
 
 def _spread(values: list[float]) -> dict[str, float | None]:
@@ -133,7 +127,7 @@ def session_report(
     curves = []
     for number, trial in enumerate(done, 1):
         assessment = (trial.results or {})["assessment"]
-        data = _joints(storage, str(trial.joints_key))
+        data = load_joints(storage, str(trial.joints_key))
         tops.append(pose_at(data["joints"], assessment["events"]["frames"]["top"]))
         names.append(f"trial {number}")
         curve = np.asarray(assessment["pace"]["hand_height"], dtype=float)
@@ -143,7 +137,7 @@ def session_report(
         reference = repo.reference(session, reference_id)
         if reference is None or not reference.joints_key:
             continue
-        data = _joints(storage, reference.joints_key)
+        data = load_joints(storage, reference.joints_key)
         try:
             events = detect_golf_events(data["joints"], data["fps"])
         except CoachError:

@@ -302,12 +302,12 @@ def compare(
         trial = get_owned(session, Trial, coach, trial_id, "trial")
         if trial.status != "done" or not trial.joints_key:
             raise Conflict(f"trial {trial_id} has no results yet", field="trial_ids")
-        items.append((f"trial:{trial_id}", _joints(storage, trial.joints_key)))
+        items.append((f"trial:{trial_id}", load_joints(storage, trial.joints_key)))
     for reference_id in reference_ids:
         reference = get_owned(session, Reference, coach, reference_id, "reference")
         if reference.status != "ready" or not reference.joints_key:
             raise Conflict(f"reference {reference_id} is not ready", field="reference_ids")
-        items.append((f"reference:{reference_id}", _joints(storage, reference.joints_key)))
+        items.append((f"reference:{reference_id}", load_joints(storage, reference.joints_key)))
     if len(items) < 3:
         raise Invalid(
             "a comparison needs at least 3 trials and references in all", field="trial_ids"
@@ -341,7 +341,8 @@ def compare(
     }
 
 
-def _joints(storage: LocalStorage, key: str) -> dict[str, Any]:
+def load_joints(storage: LocalStorage, key: str) -> dict[str, Any]:
+    """A stored joints document's joints (n_frames, 15, 2) and fps."""
     document = json.loads(storage.path(key).read_text())
     return {"joints": np.asarray(document["joints"], dtype=float), "fps": float(document["fps"])}
 
@@ -406,7 +407,7 @@ def similar_references(
         raise Conflict(f"trial {trial_id} has no swing events to compare", field="trial_id")
     reference = repo.reference(session, trial.reference_id)
     assert reference is not None
-    data = _joints(storage, trial.joints_key)
+    data = load_joints(storage, trial.joints_key)
     events = SwingEvents({k: float(v) for k, v in frames.items()}, data["fps"])
     top, motion = similarity_features(data["joints"], events)
     bank = index.bank(session, coach.id, reference.motion)

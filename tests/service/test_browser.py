@@ -4,7 +4,6 @@ check the reference becomes ready with those labels. Screenshots go to test-arti
 
 from __future__ import annotations
 
-import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -16,17 +15,12 @@ import pytest
 from coach_core.skeleton import JOINT_NAMES
 
 from .conftest import ROOT
-from .test_processes import serve, stop, wait_for
+from .test_processes import coach_with_reference, embedded_env, serve, stop, wait_for
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 ARTIFACTS = ROOT / "test-artifacts"
 
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed")
-
-
-def embedded_env(tmp_path: Path) -> dict[str, str]:
-    return {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
-            "COACH_STORAGE_DIR": str(tmp_path / "storage"), "COACH_WORKING_MAX_SIDE": "320"}  # fmt: skip
 
 
 def launch(playwright: Any) -> Any:
@@ -101,20 +95,12 @@ def test_label_every_key_frame_in_the_browser(tmp_path: Path, swing_files):
 def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, swing_files):
     from playwright.sync_api import sync_playwright
 
-    from .test_processes import make_reference
-
     ARTIFACTS.mkdir(exist_ok=True)
     process, base = serve(embedded_env(tmp_path), tmp_path)
     try:
-        key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
-        headers = {"Authorization": f"Bearer {key}"}
+        headers, reference, athlete = coach_with_reference(base, swing_files)
+        key = headers["Authorization"].removeprefix("Bearer ")
         folder = swing_files["folder"]
-        reference = make_reference(
-            base, headers, folder / "reference.mp4", swing_files["reference"].joints
-        )
-        athlete = httpx.post(f"{base}/v1/athletes", headers=headers, json={"name": "Sam"}).json()[
-            "id"
-        ]
         practice = httpx.post(
             f"{base}/v1/sessions", headers=headers, json={"athlete_id": athlete, "name": "range"}
         ).json()["id"]

@@ -108,20 +108,27 @@ def upload_trial(
     return response.json()
 
 
+def embedded_env(tmp_path: Path) -> dict[str, str]:
+    """The embedded default (SQLite file, local storage, in-process pool) in a folder."""
+    return {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
+            "COACH_STORAGE_DIR": str(tmp_path / "storage"), "COACH_WORKING_MAX_SIDE": "320"}  # fmt: skip
+
+
+def coach_with_reference(base: str, swing_files: dict[str, Any]) -> tuple[dict[str, str], str, str]:
+    """A new coach's auth headers, a ready reference labelled from truth, and an athlete."""
+    key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
+    headers = {"Authorization": f"Bearer {key}"}
+    path = swing_files["folder"] / "reference.mp4"
+    reference = make_reference(base, headers, path, swing_files["reference"].joints)
+    athlete = httpx.post(f"{base}/v1/athletes", headers=headers, json={"name": "Sam"}).json()["id"]
+    return headers, reference, athlete
+
+
 def test_uvicorn_with_the_embedded_worker_pool(tmp_path: Path, swing_files):
-    env = {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
-           "COACH_STORAGE_DIR": str(tmp_path / "storage"), "COACH_WORKING_MAX_SIDE": "320"}  # fmt: skip
-    process, base = serve(env, tmp_path)
+    process, base = serve(embedded_env(tmp_path), tmp_path)
     try:
-        key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
-        headers = {"Authorization": f"Bearer {key}"}
+        headers, reference, athlete = coach_with_reference(base, swing_files)
         folder = swing_files["folder"]
-        reference = make_reference(
-            base, headers, folder / "reference.mp4", swing_files["reference"].joints
-        )
-        athlete = httpx.post(f"{base}/v1/athletes", headers=headers, json={"name": "Sam"}).json()[
-            "id"
-        ]
         accepted = upload_trial(base, headers, folder / "trial.mp4", athlete, reference)
         trial_url = f"{base}/v1/trials/{accepted['trial']['id']}"
         trial = wait_for(lambda: (t := httpx.get(trial_url, headers=headers).json())["status"] == "done" and t,
@@ -171,15 +178,8 @@ def test_celery_worker_killed_mid_job_still_completes_the_trial_once(
     worker = start_worker(env, tmp_path / "worker1.log")
     process, base = serve(env, tmp_path)
     try:
-        key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
-        headers = {"Authorization": f"Bearer {key}"}
+        headers, reference, athlete = coach_with_reference(base, swing_files)
         folder = swing_files["folder"]
-        reference = make_reference(
-            base, headers, folder / "reference.mp4", swing_files["reference"].joints
-        )
-        athlete = httpx.post(f"{base}/v1/athletes", headers=headers, json={"name": "Sam"}).json()[
-            "id"
-        ]
         accepted = upload_trial(base, headers, folder / "long.mp4", athlete, reference)
         job_url = accepted["job"]["url"]
         wait_for(lambda: httpx.get(job_url, headers=headers).json()["progress_done"] >= 20, 120,
