@@ -4,7 +4,9 @@ Events (address = takeaway start, top of the backswing, impact, finish) are foun
 path with sub-frame timing, since 30 fps cannot resolve a 3:1 tempo to one frame:
 
 - top: the highest hand point *before* the downswing (the finish, where hands often go higher,
-  comes after the fastest hand motion and is never a candidate), refined by a parabola;
+  comes after the fastest hand motion and is never a candidate). Its sub-frame time is where
+  the hands turn back along their path, from two half-parabolas that share their vertex (the
+  hands arrive slowly and leave fast: one parabola would put the top early);
 - impact: the lowest hand point between the top and the finish, refined by a parabola;
 - address and finish: where the hands leave and come back to rest. A hand starting from rest
   moves away quadratically in time, so the square root of its displacement grows linearly:
@@ -23,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InvalidInputError
-from .pace import Alignment, body_height, check_joints, hand_height, smooth
+from .pace import _TORSO, Alignment, body_height, check_joints, hand_height, smooth
 from .skeleton import JOINT_INDEX
 
 FloatArray = NDArray[np.float64]
@@ -90,6 +92,36 @@ def _parabola_peak(values: FloatArray, index: int, half_window: int = 1) -> floa
     return float(index + np.clip(-b / (2 * a), -1.0, 1.0))
 
 
+def turning_point(values: FloatArray, index: int, half_window: int = 2) -> float:
+    """Sub-frame time of a maximum at which a motion reverses, near ``index``.
+
+    A motion that stops and turns back (the hands at the top of the backswing) peaks at zero
+    speed but with a different acceleration on each side: a slow arrival, a fast departure. A
+    single parabola then puts the peak on the slow side (a quarter of a frame early on a
+    synthetic 3:1 swing). This fits one half-parabola to each side, sharing their vertex:
+    ``h - a (t - t0)^2`` before ``t0`` and ``h - b (t - t0)^2`` after, linear in ``(h, a, b)``
+    for a given ``t0``, which is searched on a fine grid within one frame of ``index``. The
+    window stays short (two frames each side), where the quadratic model holds.
+    """
+    lo, hi = max(index - half_window, 0), min(index + half_window, values.size - 1)
+    if index - lo < 1 or hi - index < 1 or hi - lo < 3:
+        return _parabola_peak(values, index, 1)
+    t = np.arange(lo, hi + 1, dtype=np.float64)
+    y = values[lo : hi + 1]
+    best_t0, best_cost = float(index), np.inf
+    for t0 in np.linspace(index - 1.0, index + 1.0, 201):
+        before = np.where(t < t0, (t - t0) ** 2, 0.0)
+        after = np.where(t >= t0, (t - t0) ** 2, 0.0)
+        design = np.column_stack([np.ones_like(t), -before, -after])
+        coefficients, *_ = np.linalg.lstsq(design, y, rcond=None)
+        if coefficients[1] < 0 or coefficients[2] < 0:
+            continue
+        cost = float(((design @ coefficients - y) ** 2).sum())
+        if cost < best_cost:
+            best_t0, best_cost = float(t0), cost
+    return best_t0
+
+
 def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float = 0.15) -> float:
     """Sub-frame time at which ``distance`` (from rest, non-decreasing start) leaves zero.
 
@@ -111,6 +143,25 @@ def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float =
     if slope <= 0:
         return float(usable[0])
     return float(np.clip(-intercept / slope, 0.0, float(end)))
+
+
+def _along_path(joints: FloatArray, scale: float, index: int, reach: int = 3) -> FloatArray:
+    """The hands' position relative to the torso, projected on their direction of travel at
+    ``index``: a signal that peaks where the hands turn back.
+
+    Near the top of a backswing the hands move mostly sideways, so their height alone changes
+    little from frame to frame and its peak drowns in tracking noise; the hands arrive along
+    their arc and leave back along it, so their position along that arc carries the whole
+    motion. The direction is the one from the neighbouring frames' mean position to the hands
+    at ``index``.
+    """
+    relative = (joints[:, _WRISTS].mean(axis=1) - joints[:, _TORSO].mean(axis=1)) / scale
+    window = relative[max(index - reach, 0) : index + reach + 1]
+    direction = relative[index] - window.mean(axis=0)
+    norm = float(np.hypot(*direction))
+    if norm < 1e-9:
+        direction, norm = np.array([0.0, -1.0]), 1.0
+    return np.asarray((relative - relative[index]) @ (direction / norm))
 
 
 def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.03) -> SwingEvents:
@@ -145,7 +196,7 @@ def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.
     if top_index < 2:
         raise InvalidInputError("no swing found: no backswing before the downswing", field="joints")
     half_window = max(1, round(0.035 * fps))
-    top = _parabola_peak(raw_height, top_index, half_window)
+    top = turning_point(_along_path(j, scale, top_index), top_index, max(2, round(0.05 * fps)))
     # Impact: the lowest hands between the top and the hands' rise into the follow-through.
     halfway = height[top_index] - 0.5 * np.ptp(before)
     below = np.flatnonzero(height[peak:] < halfway)

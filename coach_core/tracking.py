@@ -17,6 +17,7 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from .articulated import bind_points, refine_pose
 from .errors import InvalidInputError
 from .joint_transfer import transfer_joints
 from .postprocess import refine_trajectories
@@ -102,6 +103,8 @@ class KeyFrameTracker:
         Neighbourhood of a joint for its homography, share of the athlete's height.
     distance_scale : float
         Silhouette distance (eq. 7.2) at which confidence falls to exp(-1/2) of its value.
+    refine : bool
+        Fit the transferred skeleton to the frame's own silhouette (:mod:`.articulated`).
     """
 
     def __init__(
@@ -113,6 +116,7 @@ class KeyFrameTracker:
         weights: MatchWeights = MatchWeights(),
         radius: float = 0.12,
         distance_scale: float = 10.0,
+        refine: bool = True,
     ) -> None:
         usable = [k for k in keyframes if np.isfinite(k.joints).any()]
         if not usable:
@@ -136,6 +140,16 @@ class KeyFrameTracker:
         self.radius = radius
         self.distance_scale = distance_scale
         self._coarse = np.stack([k.descriptor.coarse for k in self.keyframes])
+        self.refine = refine
+        self._bindings = [
+            bind_points(
+                k.joints,
+                k.descriptor.silhouette.points,
+                k.descriptor.silhouette.orientation,
+                k.descriptor.silhouette.scale,
+            )
+            for k in self.keyframes
+        ]
 
     def track(self, frame: SilhouetteDescriptor) -> FrameTrack:
         """Joints of one frame from its most similar key frame."""
@@ -171,6 +185,15 @@ class KeyFrameTracker:
             )
             joints[lost] = wide.positions
             confidence[lost] = 0.5 * wide.confidence
+        if self.refine:
+            joints = refine_pose(
+                joints,
+                key.joints,
+                self._bindings[k],
+                frame.silhouette.points,
+                frame.silhouette.orientation,
+                frame.silhouette.scale,
+            )
         confidence = confidence * similarity * quality
         return FrameTrack(joints, confidence, key.frame, match.distance)
 

@@ -171,3 +171,16 @@ def test_pose_at_interpolates_between_frames():
     joints[2] = 3.0
     np.testing.assert_allclose(pose_at(joints, 1.5), 2.0)
     np.testing.assert_allclose(pose_at(joints, 5.0), 3.0)
+
+
+def test_the_turning_point_of_an_asymmetric_peak_is_exact():
+    # Slow arrival, three times faster departure: a single parabola would put the top early.
+    from coach_core.events import _parabola_peak, turning_point
+
+    for t0 in (10.0, 10.3, 10.77, 9.45):
+        t = np.arange(21, dtype=float)
+        curvature = np.where(t < t0, 0.01, 0.09)
+        values = 1.0 - curvature * (t - t0) ** 2
+        index = int(np.argmax(values))
+        assert turning_point(values, index) == pytest.approx(t0, abs=0.011)
+        assert abs(_parabola_peak(values, index) - t0) > 0.1
