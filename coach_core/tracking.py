@@ -2,8 +2,9 @@
 
 Every frame of a trial is matched, silhouette to silhouette, to its most similar key frame of a
 reference, and the joints labelled on that key frame are carried over by local homographies
-between matched silhouette points. A coarse descriptor shortlists the key frames first, so the
-cost per frame does not grow with the number of key frames.
+between matched silhouette points, then fitted to the frame's own edges (:mod:`.articulated`).
+A coarse descriptor shortlists the key frames first, so the cost per frame does not grow with the
+number of key frames.
 """
 
 from __future__ import annotations

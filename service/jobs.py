@@ -160,15 +160,17 @@ def _analyse(database, storage, settings, trial_id, progress):
         video, folder, labels = trial.video_key, reference.folder_key, reference.labels
         reference_video = reference.video_key
         motion_kind = reference.motion
-        others = {
-            str(r.id): (r.joints_key, r.name)
-            for r in repo.ready_references(session, trial.coach_id, reference.motion)
-        }
-        primary = str(reference.id)
+        coach_id, primary = trial.coach_id, str(reference.id)
     model = load_reference(storage.path(folder), labels=labels)
     result = track_video(
         storage.path(video), model, max_side=settings.working_max_side, progress=progress
     )
+    with database.session_scope() as session:
+        chosen = _nearest_references(
+            session, coach_id, motion_kind, primary, result.joints, result.fps,
+            settings.compare_limit,
+        )  # fmt: skip
+        others = {str(r.id): (r.joints_key, r.name) for r in repo.references_by_id(session, chosen)}
     document = result_document(result)
     document["reference_frames"] = int(model.keyframes.association.size)
     joints_key = f"{video.rsplit('/', 1)[0]}/joints.json"
@@ -225,6 +227,40 @@ def _analyse(database, storage, settings, trial_id, progress):
         session_id, coach_id = trial.session_id, trial.coach_id
     if session_id is not None:
         _write_session_report(database, storage, settings, coach_id, session_id)
+
+
+def _nearest_references(
+    session: Any, coach_id: uuid.UUID, motion: str, primary: str, joints: np.ndarray,
+    fps: float, limit: int,
+) -> list[uuid.UUID]:  # fmt: skip
+    """The trial's own reference and the ``limit - 1`` nearest others by stored features.
+
+    Aligning and explaining a trial against every stored reference would cost a DTW each; the
+    stored phase-normalised motion vectors rank them all with one matrix product (eq. 6.1 in
+    complex form). References without stored features, or a trial whose swing events cannot be
+    found, fall back to the most recently updated references.
+    """
+    ranked: list[uuid.UUID] = []
+    rows = repo.reference_features(session, coach_id, motion)
+    if rows:
+        try:
+            _, query = similarity_features(joints, detect_golf_events(joints, fps))
+        except CoachError:
+            query = None
+        if query is not None:
+            bank = np.stack(
+                [np.frombuffer(r[3], dtype=np.complex64).astype(np.complex128) for r in rows]
+            )
+            if bank.shape[1] == query.size:
+                distances = 1.0 - np.abs(bank.conj() @ query) ** 2
+                ranked = [rows[int(i)][0] for i in np.argsort(distances, kind="stable")]
+    chosen = [uuid.UUID(primary)]
+    for candidate in ranked + list(repo.recent_reference_ids(session, coach_id, motion, limit)):
+        if len(chosen) >= limit:
+            break
+        if candidate not in chosen:
+            chosen.append(candidate)
+    return chosen
 
 
 def _write_videos(

@@ -43,9 +43,25 @@ def trial_by_idempotency_key(session: Session, coach_id: uuid.UUID, key: str) ->
     return session.scalars(statement).first()
 
 
-def ready_references(session: Session, coach_id: uuid.UUID, motion: str) -> Sequence[Reference]:
-    statement = select(Reference).where(
-        Reference.coach_id == coach_id, Reference.motion == motion, Reference.status == "ready"
+def references_by_id(session: Session, ids: Sequence[uuid.UUID]) -> Sequence[Reference]:
+    """The references of ``ids`` that are ready, in the order of ``ids``."""
+    if not ids:
+        return []
+    statement = select(Reference).where(Reference.id.in_(ids), Reference.status == "ready")
+    found = {r.id: r for r in session.scalars(statement)}
+    return [found[i] for i in ids if i in found]
+
+
+def recent_reference_ids(
+    session: Session, coach_id: uuid.UUID, motion: str, limit: int
+) -> Sequence[uuid.UUID]:
+    statement = (
+        select(Reference.id)
+        .where(
+            Reference.coach_id == coach_id, Reference.motion == motion, Reference.status == "ready"
+        )
+        .order_by(Reference.updated_at.desc())
+        .limit(limit)
     )
     return session.scalars(statement).all()
 
@@ -108,8 +124,9 @@ __all__ = [
     "job",
     "list_owned",
     "owned",
-    "ready_references",
+    "recent_reference_ids",
     "reference",
+    "references_by_id",
     "session_trials",
     "set_progress",
     "trial",

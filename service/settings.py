@@ -31,6 +31,9 @@ class Settings(BaseSettings):
     max_video_seconds: float = Field(120.0, gt=0)
     max_video_pixels: int = Field(1920 * 1080, ge=1)
     working_max_side: int = Field(640, ge=64)
+    #: References a trial is compared with in full (aligned, explained): the trial's reference and
+    #: the nearest others by their stored features.
+    compare_limit: int = Field(20, ge=1, le=1000)
     public_url: str = "http://127.0.0.1:8000"
 
 
