@@ -13,7 +13,6 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import PchipInterpolator
-from scipy.ndimage import median_filter
 from scipy.signal import savgol_filter
 
 from .errors import InvalidInputError
@@ -69,16 +68,40 @@ def fill_gaps(joints: FloatArray, max_gap: int | None = None) -> FloatArray:
 
 
 def temporal_outliers(
-    joints: FloatArray, scale: float, *, window: int = 5, tolerance: float = 0.08
+    joints: FloatArray, scale: float, *, tolerance: float = 0.08, speed: float = 0.5
 ) -> NDArray[np.bool_]:
-    """Joints that jump away from their temporal median, shape (n_frames, n_joints).
+    """Joints that jump away from where their neighbours in time put them, (n_frames, n_joints).
 
-    A joint is an outlier when it lies farther than ``tolerance * scale`` pixels from the median
-    of its own positions over ``window`` frames.
+    Each joint is predicted three ways from the frames around it: the midpoint of the previous
+    and next positions, and straight-line continuations from the two frames before and from the
+    two after. It misses when even the nearest of at least two predictions is farther than
+    ``tolerance * scale`` plus ``speed`` times its neighbours' step per frame: the allowance for
+    speed keeps the fast downswing of a golf swing, where the hands cover a fifth of the body in
+    one 30 fps frame and turn sharply, from passing for a jump. The worst miss among its
+    neighbours is taken out first and the rest judged again without it, so a jump does not
+    drag the frames beside it along.
     """
-    median = median_filter(joints, size=(window, 1, 1), mode="nearest")
-    deviation = np.hypot(*(joints - median).transpose(2, 0, 1))
-    return np.asarray(deviation > tolerance * scale)
+    x = np.array(joints, dtype=np.float64)
+    n = x.shape[0]
+    found = np.zeros(x.shape[:2], dtype=bool)
+    gap = np.full((2, *x.shape[1:]), np.nan)
+    for _ in range(n):
+        padded = np.concatenate([gap, x, gap])
+        before2, before1 = padded[:n], padded[1 : n + 1]
+        after1, after2 = padded[3 : n + 3], padded[4:]
+        predictions = (0.5 * (before1 + after1), 2.0 * before1 - before2, 2.0 * after1 - after2)
+        deviation = np.stack([np.hypot(*(x - p).transpose(2, 0, 1)) for p in predictions])
+        judged = np.isfinite(deviation).sum(axis=0) >= 2
+        nearest = np.where(np.isnan(deviation), np.inf, deviation).min(axis=0)
+        step = np.nan_to_num(0.5 * np.hypot(*(after1 - before1).transpose(2, 0, 1)), nan=0.0)
+        miss = np.where(judged, nearest / (tolerance * scale + speed * step), 0.0)
+        neighbours = np.pad(miss, ((1, 1), (0, 0)))
+        worst = (miss > 1.0) & (miss >= neighbours[:-2]) & (miss >= neighbours[2:])
+        if not worst.any():
+            break
+        found |= worst
+        x[worst] = np.nan
+    return found
 
 
 def limb_length_bounds(
@@ -118,7 +141,6 @@ def refine_trajectories(
     scale: float,
     *,
     min_confidence: float = 0.15,
-    outlier_window: int = 5,
     outlier_tolerance: float = 0.08,
     smooth_window: int = 5,
     limb_slack: float = 1.1,
@@ -148,10 +170,8 @@ def refine_trajectories(
     raw[undecidable] = np.nan
     filled = undecidable.copy()
     first = fill_gaps(raw)
-    if raw.shape[0] >= outlier_window:
-        outliers = temporal_outliers(
-            first, scale, window=outlier_window, tolerance=outlier_tolerance
-        )
+    if raw.shape[0] >= 5:
+        outliers = temporal_outliers(first, scale, tolerance=outlier_tolerance)
         outliers &= ~undecidable
         raw[outliers] = np.nan
         filled |= outliers

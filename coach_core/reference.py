@@ -421,6 +421,9 @@ def save_reference(reference: Reference, directory: str | os.PathLike[str]) -> P
         arrays[f"{frame}_points"] = s.points
         arrays[f"{frame}_orientation"] = s.orientation
         arrays[f"{frame}_frame"] = np.array([*s.centre, s.scale, s.quality, *s.shift])
+        if s.dense_points is not None and s.dense_orientation is not None:
+            arrays[f"{frame}_dense_points"] = s.dense_points
+            arrays[f"{frame}_dense_orientation"] = s.dense_orientation
     np.savez_compressed(folder / "keyframes.npz", allow_pickle=False, **arrays)
     cv2.imwrite(str(folder / "background.png"), reference.background)
     if reference.labels:
@@ -454,6 +457,11 @@ def load_reference(
             scale=float(values[2]),
             quality=float(values[3]),
             shift=(float(values[4]), float(values[5])),
+            # Folders written before the dense sample existed fit on the matching sample.
+            dense_points=data[f"{frame}_dense_points"] if f"{frame}_dense_points" in data else None,
+            dense_orientation=(
+                data[f"{frame}_dense_orientation"] if f"{frame}_dense_orientation" in data else None
+            ),
         )
         descriptors[int(frame)] = SilhouetteDescriptor.of(silhouette)
     background = cv2.imread(str(folder / "background.png"), cv2.IMREAD_COLOR)

@@ -42,6 +42,9 @@ class Silhouette:
         foreground blob). Below about 0.3 the frame is hard to track.
     shift : (dx, dy)
         Camera drift of the frame against the background, pixels.
+    dense_points, dense_orientation : ndarray, optional
+        A denser sample of the same edges (a few times ``points``), for fitting the skeleton to
+        the frame (:mod:`.articulated`); None where only the matching sample was kept.
     """
 
     points: FloatArray
@@ -50,6 +53,15 @@ class Silhouette:
     scale: float
     quality: float
     shift: tuple[float, float] = (0.0, 0.0)
+    dense_points: FloatArray | None = None
+    dense_orientation: FloatArray | None = None
+
+    @property
+    def fit_points(self) -> tuple[FloatArray, FloatArray]:
+        """The densest edge sample held, and its orientation."""
+        if self.dense_points is None or self.dense_orientation is None:
+            return self.points, self.orientation
+        return self.dense_points, self.dense_orientation
 
     @property
     def normalised(self) -> FloatArray:
@@ -113,6 +125,7 @@ def extract_silhouette(
     background: BackgroundModel,
     *,
     n_points: int = 200,
+    n_dense: int = 600,
     diff_threshold: float = 28.0,
     canny_low: float = 40.0,
     canny_high: float = 110.0,
@@ -127,7 +140,9 @@ def extract_silhouette(
         BGR frame, the same size as the background.
     background : BackgroundModel
     n_points : int
-        Edge elements to sample (the thesis uses about 200).
+        Edge elements to sample for matching (the thesis uses about 200).
+    n_dense : int
+        Edge elements of the denser sample for the skeleton fit; 0 for none.
     diff_threshold : float
         Grey-level difference from the background that marks foreground.
     canny_low, canny_high : float
@@ -187,9 +202,15 @@ def extract_silhouette(
     ys, xs = np.nonzero(silhouette_edges)
     if xs.size < 8:
         return empty
+    grey = cv2.cvtColor(box, cv2.COLOR_BGR2GRAY)
+    dense_points = dense_orientation = None
+    if n_dense > n_points:
+        dense = _grid_sample(xs, ys, n_dense)
+        dense_points = np.column_stack([xs[dense] + x0, ys[dense] + y0]).astype(np.float64)
+        dense_orientation = _orientation_at(grey, xs[dense], ys[dense])
     chosen = _grid_sample(xs, ys, n_points)
     xs, ys = xs[chosen], ys[chosen]
-    orientation = _orientation_at(cv2.cvtColor(box, cv2.COLOR_BGR2GRAY), xs, ys)
+    orientation = _orientation_at(grey, xs, ys)
     rows = foreground.sum(axis=1, dtype=np.int64)
     cols = foreground.sum(axis=0, dtype=np.int64)
     centre = np.array([_quantile(cols, 0.5) + x0, _quantile(rows, 0.5) + y0], dtype=np.float64)
@@ -197,7 +218,9 @@ def extract_silhouette(
     coverage = min(xs.size / n_points, 1.0)
     quality = float(coverage * dominance)
     points = np.column_stack([xs + x0, ys + y0]).astype(np.float64)
-    return Silhouette(points, orientation, centre, scale, quality, shift)
+    return Silhouette(
+        points, orientation, centre, scale, quality, shift, dense_points, dense_orientation
+    )
 
 
 def _quantile(counts: NDArray[np.int64], q: float) -> float:
@@ -211,7 +234,7 @@ def _orientation_at(
 ) -> FloatArray:
     """Sobel gradient orientation in ``[0, pi)`` at the given pixels only."""
     height, width = grey.shape
-    g = grey
+    g = grey.astype(np.int32)  # uint8 sums and differences would wrap around
     x = np.clip(xs, 1, width - 2)
     y = np.clip(ys, 1, height - 2)
     gx = (g[y - 1, x + 1] + 2 * g[y, x + 1] + g[y + 1, x + 1]) - (

@@ -47,6 +47,11 @@ class KeyFrame:
     descriptor: SilhouetteDescriptor
     joints: FloatArray
 
+    @property
+    def silhouette_fit(self) -> tuple[FloatArray, FloatArray]:
+        """The key frame's densest edge sample and its orientation."""
+        return self.descriptor.silhouette.fit_points
+
 
 @dataclass(frozen=True)
 class FrameTrack:
@@ -143,12 +148,7 @@ class KeyFrameTracker:
         self._coarse = np.stack([k.descriptor.coarse for k in self.keyframes])
         self.refine = refine
         self._bindings = [
-            bind_points(
-                k.joints,
-                k.descriptor.silhouette.points,
-                k.descriptor.silhouette.orientation,
-                k.descriptor.silhouette.scale,
-            )
+            bind_points(k.joints, *k.silhouette_fit, k.descriptor.silhouette.scale)
             for k in self.keyframes
         ]
 
@@ -191,8 +191,7 @@ class KeyFrameTracker:
                 joints,
                 key.joints,
                 self._bindings[k],
-                frame.silhouette.points,
-                frame.silhouette.orientation,
+                *frame.silhouette.fit_points,
                 frame.silhouette.scale,
             )
         confidence = confidence * similarity * quality

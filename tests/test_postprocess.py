@@ -70,3 +70,20 @@ def test_refine_fills_undecidable_and_rejects_a_jump():
     assert filled.sum() == 2
     assert np.linalg.norm(refined[12, 4] - joints[12, 4]) < 3.0
     assert np.linalg.norm(refined[20, 6] - joints[20, 6]) < 3.0
+
+
+def test_outliers_are_single_jumps_not_a_fast_downswing():
+    from coach_core.postprocess import temporal_outliers
+    from coach_core.synthetic import SwingParams, render_clip
+
+    clip, _ = render_clip("golf", swing=SwingParams(downswing_s=0.2), fps=30.0, seed=0)
+    joints = clip.joints.copy()
+    scale = float(np.ptp(joints[:, :, 1]))
+    assert not temporal_outliers(joints, scale).any()  # hands cover ~0.2 body a frame here
+    top, impact = round(clip.events["top"] * 30), round(clip.events["impact"] * 30)
+    # At address, in the backswing, early in the downswing and at the fastest point.
+    jumps = {(3, 4): 0.12, (top - 8, 7): 0.12, (top + 2, 4): 0.2, (impact - 1, 3): 0.5}
+    for (frame, joint), size in jumps.items():
+        joints[frame, joint] += size * scale * np.array([0.6, 0.8])
+    found = temporal_outliers(joints, scale)
+    assert {tuple(int(v) for v in ij) for ij in np.argwhere(found)} == set(jumps)

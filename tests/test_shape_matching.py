@@ -129,3 +129,18 @@ def test_thesis_alpha_is_blind_while_every_point_matches():
     assert match_silhouettes(a, b).rows.size == 100
     assert match_silhouettes(a, b).distance == 0.0
     assert match_silhouettes(a, b, alpha_offset=1.0).distance > 0.0
+
+
+def test_edge_orientation_is_the_sobel_gradient_direction():
+    from coach_core.silhouettes import _orientation_at
+
+    rng = np.random.default_rng(0)
+    grey = rng.integers(0, 256, (40, 40)).astype(np.uint8)
+    ys, xs = np.mgrid[1:39, 1:39]
+    found = _orientation_at(grey, xs.ravel(), ys.ravel())
+    f = grey.astype(float)
+    gx = (f[:-2, 2:] + 2 * f[1:-1, 2:] + f[2:, 2:]) - (f[:-2, :-2] + 2 * f[1:-1, :-2] + f[2:, :-2])
+    gy = (f[2:, :-2] + 2 * f[2:, 1:-1] + f[2:, 2:]) - (f[:-2, :-2] + 2 * f[:-2, 1:-1] + f[:-2, 2:])
+    expected = np.mod(np.arctan2(gy, gx), np.pi).ravel()
+    gap = np.abs(found - expected)
+    assert np.minimum(gap, np.pi - gap).max() < 1e-9
