@@ -9,10 +9,12 @@ frame itself, as articulated ICP does (an addition to the thesis):
   ``z`` along that limb: the point is ``a + z (c - a)`` for the limb's end joints ``a`` and
   ``c``. Moving the two joints moves the point by the limb's own rotation and scale.
 - Each iteration pairs the moved key points with their nearest frame edge points of a compatible
-  orientation, and solves one linear least-squares problem for all joint positions: point-to-line
-  distances along the frame edge's normal (edges sampled sparsely slide along themselves), a
-  weak point-to-point term, a pull towards the transferred joints and the key frame's limb
-  lengths.
+  orientation, and every frame edge point with its nearest moved key point (without this
+  second direction a limb seen along its own edges has nothing to pull it out to where the
+  frame's edges end, and poses shrink towards the key frame's), and solves one linear
+  least-squares problem for all joint positions: point-to-line distances along the frame edge's
+  normal (sampled edges slide along themselves), a weak point-to-point term, a pull towards the
+  transferred joints and the key frame's limb lengths.
 
 The point position is linear in the joints (complex multiplication by a fixed ``z``), so every
 iteration is a single small linear solve, about a millisecond per frame.
@@ -123,7 +125,8 @@ def refine_pose(
     max_distance: float = 0.06,
     prior: float = 0.5,
     length_prior: float = 3.0,
-    slide: float = 0.5,
+    slide: float = 0.1,
+    reverse: float = 1.0,
     min_pairs: int = 20,
 ) -> FloatArray:
     """Fit the skeleton to the frame's silhouette, starting from the transferred joints.
@@ -152,6 +155,8 @@ def refine_pose(
         Weight of the key frame's limb lengths, as a count of point pairs per limb.
     slide : float
         Weight of the point-to-point term beside the point-to-line one.
+    reverse : float
+        Weight of the pairs from frame points to their nearest model points.
     min_pairs : int
         Fewer pairs than this leave the joints as they came.
 
@@ -214,6 +219,21 @@ def refine_pose(
         ss = np.sqrt(slide * w)[:, None]
         blocks = [line * sw, jx[f] * ss, jy[f] * ss]
         targets = [line_target * sw[:, 0], target[:, 0] * ss[:, 0], target[:, 1] * ss[:, 0]]
+        if reverse > 0:
+            # Frame edges the model does not reach yet pull its nearest point out to them.
+            back_distance, back_nearest = cKDTree(np.column_stack(moved)).query(
+                frame_points, distance_upper_bound=reach
+            )
+            back_found = np.isfinite(back_distance)
+            back_safe = np.where(back_found, back_nearest, 0)
+            back_agree = np.abs(np.cos(model_angle[back_safe] - frame_orientation))
+            back_found &= back_agree > 0.7
+            b = np.flatnonzero(back_found)
+            m = back_nearest[b]
+            bn = frame_normal[b]
+            bw = np.sqrt(reverse * bind_weight[m] * back_agree[b])[:, None]
+            blocks.append((bn[:, :1] * jx[m] + bn[:, 1:] * jy[m]) * bw)
+            targets.append((bn * frame_points[b]).sum(axis=1) * bw[:, 0])
         if limbs.size:
             direction = current[_CHILD[limbs]] - current[_PARENT[limbs]]
             norm = np.maximum(np.hypot(*direction.T), 1e-9)
