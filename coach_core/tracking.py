@@ -230,6 +230,21 @@ class TrackResult:
     size: tuple[int, int]
 
 
+def _relative_match(distances: FloatArray, factor: float) -> FloatArray:
+    """Per-frame trust in the key-frame match, against the trial's own typical match.
+
+    A frame whose silhouette distance to its best key frame is several times the trial's median
+    (a pose between key frames, an impact that looks like the address to its silhouette) is
+    likelier to be wrong than its neighbours; ``exp(-(d / (factor * median))^2 / 2)``.
+    """
+    finite = distances[np.isfinite(distances)]
+    if finite.size == 0 or factor <= 0:
+        return np.ones((distances.size, 1))
+    typical = max(float(np.median(finite)), 1e-9)
+    ratio = np.where(np.isfinite(distances), distances / (factor * typical), np.inf)
+    return np.exp(-0.5 * ratio**2)[:, None]
+
+
 def track_descriptors(
     tracker: KeyFrameTracker,
     descriptors: Iterable[SilhouetteDescriptor],
@@ -238,6 +253,7 @@ def track_descriptors(
     size: tuple[int, int],
     to_output: float = 1.0,
     smooth_window: int = 5,
+    relative_distance: float = 2.0,
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
 ) -> TrackResult:
@@ -262,7 +278,7 @@ def track_descriptors(
     if not joints:
         raise InvalidInputError("the trial has no frame to track", field="video")
     raw = np.stack(joints)
-    conf = np.stack(confidence)
+    conf = np.stack(confidence) * _relative_match(np.asarray(distances), relative_distance)
     scale = float(np.median(scales)) if scales else float(size[1])
     with clock.measure("refine trajectories"):
         refined, filled = refine_trajectories(raw, conf, scale, smooth_window=smooth_window)
