@@ -5,10 +5,11 @@
 1. Event timing and tempo ratio from tracked joints of synthetic swings of known tempo, at
    30 and 60 fps (median and worst error, frames and ms).
 2. The pace curve against a known time warp (a trial at another tempo): mean error in frames.
-3. The thesis's validity test (7, "preliminary experiment"): 12 synthetic trials with controlled
-   variation (tempo, backswing height, arm path) tracked by the engine; rank inconsistency
-   (eq. 6.2) between the dissimilarity matrices of tracked and of true joints, for the whole
-   motion and for the backswing top (the thesis measured 14%; the target is 5% or less).
+3. The thesis's validity test (7, "preliminary experiment"): three sets of 12 synthetic trials
+   with controlled variation (tempo, backswing height, arm path) tracked by the engine; rank
+   inconsistency (eq. 6.2) between the dissimilarity matrices of tracked and of true joints,
+   for the whole motion and for the backswing top (the thesis measured 14%; the target is 5%
+   or less).
 4. The real sample clip: events and tempo with frame numbers; plots written as PNG.
 """
 
@@ -37,6 +38,7 @@ from coach_core.synthetic import SwingParams, render_clip
 
 HERE = Path(__file__).resolve().parent
 SAMPLE_JOINTS = HERE / "out" / "sample" / "joints.json"
+TEMPOS = (0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5)
 
 
 def labelled_reference(fps: float):
@@ -60,7 +62,7 @@ def events_and_tempo() -> None:
         _, reference = labelled_reference(fps)
         errors: dict[str, list[float]] = {k: [] for k in ("address", "top", "impact", "finish")}
         ratio_errors = []
-        for i, tempo in enumerate((0.8, 1.0, 1.2, 1.4)):
+        for i, tempo in enumerate(TEMPOS):
             swing = SwingParams(backswing_s=0.75 * tempo, downswing_s=0.25 * tempo)
             clip, result = track(reference, swing, fps, seed=10 + i)
             events = detect_golf_events(result.joints, fps)
@@ -68,7 +70,7 @@ def events_and_tempo() -> None:
                 frames.append(events.frames[name] - clip.events[name] * fps)
             true_ratio = swing.backswing_s / swing.downswing_s
             ratio_errors.append(abs(events.tempo.ratio - true_ratio) / true_ratio)
-        print(f"{fps:.0f} fps, 4 swings (tempo x0.8 to x1.4):")
+        print(f"{fps:.0f} fps, {len(TEMPOS)} swings (tempo x{min(TEMPOS)} to x{max(TEMPOS)}):")
         for name, frames in errors.items():
             absolute = [abs(f) for f in frames]
             median, worst = statistics.median(absolute), max(absolute)
@@ -99,49 +101,60 @@ def pace_warp() -> None:
               f"(target: mean 1 frame or less)")  # fmt: skip
 
 
+#: Trial sets of the validity test: (backswing tops in degrees, tempo cycle, arm reach cycle,
+#: first seed). Every trial differs in its shape: trials equal but for tempo would have a true
+#: top-pose distance of zero, whose order against other near-zero distances is noise in both
+#: matrices. Set B served to choose the skeleton fit's settings; set C was first run only
+#: once they were fixed.
+VALIDITY_SETS = {
+    "A": (np.linspace(135.0, 175.0, 12), (0.9, 1.0, 1.15), (0.86, 0.9, 0.94, 0.88), 30),
+    "B": (np.linspace(138.0, 172.0, 12)[::-1], (0.95, 1.1, 0.85), (0.88, 0.92, 0.86, 0.9), 60),
+    "C": (
+        np.random.default_rng(7).permutation(np.linspace(140.0, 170.0, 12)),
+        (1.05, 0.9, 1.2),
+        (0.9, 0.87, 0.93, 0.89),
+        90,
+    ),
+}
+
+
 def validity() -> None:
-    print("\n== 3. rank inconsistency, tracked vs true joints, 12 trials ==")
+    print("\n== 3. rank inconsistency, tracked vs true joints, 3 sets of 12 trials ==")
     fps = 30.0
     _, reference = labelled_reference(fps)
-    # Every trial differs in its shape: trials equal but for tempo would have a true top-pose
-    # distance of zero, whose order against other near-zero distances is noise in both matrices.
-    tops = np.linspace(135.0, 175.0, 12)
-    variations = [
-        (tempo, float(top), reach)
-        for tempo, top, reach in zip(
-            itertools.cycle((0.9, 1.0, 1.15)),
-            tops,
-            itertools.cycle((0.86, 0.9, 0.94, 0.88)),
-            strict=False,
-        )
-    ]
-    tracked, truth, tops_tracked, tops_truth = [], [], [], []
-    for i, (tempo, top, reach) in enumerate(variations):
-        swing = SwingParams(
-            backswing_s=0.75 * tempo, downswing_s=0.25 * tempo, top_angle=top, arm_reach=reach
-        )
-        clip, result = track(reference, swing, fps, seed=30 + i)
-        tracked.append(result.joints)
-        truth.append(clip.joints)
-        tops_tracked.append(
-            pose_at(result.joints, detect_golf_events(result.joints, fps).frames["top"])
-        )
-        tops_truth.append(pose_at(clip.joints, clip.events["top"] * fps))
 
     def motion(a, b):
         return motion_dissimilarity(a, b)[0]
 
-    whole = rank_inconsistency(
-        dissimilarity_matrix(tracked, motion), dissimilarity_matrix(truth, motion)
-    )
-    top = rank_inconsistency(
-        dissimilarity_matrix(tops_tracked, pose_dissimilarity),
-        dissimilarity_matrix(tops_truth, pose_dissimilarity),
-    )
-    print("variations: backswing top 135 to 175 deg in 12 steps, tempo cycling x0.9/x1.0/x1.15, "
-          "arm reach cycling 0.86/0.90/0.94/0.88")  # fmt: skip
-    print(f"whole motion (eq. 6.1 after DTW): {100 * whole:.1f}% inconsequent pairs")
-    print(f"backswing top pose:               {100 * top:.1f}% inconsequent pairs")
+    for name, (tops, tempos, reaches, seed) in VALIDITY_SETS.items():
+        variations = zip(itertools.cycle(tempos), tops, itertools.cycle(reaches), strict=False)
+        tracked, truth, tops_tracked, tops_truth = [], [], [], []
+        for i, (tempo, top, reach) in enumerate(variations):
+            swing = SwingParams(
+                backswing_s=0.75 * tempo,
+                downswing_s=0.25 * tempo,
+                top_angle=float(top),
+                arm_reach=reach,
+            )
+            clip, result = track(reference, swing, fps, seed=seed + i)
+            tracked.append(result.joints)
+            truth.append(clip.joints)
+            tops_tracked.append(
+                pose_at(result.joints, detect_golf_events(result.joints, fps).frames["top"])
+            )
+            tops_truth.append(pose_at(clip.joints, clip.events["top"] * fps))
+        whole = rank_inconsistency(
+            dissimilarity_matrix(tracked, motion), dissimilarity_matrix(truth, motion)
+        )
+        top = rank_inconsistency(
+            dissimilarity_matrix(tops_tracked, pose_dissimilarity),
+            dissimilarity_matrix(tops_truth, pose_dissimilarity),
+        )
+        print(f"set {name}: tops {tops.min():.0f} to {tops.max():.0f} deg, tempo cycling "
+              f"{'/'.join(f'x{t}' for t in tempos)}, arm reach cycling "
+              f"{'/'.join(str(r) for r in reaches)}")  # fmt: skip
+        print(f"  whole motion (eq. 6.1 after DTW): {100 * whole:5.1f}% inconsequent pairs")
+        print(f"  backswing top pose:               {100 * top:5.1f}% inconsequent pairs")
     print("(thesis, tracked tennis strokes: 14%; target 5% or less)")
 
 

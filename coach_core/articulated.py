@@ -113,6 +113,27 @@ def bind_points(
     )
 
 
+def _solve(
+    columns: IntArray,
+    values: FloatArray,
+    targets: FloatArray,
+    weights: FloatArray,
+    regular: FloatArray,
+    x0: FloatArray,
+) -> FloatArray:
+    """Weighted least squares over rows with four non-zero coefficients each, plus a diagonal
+    pull ``regular`` towards ``x0``: the normal equations are summed by column pair."""
+    size = x0.size
+    products = weights[:, None, None] * values[:, :, None] * values[:, None, :]
+    cells = columns[:, :, None] * size + columns[:, None, :]
+    normal = np.bincount(cells.ravel(), products.ravel(), minlength=size * size)
+    normal = normal.reshape(size, size) + np.diag(regular)
+    rhs = np.bincount(
+        columns.ravel(), (weights[:, None] * values * targets[:, None]).ravel(), minlength=size
+    )
+    return np.asarray(np.linalg.solve(normal, rhs + regular * x0))
+
+
 def refine_pose(
     joints: FloatArray,
     key_joints: FloatArray,
@@ -179,26 +200,25 @@ def refine_pose(
     frame_normal = np.column_stack([np.cos(frame_orientation), np.sin(frame_orientation)])
     x0 = np.where(known[:, None], start, 0.0).ravel()
     x = x0.copy()
-    n_unknowns = 2 * N_JOINTS
-    rows = np.arange(z.size)
-    # d(point)/d(joint coordinates), for x and y of the point: the complex map
-    # point = parent + z (child - parent), written out in real coordinates.
+    # Every row of the problem touches four unknowns: x and y of a limb's two end joints. The
+    # point parent + z (child - parent) has, in those four columns, the coefficients cx for its
+    # x and cy for its y coordinate.
+    columns = np.column_stack([2 * parent, 2 * parent + 1, 2 * child, 2 * child + 1])
     zr, zi = z.real, z.imag
-    jx = np.zeros((z.size, n_unknowns))
-    jy = np.zeros((z.size, n_unknowns))
-    jx[rows, 2 * parent], jx[rows, 2 * parent + 1] = 1.0 - zr, zi
-    jx[rows, 2 * child], jx[rows, 2 * child + 1] = zr, -zi
-    jy[rows, 2 * parent], jy[rows, 2 * parent + 1] = -zi, 1.0 - zr
-    jy[rows, 2 * child], jy[rows, 2 * child + 1] = zi, zr
-    # Limb lengths: (child - parent) . u = length, with u the limb's current direction.
+    cx = np.column_stack([1.0 - zr, zi, zr, -zi])
+    cy = np.column_stack([-zi, 1.0 - zr, zi, zr])
     limb_ok = known[_PARENT] & known[_CHILD] & np.isfinite(binding.lengths)
     limbs = np.flatnonzero(limb_ok)
-    regular = np.diag(np.repeat(np.where(known, prior, 1.0), 2))
+    limb_columns = np.column_stack(
+        [2 * _PARENT[limbs], 2 * _PARENT[limbs] + 1, 2 * _CHILD[limbs], 2 * _CHILD[limbs] + 1]
+    )
+    regular = np.repeat(np.where(known, prior, 1.0), 2)
     for step in range(iterations):
         current = x.reshape(N_JOINTS, 2)
-        moved = jx @ x, jy @ x
+        gathered = x[columns]
+        moved = np.column_stack([(cx * gathered).sum(axis=1), (cy * gathered).sum(axis=1)])
         reach = max_distance * scale * (1.0 - 0.5 * step / max(iterations - 1, 1))
-        distance, nearest = tree.query(np.column_stack(moved), distance_upper_bound=reach)
+        distance, nearest = tree.query(moved, distance_upper_bound=reach)
         found = np.isfinite(distance)
         # Orientation: the key point's edge turns with its limb.
         axis = _as_complex(current[child] - current[parent])
@@ -213,15 +233,13 @@ def refine_pose(
         target = frame_points[nearest[f]]
         normal = frame_normal[nearest[f]]
         w = bind_weight[f] * agree[f]
-        line = normal[:, :1] * jx[f] + normal[:, 1:] * jy[f]
-        line_target = (normal * target).sum(axis=1)
-        sw = np.sqrt(w)[:, None]
-        ss = np.sqrt(slide * w)[:, None]
-        blocks = [line * sw, jx[f] * ss, jy[f] * ss]
-        targets = [line_target * sw[:, 0], target[:, 0] * ss[:, 0], target[:, 1] * ss[:, 0]]
+        cols = [columns[f], columns[f], columns[f]]
+        values = [normal[:, :1] * cx[f] + normal[:, 1:] * cy[f], cx[f], cy[f]]
+        targets = [(normal * target).sum(axis=1), target[:, 0], target[:, 1]]
+        weights = [w, slide * w, slide * w]
         if reverse > 0:
             # Frame edges the model does not reach yet pull its nearest point out to them.
-            back_distance, back_nearest = cKDTree(np.column_stack(moved)).query(
+            back_distance, back_nearest = cKDTree(moved).query(
                 frame_points, distance_upper_bound=reach
             )
             back_found = np.isfinite(back_distance)
@@ -231,25 +249,26 @@ def refine_pose(
             b = np.flatnonzero(back_found)
             m = back_nearest[b]
             bn = frame_normal[b]
-            bw = np.sqrt(reverse * bind_weight[m] * back_agree[b])[:, None]
-            blocks.append((bn[:, :1] * jx[m] + bn[:, 1:] * jy[m]) * bw)
-            targets.append((bn * frame_points[b]).sum(axis=1) * bw[:, 0])
+            cols.append(columns[m])
+            values.append(bn[:, :1] * cx[m] + bn[:, 1:] * cy[m])
+            targets.append((bn * frame_points[b]).sum(axis=1))
+            weights.append(reverse * bind_weight[m] * back_agree[b])
         if limbs.size:
+            # Limb lengths: (child - parent) . u = length, u the limb's current direction.
             direction = current[_CHILD[limbs]] - current[_PARENT[limbs]]
-            norm = np.maximum(np.hypot(*direction.T), 1e-9)
-            u = direction / norm[:, None]
-            rows_l = np.zeros((limbs.size, n_unknowns))
-            idx = np.arange(limbs.size)
-            rows_l[idx, 2 * _CHILD[limbs]] = u[:, 0]
-            rows_l[idx, 2 * _CHILD[limbs] + 1] = u[:, 1]
-            rows_l[idx, 2 * _PARENT[limbs]] = -u[:, 0]
-            rows_l[idx, 2 * _PARENT[limbs] + 1] = -u[:, 1]
-            blocks.append(np.sqrt(length_prior) * rows_l)
-            targets.append(np.sqrt(length_prior) * binding.lengths[limbs])
-        design = np.vstack(blocks)
-        rhs = np.concatenate(targets)
-        normal_matrix = design.T @ design + regular
-        x = np.linalg.solve(normal_matrix, design.T @ rhs + regular @ x0)
+            u = direction / np.maximum(np.hypot(*direction.T), 1e-9)[:, None]
+            cols.append(limb_columns)
+            values.append(np.column_stack([-u[:, 0], -u[:, 1], u[:, 0], u[:, 1]]))
+            targets.append(binding.lengths[limbs])
+            weights.append(np.full(limbs.size, length_prior))
+        x = _solve(
+            np.concatenate(cols),
+            np.concatenate(values),
+            np.concatenate(targets),
+            np.concatenate(weights),
+            regular,
+            x0,
+        )
     refined = x.reshape(N_JOINTS, 2).copy()
     refined[~known] = np.nan
     return refined

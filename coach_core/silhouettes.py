@@ -125,7 +125,7 @@ def extract_silhouette(
     background: BackgroundModel,
     *,
     n_points: int = 200,
-    n_dense: int = 600,
+    n_dense: int = 320,
     diff_threshold: float = 28.0,
     canny_low: float = 40.0,
     canny_high: float = 110.0,

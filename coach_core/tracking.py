@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -111,6 +111,8 @@ class KeyFrameTracker:
         Silhouette distance (eq. 7.2) at which confidence falls to exp(-1/2) of its value.
     refine : bool
         Fit the transferred skeleton to the frame's own silhouette (:mod:`.articulated`).
+    fit_iterations : (int, int)
+        ICP rounds of that fit, from the transfer and again from the refined trajectory.
     """
 
     def __init__(
@@ -123,6 +125,7 @@ class KeyFrameTracker:
         radius: float = 0.12,
         distance_scale: float = 10.0,
         refine: bool = True,
+        fit_iterations: tuple[int, int] = (3, 2),
     ) -> None:
         usable = [k for k in keyframes if np.isfinite(k.joints).any()]
         if not usable:
@@ -147,6 +150,8 @@ class KeyFrameTracker:
         self.distance_scale = distance_scale
         self._coarse = np.stack([k.descriptor.coarse for k in self.keyframes])
         self.refine = refine
+        self.fit_iterations = fit_iterations
+        self._by_frame = {k.frame: i for i, k in enumerate(self.keyframes)}
         self._bindings = [
             bind_points(k.joints, *k.silhouette_fit, k.descriptor.silhouette.scale)
             for k in self.keyframes
@@ -193,9 +198,33 @@ class KeyFrameTracker:
                 self._bindings[k],
                 *frame.silhouette.fit_points,
                 frame.silhouette.scale,
+                iterations=self.fit_iterations[0],
             )
         confidence = confidence * similarity * quality
         return FrameTrack(joints, confidence, key.frame, match.distance)
+
+    def refit(
+        self,
+        start: FloatArray,
+        keyframe: int,
+        points: NDArray[np.floating[Any]],
+        orientation: NDArray[np.floating[Any]],
+        scale: float,
+    ) -> FloatArray:
+        """Fit the skeleton of the key frame at reference frame ``keyframe`` to a frame's edges
+        again, from ``start`` (joints, 15 x 2); ``start`` itself where no key frame matched."""
+        k = self._by_frame.get(int(keyframe))
+        if k is None or points.shape[0] < 8:
+            return np.asarray(start, dtype=np.float64).copy()
+        return refine_pose(
+            np.asarray(start, dtype=np.float64),
+            self.keyframes[k].joints,
+            self._bindings[k],
+            points.astype(np.float64),
+            orientation.astype(np.float64),
+            scale,
+            iterations=self.fit_iterations[1],
+        )
 
 
 @dataclass(frozen=True)
@@ -254,18 +283,33 @@ def track_descriptors(
     to_output: float = 1.0,
     smooth_window: int = 5,
     relative_distance: float = 2.0,
+    refit: bool = True,
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
 ) -> TrackResult:
     """Track a stream of frame descriptors and refine the trajectories.
 
-    ``to_output`` scales working-resolution pixels to output pixels (1 / working scale).
+    ``to_output`` scales working-resolution pixels to output pixels (1 / working scale). With
+    ``refit`` (and a tracker that fits the skeleton), every frame is fitted a second time from
+    the refined trajectory, which keeps each frame's edge points until the end (about 3 kB a
+    frame).
     """
     joints, confidence, keys, distances, quality, scales = [], [], [], [], [], []
+    edges: list[tuple[NDArray[np.float32], NDArray[np.float16], float]] = []
     clock = timings if timings is not None else StageTimes()
     for i, descriptor in enumerate(descriptors):
         with clock.measure("match and transfer"):
             result = tracker.track(descriptor)
+        if tracker.refine and refit:
+            # Kept compactly for the second fit (edge pixels are whole numbers).
+            points, orientation = descriptor.silhouette.fit_points
+            edges.append(
+                (
+                    points.astype(np.float32),
+                    orientation.astype(np.float16),
+                    descriptor.silhouette.scale,
+                )
+            )
         joints.append(result.joints)
         confidence.append(result.confidence)
         keys.append(result.keyframe)
@@ -282,6 +326,20 @@ def track_descriptors(
     scale = float(np.median(scales)) if scales else float(size[1])
     with clock.measure("refine trajectories"):
         refined, filled = refine_trajectories(raw, conf, scale, smooth_window=smooth_window)
+    if edges:
+        # Fit every frame again, now starting from the trajectory its neighbours agree on: a
+        # frame whose own start fell into the wrong pose comes back to its edges from there.
+        with clock.measure("second fit"):
+            again = np.stack(
+                [
+                    tracker.refit(start, key, points, orientation, frame_scale)
+                    for start, key, (points, orientation, frame_scale) in zip(
+                        refined, keys, edges, strict=True
+                    )
+                ]
+            )
+        with clock.measure("refine trajectories"):
+            refined, filled = refine_trajectories(again, conf, scale, smooth_window=smooth_window)
     conf = np.where(filled, 0.0, conf)
     return TrackResult(
         joints=refined * to_output,

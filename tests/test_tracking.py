@@ -103,7 +103,7 @@ def test_reference_round_trips_through_its_folder(labelled_reference: Reference,
         np.testing.assert_allclose(a.context, b.context)
         np.testing.assert_allclose(a.silhouette.points, b.silhouette.points)
         for fitted, original in zip(a.silhouette.fit_points, b.silhouette.fit_points, strict=True):
-            assert fitted.shape[0] > 2 * a.silhouette.points.shape[0]  # the dense sample
+            assert fitted.shape[0] > a.silhouette.points.shape[0]  # the dense sample
             np.testing.assert_allclose(fitted, original)
 
 
