@@ -172,6 +172,10 @@ def real_clip() -> None:
     for name, frame in result.events.frames.items():
         print(f"  {name:<8} frame {frame:7.2f}   {frame / fps:6.3f} s")
     tempo = result.events.tempo
+    if result.events.top_pause is not None:
+        start, end = result.events.top_pause
+        print(f"  the hands rest at the top from frame {start:.0f} to {end:.0f} "
+              f"({result.events.top_pause_s:.3f} s); the top is the end of that rest")  # fmt: skip
     print(f"  tempo: backswing {tempo.backswing_s:.3f} s, downswing {tempo.downswing_s:.3f} s, "
           f"ratio {tempo.ratio:.2f}:1 (the clip is slowed down; the ratio is not)")  # fmt: skip
     print(f"  view: {result.view.view}, {result.view.handed}-handed")

@@ -80,6 +80,7 @@ class Assessment:
                 "method": self.events.method,
                 "frames": {k: r(v, 2) for k, v in self.events.frames.items()},
                 "seconds": {k: r(v, 4) for k, v in self.events.seconds.items()},
+                "top_pause_s": r(self.events.top_pause_s, 4),
             },
             "tempo": {
                 "backswing_s": r(tempo.backswing_s),

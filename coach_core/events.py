@@ -58,11 +58,22 @@ class SwingEvents:
     fps : float
     method : str
         "detected" (from the hands' path) or "transferred" (from reference marks).
+    top_pause : (float, float), optional
+        First and last frame of a rest of the hands at the top (a pause of at least 0.15 s),
+        when there was one; the top is then its end, where the downswing starts.
     """
 
     frames: dict[str, float]
     fps: float
     method: str = "detected"
+    top_pause: tuple[float, float] | None = None
+
+    @property
+    def top_pause_s(self) -> float:
+        """Length of the hands' rest at the top, seconds (0 without one)."""
+        if self.top_pause is None:
+            return 0.0
+        return (self.top_pause[1] - self.top_pause[0]) / self.fps
 
     @property
     def seconds(self) -> dict[str, float]:
@@ -164,7 +175,28 @@ def _along_path(joints: FloatArray, scale: float, index: int, reach: int = 3) ->
     return np.asarray((relative - relative[index]) @ (direction / norm))
 
 
-def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.03) -> SwingEvents:
+def _rest_around(speed: FloatArray, index: int, limit: float) -> tuple[int, int] | None:
+    """The run of frames around ``index`` where ``speed`` stays under ``limit``, if any."""
+    if speed[index] >= limit:
+        return None
+    slow = speed < limit
+    start = index
+    while start > 0 and slow[start - 1]:
+        start -= 1
+    end = index
+    while end < speed.size - 1 and slow[end + 1]:
+        end += 1
+    return start, end
+
+
+def detect_golf_events(
+    joints: FloatArray,
+    fps: float,
+    *,
+    rest_speed: float = 0.03,
+    pause_speed: float = 0.05,
+    min_pause_s: float = 0.15,
+) -> SwingEvents:
     """Address, top, impact and finish of a golf swing from the tracked joints.
 
     Parameters
@@ -173,6 +205,9 @@ def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.
     fps : float
     rest_speed : float
         Share of the peak hand speed under which the hands count as at rest.
+    pause_speed, min_pause_s : float
+        The hands rest at the top when they move slower than ``pause_speed`` times their peak
+        speed for at least ``min_pause_s`` seconds; the top is then the end of that rest.
 
     Raises
     ------
@@ -197,6 +232,13 @@ def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.
         raise InvalidInputError("no swing found: no backswing before the downswing", field="joints")
     half_window = max(1, round(0.035 * fps))
     top = turning_point(_along_path(j, scale, top_index), top_index, max(2, round(0.05 * fps)))
+    # A rest at the top (common in slowed playback): the hands are highest all through it, and
+    # the downswing starts as they leave it, which is where the top is put.
+    pause = _rest_around(speed, top_index, pause_speed * speed[peak])
+    top_pause = None
+    if pause is not None and (pause[1] - pause[0]) / fps >= min_pause_s:
+        top_pause = (float(pause[0]), float(pause[1]))
+        top = float(pause[1])
     # Impact: the lowest hands between the top and the hands' rise into the follow-through.
     halfway = height[top_index] - 0.5 * np.ptp(before)
     below = np.flatnonzero(height[peak:] < halfway)
@@ -227,7 +269,7 @@ def detect_golf_events(joints: FloatArray, fps: float, *, rest_speed: float = 0.
     follow_travel = float(np.linalg.norm(hands[impact_index] - final))
     finish = hold_end - _onset(tail, follow_travel)
     frames = {"address": address, "top": top, "impact": impact, "finish": float(finish)}
-    return SwingEvents(frames, fps)
+    return SwingEvents(frames, fps, top_pause=top_pause)
 
 
 def transfer_events(

@@ -119,7 +119,7 @@ class KeyFrameTracker:
         self,
         keyframes: Sequence[KeyFrame],
         *,
-        shortlist: int = 3,
+        shortlist: int = 2,
         threshold: float = 0.45,
         weights: MatchWeights = MatchWeights(),
         radius: float = 0.12,

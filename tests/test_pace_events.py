@@ -184,3 +184,21 @@ def test_the_turning_point_of_an_asymmetric_peak_is_exact():
         index = int(np.argmax(values))
         assert turning_point(values, index) == pytest.approx(t0, abs=0.011)
         assert abs(_parabola_peak(values, index) - t0) > 0.1
+
+
+def test_a_rest_at_the_top_puts_the_top_where_the_downswing_starts():
+    clip, _ = swing_clip(30.0, 1.0)
+    assert detect_golf_events(clip.joints, 30.0).top_pause is None
+    top = round(clip.events["top"] * 30.0)
+    hold = 12  # 0.4 s with the hands still at the top, as in slowed playback
+    joints = np.concatenate(
+        [clip.joints[: top + 1], np.repeat(clip.joints[top : top + 1], hold, axis=0),
+         clip.joints[top + 1 :]]
+    )  # fmt: skip
+    events = detect_golf_events(joints, 30.0)
+    assert events.top_pause is not None
+    start, end = events.top_pause
+    assert start == pytest.approx(top, abs=1.5) and end == pytest.approx(top + hold, abs=1.5)
+    assert events.frames["top"] == end
+    assert events.top_pause_s == pytest.approx(hold / 30.0, abs=2.5 / 30.0)
+    assert events.frames["impact"] == pytest.approx(clip.events["impact"] * 30.0 + hold, abs=1.0)
