@@ -9,9 +9,8 @@ path with sub-frame timing, since 30 fps cannot resolve a 3:1 tempo to one frame
   hands arrive slowly and leave fast: one parabola would put the top early);
 - impact: the lowest hand point between the top and the finish, refined by a parabola;
 - address and finish: where the hands leave and come back to rest. A hand starting from rest
-  moves away quadratically in time, so the square root of its displacement grows linearly:
-  a line fitted to it over the first part of the takeaway meets zero at the onset (likewise,
-  backwards, at the finish).
+  moves away as a quadratic and cubic in time; that curve, fitted over the first quarter of the
+  takeaway, starts at the onset (likewise, backwards, at the finish).
 
 For motions other than golf, :func:`transfer_events` carries the event frames a coach marked on
 the reference over to the trial through the temporal alignment.
@@ -133,11 +132,15 @@ def turning_point(values: FloatArray, index: int, half_window: int = 2) -> float
     return best_t0
 
 
-def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float = 0.15) -> float:
+def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float = 0.35) -> float:
     """Sub-frame time at which ``distance`` (from rest, non-decreasing start) leaves zero.
 
-    Fits a line to sqrt(distance) where distance lies between ``low`` and ``high`` times
-    ``travel``, up to the first frame beyond ``high``, and returns where the line meets zero.
+    A motion from rest moves away as ``a (t - t0) + b (t - t0)^2 + c (t - t0)^3`` at first
+    (``a, b >= 0``: a smooth start has ``a = 0``; tracked hands can also set off at once). That
+    curve is fitted by least squares to the frames where ``distance`` lies between ``low`` and
+    ``high`` times ``travel``, up to the first frame beyond ``high``, for ``t0`` on a fine grid
+    before them; ``t0`` is the onset. (The square root of the distance, fitted by
+    a line, puts a smooth start half a frame early.)
     """
     beyond = np.flatnonzero(distance > high * travel)
     end = int(beyond[0]) if beyond.size else distance.size - 1
@@ -147,13 +150,23 @@ def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float =
     begin = int(under[-1]) + 1 if under.size else 0
     window = np.arange(begin, end + 1)
     usable = window[distance[begin : end + 1] >= low * travel]
-    if usable.size < 2:
-        return float(max(end - 1, 0))
-    root = np.sqrt(distance[usable])
-    slope, intercept = np.polyfit(usable.astype(np.float64), root, 1)
-    if slope <= 0:
-        return float(usable[0])
-    return float(np.clip(-intercept / slope, 0.0, float(end)))
+    if usable.size < 3:
+        return float(max(usable[0] - 1 if usable.size else end - 1, 0))
+    t = usable.astype(np.float64)
+    y = distance[usable]
+    best_t0, best_cost = float(usable[0]), np.inf
+    # The slower the start, the longer before the low mark it began.
+    earliest = max(t[0] - max(8.0, float(t.size)), 0.0)
+    for t0 in np.linspace(earliest, t[0], round(20 * (t[0] - earliest)) + 1):
+        d = t - t0
+        design = np.column_stack([d, d * d, d * d * d])
+        coefficients, *_ = np.linalg.lstsq(design, y, rcond=None)
+        if coefficients[0] < 0 or coefficients[1] < 0:
+            continue
+        cost = float(((design @ coefficients - y) ** 2).sum())
+        if cost < best_cost:
+            best_t0, best_cost = float(t0), cost
+    return float(np.clip(best_t0, 0.0, float(end)))
 
 
 def _along_path(joints: FloatArray, scale: float, index: int, reach: int = 3) -> FloatArray:
@@ -255,8 +268,18 @@ def detect_golf_events(
     run = np.convolve(still[rise:].astype(int), np.ones(span, dtype=int), mode="valid")
     settled = np.flatnonzero(run == span)
     rest_index = rise + (int(settled[0]) if settled.size else int(np.argmin(speed[rise:])))
-    # Address: the hands leave their rest position.
-    start = np.median(hands[: max(top_index // 3, 1)], axis=0)
+    # Address: the hands leave their last rest before the top (a forward press or a waggle
+    # before it moves them to another rest, from which the takeaway starts).
+    still_before = np.convolve(
+        still[:top_index].astype(int), np.ones(span, dtype=int), mode="valid"
+    )
+    rests = np.flatnonzero(still_before == span)
+    if rests.size:
+        breaks = np.flatnonzero(np.diff(rests) > 1)
+        first = int(rests[breaks[-1] + 1]) if breaks.size else int(rests[0])
+        start = np.median(hands[first : int(rests[-1]) + span], axis=0)
+    else:
+        start = np.median(hands[: max(top_index // 3, 1)], axis=0)
     travel = float(np.linalg.norm(hands[top_index] - start))
     away = np.linalg.norm(hands[: top_index + 1] - start, axis=1)
     address = _onset(away, travel)

@@ -6,6 +6,7 @@ from coach_core.backswing import pose_at
 from coach_core.errors import InvalidInputError
 from coach_core.events import detect_golf_events, detect_view, transfer_events
 from coach_core.pace import align, dtw, hand_height, keyframe_progress, phase_speeds
+from coach_core.skeleton import JOINT_INDEX
 from coach_core.synthetic import SwingParams, mirror_joints, render_clip
 
 
@@ -202,3 +203,26 @@ def test_a_rest_at_the_top_puts_the_top_where_the_downswing_starts():
     assert events.frames["top"] == end
     assert events.top_pause_s == pytest.approx(hold / 30.0, abs=2.5 / 30.0)
     assert events.frames["impact"] == pytest.approx(clip.events["impact"] * 30.0 + hold, abs=1.0)
+
+
+def test_the_onset_of_a_motion_from_rest_is_exact_for_smooth_and_abrupt_starts():
+    from coach_core.events import _onset
+
+    t = np.arange(60, dtype=float)
+    for t0 in (20.0, 20.35, 21.7):
+        after = np.clip(t - t0, 0.0, None)
+        for distance in (0.004 * after**2 + 0.0002 * after**3, 0.03 * after):
+            travel = float(distance[-1])
+            assert _onset(distance, travel) == pytest.approx(t0, abs=0.06)
+
+
+def test_a_forward_press_before_the_takeaway_is_not_the_address():
+    clip, _ = swing_clip(30.0, 1.0)
+    joints = clip.joints.copy()
+    address = clip.events["address"] * 30.0
+    press = int(address) - 8
+    scale = float(np.ptp(joints[:, :, 1]))
+    for wrist in ("right_wrist", "left_wrist"):
+        joints[press:, JOINT_INDEX[wrist], 0] += 0.02 * scale  # hands pressed ahead, then held
+    events = detect_golf_events(joints, 30.0)
+    assert events.frames["address"] == pytest.approx(address, abs=1.0)
