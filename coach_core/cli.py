@@ -102,6 +102,13 @@ def write_overlay(video: str, result: TrackResult, out: str) -> int:
     return write_video(out, frames, result.fps)
 
 
+def _write_json(path: str, document: Any, indent: int | None = None) -> None:
+    """Write a JSON document, creating its folder."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(document, indent=indent))
+
+
 def cmd_keyframes(args: argparse.Namespace) -> int:
     reference = build_reference_video(
         args.video,
@@ -132,7 +139,7 @@ def cmd_track(args: argparse.Namespace) -> int:
         max_side=args.max_side,
         progress=Progress("tracking", not args.quiet),
     )
-    Path(args.out).write_text(json.dumps(result_document(result)))
+    _write_json(args.out, result_document(result))
     measured = 1.0 - float(result.undecidable.mean())
     print(
         f"tracked {result.joints.shape[0]} frames; "
@@ -216,7 +223,7 @@ def cmd_assess(args: argparse.Namespace) -> int:
                 continue
     assessment = assess(trial, references, motion=args.motion, primary=args.primary)
     document = assessment.document()
-    Path(args.out).write_text(json.dumps(document, indent=1))
+    _write_json(args.out, document, indent=1)
     ev = assessment.events
     print("events (frame, s): " + ", ".join(
         f"{n} {f:.2f} ({f / trial.fps:.3f})" for n, f in ev.frames.items()))  # fmt: skip

@@ -320,7 +320,8 @@ class ViewEstimate:
 def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
     """Which side the camera films from, and which hand leads.
 
-    Face-on, both shoulders show apart at address; down the line, one hides the other. Face-on,
+    Face-on, both shoulders and both feet show apart at address; down the line, the near ones
+    hide the far ones (the feet, one behind the other, stand close in the image). Face-on,
     the hands of a right-handed golfer go to the viewer's left in the backswing; down the line
     (camera behind the hands), a right-handed golfer faces the viewer's right, leaning the head
     towards the ball.
@@ -329,11 +330,20 @@ def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
     at = round(np.clip(events.frames["address"], 0, j.shape[0] - 1))
     top = round(np.clip(events.frames["top"], 0, j.shape[0] - 1))
     scale = body_height(j)
-    width = abs(j[at, J["right_shoulder"], 0] - j[at, J["left_shoulder"], 0]) / scale
-    if width > 0.15:
-        view, view_conf = "face-on", float(min((width - 0.15) / 0.05, 1.0))
-    elif width < 0.08:
-        view, view_conf = "down-the-line", float(min((0.08 - width) / 0.04, 1.0))
+    # Measured over the address (up to 0.3 s before the takeaway), not on one frame.
+    before = slice(max(at - round(0.3 * events.fps), 0), at + 1)
+
+    def spread(right: str, left: str) -> float:
+        return float(np.median(np.abs(j[before, J[right], 0] - j[before, J[left], 0]))) / scale
+
+    width = spread("right_shoulder", "left_shoulder")
+    stance = spread("right_ankle", "left_ankle")
+    if width > 0.15 and stance > 0.12:
+        view = "face-on"
+        view_conf = float(min((width - 0.15) / 0.05, (stance - 0.12) / 0.05, 1.0))
+    elif width < 0.1 and stance < 0.1:
+        view = "down-the-line"
+        view_conf = float(min((0.1 - width) / 0.04, (0.1 - stance) / 0.04, 1.0))
     else:
         view, view_conf = "other", 0.5
     if view == "down-the-line":

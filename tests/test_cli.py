@@ -47,7 +47,7 @@ def test_keyframes_then_track_from_the_command_line(clips, capsys):
         }
     }
     (ref_dir / "labels.json").write_text(json.dumps(labels))
-    out = folder / "joints.json"
+    out = folder / "results" / "joints.json"  # a folder that does not exist yet
     overlay = folder / "overlay.mp4"
     code = main([
         "track", str(folder / "trial.mp4"), "--reference", str(ref_dir), "--out", str(out),
