@@ -18,6 +18,7 @@ the reference over to the trial through the temporal alignment.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,6 +103,27 @@ def _parabola_peak(values: FloatArray, index: int, half_window: int = 1) -> floa
     return float(index + np.clip(-b / (2 * a), -1.0, 1.0))
 
 
+def _best_origin(
+    y: FloatArray,
+    candidates: FloatArray,
+    design: Callable[[float], FloatArray],
+    nonnegative: tuple[int, ...],
+    fallback: float,
+) -> float:
+    """The candidate ``t0`` whose model ``design(t0) @ c`` fits ``y`` best by least squares,
+    among those where the coefficients ``c[nonnegative]`` come out non-negative."""
+    best, best_cost = fallback, np.inf
+    for t0 in candidates:
+        matrix = design(float(t0))
+        coefficients, *_ = np.linalg.lstsq(matrix, y, rcond=None)
+        if np.any(coefficients[list(nonnegative)] < 0):
+            continue
+        cost = float(((matrix @ coefficients - y) ** 2).sum())
+        if cost < best_cost:
+            best, best_cost = float(t0), cost
+    return best
+
+
 def turning_point(values: FloatArray, index: int, half_window: int = 2) -> float:
     """Sub-frame time of a maximum at which a motion reverses, near ``index``.
 
@@ -117,19 +139,14 @@ def turning_point(values: FloatArray, index: int, half_window: int = 2) -> float
     if index - lo < 1 or hi - index < 1 or hi - lo < 3:
         return _parabola_peak(values, index, 1)
     t = np.arange(lo, hi + 1, dtype=np.float64)
-    y = values[lo : hi + 1]
-    best_t0, best_cost = float(index), np.inf
-    for t0 in np.linspace(index - 1.0, index + 1.0, 201):
+
+    def design(t0: float) -> FloatArray:
         before = np.where(t < t0, (t - t0) ** 2, 0.0)
         after = np.where(t >= t0, (t - t0) ** 2, 0.0)
-        design = np.column_stack([np.ones_like(t), -before, -after])
-        coefficients, *_ = np.linalg.lstsq(design, y, rcond=None)
-        if coefficients[1] < 0 or coefficients[2] < 0:
-            continue
-        cost = float(((design @ coefficients - y) ** 2).sum())
-        if cost < best_cost:
-            best_t0, best_cost = float(t0), cost
-    return best_t0
+        return np.column_stack([np.ones_like(t), -before, -after])
+
+    candidates = np.linspace(index - 1.0, index + 1.0, 201)
+    return _best_origin(values[lo : hi + 1], candidates, design, (1, 2), float(index))
 
 
 def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float = 0.35) -> float:
@@ -153,20 +170,16 @@ def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float =
     if usable.size < 3:
         return float(max(usable[0] - 1 if usable.size else end - 1, 0))
     t = usable.astype(np.float64)
-    y = distance[usable]
-    best_t0, best_cost = float(usable[0]), np.inf
+
+    def design(t0: float) -> FloatArray:
+        d = t - t0
+        return np.column_stack([d, d * d, d * d * d])
+
     # The slower the start, the longer before the low mark it began.
     earliest = max(t[0] - max(8.0, float(t.size)), 0.0)
-    for t0 in np.linspace(earliest, t[0], round(20 * (t[0] - earliest)) + 1):
-        d = t - t0
-        design = np.column_stack([d, d * d, d * d * d])
-        coefficients, *_ = np.linalg.lstsq(design, y, rcond=None)
-        if coefficients[0] < 0 or coefficients[1] < 0:
-            continue
-        cost = float(((design @ coefficients - y) ** 2).sum())
-        if cost < best_cost:
-            best_t0, best_cost = float(t0), cost
-    return float(np.clip(best_t0, 0.0, float(end)))
+    candidates = np.linspace(earliest, t[0], round(20 * (t[0] - earliest)) + 1)
+    onset = _best_origin(distance[usable], candidates, design, (0, 1), float(usable[0]))
+    return float(np.clip(onset, 0.0, float(end)))
 
 
 def _along_path(joints: FloatArray, scale: float, index: int, reach: int = 3) -> FloatArray:
