@@ -107,7 +107,9 @@ def propose_keyframes(
         Similarity threshold γ of eq. 4.1. By default ``gamma_factor`` times the median distance
         between consecutive frames, so that γ follows the clip's own frame-to-frame change.
     max_keyframes : int
-        Upper bound on |K|; frames beyond it that are farther than γ stay out of W_K.
+        Upper bound on |K|. With an automatic γ, a clip that would need more gets a γ widened
+        until |K| fits; with ``gamma`` given, frames beyond the bound that are farther than γ
+        stay out of W_K.
     shortlist : int
         Key frames kept by the coarse prefilter for the detailed comparison.
     threshold : float
@@ -141,20 +143,35 @@ def propose_keyframes(
         finite = np.asarray([s for s in steps if np.isfinite(s)])
         gamma = gamma_factor * float(np.median(finite)) if finite.size else 1.0
         gamma = max(gamma, 1e-6)
-    keys = [usable[0]]
-    for i in usable[1:]:
-        if len(keys) >= max_keyframes:
+        automatic = True
+    else:
+        automatic = False
+
+    def scan(threshold_gamma: float) -> tuple[list[int], bool]:
+        chosen = [usable[0]]
+        for i in usable[1:]:
+            _, d = _nearest(
+                descriptors[i],
+                [descriptors[k] for k in chosen],
+                shortlist,
+                threshold,
+                weights,
+                alpha_offset,
+            )
+            if d > threshold_gamma:
+                if len(chosen) >= max_keyframes:
+                    return chosen, False
+                chosen.append(i)
+        return chosen, True
+
+    keys, complete = scan(gamma)
+    # With the threshold chosen automatically, a clip that needs more key frames than allowed
+    # gets a wider threshold rather than key frames that stop short of its end.
+    for _ in range(12):
+        if complete or not automatic:
             break
-        _, d = _nearest(
-            descriptors[i],
-            [descriptors[k] for k in keys],
-            shortlist,
-            threshold,
-            weights,
-            alpha_offset,
-        )
-        if d > gamma:
-            keys.append(i)
+        gamma *= 1.25
+        keys, complete = scan(gamma)
     key_descriptors = [descriptors[k] for k in keys]
     association = np.full(n, -1, dtype=np.intp)
     distance = np.full(n, np.inf)

@@ -77,3 +77,14 @@ def test_bad_parameters_are_named(proposal):
         propose_keyframes(descriptors, gamma=-1.0)
     with pytest.raises(InvalidInputError, match="max_keyframes"):
         propose_keyframes(descriptors, max_keyframes=0)
+
+
+def test_an_automatic_gamma_widens_rather_than_stop_short_of_the_clips_end(proposal):
+    _, descriptors = proposal
+    free = propose_keyframes(descriptors)
+    capped = propose_keyframes(descriptors, max_keyframes=5)
+    assert free.indices.size > 5 and capped.indices.size <= 5
+    assert capped.gamma > free.gamma
+    # Every frame is still represented, the end of the swing included.
+    assert (capped.association >= 0).all()
+    assert capped.indices.max() > 0.6 * len(descriptors)
