@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import median_filter
 
 from .errors import InvalidInputError
 from .pace import _TORSO, Alignment, body_height, check_joints, hand_height, smooth
@@ -260,7 +261,9 @@ def detect_golf_events(
     top = turning_point(_along_path(j, scale, top_index), top_index, max(2, round(0.05 * fps)))
     # A rest at the top (common in slowed playback): the hands are highest all through it, and
     # the downswing starts as they leave it, which is where the top is put.
-    pause = _rest_around(speed, top_index, pause_speed * speed[peak])
+    # One-frame blips of tracking noise do not break a rest.
+    steady = median_filter(speed, size=3, mode="nearest")
+    pause = _rest_around(steady, top_index, pause_speed * speed[peak])
     top_pause = None
     if pause is not None and (pause[1] - pause[0]) / fps >= min_pause_s:
         top_pause = (float(pause[0]), float(pause[1]))
@@ -281,10 +284,15 @@ def detect_golf_events(
     run = np.convolve(still[rise:].astype(int), np.ones(span, dtype=int), mode="valid")
     settled = np.flatnonzero(run == span)
     rest_index = rise + (int(settled[0]) if settled.size else int(np.argmin(speed[rise:])))
-    # Address: the hands leave their last rest before the top (a forward press or a waggle
-    # before it moves them to another rest, from which the takeaway starts).
+    # Address: the hands leave their last rest before the takeaway (a forward press or a
+    # waggle before it moves them to another rest, from which the takeaway starts). Rests once
+    # the hands are a quarter of the way to the top (a pause at the top) do not count.
+    early = np.median(hands[: max(top_index // 3, 1)], axis=0)
+    gone = np.linalg.norm(hands[: top_index + 1] - early, axis=1)
+    rising = np.flatnonzero(gone > 0.25 * float(np.linalg.norm(hands[top_index] - early)))
+    takeaway_by = int(rising[0]) if rising.size else top_index
     still_before = np.convolve(
-        still[:top_index].astype(int), np.ones(span, dtype=int), mode="valid"
+        still[:takeaway_by].astype(int), np.ones(span, dtype=int), mode="valid"
     )
     rests = np.flatnonzero(still_before == span)
     if rests.size:

@@ -196,8 +196,12 @@ def test_a_rest_at_the_top_puts_the_top_where_the_downswing_starts():
         [clip.joints[: top + 1], np.repeat(clip.joints[top : top + 1], hold, axis=0),
          clip.joints[top + 1 :]]
     )  # fmt: skip
+    blip = top + hold // 2
+    joints[blip, JOINT_INDEX["right_wrist"]] += 0.004 * float(np.ptp(joints[:, :, 1]))
     events = detect_golf_events(joints, 30.0)
-    assert events.top_pause is not None
+    assert events.top_pause is not None  # a one-frame blip of tracking noise does not end it
+    # The rest at the top is not the rest the takeaway starts from.
+    assert events.frames["address"] == pytest.approx(clip.events["address"] * 30.0, abs=1.0)
     start, end = events.top_pause
     assert start == pytest.approx(top, abs=1.5) and end == pytest.approx(top + hold, abs=1.5)
     assert events.frames["top"] == end
