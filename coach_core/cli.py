@@ -227,6 +227,9 @@ def cmd_assess(args: argparse.Namespace) -> int:
     ev = assessment.events
     print("events (frame, s): " + ", ".join(
         f"{n} {f:.2f} ({f / trial.fps:.3f})" for n, f in ev.frames.items()))  # fmt: skip
+    if ev.top_pause is not None:
+        print(f"the hands rest at the top from frame {ev.top_pause[0]:.0f} to "
+              f"{ev.top_pause[1]:.0f} ({ev.top_pause_s:.3f} s); the top is its end")  # fmt: skip
     tempo = ev.tempo
     print(f"tempo: backswing {tempo.backswing_s:.3f} s, downswing {tempo.downswing_s:.3f} s, "
           f"ratio {tempo.ratio:.2f}:1")  # fmt: skip
