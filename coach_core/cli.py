@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from .assess import Motion, assess
-from .errors import CoachError
+from .errors import CoachError, InvalidInputError
 from .overlay import draw_skeleton
 from .plots import write_plots
 from .reference import (
@@ -105,8 +105,11 @@ def write_overlay(video: str, result: TrackResult, out: str) -> int:
 def _write_json(path: str, document: Any, indent: int | None = None) -> None:
     """Write a JSON document, creating its folder."""
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text(json.dumps(document, indent=indent))
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(json.dumps(document, indent=indent))
+    except OSError as error:
+        raise InvalidInputError(f"cannot write {path}: {error.strerror}", field="out") from None
 
 
 def cmd_keyframes(args: argparse.Namespace) -> int:

@@ -79,3 +79,12 @@ def test_bad_input_exits_2_with_a_message(clips, tmp_path: Path, capsys):
     assert "not valid JSON" in capsys.readouterr().err
     assert main(["assess", str(tmp_path / "absent.json")]) == 2
     assert "no such file" in capsys.readouterr().err
+    # An output path that is a folder: a message, and the folder left as it was.
+    taken = tmp_path / "taken"
+    (taken / "kept.txt").parent.mkdir()
+    (taken / "kept.txt").write_text("mine")
+    joints = tmp_path / "swing.json"
+    joints.write_text(json.dumps({"joints": clips[2].joints.tolist(), "fps": 30.0}))
+    assert main(["assess", str(joints), "--out", str(taken)]) == 2
+    assert "[out]" in capsys.readouterr().err
+    assert (taken / "kept.txt").read_text() == "mine"
