@@ -300,7 +300,7 @@ def detect_golf_events(
         first = int(rests[breaks[-1] + 1]) if breaks.size else int(rests[0])
         start = np.median(hands[first : int(rests[-1]) + span], axis=0)
     else:
-        start = np.median(hands[: max(top_index // 3, 1)], axis=0)
+        start = early
     travel = float(np.linalg.norm(hands[top_index] - start))
     away = np.linalg.norm(hands[: top_index + 1] - start, axis=1)
     address = _onset(away, travel)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -52,12 +53,7 @@ def write_plots(
     axis.set_xlabel("trial time (s)")
     axis.set_ylabel("hands above body centre (body heights)")
     axis.set_title("Vertical motion of the hands relative to the body")
-    axis.legend(loc="lower right", fontsize=8)
-    axis.grid(alpha=0.3)
-    figure.tight_layout()
-    path = out / "hand_height.png"
-    figure.savefig(path)
-    written.append(path)
+    written.append(_save(figure, axis, out / "hand_height.png", "lower right"))
 
     figure = Figure(figsize=(8, 4), dpi=110)
     axis = figure.add_subplot()
@@ -79,10 +75,15 @@ def write_plots(
     axis.set_xlabel("trial time (s)")
     axis.set_ylabel("reference time (s)")
     axis.set_title("Pace against the reference" if drew else "Pace (no reference)")
-    axis.legend(loc="upper left", fontsize=8)
+    written.append(_save(figure, axis, out / "pace.png", "upper left"))
+    return written
+
+
+def _save(
+    figure: Figure, axis: Axes, path: Path, legend: Literal["lower right", "upper left"]
+) -> Path:
+    axis.legend(loc=legend, fontsize=8)
     axis.grid(alpha=0.3)
     figure.tight_layout()
-    path = out / "pace.png"
     figure.savefig(path)
-    written.append(path)
-    return written
+    return path

@@ -379,7 +379,15 @@ def bank_dissimilarities(query: FloatArray, bank: NDArray[np.complex128]) -> Flo
     b = np.asarray(bank)
     if b.ndim != 2 or b.shape[1] != q.size:
         raise InvalidInputError(f"bank must have shape (m, {q.size}), got {b.shape}", field="bank")
-    return np.asarray(np.clip(1.0 - np.abs(b.conj() @ q) ** 2, 0.0, None))
+    return vector_dissimilarities(q, b)
+
+
+def vector_dissimilarities(
+    vector: NDArray[np.complex128], bank: NDArray[np.complex128]
+) -> FloatArray:
+    """Eq. 6.1 in complex form, ``1 - |<b, v>|^2``, between one shape vector and every row of
+    ``bank`` (both made by :func:`shape_vector`, shapes assumed to agree)."""
+    return np.asarray(np.clip(1.0 - np.abs(bank.conj() @ vector) ** 2, 0.0, None))
 
 
 def motion_signature(

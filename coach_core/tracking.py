@@ -47,11 +47,6 @@ class KeyFrame:
     descriptor: SilhouetteDescriptor
     joints: FloatArray
 
-    @property
-    def silhouette_fit(self) -> tuple[FloatArray, FloatArray]:
-        """The key frame's densest edge sample and its orientation."""
-        return self.descriptor.silhouette.fit_points
-
 
 @dataclass(frozen=True)
 class FrameTrack:
@@ -153,7 +148,9 @@ class KeyFrameTracker:
         self.fit_iterations = fit_iterations
         self._by_frame = {k.frame: i for i, k in enumerate(self.keyframes)}
         self._bindings = [
-            bind_points(k.joints, *k.silhouette_fit, k.descriptor.silhouette.scale)
+            bind_points(
+                k.joints, *k.descriptor.silhouette.fit_points, k.descriptor.silhouette.scale
+            )
             for k in self.keyframes
         ]
 

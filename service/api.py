@@ -301,12 +301,7 @@ def trial_video(
 ) -> Any:
     """``overlay`` (joints drawn on the trial) or ``side_by_side`` (trial and reference, the
     reference played at the trial's pace through the temporal alignment)."""
-    trial = services.get_owned(session, Trial, coach, trial_id, "trial")
-    if name not in ((trial.results or {}).get("videos") or []):
-        raise NotFound(f"trial {trial_id} has no video {name!r}", field="name")
-    folder = trial.video_key.rsplit("/", 1)[0]
-    path = request.app.state.storage.path(f"{folder}/{name}.mp4")
-    return FileResponse(path, media_type="video/mp4")
+    return _trial_file(request, session, coach, trial_id, "video", name, "mp4", "video/mp4")
 
 
 @router.get("/trials/{trial_id}/plots/{name}.png", tags=["trials"], response_class=FileResponse)
@@ -314,12 +309,20 @@ def trial_plot(
     trial_id: uuid.UUID, name: str, request: Request, session: SessionDep, coach: CoachDep
 ) -> Any:
     """A plot of the trial: ``hand_height`` or ``pace``."""
+    return _trial_file(request, session, coach, trial_id, "plot", name, "png", "image/png")
+
+
+def _trial_file(
+    request: Request, session: Session, coach: Coach, trial_id: uuid.UUID, kind: str,
+    name: str, suffix: str, media_type: str,
+) -> FileResponse:  # fmt: skip
+    """A file the analysis wrote beside the trial's video, if its results list it."""
     trial = services.get_owned(session, Trial, coach, trial_id, "trial")
-    if name not in ((trial.results or {}).get("plots") or []):
-        raise NotFound(f"trial {trial_id} has no plot {name!r}", field="name")
+    if name not in ((trial.results or {}).get(f"{kind}s") or []):
+        raise NotFound(f"trial {trial_id} has no {kind} {name!r}", field="name")
     folder = trial.video_key.rsplit("/", 1)[0]
-    path = request.app.state.storage.path(f"{folder}/{name}.png")
-    return FileResponse(path, media_type="image/png")
+    path = request.app.state.storage.path(f"{folder}/{name}.{suffix}")
+    return FileResponse(path, media_type=media_type)
 
 
 @router.post(

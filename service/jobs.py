@@ -24,10 +24,12 @@ from coach_core.errors import CoachError
 from coach_core.events import SwingEvents, detect_golf_events
 from coach_core.plots import write_plots
 from coach_core.reference import build_reference_video, load_reference, save_reference, track_video
+from coach_core.similarity import vector_dissimilarities
 from coach_core.video import iter_frames
 
 from . import repository as repo
 from .db import Database
+from .services import FeatureIndex
 from .settings import Settings
 from .storage import LocalStorage
 
@@ -229,6 +231,10 @@ def _analyse(database, storage, settings, trial_id, progress):
         _write_session_report(database, storage, settings, coach_id, session_id)
 
 
+#: Stored reference features, per worker process, reloaded when a coach's set changes.
+_FEATURES = FeatureIndex()
+
+
 def _nearest_references(
     session: Any, coach_id: uuid.UUID, motion: str, primary: str, joints: np.ndarray,
     fps: float, limit: int,
@@ -241,19 +247,15 @@ def _nearest_references(
     found, fall back to the most recently updated references.
     """
     ranked: list[uuid.UUID] = []
-    rows = repo.reference_features(session, coach_id, motion)
-    if rows:
+    bank = _FEATURES.bank(session, coach_id, motion)
+    if bank.ids:
         try:
             _, query = similarity_features(joints, detect_golf_events(joints, fps))
         except CoachError:
             query = None
-        if query is not None:
-            bank = np.stack(
-                [np.frombuffer(r[3], dtype=np.complex64).astype(np.complex128) for r in rows]
-            )
-            if bank.shape[1] == query.size:
-                distances = 1.0 - np.abs(bank.conj() @ query) ** 2
-                ranked = [rows[int(i)][0] for i in np.argsort(distances, kind="stable")]
+        if query is not None and bank.motion.shape[1] == query.size:
+            distances = vector_dissimilarities(query, bank.motion)
+            ranked = [uuid.UUID(bank.ids[i]) for i in np.argsort(distances, kind="stable")]
     chosen = [uuid.UUID(primary)]
     for candidate in ranked + list(repo.recent_reference_ids(session, coach_id, motion, limit)):
         if len(chosen) >= limit:

@@ -21,6 +21,7 @@ from coach_core.similarity import (
     order_type_distance,
     pose_dissimilarity,
     rank_inconsistency,
+    vector_dissimilarities,
 )
 from coach_core.video import VideoInfo, probe_video
 
@@ -415,11 +416,10 @@ def similar_references(
         return {"measure": "procrustes", "pose": pose, "references": [], "rank": None}
     matrix = bank.top if pose == "top" else bank.motion
     query = top if pose == "top" else motion
-    # The complex form of eq. 6.1 (coach_core.similarity.bank_dissimilarities), on the cache.
-    distances = np.clip(1.0 - np.abs(matrix.conj() @ query) ** 2, 0.0, None)
+    distances = vector_dissimilarities(query, matrix)
     order = np.argsort(distances, kind="stable")[:limit]
     nearest = int(order[0])
-    among = np.clip(1.0 - np.abs(matrix.conj() @ matrix[nearest]) ** 2, 0.0, None)
+    among = vector_dissimilarities(matrix[nearest], matrix)
     among[nearest] = np.inf
     rank = 1 + int((among < distances[nearest]).sum())
     return {

@@ -30,6 +30,16 @@ def launch(playwright: Any) -> Any:
         "--disable-component-update", "--disable-sync", "--no-first-run"])  # fmt: skip
 
 
+def signed_in(browser: Any, url: str, key: str, width: int, height: int) -> Any:
+    """A page at ``url`` with the API key entered, once the page says it is ready."""
+    page = browser.new_page(viewport={"width": width, "height": height})
+    page.goto(url)
+    page.fill("#api-key", key)
+    page.click("#use-key")
+    page.wait_for_selector("body[data-ready=true]", timeout=30_000)
+    return page
+
+
 def test_label_every_key_frame_in_the_browser(tmp_path: Path, swing_files):
     from playwright.sync_api import sync_playwright
 
@@ -56,11 +66,9 @@ def test_label_every_key_frame_in_the_browser(tmp_path: Path, swing_files):
         truth = swing_files["reference"].joints
         with sync_playwright() as p:
             browser = launch(p)
-            page = browser.new_page(viewport={"width": 1000, "height": 800})
-            page.goto(f"{base}/pages/references/{reference_id}/label")
-            page.fill("#api-key", key)
-            page.click("#use-key")
-            page.wait_for_selector("body[data-ready=true]", timeout=30_000)
+            page = signed_in(
+                browser, f"{base}/pages/references/{reference_id}/label", key, 1000, 800
+            )
             canvas = page.locator("#canvas")
             for i, frame in enumerate(frames):
                 assert page.inner_text("#frame-number") == str(frame)
@@ -117,11 +125,7 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
         report = httpx.get(f"{base}/v1/sessions/{practice}/report", headers=headers).json()
         with sync_playwright() as p:
             browser = launch(p)
-            page = browser.new_page(viewport={"width": 1100, "height": 1400})
-            page.goto(f"{base}/pages/sessions/{practice}/report")
-            page.fill("#api-key", key)
-            page.click("#use-key")
-            page.wait_for_selector("body[data-ready=true]", timeout=30_000)
+            page = signed_in(browser, f"{base}/pages/sessions/{practice}/report", key, 1100, 1400)
             frame = page.frame_locator("#report")
             for trial in report["trials"]:
                 row = frame.locator(f'tr[data-trial="{trial["trial_id"]}"]')
