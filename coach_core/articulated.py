@@ -272,3 +272,30 @@ def refine_pose(
     refined = x.reshape(N_JOINTS, 2).copy()
     refined[~known] = np.nan
     return refined
+
+
+def edge_support(
+    joints: FloatArray,
+    key_joints: FloatArray,
+    binding: LimbBinding,
+    frame_points: FloatArray,
+    scale: float,
+    *,
+    distance: float = 0.015,
+) -> float:
+    """How much of the frame's silhouette a fitted skeleton explains, in ``[0, 1]``.
+
+    The share of the frame's edge points that have a point of the key frame's silhouette, moved
+    with the fitted skeleton, within ``distance`` (share of ``scale``). A fit in the wrong pose
+    leaves a limb's worth of the frame's edges unexplained.
+    """
+    pose = np.asarray(joints, dtype=np.float64)
+    known = np.all(np.isfinite(pose), axis=1)
+    live = known[binding.parent] & known[binding.child]
+    if not live.any() or frame_points.shape[0] == 0:
+        return 0.0
+    start, end = _as_complex(pose[binding.parent[live]]), _as_complex(pose[binding.child[live]])
+    moved = start + binding.z[live] * (end - start)
+    model = np.column_stack([moved.real, moved.imag])
+    gap, _ = cKDTree(model).query(frame_points, distance_upper_bound=distance * scale)
+    return float(np.isfinite(gap).mean())

@@ -216,6 +216,23 @@ def _rest_around(speed: FloatArray, index: int, limit: float) -> tuple[int, int]
     return start, end
 
 
+def _last_low_rest(still: NDArray[np.bool_], height: FloatArray, span: int) -> int:
+    """Start of the last rest (``span`` still frames or more) with the hands in the lower half
+    of their range, ended before an earlier swing's rise; 0 when the clip holds no such rest
+    after another swing (the usual single swing from address)."""
+    if still.size < span or np.ptp(height) <= 0:
+        return 0
+    low = height < height.min() + 0.5 * np.ptp(height)
+    run = np.convolve(still.astype(int), np.ones(span, dtype=int), mode="valid")
+    starts = np.flatnonzero((run == span) & low[: run.size])
+    if starts.size == 0:
+        return 0
+    breaks = np.flatnonzero(np.diff(starts) > 1)
+    last = int(starts[breaks[-1] + 1]) if breaks.size else int(starts[0])
+    # Only a rest that follows a high point of an earlier swing starts a new swing.
+    return last if height[:last].size and not low[:last].all() else 0
+
+
 def detect_golf_events(
     joints: FloatArray,
     fps: float,
@@ -249,9 +266,35 @@ def detect_golf_events(
     raw_height = hand_height(j, centre="torso", window=1)
     height = smooth(raw_height, 5)
     speed = np.linalg.norm(np.gradient(smooth(hands, 5), axis=0), axis=1) / scale
-    peak = int(np.argmax(speed))
-    if peak < 3 or speed[peak] <= 0:
+    fastest = float(speed.max())
+    if fastest <= 0:
         raise InvalidInputError("no swing found: the hands never move fast", field="joints")
+    # The first downswing nearly as fast as the fastest: in a clip of several swings the first
+    # whole one, rather than whichever is a little faster (perhaps cut off by the clip's end).
+    fast = np.flatnonzero(speed >= 0.8 * fastest)
+    runs = np.split(fast, np.flatnonzero(np.diff(fast) > 1) + 1)
+    peak = int(runs[0][np.argmax(speed[runs[0]])])
+    if peak < 3:
+        raise InvalidInputError("no swing found: the hands never move fast", field="joints")
+    still = speed < rest_speed * fastest
+    span = max(round(0.1 * fps), 2)
+    origin = _last_low_rest(still[: peak + 1], height[: peak + 1], span)
+    if origin > 0:
+        # A clip of several swings: this one, from the rest at address before it (an earlier
+        # swing's top may be higher than this one's).
+        events = detect_golf_events(
+            j[origin:],
+            fps,
+            rest_speed=rest_speed,
+            pause_speed=pause_speed,
+            min_pause_s=min_pause_s,
+        )
+        pause = events.top_pause
+        return SwingEvents(
+            {name: frame + origin for name, frame in events.frames.items()},
+            fps,
+            top_pause=None if pause is None else (pause[0] + origin, pause[1] + origin),
+        )
     # The top: highest hands before the fastest motion (the downswing).
     before = height[: peak + 1]
     top_index = int(np.argmax(before))
@@ -274,15 +317,15 @@ def detect_golf_events(
     low_start = peak + (int(below[0]) if below.size else 0)
     above = np.flatnonzero(height[low_start:] >= halfway)
     rise = low_start + (int(above[0]) if above.size else int(height.size - 1 - low_start))
-    rise = max(rise, low_start + 1)
+    rise = min(max(rise, low_start + 1), height.size - 1)
     impact_index = top_index + int(np.argmin(height[top_index : rise + 1]))
     impact = _parabola_peak(raw_height, impact_index, half_window)
     # The hands at rest after the swing: the first still stretch (a tenth of a second) once they
     # have risen into the follow-through, or the stillest frame, in a clip that stops first.
-    still = speed < rest_speed * speed[peak]
-    span = max(round(0.1 * fps), 2)
-    run = np.convolve(still[rise:].astype(int), np.ones(span, dtype=int), mode="valid")
-    settled = np.flatnonzero(run == span)
+    settled = np.zeros(0, dtype=np.intp)
+    if still.size - rise >= span:
+        run = np.convolve(still[rise:].astype(int), np.ones(span, dtype=int), mode="valid")
+        settled = np.flatnonzero(run == span)
     rest_index = rise + (int(settled[0]) if settled.size else int(np.argmin(speed[rise:])))
     # Address: the hands leave their last rest before the takeaway (a forward press or a
     # waggle before it moves them to another rest, from which the takeaway starts). Rests once
@@ -291,10 +334,13 @@ def detect_golf_events(
     gone = np.linalg.norm(hands[: top_index + 1] - early, axis=1)
     rising = np.flatnonzero(gone > 0.25 * float(np.linalg.norm(hands[top_index] - early)))
     takeaway_by = int(rising[0]) if rising.size else top_index
-    still_before = np.convolve(
-        still[:takeaway_by].astype(int), np.ones(span, dtype=int), mode="valid"
-    )
-    rests = np.flatnonzero(still_before == span)
+    # A clip that starts with the hands already on their way has no rest before the takeaway.
+    rests = np.zeros(0, dtype=np.intp)
+    if takeaway_by >= span:
+        still_before = np.convolve(
+            still[:takeaway_by].astype(int), np.ones(span, dtype=int), mode="valid"
+        )
+        rests = np.flatnonzero(still_before == span)
     if rests.size:
         breaks = np.flatnonzero(np.diff(rests) > 1)
         first = int(rests[breaks[-1] + 1]) if breaks.size else int(rests[0])

@@ -16,7 +16,7 @@ from scipy.interpolate import PchipInterpolator
 from scipy.signal import savgol_filter
 
 from .errors import InvalidInputError
-from .skeleton import LIMBS, SYMMETRIC_LIMBS
+from .skeleton import JOINT_INDEX, LIMBS, N_JOINTS, SYMMETRIC_LIMBS
 
 FloatArray = NDArray[np.float64]
 
@@ -64,6 +64,88 @@ def fill_gaps(joints: FloatArray, max_gap: int | None = None) -> FloatArray:
             too_long = missing & (run > max_gap)
             filled[too_long] = np.nan
         out[missing, j] = filled[missing]
+    return out
+
+
+def _chain_order() -> list[tuple[int, int]]:
+    """The limbs ordered so that every parent joint comes before its children."""
+    placed = {JOINT_INDEX["pelvis"]}
+    order: list[tuple[int, int]] = []
+    pending = list(LIMBS)
+    while pending:
+        ready = [limb for limb in pending if limb[0] in placed]
+        order.extend(ready)
+        placed.update(child for _, child in ready)
+        pending = [limb for limb in pending if limb not in ready]
+    return order
+
+
+_CHAIN = _chain_order()
+
+
+def _wrap(angle: FloatArray) -> FloatArray:
+    return np.asarray((angle + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+def _unwrap_across_gaps(angle: FloatArray, t: FloatArray) -> FloatArray:
+    """Unwrap angles sampled at increasing times ``t``: across a gap in the samples the turn is
+    the one nearest to continuing the angular speed from before the gap, not the shortest."""
+    out = np.array(angle, dtype=np.float64)
+    for k in range(1, out.size):
+        ahead = 0.0
+        gap = t[k] - t[k - 1]
+        if gap > 1 and k >= 2 and t[k - 1] - t[k - 2] == 1:
+            ahead = (out[k - 1] - out[k - 2]) * gap
+        out[k] = out[k - 1] + ahead + _wrap(np.asarray(out[k] - out[k - 1] - ahead))
+    return out
+
+
+def fill_gaps_kinematic(joints: FloatArray) -> FloatArray:
+    """Fill NaN joints along the skeleton's chains: limbs turn, they do not cut corners.
+
+    The pelvis is filled in position (:func:`fill_gaps`). Every other missing joint is its
+    parent plus its limb, interpolated in time as a turn and a length: PCHIP on the limb's angle
+    to its parent limb and on the log of its length, over the frames where both its ends are
+    known. At 30 fps a golfer's hands turn about half a radian a frame through impact, and
+    interpolating their position would cut the arc's chord, up to a tenth of the body height
+    inside it; the angle between forearm and upper arm changes far less. Across a gap the turn
+    continues the angular speed before it (an arm that has turned 2.5 rad in a gap is not taken
+    to have turned back 3.8). Joints of a limb never seen whole fall back to :func:`fill_gaps`.
+    """
+    x = np.array(joints, dtype=np.float64)
+    if x.ndim != 3 or x.shape[1:] != (N_JOINTS, 2):
+        raise InvalidInputError(
+            f"joints must have shape (n_frames, {N_JOINTS}, 2), got {x.shape}", field="joints"
+        )
+    plain = fill_gaps(x)
+    n = x.shape[0]
+    known = np.all(np.isfinite(x), axis=2)
+    out = x.copy()
+    pelvis = JOINT_INDEX["pelvis"]
+    out[:, pelvis] = plain[:, pelvis]
+    t = np.arange(n, dtype=np.float64)
+    # Angle of each joint's limb from its parent, every frame, once the joint is filled.
+    heading: dict[int, FloatArray] = {}
+    for parent, child in _CHAIN:
+        missing = ~known[:, child]
+        base = heading.get(parent, np.zeros(n))
+        both = known[:, parent] & known[:, child]
+        if missing.any() and both.sum() < 2:
+            out[missing, child] = plain[missing, child]
+        elif missing.any():
+            limb = x[both, child] - x[both, parent]
+            seen = t[both]
+            turn = _wrap(np.arctan2(limb[:, 1], limb[:, 0]) - base[both])
+            turn = _unwrap_across_gaps(turn, seen)
+            log_length = np.log(np.maximum(np.hypot(limb[:, 0], limb[:, 1]), 1e-6))
+            inside = np.clip(t[missing], seen[0], seen[-1])
+            a = PchipInterpolator(seen, turn)(inside) + base[missing]
+            r = np.exp(PchipInterpolator(seen, log_length)(inside))
+            out[missing, child] = out[missing, parent] + r[:, None] * np.column_stack(
+                [np.cos(a), np.sin(a)]
+            )
+        limb = out[:, child] - out[:, parent]
+        heading[child] = np.arctan2(limb[:, 1], limb[:, 0])
     return out
 
 
@@ -169,13 +251,13 @@ def refine_trajectories(
     undecidable = ~np.all(np.isfinite(raw), axis=2) | (confidence < min_confidence)
     raw[undecidable] = np.nan
     filled = undecidable.copy()
-    first = fill_gaps(raw)
+    first = fill_gaps_kinematic(raw)
     if raw.shape[0] >= 5:
         outliers = temporal_outliers(first, scale, tolerance=outlier_tolerance)
         outliers &= ~undecidable
         raw[outliers] = np.nan
         filled |= outliers
-        first = fill_gaps(raw)
+        first = fill_gaps_kinematic(raw)
     weights = np.where(filled, 0.0, confidence)
     bounds = limb_length_bounds(first, weights)
     out = enforce_limb_lengths(first, bounds, limb_slack)

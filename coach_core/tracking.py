@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from .articulated import bind_points, refine_pose
+from .articulated import bind_points, edge_support, refine_pose
 from .errors import InvalidInputError
 from .joint_transfer import transfer_joints
 from .postprocess import refine_trajectories
@@ -207,21 +207,29 @@ class KeyFrameTracker:
         points: NDArray[np.floating[Any]],
         orientation: NDArray[np.floating[Any]],
         scale: float,
-    ) -> FloatArray:
+    ) -> tuple[FloatArray, float]:
         """Fit the skeleton of the key frame at reference frame ``keyframe`` to a frame's edges
-        again, from ``start`` (joints, 15 x 2); ``start`` itself where no key frame matched."""
+        again, from ``start`` (joints, 15 x 2).
+
+        Returns the joints and their support (:func:`.articulated.edge_support`, the share of
+        the frame's edges the fitted skeleton explains); ``start`` itself and support 0 where no
+        key frame matched.
+        """
         k = self._by_frame.get(int(keyframe))
         if k is None or points.shape[0] < 8:
-            return np.asarray(start, dtype=np.float64).copy()
-        return refine_pose(
+            return np.asarray(start, dtype=np.float64).copy(), 0.0
+        key, binding = self.keyframes[k], self._bindings[k]
+        frame_points = points.astype(np.float64)
+        pose = refine_pose(
             np.asarray(start, dtype=np.float64),
-            self.keyframes[k].joints,
-            self._bindings[k],
-            points.astype(np.float64),
+            key.joints,
+            binding,
+            frame_points,
             orientation.astype(np.float64),
             scale,
             iterations=self.fit_iterations[1],
         )
+        return pose, edge_support(pose, key.joints, binding, frame_points, scale)
 
 
 @dataclass(frozen=True)
@@ -271,6 +279,20 @@ def _relative_match(distances: FloatArray, factor: float) -> FloatArray:
     return np.exp(-0.5 * ratio**2)[:, None]
 
 
+def _supported(support: FloatArray, low: float) -> FloatArray:
+    """Per-frame trust in a fit from its support, against the trial's own median support.
+
+    1 at the median support and above, falling as a square to 0 at ``low`` times the median;
+    frames without a fit (support 0) are left out of the median.
+    """
+    fitted = support[support > 0]
+    typical = float(np.median(fitted)) if fitted.size else 0.0
+    if typical <= 0:
+        return np.zeros((support.size, 1))
+    share = np.clip((support / typical - low) / (1.0 - low), 0.0, 1.0)
+    return (share**2)[:, None]
+
+
 def track_descriptors(
     tracker: KeyFrameTracker,
     descriptors: Iterable[SilhouetteDescriptor],
@@ -281,6 +303,7 @@ def track_descriptors(
     smooth_window: int = 5,
     relative_distance: float = 2.0,
     refit: bool = True,
+    min_support: float = 0.7,
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
 ) -> TrackResult:
@@ -289,7 +312,8 @@ def track_descriptors(
     ``to_output`` scales working-resolution pixels to output pixels (1 / working scale). With
     ``refit`` (and a tracker that fits the skeleton), every frame is fitted a second time from
     the refined trajectory, which keeps each frame's edge points until the end (about 3 kB a
-    frame).
+    frame); a second fit whose support is under ``min_support`` times the trial's median
+    support is not trusted, and the joints there are filled from the frames around.
     """
     joints, confidence, keys, distances, quality, scales = [], [], [], [], [], []
     edges: list[tuple[NDArray[np.float32], NDArray[np.float16], float]] = []
@@ -327,14 +351,17 @@ def track_descriptors(
         # Fit every frame again, now starting from the trajectory its neighbours agree on: a
         # frame whose own start fell into the wrong pose comes back to its edges from there.
         with clock.measure("second fit"):
-            again = np.stack(
-                [
-                    tracker.refit(start, key, points, orientation, frame_scale)
-                    for start, key, (points, orientation, frame_scale) in zip(
-                        refined, keys, edges, strict=True
-                    )
-                ]
-            )
+            fits = [
+                tracker.refit(start, key, points, orientation, frame_scale)
+                for start, key, (points, orientation, frame_scale) in zip(
+                    refined, keys, edges, strict=True
+                )
+            ]
+            again = np.stack([pose for pose, _ in fits])
+        # The second fit is judged by how well it explains its own frame, no longer by how far
+        # the frame's silhouette was from its key frame's: an impact between two key frames that
+        # the fit has found is kept; one the fit could not explain is filled from its neighbours.
+        conf = np.stack(confidence) * _supported(np.asarray([s for _, s in fits]), min_support)
         with clock.measure("refine trajectories"):
             refined, filled = refine_trajectories(again, conf, scale, smooth_window=smooth_window)
     conf = np.where(filled, 0.0, conf)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from coach_core.articulated import bind_points, refine_pose
+from coach_core.articulated import bind_points, edge_support, refine_pose
 from coach_core.skeleton import JOINT_INDEX, LIMBS, N_JOINTS
 from coach_core.synthetic import SwingParams, render_clip
 
@@ -83,3 +83,18 @@ def test_binding_reproduces_the_key_points():
     rebuilt = a + binding.z * (c - a)
     assert np.column_stack([rebuilt.real, rebuilt.imag]) == pytest.approx(points)
     assert binding.weight.min() > 0.5  # every outline point lies next to its limb
+
+
+def test_edge_support_is_full_for_the_right_pose_and_drops_for_a_limb_out_of_place():
+    key = standing_pose()
+    points, orientation = outline(key, 8.0)
+    binding = bind_points(key, points, orientation, 400.0)
+    frame_points, _ = outline(key, 8.0, per_limb=23)
+    assert edge_support(key, key, binding, frame_points, 400.0) > 0.95
+    wrong = turn_forearms(key, 40.0)
+    forearm_share = 2 / len(LIMBS)  # two forearms out of the limbs, as many points each
+    dropped = edge_support(key, key, binding, frame_points, 400.0) - edge_support(
+        wrong, key, binding, frame_points, 400.0
+    )
+    assert dropped > 0.5 * forearm_share
+    assert edge_support(key, key, binding, frame_points[:0], 400.0) == 0.0

@@ -230,3 +230,29 @@ def test_a_forward_press_before_the_takeaway_is_not_the_address():
         joints[press:, JOINT_INDEX[wrist], 0] += 0.02 * scale  # hands pressed ahead, then held
     events = detect_golf_events(joints, 30.0)
     assert events.frames["address"] == pytest.approx(address, abs=1.0)
+
+
+def test_in_a_clip_of_two_swings_the_events_are_the_first_full_speed_swing():
+    # A slow practice swing with a higher top, then the swing itself.
+    practice, _ = swing_clip(30.0, 2.5, top_angle=175.0)
+    real, _ = swing_clip(30.0, 1.0, top_angle=140.0)
+    # Back to address over a second, between the two.
+    u = np.linspace(0.0, 1.0, 30)[:, None, None]
+    back = (1 - u) * practice.joints[-1] + u * real.joints[0]
+    joints = np.concatenate([practice.joints, back, real.joints])
+    offset = practice.joints.shape[0] + back.shape[0]
+    events = detect_golf_events(joints, 30.0)
+    alone = detect_golf_events(real.joints, 30.0)
+    for name, frame in alone.frames.items():
+        assert events.frames[name] == pytest.approx(frame + offset, abs=1e-6)
+    for name, seconds in real.events.items():
+        assert events.frames[name] == pytest.approx(seconds * 30.0 + offset, abs=1.0)
+
+
+def test_a_clip_that_starts_with_the_hands_moving_still_gets_its_events():
+    clip, _ = swing_clip(30.0, 1.0)
+    start = int(clip.events["address"] * 30.0) + 3  # the takeaway is under way
+    events = detect_golf_events(clip.joints[start:], 30.0)
+    assert events.frames["address"] == pytest.approx(0.0, abs=1.5)
+    for name in ("top", "impact"):
+        assert events.frames[name] == pytest.approx(clip.events[name] * 30.0 - start, abs=0.5)

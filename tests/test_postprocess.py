@@ -5,10 +5,11 @@ from coach_core.errors import InvalidInputError
 from coach_core.postprocess import (
     enforce_limb_lengths,
     fill_gaps,
+    fill_gaps_kinematic,
     limb_length_bounds,
     refine_trajectories,
 )
-from coach_core.skeleton import LIMBS, N_JOINTS
+from coach_core.skeleton import JOINT_INDEX, LIMBS, N_JOINTS
 
 
 def test_fill_gaps_is_exact_on_linear_motion_and_keeps_known_points():
@@ -23,6 +24,59 @@ def test_fill_gaps_is_exact_on_linear_motion_and_keeps_known_points():
     np.testing.assert_allclose(filled[1:], joints[1:], atol=1e-9)
     np.testing.assert_allclose(filled[0, 7], joints[1, 7])  # a leading gap holds its first value
     np.testing.assert_array_equal(filled[~np.isnan(holed)], joints[~np.isnan(holed)])
+
+
+def swinging_arm(n: int, turn_per_frame: float) -> np.ndarray:
+    """A still body whose right arm turns about its shoulder at a steady angular speed, with
+    the elbow bent a steady 30 degrees: exact for interpolation in limb angles."""
+    joints = np.tile(np.arange(N_JOINTS, dtype=float)[None, :, None] * 10.0, (n, 1, 2))
+    shoulder = joints[0, JOINT_INDEX["right_shoulder"]]
+    upper = turn_per_frame * np.arange(n)
+    fore = upper + np.radians(30.0)
+    elbow = shoulder + 80.0 * np.column_stack([np.cos(upper), np.sin(upper)])
+    joints[:, JOINT_INDEX["right_elbow"]] = elbow
+    joints[:, JOINT_INDEX["right_wrist"]] = elbow + 70.0 * np.column_stack(
+        [np.cos(fore), np.sin(fore)]
+    )
+    return joints
+
+
+def test_kinematic_fill_follows_a_turning_arm_where_positions_cut_the_chord():
+    truth = swinging_arm(16, 0.5)  # a golfer's hands through impact at 30 fps
+    holed = truth.copy()
+    arm = [JOINT_INDEX["right_elbow"], JOINT_INDEX["right_wrist"]]
+    for j in arm:
+        holed[6:9, j] = np.nan
+    kinematic = fill_gaps_kinematic(holed)
+    positional = fill_gaps(holed)
+    np.testing.assert_allclose(kinematic, truth, atol=1e-6)
+    assert np.hypot(*(positional - truth)[6:9, arm].T).max() > 10.0
+
+
+def test_kinematic_fill_keeps_turning_across_a_gap_of_more_than_half_a_turn():
+    truth = swinging_arm(20, 1.1)  # 4.4 rad between the samples around the gap
+    holed = truth.copy()
+    for j in (JOINT_INDEX["right_elbow"], JOINT_INDEX["right_wrist"]):
+        holed[8:11, j] = np.nan
+    np.testing.assert_allclose(fill_gaps_kinematic(holed), truth, atol=1e-6)
+
+
+def test_kinematic_fill_keeps_known_joints_and_fills_a_limb_never_seen_in_position():
+    truth = swinging_arm(12, 0.2)
+    holed = truth.copy()
+    holed[:, JOINT_INDEX["left_elbow"]] = np.nan
+    holed[5, JOINT_INDEX["left_elbow"]] = truth[5, JOINT_INDEX["left_elbow"]]
+    holed[2, JOINT_INDEX["pelvis"]] = np.nan
+    filled = fill_gaps_kinematic(holed)
+    known = np.all(np.isfinite(holed), axis=2)
+    np.testing.assert_array_equal(filled[known], truth[known])
+    assert np.isfinite(filled).all()
+    np.testing.assert_allclose(
+        filled[:, JOINT_INDEX["left_elbow"]],
+        truth[5, JOINT_INDEX["left_elbow"]][None].repeat(12, 0),
+    )
+    with pytest.raises(InvalidInputError, match="joints"):
+        fill_gaps_kinematic(np.zeros((4, 14, 2)))
 
 
 def test_fill_gaps_respects_max_gap():
