@@ -5,7 +5,7 @@
 1. Event timing and tempo ratio from tracked joints of synthetic swings of known tempo, at
    30 and 60 fps (median and worst error, frames and ms).
 2. The pace curve against a known time warp (a trial at another tempo): mean error in frames.
-3. The thesis's validity test (7, "preliminary experiment"): three sets of 12 synthetic trials
+3. The thesis's validity test (7, "preliminary experiment"): four sets of 12 synthetic trials
    with controlled variation (tempo, backswing height, arm path) tracked by the engine; rank
    inconsistency (eq. 6.2) between the dissimilarity matrices of tracked and of true joints,
    for the whole motion and for the backswing top (the thesis measured 14%; the target is 5%
@@ -105,7 +105,8 @@ def pace_warp() -> None:
 #: first seed). Every trial differs in its shape: trials equal but for tempo would have a true
 #: top-pose distance of zero, whose order against other near-zero distances is noise in both
 #: matrices. Set B served to choose the skeleton fit's settings; set C was first run only
-#: once they were fixed.
+#: once they were fixed, and later served with B to choose how far a second fit is trusted
+#: (``min_support``); set D was first run only once that was fixed.
 VALIDITY_SETS = {
     "A": (np.linspace(135.0, 175.0, 12), (0.9, 1.0, 1.15), (0.86, 0.9, 0.94, 0.88), 30),
     "B": (np.linspace(138.0, 172.0, 12)[::-1], (0.95, 1.1, 0.85), (0.88, 0.92, 0.86, 0.9), 60),
@@ -115,11 +116,17 @@ VALIDITY_SETS = {
         (0.9, 0.87, 0.93, 0.89),
         90,
     ),
+    "D": (
+        np.random.default_rng(11).permutation(np.linspace(136.0, 174.0, 12)),
+        (0.88, 1.0, 1.12),
+        (0.87, 0.91, 0.85, 0.93),
+        120,
+    ),
 }
 
 
 def validity() -> None:
-    print("\n== 3. rank inconsistency, tracked vs true joints, 3 sets of 12 trials ==")
+    print("\n== 3. rank inconsistency, tracked vs true joints, 4 sets of 12 trials ==")
     fps = 30.0
     _, reference = labelled_reference(fps)
 
