@@ -100,7 +100,17 @@ def _unwrap_across_gaps(angle: FloatArray, t: FloatArray) -> FloatArray:
     return out
 
 
-def fill_gaps_kinematic(joints: FloatArray) -> FloatArray:
+def _run_lengths(mask: NDArray[np.bool_]) -> NDArray[np.intp]:
+    """For every True element, the length of the run of True it belongs to; 0 elsewhere."""
+    padded = np.concatenate([[False], mask, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    out = np.zeros(mask.size, dtype=np.intp)
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):
+        out[start:stop] = stop - start
+    return out
+
+
+def fill_gaps_kinematic(joints: FloatArray, max_turning_gap: int = 6) -> FloatArray:
     """Fill NaN joints along the skeleton's chains: limbs turn, they do not cut corners.
 
     The pelvis is filled in position (:func:`fill_gaps`). Every other missing joint is its
@@ -110,7 +120,9 @@ def fill_gaps_kinematic(joints: FloatArray) -> FloatArray:
     interpolating their position would cut the arc's chord, up to a tenth of the body height
     inside it; the angle between forearm and upper arm changes far less. Across a gap the turn
     continues the angular speed before it (an arm that has turned 2.5 rad in a gap is not taken
-    to have turned back 3.8). Joints of a limb never seen whole fall back to :func:`fill_gaps`.
+    to have turned back 3.8). Joints of a limb never seen whole, and gaps longer than
+    ``max_turning_gap`` frames (a limb hidden for a while, whose turn in between is anybody's
+    guess), fall back to :func:`fill_gaps`.
     """
     x = np.array(joints, dtype=np.float64)
     if x.ndim != 3 or x.shape[1:] != (N_JOINTS, 2):
@@ -144,6 +156,8 @@ def fill_gaps_kinematic(joints: FloatArray) -> FloatArray:
             out[missing, child] = out[missing, parent] + r[:, None] * np.column_stack(
                 [np.cos(a), np.sin(a)]
             )
+            long = missing & (_run_lengths(missing) > max_turning_gap)
+            out[long, child] = plain[long, child]
         limb = out[:, child] - out[:, parent]
         heading[child] = np.arctan2(limb[:, 1], limb[:, 0])
     return out
