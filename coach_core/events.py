@@ -216,19 +216,32 @@ def _rest_around(speed: FloatArray, index: int, limit: float) -> tuple[int, int]
     return start, end
 
 
+def _rest_starts(still: NDArray[np.bool_], span: int) -> NDArray[np.intp]:
+    """Frames that start ``span`` still frames in a row; none in a stretch shorter than that."""
+    if still.size < span:
+        return np.zeros(0, dtype=np.intp)
+    run = np.convolve(still.astype(int), np.ones(span, dtype=int), mode="valid")
+    return np.flatnonzero(run == span)
+
+
+def _start_of_last_run(starts: NDArray[np.intp]) -> int:
+    """The first of the last run of consecutive indices in ``starts`` (not empty)."""
+    breaks = np.flatnonzero(np.diff(starts) > 1)
+    return int(starts[breaks[-1] + 1]) if breaks.size else int(starts[0])
+
+
 def _last_low_rest(still: NDArray[np.bool_], height: FloatArray, span: int) -> int:
     """Start of the last rest (``span`` still frames or more) with the hands in the lower half
     of their range, ended before an earlier swing's rise; 0 when the clip holds no such rest
     after another swing (the usual single swing from address)."""
-    if still.size < span or np.ptp(height) <= 0:
+    if np.ptp(height) <= 0:
         return 0
     low = height < height.min() + 0.5 * np.ptp(height)
-    run = np.convolve(still.astype(int), np.ones(span, dtype=int), mode="valid")
-    starts = np.flatnonzero((run == span) & low[: run.size])
+    starts = _rest_starts(still, span)
+    starts = starts[low[starts]]
     if starts.size == 0:
         return 0
-    breaks = np.flatnonzero(np.diff(starts) > 1)
-    last = int(starts[breaks[-1] + 1]) if breaks.size else int(starts[0])
+    last = _start_of_last_run(starts)
     # Only a rest that follows a high point of an earlier swing starts a new swing.
     return last if height[:last].size and not low[:last].all() else 0
 
@@ -322,10 +335,7 @@ def detect_golf_events(
     impact = _parabola_peak(raw_height, impact_index, half_window)
     # The hands at rest after the swing: the first still stretch (a tenth of a second) once they
     # have risen into the follow-through, or the stillest frame, in a clip that stops first.
-    settled = np.zeros(0, dtype=np.intp)
-    if still.size - rise >= span:
-        run = np.convolve(still[rise:].astype(int), np.ones(span, dtype=int), mode="valid")
-        settled = np.flatnonzero(run == span)
+    settled = _rest_starts(still[rise:], span)
     rest_index = rise + (int(settled[0]) if settled.size else int(np.argmin(speed[rise:])))
     # Address: the hands leave their last rest before the takeaway (a forward press or a
     # waggle before it moves them to another rest, from which the takeaway starts). Rests once
@@ -335,15 +345,9 @@ def detect_golf_events(
     rising = np.flatnonzero(gone > 0.25 * float(np.linalg.norm(hands[top_index] - early)))
     takeaway_by = int(rising[0]) if rising.size else top_index
     # A clip that starts with the hands already on their way has no rest before the takeaway.
-    rests = np.zeros(0, dtype=np.intp)
-    if takeaway_by >= span:
-        still_before = np.convolve(
-            still[:takeaway_by].astype(int), np.ones(span, dtype=int), mode="valid"
-        )
-        rests = np.flatnonzero(still_before == span)
+    rests = _rest_starts(still[:takeaway_by], span)
     if rests.size:
-        breaks = np.flatnonzero(np.diff(rests) > 1)
-        first = int(rests[breaks[-1] + 1]) if breaks.size else int(rests[0])
+        first = _start_of_last_run(rests)
         start = np.median(hands[first : int(rests[-1]) + span], axis=0)
     else:
         start = early

@@ -21,6 +21,16 @@ from .skeleton import JOINT_INDEX, LIMBS, N_JOINTS, SYMMETRIC_LIMBS
 FloatArray = NDArray[np.float64]
 
 
+def _run_lengths(mask: NDArray[np.bool_]) -> NDArray[np.intp]:
+    """For every True element, the length of the run of True it belongs to; 0 elsewhere."""
+    padded = np.concatenate([[False], mask, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    out = np.zeros(mask.size, dtype=np.intp)
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):
+        out[start:stop] = stop - start
+    return out
+
+
 def fill_gaps(joints: FloatArray, max_gap: int | None = None) -> FloatArray:
     """Fill NaN joint positions by PCHIP interpolation over time, per joint and coordinate.
 
@@ -55,14 +65,7 @@ def fill_gaps(joints: FloatArray, max_gap: int | None = None) -> FloatArray:
             filled[:first] = out[first, j]
             filled[last + 1 :] = out[last, j]
         if max_gap is not None:
-            run = np.zeros(n, dtype=np.intp)
-            for i in range(n):
-                run[i] = run[i - 1] + 1 if (missing[i] and i > 0) else int(missing[i])
-            for i in range(n - 2, -1, -1):
-                if missing[i] and missing[i + 1]:
-                    run[i] = run[i + 1]
-            too_long = missing & (run > max_gap)
-            filled[too_long] = np.nan
+            filled[_run_lengths(missing) > max_gap] = np.nan
         out[missing, j] = filled[missing]
     return out
 
@@ -97,16 +100,6 @@ def _unwrap_across_gaps(angle: FloatArray, t: FloatArray) -> FloatArray:
         if gap > 1 and k >= 2 and t[k - 1] - t[k - 2] == 1:
             ahead = (out[k - 1] - out[k - 2]) * gap
         out[k] = out[k - 1] + ahead + _wrap(np.asarray(out[k] - out[k - 1] - ahead))
-    return out
-
-
-def _run_lengths(mask: NDArray[np.bool_]) -> NDArray[np.intp]:
-    """For every True element, the length of the run of True it belongs to; 0 elsewhere."""
-    padded = np.concatenate([[False], mask, [False]])
-    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
-    out = np.zeros(mask.size, dtype=np.intp)
-    for start, stop in zip(edges[::2], edges[1::2], strict=True):
-        out[start:stop] = stop - start
     return out
 
 
