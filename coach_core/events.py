@@ -346,21 +346,24 @@ def detect_golf_events(
     takeaway_by = int(rising[0]) if rising.size else top_index
     # A clip that starts with the hands already on their way has no rest before the takeaway.
     rests = _rest_starts(still[:takeaway_by], span)
+    # The onsets are timed on the hands relative to the torso, which a shaking camera moves
+    # with them.
+    held = hands - j[:, _TORSO].mean(axis=1)
     if rests.size:
         first = _start_of_last_run(rests)
-        start = np.median(hands[first : int(rests[-1]) + span], axis=0)
+        start = np.median(held[first : int(rests[-1]) + span], axis=0)
     else:
-        start = early
-    travel = float(np.linalg.norm(hands[top_index] - start))
-    away = np.linalg.norm(hands[: top_index + 1] - start, axis=1)
+        start = np.median(held[: max(top_index // 3, 1)], axis=0)
+    travel = float(np.linalg.norm(held[top_index] - start))
+    away = np.linalg.norm(held[: top_index + 1] - start, axis=1)
     address = _onset(away, travel)
     # Finish: mirror image of the address, from the final rest position backwards. The still
     # frame found above can precede the true rest (smoothing spreads motion), so the search
     # starts a little later, while the athlete still holds the finish.
     hold_end = min(j.shape[0] - 1, rest_index + max(3, (rest_index - impact_index) // 2))
-    final = np.median(hands[rest_index : hold_end + 1], axis=0)
-    tail = np.linalg.norm(hands[impact_index : hold_end + 1][::-1] - final, axis=1)
-    follow_travel = float(np.linalg.norm(hands[impact_index] - final))
+    final = np.median(held[rest_index : hold_end + 1], axis=0)
+    tail = np.linalg.norm(held[impact_index : hold_end + 1][::-1] - final, axis=1)
+    follow_travel = float(np.linalg.norm(held[impact_index] - final))
     finish = hold_end - _onset(tail, follow_travel)
     frames = {"address": address, "top": top, "impact": impact, "finish": float(finish)}
     return SwingEvents(frames, fps, top_pause=top_pause)

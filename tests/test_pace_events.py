@@ -256,3 +256,14 @@ def test_a_clip_that_starts_with_the_hands_moving_still_gets_its_events():
     assert events.frames["address"] == pytest.approx(0.0, abs=1.5)
     for name in ("top", "impact"):
         assert events.frames[name] == pytest.approx(clip.events[name] * 30.0 - start, abs=0.5)
+
+
+def test_a_shaking_camera_does_not_move_the_takeaway():
+    for seed, tempo in ((12, 1.0), (15, 1.3), (11, 0.9)):
+        swing = SwingParams(backswing_s=0.75 * tempo, downswing_s=0.25 * tempo)
+        clip, _ = render_clip(
+            "golf", swing=swing, fps=30.0, shake_px=0.5, seed=seed, keep_frames=False
+        )
+        events = detect_golf_events(clip.joints, 30.0)
+        # Half a pixel of shake moved it by up to 1.35 frames when timed on the image.
+        assert events.frames["address"] == pytest.approx(clip.events["address"] * 30.0, abs=0.1)
