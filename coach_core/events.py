@@ -110,9 +110,10 @@ def _best_origin(
     design: Callable[[float], FloatArray],
     nonnegative: tuple[int, ...],
     fallback: float,
-) -> float:
+) -> tuple[float, float]:
     """The candidate ``t0`` whose model ``design(t0) @ c`` fits ``y`` best by least squares,
-    among those where the coefficients ``c[nonnegative]`` come out non-negative."""
+    among those where the coefficients ``c[nonnegative]`` come out non-negative, and its sum
+    of squared residuals (``fallback`` and infinity when no candidate qualifies)."""
     best, best_cost = fallback, np.inf
     for t0 in candidates:
         matrix = design(float(t0))
@@ -122,7 +123,7 @@ def _best_origin(
         cost = float(((matrix @ coefficients - y) ** 2).sum())
         if cost < best_cost:
             best, best_cost = float(t0), cost
-    return best
+    return best, best_cost
 
 
 def turning_point(values: FloatArray, index: int, half_window: int = 2) -> float:
@@ -147,18 +148,28 @@ def turning_point(values: FloatArray, index: int, half_window: int = 2) -> float
         return np.column_stack([np.ones_like(t), -before, -after])
 
     candidates = np.linspace(index - 1.0, index + 1.0, 201)
-    return _best_origin(values[lo : hi + 1], candidates, design, (1, 2), float(index))
+    return _best_origin(values[lo : hi + 1], candidates, design, (1, 2), float(index))[0]
 
 
-def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float = 0.35) -> float:
+def _onset(
+    distance: FloatArray,
+    travel: float,
+    low: float = 0.02,
+    high: float = 0.35,
+    lead_in: int = 2,
+    abrupt_gain: float = 4.0,
+) -> float:
     """Sub-frame time at which ``distance`` (from rest, non-decreasing start) leaves zero.
 
-    A motion from rest moves away as ``a (t - t0) + b (t - t0)^2 + c (t - t0)^3`` at first
-    (``a, b >= 0``: a smooth start has ``a = 0``; tracked hands can also set off at once). That
-    curve is fitted by least squares to the frames where ``distance`` lies between ``low`` and
-    ``high`` times ``travel``, up to the first frame beyond ``high``, for ``t0`` on a fine grid
-    before them; ``t0`` is the onset. (The square root of the distance, fitted by
-    a line, puts a smooth start half a frame early.)
+    A limb leaving rest does so with a continuous velocity: its distance grows as
+    ``b (t - t0)^2 + c (t - t0)^3`` (``b >= 0``) and is zero before ``t0``. That curve is fitted
+    by least squares to the frames where ``distance`` lies between ``low`` and ``high`` times
+    ``travel``, up to the first frame beyond ``high``, and to the ``lead_in`` frames before them
+    (which hold it to zero before the start), for ``t0`` on a fine grid; ``t0`` is the onset.
+    A start at once, ``a (t - t0) + ...`` (a joint that jumps, as tracked joints can), is taken
+    instead only when it fits ``abrupt_gain`` times better: its free linear term otherwise
+    trades the start time against the first speed and follows tracking jitter (it put tracked
+    takeaways up to 1.25 frames late at 30 fps).
     """
     beyond = np.flatnonzero(distance > high * travel)
     end = int(beyond[0]) if beyond.size else distance.size - 1
@@ -170,16 +181,26 @@ def _onset(distance: FloatArray, travel: float, low: float = 0.02, high: float =
     usable = window[distance[begin : end + 1] >= low * travel]
     if usable.size < 3:
         return float(max(usable[0] - 1 if usable.size else end - 1, 0))
-    t = usable.astype(np.float64)
+    first = float(usable[0])
+    fitted = np.arange(max(int(usable[0]) - lead_in, 0), int(usable[-1]) + 1)
+    t = fitted.astype(np.float64)
+    y = distance[fitted]
 
-    def design(t0: float) -> FloatArray:
-        d = t - t0
+    def smooth(t0: float) -> FloatArray:
+        d = np.maximum(t - t0, 0.0)
+        return np.column_stack([d * d, d * d * d])
+
+    def abrupt(t0: float) -> FloatArray:
+        d = np.maximum(t - t0, 0.0)
         return np.column_stack([d, d * d, d * d * d])
 
     # The slower the start, the longer before the low mark it began.
-    earliest = max(t[0] - max(8.0, float(t.size)), 0.0)
-    candidates = np.linspace(earliest, t[0], round(20 * (t[0] - earliest)) + 1)
-    onset = _best_origin(distance[usable], candidates, design, (0, 1), float(usable[0]))
+    earliest = max(first - max(8.0, float(usable.size)), 0.0)
+    candidates = np.linspace(earliest, first, round(20 * (first - earliest)) + 1)
+    onset, cost = _best_origin(y, candidates, smooth, (0,), first)
+    jump, jump_cost = _best_origin(y, candidates, abrupt, (0, 1), first)
+    if jump_cost * abrupt_gain < cost:
+        onset = jump
     return float(np.clip(onset, 0.0, float(end)))
 
 

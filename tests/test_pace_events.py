@@ -220,6 +220,23 @@ def test_the_onset_of_a_motion_from_rest_is_exact_for_smooth_and_abrupt_starts()
             assert _onset(distance, travel) == pytest.approx(t0, abs=0.06)
 
 
+def test_the_onset_of_a_smooth_start_stays_within_a_frame_under_tracking_jitter():
+    from coach_core.events import _onset
+
+    # A takeaway at 30 fps: 100 px of travel over 22 frames along a smoothstep, seen through
+    # half a pixel of jitter. A free linear term would trade the start against the first speed.
+    t = np.arange(60, dtype=float)
+    rng = np.random.default_rng(0)
+    errors = []
+    for _ in range(40):
+        t0 = 20.0 + rng.uniform(0.0, 1.0)
+        u = np.clip((t - t0) / 22.0, 0.0, 1.0)
+        distance = np.abs(100.0 * (3 * u**2 - 2 * u**3) + rng.normal(0.0, 0.5, t.size))
+        errors.append(abs(_onset(distance, 100.0) - t0))
+    assert np.median(errors) < 0.25
+    assert max(errors) < 1.0
+
+
 def test_a_forward_press_before_the_takeaway_is_not_the_address():
     clip, _ = swing_clip(30.0, 1.0)
     joints = clip.joints.copy()
