@@ -43,7 +43,6 @@ class SwingParams:
     shoulder_turn: float = 80.0
     hip_turn: float = 40.0
     arm_reach: float = 0.92
-    lead_arm_bend: float = 0.0
 
     @property
     def duration_s(self) -> float:
@@ -129,10 +128,18 @@ def _swing_angle(t: FloatArray, p: SwingParams) -> FloatArray:
     return a
 
 
+#: Swing angle (degrees) over which the elbows roll from one side of the arm's line to the other.
+_ELBOW_ROLL_DEG = 20.0
+
+
 def _two_link(
     root: FloatArray, target: FloatArray, l1: float, l2: float, bend_sign: float
 ) -> tuple[FloatArray, FloatArray]:
-    """Middle and end joint of a two-segment chain reaching from ``root`` towards ``target``."""
+    """Middle and end joint of a two-segment chain reaching from ``root`` towards ``target``.
+
+    ``bend_sign`` in [-1, 1] scales the bend at the middle joint and gives its side: 0 puts the
+    middle joint on the line from ``root`` to the end (a bend seen edge-on).
+    """
     delta = target - root
     dist = float(np.hypot(*delta))
     reach = min(dist, (l1 + l2) * 0.999)
@@ -190,7 +197,11 @@ def _golf_pose(
         shoulder = joints[J[f"{side}_shoulder"]]
         target = grip + along * offset * body
         bend = 0.19 * body, 0.17 * body
-        elbow, wrist = _two_link(shoulder, target, bend[0], bend[1], sign * np.sign(angle or 1.0))
+        # The elbows point down on either side of the swing, and cross the line from shoulder to
+        # wrist smoothly (the forearms roll) through address and impact, rather than jumping
+        # from one side to the other in a frame.
+        bend_sign = sign * np.tanh(angle / _ELBOW_ROLL_DEG)
+        elbow, wrist = _two_link(shoulder, target, bend[0], bend[1], bend_sign)
         joints[J[f"{side}_elbow"]] = elbow
         joints[J[f"{side}_wrist"]] = wrist
     hinge = np.radians(80.0 * np.clip(abs(angle) / 120.0, 0.0, 1.0) * np.sign(angle))
