@@ -85,6 +85,14 @@ def _chain_order() -> list[tuple[int, int]]:
 
 _CHAIN = _chain_order()
 
+#: Joints whose limb turns the next limb with it, so that the next limb's angle is taken
+#: relative to theirs: the forearm's to the upper arm, the shin's to the thigh, the head's to
+#: the spine. The short pieces across the shoulders and hips pass nothing on: a few pixels of
+#: error swing their angle widely, and the whole arm or leg with it.
+_CARRIES_TURN = frozenset(
+    JOINT_INDEX[name] for name in ("neck", "right_elbow", "left_elbow", "right_knee", "left_knee")
+)
+
 
 def _wrap(angle: FloatArray) -> FloatArray:
     return np.asarray((angle + np.pi) % (2.0 * np.pi) - np.pi)
@@ -108,8 +116,9 @@ def fill_gaps_kinematic(joints: FloatArray, max_turning_gap: int = 6) -> FloatAr
 
     The pelvis is filled in position (:func:`fill_gaps`). Every other missing joint is its
     parent plus its limb, interpolated in time as a turn and a length: PCHIP on the limb's angle
-    to its parent limb and on the log of its length, over the frames where both its ends are
-    known. At 30 fps a golfer's hands turn about half a radian a frame through impact, and
+    (to the upper arm or thigh for a forearm or shin, to the spine for the head, in the image
+    otherwise) and on the log of its length, over the frames where both its ends are known.
+    At 30 fps a golfer's hands turn about half a radian a frame through impact, and
     interpolating their position would cut the arc's chord, up to a tenth of the body height
     inside it; the angle between forearm and upper arm changes far less. Across a gap the turn
     continues the angular speed before it (an arm that has turned 2.5 rad in a gap is not taken
@@ -133,7 +142,7 @@ def fill_gaps_kinematic(joints: FloatArray, max_turning_gap: int = 6) -> FloatAr
     heading: dict[int, FloatArray] = {}
     for parent, child in _CHAIN:
         missing = ~known[:, child]
-        base = heading.get(parent, np.zeros(n))
+        base = heading[parent] if parent in _CARRIES_TURN else np.zeros(n)
         both = known[:, parent] & known[:, child]
         if missing.any() and both.sum() < 2:
             out[missing, child] = plain[missing, child]

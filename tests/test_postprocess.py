@@ -61,6 +61,21 @@ def test_kinematic_fill_keeps_turning_across_a_gap_of_more_than_half_a_turn():
     np.testing.assert_allclose(fill_gaps_kinematic(holed), truth, atol=1e-6)
 
 
+def test_a_hip_measured_a_little_off_moves_the_filled_leg_no_farther_than_itself():
+    # A still leg, hidden for three frames, beside a hip measured 6 px off in the middle one.
+    # Its short piece from the pelvis then points 20-odd degrees away; a thigh filled at its
+    # angle to that piece would swing the knee and ankle out with it.
+    truth = swinging_arm(12, 0.0)
+    holed = truth.copy()
+    hip, knee, ankle = (JOINT_INDEX[f"right_{j}"] for j in ("hip", "knee", "ankle"))
+    holed[4:7, [knee, ankle]] = np.nan
+    off = np.array([6.0, -6.0]) / np.sqrt(2.0)  # across the piece from the pelvis
+    holed[5, hip] += off
+    filled = fill_gaps_kinematic(holed)
+    for j in (knee, ankle):
+        assert np.hypot(*(filled[4:7, j] - truth[4:7, j]).T).max() <= 6.0 + 1e-6
+
+
 def test_kinematic_fill_keeps_known_joints_and_fills_a_limb_never_seen_in_position():
     truth = swinging_arm(12, 0.2)
     holed = truth.copy()
