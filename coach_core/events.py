@@ -164,8 +164,9 @@ def _onset(
     A limb leaving rest does so with a continuous velocity: its distance grows as
     ``b (t - t0)^2 + c (t - t0)^3`` (``b >= 0``) and is zero before ``t0``. That curve is fitted
     by least squares to the frames where ``distance`` lies between ``low`` and ``high`` times
-    ``travel``, up to the first frame beyond ``high``, and to the ``lead_in`` frames before them
-    (which hold it to zero before the start), for ``t0`` on a fine grid; ``t0`` is the onset.
+    ``travel``, up to the first frame beyond ``high``, and to the rest before them (the frames
+    under ``low`` just before, at least ``lead_in`` of them), which holds it to zero before the
+    start, for ``t0`` on a fine grid within that rest; ``t0`` is the onset.
     A start at once, ``a (t - t0) + ...`` (a joint that jumps, as tracked joints can), is taken
     instead only when it fits ``abrupt_gain`` times better: its free linear term otherwise
     trades the start time against the first speed and follows tracking jitter (it put tracked
@@ -182,7 +183,12 @@ def _onset(
     if usable.size < 3:
         return float(max(usable[0] - 1 if usable.size else end - 1, 0))
     first = float(usable[0])
-    fitted = np.arange(max(int(usable[0]) - lead_in, 0), int(usable[-1]) + 1)
+    # The rest the motion leaves: the frames under the low mark just before it. The onset is
+    # not looked for before it, in a slow drift that left the low mark earlier.
+    resting = np.flatnonzero(distance[: int(usable[0])] >= low * travel)
+    rest_start = int(resting[-1]) + 1 if resting.size else 0
+    rest_start = max(min(rest_start, int(usable[0]) - lead_in), 0)
+    fitted = np.arange(rest_start, int(usable[-1]) + 1)
     t = fitted.astype(np.float64)
     y = distance[fitted]
 
@@ -195,7 +201,7 @@ def _onset(
         return np.column_stack([d, d * d, d * d * d])
 
     # The slower the start, the longer before the low mark it began.
-    earliest = max(first - max(8.0, float(usable.size)), 0.0)
+    earliest = max(first - max(8.0, float(usable.size)), float(rest_start))
     candidates = np.linspace(earliest, first, round(20 * (first - earliest)) + 1)
     onset, cost = _best_origin(y, candidates, smooth, (0,), first)
     jump, jump_cost = _best_origin(y, candidates, abrupt, (0, 1), first)
