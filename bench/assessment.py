@@ -5,8 +5,9 @@
 1. Event timing and tempo ratio from tracked joints of synthetic swings of known tempo, at
    30 and 60 fps (median and worst error, frames and ms).
 2. The pace curve against a known time warp (a trial at another tempo): mean error in frames.
-3. The thesis's validity test (7, "preliminary experiment"): four sets of 12 synthetic trials
-   with controlled variation (tempo, backswing height, arm path) tracked by the engine; rank
+3. The thesis's validity test (7, "preliminary experiment"): five sets of 12 synthetic trials
+   at 30 fps with controlled variation (tempo, backswing height, arm path) tracked by the
+   engine, against a reference filmed at 30 fps and against one filmed at 60 fps; rank
    inconsistency (eq. 6.2) between the dissimilarity matrices of tracked and of true joints,
    for the whole motion and for the backswing top (the thesis measured 14%; the target is 5%
    or less).
@@ -106,7 +107,9 @@ def pace_warp() -> None:
 #: top-pose distance of zero, whose order against other near-zero distances is noise in both
 #: matrices. Set B served to choose the skeleton fit's settings; set C was first run only
 #: once they were fixed, and later served with B to choose how far a second fit is trusted
-#: (``min_support``); set D was first run only once that was fixed.
+#: (``min_support``); set D was first run only once that was fixed. All four then served to
+#: choose how the gap filling turns limbs (against the truth of a renderer whose elbows no
+#: longer jump across the arm at impact); set E was first run only once that was fixed.
 VALIDITY_SETS = {
     "A": (np.linspace(135.0, 175.0, 12), (0.9, 1.0, 1.15), (0.86, 0.9, 0.94, 0.88), 30),
     "B": (np.linspace(138.0, 172.0, 12)[::-1], (0.95, 1.1, 0.85), (0.88, 0.92, 0.86, 0.9), 60),
@@ -122,13 +125,28 @@ VALIDITY_SETS = {
         (0.87, 0.91, 0.85, 0.93),
         120,
     ),
+    "E": (
+        np.random.default_rng(13).permutation(np.linspace(137.0, 173.0, 12)),
+        (1.08, 0.92, 0.97),
+        (0.91, 0.86, 0.89, 0.94),
+        150,
+    ),
 }
 
 
 def validity() -> None:
-    print("\n== 3. rank inconsistency, tracked vs true joints, 4 sets of 12 trials ==")
+    print(f"\n== 3. rank inconsistency, tracked vs true joints, {len(VALIDITY_SETS)} sets of 12 "
+          "trials at 30 fps ==")  # fmt: skip
+    for reference_fps in (30.0, 60.0):
+        _, reference = labelled_reference(reference_fps)
+        print(f"reference filmed at {reference_fps:.0f} fps "
+              f"({len(reference.keyframes.indices)} key frames):")  # fmt: skip
+        validity_sets(reference)
+    print("(thesis, tracked tennis strokes: 14%; target 5% or less)")
+
+
+def validity_sets(reference) -> None:
     fps = 30.0
-    _, reference = labelled_reference(fps)
 
     def motion(a, b):
         return motion_dissimilarity(a, b)[0]
@@ -157,12 +175,11 @@ def validity() -> None:
             dissimilarity_matrix(tops_tracked, pose_dissimilarity),
             dissimilarity_matrix(tops_truth, pose_dissimilarity),
         )
-        print(f"set {name}: tops {tops.min():.0f} to {tops.max():.0f} deg, tempo cycling "
+        print(f"  set {name}: tops {tops.min():.0f} to {tops.max():.0f} deg, tempo cycling "
               f"{'/'.join(f'x{t}' for t in tempos)}, arm reach cycling "
               f"{'/'.join(str(r) for r in reaches)}")  # fmt: skip
-        print(f"  whole motion (eq. 6.1 after DTW): {100 * whole:5.1f}% inconsequent pairs")
-        print(f"  backswing top pose:               {100 * top:5.1f}% inconsequent pairs")
-    print("(thesis, tracked tennis strokes: 14%; target 5% or less)")
+        print(f"    whole motion (eq. 6.1 after DTW): {100 * whole:5.1f}% inconsequent pairs")
+        print(f"    backswing top pose:               {100 * top:5.1f}% inconsequent pairs")
 
 
 def real_clip() -> None:
