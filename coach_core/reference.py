@@ -12,6 +12,7 @@ import os
 import queue
 import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
@@ -19,6 +20,7 @@ from typing import Any, TypeVar
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
 
 from .background import abs_diff_max, estimate_background
 from .errors import InvalidInputError, LabelError
@@ -34,6 +36,17 @@ Image = NDArray[np.uint8]
 
 FORMAT_VERSION = 1
 T = TypeVar("T")
+
+
+def _one_blas_thread() -> AbstractContextManager[object]:
+    """Matrix products on one thread while a clip is processed.
+
+    The engine's products are small (a few hundred points a side), too small for a second BLAS
+    thread to pay, and BLAS threads waiting for work compete for the cores with OpenCV's:
+    on the sample clip this alone makes tracking about a tenth faster on two cores, and lets a
+    second pipeline thread pay (``bench/mediapipe_compare.py``).
+    """
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 @dataclass
@@ -134,13 +147,14 @@ def build_reference(
     if len(frames) < 3:
         raise InvalidInputError("a reference needs at least 3 frames", field="video")
     plate = _plate(background, frames[0].shape)
-    if plate is None:
-        step = max(len(frames) // 40, 1)
-        model, static = background_from_frames(list(frames[::step]))
-    else:
-        model, static = BackgroundModel(plate), None
-    descriptors = list(describe_frames(frames, model, static, n_points=n_points))
-    keys = propose_keyframes(descriptors, **keyframe_options)
+    with _one_blas_thread():
+        if plate is None:
+            step = max(len(frames) // 40, 1)
+            model, static = background_from_frames(list(frames[::step]))
+        else:
+            model, static = BackgroundModel(plate), None
+        descriptors = list(describe_frames(frames, model, static, n_points=n_points))
+        keys = propose_keyframes(descriptors, **keyframe_options)
     height, width = frames[0].shape[:2]
     reference = Reference(
         fps=fps,
@@ -191,41 +205,48 @@ def track_frames(
     The trial's background comes from ``background`` (a plate), else is estimated from
     ``background_samples`` (frames spread over the trial, or a function that reads them).
     ``timings``, when given, receives the seconds spent per stage. With ``pipeline``, decoding
-    and silhouette extraction run in a second thread, ahead of matching and transfer. On two
-    cores it does not pay (OpenCV already spreads its work over both), hence off by default.
+    and silhouette extraction run in a second thread, ahead of matching and transfer: on two
+    cores about a fifth faster on the sample clip, once matrix products keep to one thread
+    (``bench/mediapipe_compare.py``). Off by default, for callers that already run one tracking
+    process per core.
     """
-    clock = timings if timings is not None else StageTimes()
-    tracker = reference.tracker(**tracker_options)
-    stream = clock.timed("decode", frames)
-    if background is None and background_samples is None:
-        raise InvalidInputError("give a background plate or background samples", field="background")
-    if background is not None:
-        first = next(stream, None)
-        if first is None:
-            raise InvalidInputError("the trial has no frame", field="video")
-        plate = _plate(background, first.shape)
-        assert plate is not None
-        model, static = BackgroundModel(plate), None
-        stream = _chain(first, stream)
-    else:
-        assert background_samples is not None
-        with clock.measure("background"):
-            samples = background_samples() if callable(background_samples) else background_samples
-            model, static = background_from_frames(list(samples))
-    descriptors: Iterator[SilhouetteDescriptor] = describe_frames(
-        stream, model, static, timings=clock
-    )
-    if pipeline:
-        descriptors = prefetch(descriptors)
-    return track_descriptors(
-        tracker,
-        descriptors,
-        fps=fps,
-        size=size,
-        to_output=1.0 / scale,
-        progress=progress,
-        timings=clock,
-    )
+    with _one_blas_thread():
+        clock = timings if timings is not None else StageTimes()
+        tracker = reference.tracker(**tracker_options)
+        stream = clock.timed("decode", frames)
+        if background is None and background_samples is None:
+            raise InvalidInputError(
+                "give a background plate or background samples", field="background"
+            )
+        if background is not None:
+            first = next(stream, None)
+            if first is None:
+                raise InvalidInputError("the trial has no frame", field="video")
+            plate = _plate(background, first.shape)
+            assert plate is not None
+            model, static = BackgroundModel(plate), None
+            stream = _chain(first, stream)
+        else:
+            assert background_samples is not None
+            with clock.measure("background"):
+                samples = (
+                    background_samples() if callable(background_samples) else background_samples
+                )
+                model, static = background_from_frames(list(samples))
+        descriptors: Iterator[SilhouetteDescriptor] = describe_frames(
+            stream, model, static, timings=clock
+        )
+        if pipeline:
+            descriptors = prefetch(descriptors)
+        return track_descriptors(
+            tracker,
+            descriptors,
+            fps=fps,
+            size=size,
+            to_output=1.0 / scale,
+            progress=progress,
+            timings=clock,
+        )
 
 
 _DONE = object()
