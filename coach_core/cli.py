@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -141,6 +142,8 @@ def cmd_track(args: argparse.Namespace) -> int:
         background=_read_image(args.background),
         max_side=args.max_side,
         progress=Progress("tracking", not args.quiet),
+        # One trial, one process: decoding and silhouettes get a thread of their own.
+        pipeline=(os.cpu_count() or 1) > 1,
     )
     _write_json(args.out, result_document(result))
     measured = 1.0 - float(result.undecidable.mean())
