@@ -192,19 +192,18 @@ def _onset(
     t = fitted.astype(np.float64)
     y = distance[fitted]
 
-    def smooth(t0: float) -> FloatArray:
-        d = np.maximum(t - t0, 0.0)
-        return np.column_stack([d * d, d * d * d])
+    def from_rest(powers: tuple[int, ...]) -> Callable[[float], FloatArray]:
+        def design(t0: float) -> FloatArray:
+            d = np.maximum(t - t0, 0.0)
+            return np.column_stack([d**k for k in powers])
 
-    def abrupt(t0: float) -> FloatArray:
-        d = np.maximum(t - t0, 0.0)
-        return np.column_stack([d, d * d, d * d * d])
+        return design
 
     # The slower the start, the longer before the low mark it began.
     earliest = max(first - max(8.0, float(usable.size)), float(rest_start))
     candidates = np.linspace(earliest, first, round(20 * (first - earliest)) + 1)
-    onset, cost = _best_origin(y, candidates, smooth, (0,), first)
-    jump, jump_cost = _best_origin(y, candidates, abrupt, (0, 1), first)
+    onset, cost = _best_origin(y, candidates, from_rest((2, 3)), (0,), first)
+    jump, jump_cost = _best_origin(y, candidates, from_rest((1, 2, 3)), (0, 1), first)
     if jump_cost * abrupt_gain < cost:
         onset = jump
     return float(np.clip(onset, 0.0, float(end)))
