@@ -186,7 +186,11 @@ def assess(
     progress = None
     if trial.keyframe is not None and trial.reference_frames:
         progress = keyframe_progress(trial.keyframe, trial.reference_frames)
-    speeds = phase_speeds(alignment, events.frames) if alignment is not None else {}
+    speeds = (
+        phase_speeds(alignment, events.frames, trial_fps=trial.fps, reference_fps=refs[chosen].fps)
+        if alignment is not None and chosen is not None
+        else {}
+    )
     top_similarity = None
     if refs:
         tops = {}

@@ -256,7 +256,10 @@ def cmd_assess(args: argparse.Namespace) -> int:
         phases = ", ".join(f"{k} {100 * v:.0f}%" for k, v in s.difference.phases.items())
         print(f"  differs most in: {joints}; by phase: {phases}")
     if args.plots:
-        written = write_plots(assessment, trial.fps, args.plots)
+        chosen = references.get(assessment.reference or "")
+        written = write_plots(
+            assessment, trial.fps, args.plots, reference_fps=chosen.fps if chosen else None
+        )
         print("plots: " + ", ".join(str(p) for p in written))
     print(f"assessment written to {args.out}")
     return 0

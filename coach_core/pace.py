@@ -244,11 +244,28 @@ def align(
     return Alignment(path, mapped, np.asarray(speed), total / len(path))
 
 
-def phase_speeds(alignment: Alignment, events: dict[str, float]) -> dict[str, float]:
-    """Mean relative speed between consecutive trial events (reference frames per trial frame).
+def phase_speeds(
+    alignment: Alignment,
+    events: dict[str, float],
+    *,
+    trial_fps: float | None = None,
+    reference_fps: float | None = None,
+) -> dict[str, float]:
+    """Mean relative speed between consecutive trial events: reference seconds per trial second
+    (above 1 the trial moves faster than the reference), or reference frames per trial frame
+    when the frame rates are not given.
 
     ``events`` maps names to trial frames, in swing order, e.g. address, top, impact, finish.
+    A reference filmed at 60 fps, against a trial at 30 fps at the same pace, covers two of its
+    frames a trial frame: the frame rates make that 1.
     """
+    per_frame = 1.0
+    if trial_fps is not None and reference_fps is not None:
+        if trial_fps <= 0 or reference_fps <= 0:
+            raise InvalidInputError(
+                f"frame rates must be positive, got {trial_fps} and {reference_fps}", field="fps"
+            )
+        per_frame = trial_fps / reference_fps
     names = sorted(events, key=events.__getitem__)
     out: dict[str, float] = {}
     for start, stop in itertools.pairwise(names):
@@ -261,5 +278,5 @@ def phase_speeds(alignment: Alignment, events: dict[str, float]) -> dict[str, fl
         r1 = float(
             np.interp(t1, np.arange(alignment.reference_time.size), alignment.reference_time)
         )
-        out[f"{start}-{stop}"] = (r1 - r0) / (t1 - t0)
+        out[f"{start}-{stop}"] = per_frame * (r1 - r0) / (t1 - t0)
     return out

@@ -154,6 +154,23 @@ def test_events_transfer_through_the_alignment():
     assert speeds["address-top"] == pytest.approx(1 / 1.3, rel=0.1)
 
 
+
+def test_phase_speeds_against_a_reference_filmed_at_twice_the_frame_rate():
+    # Same swing, reference at 60 fps, trial at 30: the same pace, two reference frames a
+    # trial frame.
+    reference, _ = swing_clip(fps=60.0)
+    trial, _ = swing_clip(fps=30.0, tempo=1.25)
+    result = assess(Motion(trial.joints, 30.0), {"ref": Motion(reference.joints, 60.0)})
+    for phase in ("address-top", "top-impact"):
+        assert result.phase_speed[phase] == pytest.approx(1 / 1.25, rel=0.1)
+    alignment = align(trial.joints, reference.joints)
+    frames = {k: v * 30.0 for k, v in trial.events.items()}
+    per_frame = phase_speeds(alignment, frames)
+    per_second = phase_speeds(alignment, frames, trial_fps=30.0, reference_fps=60.0)
+    assert per_frame["address-top"] == pytest.approx(2.0 * per_second["address-top"])
+    with pytest.raises(InvalidInputError, match="frame rates"):
+        phase_speeds(alignment, frames, trial_fps=30.0, reference_fps=0.0)
+
 def test_keyframe_progress_and_bad_input():
     progress = keyframe_progress(np.array([0, 5, -1, 9]), 10)
     np.testing.assert_allclose(progress[[0, 1, 3]], [0.0, 5 / 9, 1.0])
