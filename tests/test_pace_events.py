@@ -154,7 +154,6 @@ def test_events_transfer_through_the_alignment():
     assert speeds["address-top"] == pytest.approx(1 / 1.3, rel=0.1)
 
 
-
 def test_phase_speeds_against_a_reference_filmed_at_twice_the_frame_rate():
     # Same swing, reference at 60 fps, trial at 30: the same pace, two reference frames a
     # trial frame.
@@ -170,6 +169,7 @@ def test_phase_speeds_against_a_reference_filmed_at_twice_the_frame_rate():
     assert per_frame["address-top"] == pytest.approx(2.0 * per_second["address-top"])
     with pytest.raises(InvalidInputError, match="frame rates"):
         phase_speeds(alignment, frames, trial_fps=30.0, reference_fps=0.0)
+
 
 def test_keyframe_progress_and_bad_input():
     progress = keyframe_progress(np.array([0, 5, -1, 9]), 10)
