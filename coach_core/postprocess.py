@@ -131,21 +131,25 @@ def fill_gaps_kinematic(joints: FloatArray, max_turning_gap: int = 6) -> FloatAr
         raise InvalidInputError(
             f"joints must have shape (n_frames, {N_JOINTS}, 2), got {x.shape}", field="joints"
         )
-    plain = fill_gaps(x)
     n = x.shape[0]
     known = np.all(np.isfinite(x), axis=2)
+
+    def in_position(joint: int) -> FloatArray:
+        return fill_gaps(x[:, [joint]])[:, 0]
+
     out = x.copy()
     pelvis = JOINT_INDEX["pelvis"]
-    out[:, pelvis] = plain[:, pelvis]
+    if not known[:, pelvis].all():
+        out[:, pelvis] = in_position(pelvis)
     t = np.arange(n, dtype=np.float64)
-    # Angle of each joint's limb from its parent, every frame, once the joint is filled.
+    # Angle of the limbs that carry their turn on, every frame, once their joint is filled.
     heading: dict[int, FloatArray] = {}
     for parent, child in _CHAIN:
         missing = ~known[:, child]
         base = heading[parent] if parent in _CARRIES_TURN else np.zeros(n)
         both = known[:, parent] & known[:, child]
         if missing.any() and both.sum() < 2:
-            out[missing, child] = plain[missing, child]
+            out[missing, child] = in_position(child)[missing]
         elif missing.any():
             limb = x[both, child] - x[both, parent]
             seen = t[both]
@@ -159,9 +163,11 @@ def fill_gaps_kinematic(joints: FloatArray, max_turning_gap: int = 6) -> FloatAr
                 [np.cos(a), np.sin(a)]
             )
             long = missing & (_run_lengths(missing) > max_turning_gap)
-            out[long, child] = plain[long, child]
-        limb = out[:, child] - out[:, parent]
-        heading[child] = np.arctan2(limb[:, 1], limb[:, 0])
+            if long.any():
+                out[long, child] = in_position(child)[long]
+        if child in _CARRIES_TURN:
+            limb = out[:, child] - out[:, parent]
+            heading[child] = np.arctan2(limb[:, 1], limb[:, 0])
     return out
 
 
