@@ -10,7 +10,7 @@ from coach_core.synthetic import SwingParams, render_clip
 def test_no_joint_of_the_swing_jumps_between_frames(top_angle):
     # At 1200 fps every joint of a smooth motion moves a little each frame; a joint that
     # flips from one side of a limb to the other would still jump by a tenth of the body. (The
-    # hands, fastest, cover about a hundredth of it a frame through impact.)
+    # fastest joint, an elbow straightening through impact, covers about a hundredth of it.)
     clip, _ = render_clip("golf", swing=SwingParams(top_angle=top_angle), fps=1200.0)
     step = np.linalg.norm(np.diff(clip.joints, axis=0), axis=2)
     body = float(np.ptp(clip.joints[0, :, 1]))
