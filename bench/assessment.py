@@ -3,7 +3,7 @@
     .venv/bin/python bench/assessment.py
 
 1. Event timing and tempo ratio from tracked joints of synthetic swings of known tempo, at
-   30 and 60 fps (median and worst error, frames and ms).
+   30 and 60 fps, two sets of 8 (median and worst error, frames and ms).
 2. The pace curve against a known time warp (a trial at another tempo): mean error in frames.
 3. The thesis's validity test (7, "preliminary experiment"): five sets of 12 synthetic trials
    at 30 fps with controlled variation (tempo, backswing height, arm path) tracked by the
@@ -40,6 +40,17 @@ from coach_core.synthetic import SwingParams, render_clip
 HERE = Path(__file__).resolve().parent
 SAMPLE_JOINTS = HERE / "out" / "sample" / "joints.json"
 TEMPOS = (0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5)
+#: Swings of the event timing test, as (name, tempos, backswing tops or None for the default,
+#: first seed). The second set was first run only once the onset model was chosen on the first.
+EVENT_SETS = (
+    ("default top", TEMPOS, None, 10),
+    (
+        "varied tops",
+        (0.85, 0.95, 1.05, 1.15, 1.25, 1.35, 1.45, 1.0),
+        (140.0, 165.0, 150.0, 170.0, 145.0, 160.0, 155.0, 168.0),
+        300,
+    ),
+)
 
 
 def labelled_reference(fps: float):
@@ -61,24 +72,27 @@ def events_and_tempo() -> None:
     print("== 1. event timing from tracked joints (error = found - true) ==")
     for fps in (30.0, 60.0):
         _, reference = labelled_reference(fps)
-        errors: dict[str, list[float]] = {k: [] for k in ("address", "top", "impact", "finish")}
-        ratio_errors = []
-        for i, tempo in enumerate(TEMPOS):
-            swing = SwingParams(backswing_s=0.75 * tempo, downswing_s=0.25 * tempo)
-            clip, result = track(reference, swing, fps, seed=10 + i)
-            events = detect_golf_events(result.joints, fps)
+        for set_name, tempos, tops, seed in EVENT_SETS:
+            errors: dict[str, list[float]] = {k: [] for k in ("address", "top", "impact", "finish")}
+            ratio_errors = []
+            for i, tempo in enumerate(tempos):
+                shape = {} if tops is None else {"top_angle": tops[i]}
+                swing = SwingParams(backswing_s=0.75 * tempo, downswing_s=0.25 * tempo, **shape)
+                clip, result = track(reference, swing, fps, seed=seed + i)
+                events = detect_golf_events(result.joints, fps)
+                for name, frames in errors.items():
+                    frames.append(events.frames[name] - clip.events[name] * fps)
+                true_ratio = swing.backswing_s / swing.downswing_s
+                ratio_errors.append(abs(events.tempo.ratio - true_ratio) / true_ratio)
+            print(f"{fps:.0f} fps, {len(tempos)} swings, {set_name} "
+                  f"(tempo x{min(tempos)} to x{max(tempos)}):")  # fmt: skip
             for name, frames in errors.items():
-                frames.append(events.frames[name] - clip.events[name] * fps)
-            true_ratio = swing.backswing_s / swing.downswing_s
-            ratio_errors.append(abs(events.tempo.ratio - true_ratio) / true_ratio)
-        print(f"{fps:.0f} fps, {len(TEMPOS)} swings (tempo x{min(TEMPOS)} to x{max(TEMPOS)}):")
-        for name, frames in errors.items():
-            absolute = [abs(f) for f in frames]
-            median, worst = statistics.median(absolute), max(absolute)
-            print(f"  {name:<8} median {median:5.2f} frames ({1000 * median / fps:5.1f} ms), "
-                  f"worst {worst:5.2f} frames ({1000 * worst / fps:5.1f} ms)")  # fmt: skip
-        print(f"  tempo ratio error: median {100 * statistics.median(ratio_errors):.1f}%, "
-              f"worst {100 * max(ratio_errors):.1f}% (target 5%)")  # fmt: skip
+                absolute = [abs(f) for f in frames]
+                median, worst = statistics.median(absolute), max(absolute)
+                print(f"  {name:<8} median {median:5.2f} frames ({1000 * median / fps:5.1f} ms), "
+                      f"worst {worst:5.2f} frames ({1000 * worst / fps:5.1f} ms)")  # fmt: skip
+            print(f"  tempo ratio error: median {100 * statistics.median(ratio_errors):.1f}%, "
+                  f"worst {100 * max(ratio_errors):.1f}% (target 5%)")  # fmt: skip
 
 
 def pace_warp() -> None:
