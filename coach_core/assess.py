@@ -31,7 +31,9 @@ class Motion:
 
     ``confidence`` defaults to ones; ``keyframe`` (reference frame per trial frame, -1 none) and
     ``reference_frames`` enable the key-frame pace curve; ``events`` are marks in this motion's
-    own frames (a coach's marks on a reference).
+    own frames (a coach's marks on a reference); ``times`` (seconds per frame, from a
+    variable-rate video's timestamps) and ``motion`` (changed pixels around the athlete per
+    frame, :mod:`coach_core.motion`) come with a tracked video.
     """
 
     joints: FloatArray
@@ -40,6 +42,8 @@ class Motion:
     keyframe: NDArray[np.intp] | None = None
     reference_frames: int | None = None
     events: dict[str, float] = field(default_factory=dict)
+    times: FloatArray | None = None
+    motion: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -158,7 +162,9 @@ def assess(
         raise InvalidInputError(f"unknown reference {chosen!r}", field="primary")
     alignment = align(joints, refs[chosen].joints) if chosen else None
     if motion == "golf":
-        events = detect_golf_events(joints, trial.fps)
+        events = detect_golf_events(joints, trial.fps, motion=trial.motion)
+        if trial.times is not None:
+            events = dataclasses.replace(events, times=np.asarray(trial.times, dtype=np.float64))
     else:
         if chosen is None or not refs[chosen].events or alignment is None:
             raise InvalidInputError(

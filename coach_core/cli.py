@@ -91,6 +91,9 @@ def result_document(result: TrackResult) -> dict[str, Any]:
             None if not np.isfinite(d) else round(float(d), 4) for d in result.keyframe_distance
         ],
         "silhouette_quality": rounded(result.quality),
+        "times": None if result.times is None else np.round(result.times, 5).tolist(),
+        "warnings": list(result.warnings),
+        "motion": None if result.motion is None else np.round(result.motion, 5).tolist(),
     }
 
 
@@ -206,6 +209,7 @@ def load_motion(path: str | Path) -> Motion:
         raise CoachError(f"{path} is not a joints document ({error})", field="joints") from None
     confidence = document.get("confidence")
     keyframe = document.get("keyframe")
+    times, motion = document.get("times"), document.get("motion")
     return Motion(
         joints=joints,
         fps=fps,
@@ -213,6 +217,8 @@ def load_motion(path: str | Path) -> Motion:
         keyframe=None if keyframe is None else np.asarray(keyframe, dtype=np.intp),
         reference_frames=document.get("reference_frames"),
         events={k: float(v) for k, v in (document.get("events") or {}).items()},
+        times=None if times is None else np.asarray(times, dtype=float),
+        motion=None if motion is None else np.asarray(motion, dtype=float),
     )
 
 

@@ -68,22 +68,30 @@ class SwingEvents:
     fps: float
     method: str = "detected"
     top_pause: tuple[float, float] | None = None
+    times: FloatArray | None = None
+
+    def time_of(self, frame: float) -> float:
+        """Seconds from the first frame to the (sub-)frame ``frame``: from the frames'
+        timestamps in a variable-rate clip, else ``frame / fps``."""
+        if self.times is None:
+            return frame / self.fps
+        return float(np.interp(frame, np.arange(self.times.size), self.times))
 
     @property
     def top_pause_s(self) -> float:
         """Length of the hands' rest at the top, seconds (0 without one)."""
         if self.top_pause is None:
             return 0.0
-        return (self.top_pause[1] - self.top_pause[0]) / self.fps
+        return self.time_of(self.top_pause[1]) - self.time_of(self.top_pause[0])
 
     @property
     def seconds(self) -> dict[str, float]:
-        return {name: frame / self.fps for name, frame in self.frames.items()}
+        return {name: self.time_of(frame) for name, frame in self.frames.items()}
 
     @property
     def tempo(self) -> Tempo:
-        f = self.frames
-        return Tempo((f["top"] - f["address"]) / self.fps, (f["impact"] - f["top"]) / self.fps)
+        t = self.seconds
+        return Tempo(t["top"] - t["address"], t["impact"] - t["top"])
 
 
 def _parabola_peak(values: FloatArray, index: int, half_window: int = 1) -> float:
@@ -276,6 +284,7 @@ def detect_golf_events(
     joints: FloatArray,
     fps: float,
     *,
+    motion: FloatArray | None = None,
     rest_speed: float = 0.03,
     pause_speed: float = 0.05,
     min_pause_s: float = 0.15,
@@ -286,6 +295,10 @@ def detect_golf_events(
     ----------
     joints : ndarray of shape (n_frames, 15, 2)
     fps : float
+    motion : ndarray of shape (n_frames,), optional
+        Share of changed pixels around the athlete per frame (:mod:`coach_core.motion`). Where
+        it tells a different frame from the hands for the club leaving address, turning at the
+        top or coming to rest in the finish, its frame is taken (:func:`club_events`).
     rest_speed : float
         Share of the peak hand speed under which the hands count as at rest.
     pause_speed, min_pause_s : float
@@ -324,6 +337,7 @@ def detect_golf_events(
         events = detect_golf_events(
             j[origin:],
             fps,
+            motion=None if motion is None else motion[origin:],
             rest_speed=rest_speed,
             pause_speed=pause_speed,
             min_pause_s=min_pause_s,
@@ -392,7 +406,100 @@ def detect_golf_events(
     follow_travel = float(np.linalg.norm(held[impact_index] - final))
     finish = hold_end - _onset(tail, follow_travel)
     frames = {"address": address, "top": top, "impact": impact, "finish": float(finish)}
+    if motion is not None and np.size(motion) == j.shape[0]:
+        frames = club_events(np.asarray(motion, dtype=np.float64), frames, fps)
     return SwingEvents(frames, fps, top_pause=top_pause)
+
+
+def _plateau_middle(values: FloatArray, index: int, level: float) -> float:
+    """Middle of the run of ``values`` at or under ``level`` around ``index``; at a single
+    low frame, the vertex of the parabola through it and its neighbours."""
+    start = end = index
+    while start > 0 and values[start - 1] <= level:
+        start -= 1
+    while end < values.size - 1 and values[end + 1] <= level:
+        end += 1
+    if end > start:
+        return 0.5 * (start + end)
+    return _parabola_peak(values, index)
+
+
+def club_events(
+    motion: FloatArray,
+    frames: dict[str, float],
+    fps: float,
+    *,
+    agree: float = 1.0,
+    start_share: float = 0.08,
+    settle_share: float = 0.05,
+) -> dict[str, float]:
+    """Address, top and finish moved to where the picture says the club moves, turns, stops.
+
+    The hands are a poor clock for the club: it leaves address before they visibly move, keeps
+    turning at the top after they have, and settles with them only roughly. ``motion`` (share of
+    changed pixels around the athlete per frame) is at the still scene's level at address,
+    lowest at the top where the club reverses, and back at rest once the finish is held.
+
+    - top: the lowest ``motion`` between the last fifth of the backswing and halfway down
+      (the middle of a run of equally low frames, or a parabola's vertex);
+    - address: the first frame of the last climb from the rest level (the rest's lowest decile
+      plus ``start_share`` of the way to the backswing's median), less half a frame (the
+      onset lies between it and the frame before), looked for within a second before the
+      hands' takeaway;
+    - finish: the first frame after the follow-through's peak that is back within
+      ``settle_share`` of the way from the final rest level to that peak.
+
+    Each is taken only when it lies more than ``agree`` frames from the hands' own estimate,
+    which keeps the hands' sub-frame timing where both agree.
+    """
+    out = dict(frames)
+    n = motion.size
+    address, top, impact = frames["address"], frames["top"], frames["impact"]
+    if not (0 <= address < top < impact < n):
+        return out
+    calm = median_filter(motion, size=3, mode="nearest")
+    # Top.
+    lo = int(np.floor(top - 0.2 * (top - address)))
+    hi = int(np.ceil(top + 0.5 * (impact - top)))
+    lo, hi = max(lo, 0), min(hi, n - 1)
+    backswing = float(np.median(motion[int(address) : int(top) + 1]))
+    if hi - lo >= 2 and backswing > 0:
+        low_index = lo + int(np.argmin(motion[lo : hi + 1]))
+        lowest = float(motion[low_index])
+        if lowest < 0.75 * backswing:
+            turn = _plateau_middle(motion, low_index, lowest + 0.05 * (backswing - lowest))
+            if abs(turn - top) > agree:
+                out["top"] = float(turn)
+    # Address.
+    start = round(address)
+    earliest = max(start - round(fps), 0)
+    rest = float(np.percentile(motion[earliest : start + 1], 10))
+    moving = rest + start_share * (backswing - rest)
+    if backswing > rest:
+        first = start
+        if calm[first] > moving:
+            while first > earliest and calm[first - 1] > moving:
+                first -= 1
+        else:
+            reach = start + max(1, round(0.3 * (out["top"] - address)))
+            while first < min(reach, n - 1) and calm[first] <= moving:
+                first += 1
+        onset = first - 0.5
+        shift = abs(onset - address)
+        if first > earliest and agree < shift < 0.5 * (top - address):
+            out["address"] = float(onset)
+    # Finish.
+    after = calm[int(impact) :]
+    if after.size > 3:
+        peak_at = int(np.argmax(after))
+        peak = float(after[peak_at])
+        settled = float(np.percentile(after, 10))
+        still = np.flatnonzero(after[peak_at:] <= settled + settle_share * (peak - settled))
+        if still.size and peak > settled:
+            finish = float(int(impact) + peak_at + int(still[0]))
+            if abs(finish - frames["finish"]) > agree:
+                out["finish"] = finish
+    return out
 
 
 def transfer_events(

@@ -168,7 +168,38 @@ def fill_gaps_kinematic(joints: FloatArray, max_turning_gap: int = 6) -> FloatAr
         if child in _CARRIES_TURN:
             limb = out[:, child] - out[:, parent]
             heading[child] = np.arctan2(limb[:, 1], limb[:, 0])
-    return out
+    return _place_never_seen(out)
+
+
+def _place_never_seen(joints: FloatArray) -> FloatArray:
+    """Put a joint that no frame measured (hidden in every labelled key frame) on its
+    counterpart of the other side, or else on its parent, so the trajectory is complete; the
+    caller has it marked as filled, with confidence 0."""
+    out = joints
+    for joint in range(N_JOINTS):
+        lost = ~np.all(np.isfinite(out[:, joint]), axis=1)
+        if not lost.any():
+            continue
+        for stand_in in (_COUNTERPART.get(joint), _PARENT.get(joint)):
+            if stand_in is not None:
+                usable = lost & np.all(np.isfinite(out[:, stand_in]), axis=1)
+                out[usable, joint] = out[usable, stand_in]
+                lost &= ~usable
+        if lost.any():
+            # No counterpart or parent either: the frame's centre of what is known.
+            seen = np.all(np.isfinite(out), axis=2)
+            total = np.where(seen[:, :, None], out, 0.0).sum(axis=1)
+            centre = total / np.maximum(seen.sum(axis=1), 1)[:, None]
+            out[lost, joint] = centre[lost]
+    return np.nan_to_num(out, nan=0.0)
+
+
+_PARENT = {child: parent for parent, child in LIMBS}
+_COUNTERPART = {
+    JOINT_INDEX[f"{a}_{part}"]: JOINT_INDEX[f"{b}_{part}"]
+    for part in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle")
+    for a, b in (("left", "right"), ("right", "left"))
+}
 
 
 def temporal_outliers(

@@ -7,6 +7,7 @@ pixels; internally the clip may be processed at a smaller working resolution.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import queue
@@ -25,6 +26,7 @@ from threadpoolctl import threadpool_limits
 from .background import abs_diff_max, estimate_background
 from .errors import InvalidInputError, LabelError
 from .keyframes import KeyFrameSet, propose_keyframes
+from .motion import ChangeCounter, athlete_motion
 from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
 from .skeleton import JOINT_INDEX, JOINT_NAMES, N_JOINTS
@@ -233,12 +235,13 @@ def track_frames(
                     background_samples() if callable(background_samples) else background_samples
                 )
                 model, static = background_from_frames(list(samples))
+        changes = ChangeCounter()
         descriptors: Iterator[SilhouetteDescriptor] = describe_frames(
-            stream, model, static, timings=clock
+            _counted(stream, changes, clock), model, static, timings=clock
         )
         if pipeline:
             descriptors = prefetch(descriptors)
-        return track_descriptors(
+        result = track_descriptors(
             tracker,
             descriptors,
             fps=fps,
@@ -247,6 +250,17 @@ def track_frames(
             progress=progress,
             timings=clock,
         )
+        with clock.measure("motion"):
+            motion = athlete_motion(changes.grids, result.joints, size)
+        return dataclasses.replace(result, motion=motion)
+
+
+def _counted(frames: Iterator[Image], counter: ChangeCounter, clock: StageTimes) -> Iterator[Image]:
+    """The frames, each also counted by ``counter`` as it passes."""
+    for frame in frames:
+        with clock.measure("motion"):
+            counter.add(frame)
+        yield frame
 
 
 _DONE = object()
@@ -321,7 +335,7 @@ def track_video(
         return _sample_video(path, info.n_frames, background_frames, max_side)
 
     report = None if progress is None else (lambda done: progress(done, info.n_frames))
-    return track_frames(
+    result = track_frames(
         reference,
         iter_frames(path, max_side=max_side),
         fps=info.fps,
@@ -334,6 +348,9 @@ def track_video(
         pipeline=pipeline,
         **tracker_options,
     )
+    n = result.joints.shape[0]
+    times = np.asarray(info.times[:n], dtype=np.float64) if info.variable_rate else None
+    return dataclasses.replace(result, times=times, warnings=info.warnings)
 
 
 # --- labels -------------------------------------------------------------------------------

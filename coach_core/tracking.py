@@ -252,6 +252,14 @@ class TrackResult:
         Silhouette quality per frame.
     fps : float
     size : (width, height)
+    times : ndarray of shape (n_frames,), optional
+        Each frame's time in seconds from the first, from the video's timestamps (None: evenly
+        spaced at ``fps``).
+    warnings : tuple of str
+        What was wrong with the input and was worked around, in words for the user.
+    motion : ndarray of shape (n_frames,), optional
+        Share of pixels changed from the previous frame around the athlete
+        (:func:`coach_core.motion.athlete_motion`), image evidence for the swing's events.
     """
 
     joints: FloatArray
@@ -262,6 +270,9 @@ class TrackResult:
     quality: FloatArray
     fps: float
     size: tuple[int, int]
+    times: FloatArray | None = None
+    warnings: tuple[str, ...] = ()
+    motion: FloatArray | None = None
 
 
 def _relative_match(distances: FloatArray, factor: float) -> FloatArray:

@@ -39,7 +39,8 @@ class VideoInfo:
     ----------
     path : str
     fps : float
-        Frames per second declared by the container.
+        Frames per second: the container's declared rate, or for a variable-rate clip the mean
+        rate of its timestamps.
     width, height : int
         Size in pixels of the decoded (display-oriented) frames.
     n_frames : int
@@ -48,6 +49,14 @@ class VideoInfo:
         Frame count the container claims (0 when it claims none).
     rotation : int
         Display rotation in degrees from the container's metadata; frames are delivered upright.
+    times : tuple of float
+        Presentation time of each decoded frame, seconds from the first one (the stream's own
+        timestamps; ``index / fps`` where the stream carries none that can be used).
+    variable_rate : bool
+        True when the frames are not evenly spaced in time (phones record so in low light).
+    warnings : tuple of str
+        What was wrong with the file and was worked around (a header's wrong frame count, unusable
+        timestamps), in words for the user.
     """
 
     path: str
@@ -57,10 +66,36 @@ class VideoInfo:
     n_frames: int
     declared_frames: int
     rotation: int
+    times: tuple[float, ...] = ()
+    variable_rate: bool = False
+    warnings: tuple[str, ...] = ()
 
     @property
     def duration_s(self) -> float:
         return self.n_frames / self.fps if self.fps > 0 else 0.0
+
+
+def frame_times(
+    stamps_ms: NDArray[np.float64], fps: float, *, tolerance: float = 0.1
+) -> tuple[NDArray[np.float64], bool, str | None]:
+    """Frame times in seconds from the stream's timestamps, whether they vary, and a warning.
+
+    ``stamps_ms`` are the decoder's presentation times in milliseconds, one per decoded frame.
+    They are used when they increase strictly; otherwise (a stream without usable timestamps)
+    the times are ``index / fps`` and the warning says so. The rate counts as variable when more
+    than 5% of the frame intervals stray from their median by more than ``tolerance`` of it.
+    """
+    n = stamps_ms.size
+    even = np.arange(n, dtype=np.float64) / fps
+    if n < 2:
+        return even, False, None
+    steps = np.diff(stamps_ms)
+    if not np.all(np.isfinite(stamps_ms)) or np.any(steps <= 0):
+        return even, False, "the stream's timestamps do not increase; frames are timed at 1/fps"
+    times = (stamps_ms - stamps_ms[0]) / 1000.0
+    typical = float(np.median(steps))
+    stray = np.abs(steps / typical - 1.0) > tolerance
+    return times, bool(stray.mean() > 0.05), None
 
 
 def _looks_like_container(path: Path) -> bool:
@@ -135,11 +170,6 @@ def probe_video(
         rotation = int(capture.get(cv2.CAP_PROP_ORIENTATION_META) or 0)
         if fps <= 0 or not np.isfinite(fps):
             raise CorruptVideoError(f"{source.name} declares no frame rate", field="video")
-        if declared > 0 and max_duration_s is not None and declared / fps > max_duration_s * 1.05:
-            raise VideoTooLongError(
-                f"{source.name} lasts {declared / fps:.1f} s; the limit is {max_duration_s:.1f} s",
-                field="video",
-            )
         ok, frame = capture.read()
         if not ok or frame is None:
             if _looks_like_container(source):
@@ -155,14 +185,16 @@ def probe_video(
                 f"{max_pixels} pixels",
                 field="video",
             )
-        count = 1
+        stamps = [float(capture.get(cv2.CAP_PROP_POS_MSEC))]
         frame_limit = max_frames
         if max_duration_s is not None:
             by_time = int(np.floor(max_duration_s * fps)) + 1
             frame_limit = by_time if frame_limit is None else min(frame_limit, by_time)
+        # Counted by decoding, never taken from the header: phones and editors often write a
+        # wrong frame count or duration, and the frames that decode are what there is.
         while capture.grab():
-            count += 1
-            if frame_limit is not None and count > frame_limit:
+            stamps.append(float(capture.get(cv2.CAP_PROP_POS_MSEC)))
+            if frame_limit is not None and len(stamps) > frame_limit:
                 raise VideoTooLongError(
                     f"{source.name} has more than {frame_limit} frames "
                     f"({frame_limit / fps:.1f} s); the limit is "
@@ -172,12 +204,23 @@ def probe_video(
                 )
     finally:
         capture.release()
-    if declared > 10 and count < 0.9 * declared:
-        raise CorruptVideoError(
-            f"{source.name} declares {declared} frames but only {count} decode: the stream is "
-            "truncated or corrupt",
-            field="video",
+    count = len(stamps)
+    warnings = []
+    if declared > 0 and abs(count - declared) > max(2, 0.02 * declared):
+        warnings.append(
+            f"the file's header declares {declared} frames but {count} decode; "
+            f"the {count} decoded frames are used"
         )
+    times, variable, timing_warning = frame_times(np.asarray(stamps), fps)
+    if timing_warning is not None:
+        warnings.append(timing_warning)
+    if variable and times[-1] > 0:
+        rate = (count - 1) / float(times[-1])
+        warnings.append(
+            f"variable frame rate ({fps:.2f} fps declared, {rate:.2f} on average): frames are "
+            "timed by their timestamps"
+        )
+        fps = rate
     return VideoInfo(
         path=str(source),
         fps=fps,
@@ -186,6 +229,9 @@ def probe_video(
         n_frames=count,
         declared_frames=declared,
         rotation=rotation,
+        times=tuple(float(t) for t in times),
+        variable_rate=variable,
+        warnings=tuple(warnings),
     )
 
 

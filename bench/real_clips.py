@@ -1,0 +1,364 @@
+"""The whole pipeline on real clips with hand-made event labels, as a user runs it.
+
+    .venv/bin/python bench/real_clips.py [--data ../shared/data/real] [--clips NAME ...]
+                                         [--reuse] [--out bench/out/real]
+
+For every clip of the development set (``labels.json`` beside the clips, GolfDB's event
+definitions) and the sample clip:
+
+1. MediaPipe Pose (complexity 1, its own virtualenv, as ``bench/mediapipe_compare.py``) gives
+   per-frame landmarks (cached in the output folder, keyed by the clip's size and time);
+2. the clip's key frames are proposed and labelled from MediaPipe's landmarks, and the clip is
+   tracked against that reference and assessed (``coach keyframes``, ``track``, ``assess``);
+3. the same assessment runs on MediaPipe's own joints, so the event logic and the tracking are
+   judged apart.
+
+Printed per clip and in total: key frames, swings found, refusals and warnings, address and
+finish errors, top and impact hits within GolfDB's tolerance (``max(round((impact - address) /
+30), 1)`` frames), tempo against the labels' ratio (a hit within 10%, or within the band the
+labels' stated uncertainties allow), view and handedness, and agreement with MediaPipe (PCK@0.2
+of its torso length) on frames that are not key frames. ``--reuse`` re-assesses the joints an
+earlier run tracked, to judge a change of the event logic alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from mediapipe_compare import run_mediapipe  # noqa: E402
+
+from coach_core.assess import Motion, assess  # noqa: E402
+from coach_core.cli import result_document  # noqa: E402
+from coach_core.errors import CoachError  # noqa: E402
+from coach_core.motion import ChangeCounter, athlete_motion  # noqa: E402
+from coach_core.postprocess import fill_gaps  # noqa: E402
+from coach_core.reference import build_reference_video, save_reference, track_video  # noqa: E402
+from coach_core.video import iter_frames, probe_video  # noqa: E402
+
+DATA = HERE.parent.parent / "shared" / "data"
+VIEWS = {"face_on": "face-on", "down_the_line": "down-the-line"}
+
+
+@dataclass
+class Outcome:
+    """What one assessment (tracked or MediaPipe's joints) gave against the labels."""
+
+    events: dict[str, float] = field(default_factory=dict)
+    tempo: float | None = None
+    view: str | None = None
+    handed: str | None = None
+    swings: int | None = None
+    error: str | None = None
+    warnings: list[str] = field(default_factory=list)
+
+
+def mediapipe_joints(video: Path, cache: Path) -> tuple[np.ndarray, np.ndarray]:
+    """MediaPipe's 15 joints (NaN where it found none) and their visibility, cached."""
+    stamp = [video.stat().st_size, int(video.stat().st_mtime)]
+    if cache.exists():
+        stored = json.loads(cache.read_text())
+        if stored.get("stamp") == stamp:
+            return np.asarray(stored["joints"], dtype=float), np.asarray(stored["visibility"])
+    mp = run_mediapipe(video, 1)
+    joints = np.array(
+        [[[np.nan, np.nan] if p[0] is None else p for p in frame] for frame in mp["joints"]],
+        dtype=float,
+    )
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    cache.write_text(
+        json.dumps({"stamp": stamp, "joints": mp["joints"], "visibility": mp["visibility"]})
+    )
+    return joints, np.asarray(mp["visibility"])
+
+
+def run_assessment(motion: Motion) -> Outcome:
+    try:
+        assessment = assess(motion, {})
+    except CoachError as error:
+        return Outcome(error=f"{type(error).__name__}: {error.message}")
+    except Exception as error:  # a traceback is a defect: counted and shown, not hidden
+        traceback.print_exc()
+        return Outcome(error=f"TRACEBACK {type(error).__name__}: {error}")
+    ev = assessment.events
+    swings = getattr(assessment, "swings", None)
+    return Outcome(
+        events=dict(ev.frames),
+        tempo=ev.tempo.ratio,
+        view=assessment.view.view,
+        handed=assessment.view.handed,
+        swings=None if swings is None else len(swings),
+        warnings=list(getattr(assessment, "warnings", [])),
+    )
+
+
+def label_tempo_band(label: dict[str, Any]) -> tuple[float, float, float]:
+    """The labels' tempo ratio and the band their stated uncertainties allow."""
+    a, t, i = label["address"], label["top"], label["impact"]
+    du, tu, iu = 1, label.get("top_uncertainty", 1), label.get("impact_uncertainty", 1)
+    ratios = [
+        (t + st * tu - (a + sa * du)) / (i + si * iu - (t + st * tu))
+        for sa in (-1, 1)
+        for st in (-1, 1)
+        for si in (-1, 1)
+        if i + si * iu > t + st * tu
+    ]
+    return (t - a) / (i - t), min(ratios), max(ratios)
+
+
+def score(outcome: Outcome, label: dict[str, Any] | None) -> dict[str, Any]:
+    """Errors against the labels (frames), hits and tempo error."""
+    row: dict[str, Any] = {}
+    if label is None or outcome.error is not None:
+        return row
+    tolerance = max(round((label["impact"] - label["address"]) / 30), 1)
+    row["tolerance"] = tolerance
+    for name in ("address", "top", "impact", "finish"):
+        if label.get(name) is not None and name in outcome.events:
+            row[name] = outcome.events[name] - label[name]
+    row["top_hit"] = abs(row["top"]) <= tolerance if "top" in row else False
+    row["impact_hit"] = abs(row["impact"]) <= tolerance if "impact" in row else False
+    ratio, low, high = label_tempo_band(label)
+    if outcome.tempo is not None and np.isfinite(outcome.tempo):
+        row["tempo_error"] = outcome.tempo / ratio - 1
+        row["tempo_hit"] = abs(row["tempo_error"]) <= 0.10 or low <= outcome.tempo <= high
+    else:
+        row["tempo_hit"] = False
+    row["view_ok"] = outcome.view == VIEWS.get(label.get("view", ""), label.get("view"))
+    row["handed_ok"] = outcome.handed == label.get("handed")
+    return row
+
+
+def agreement(joints: np.ndarray, mp: np.ndarray, keys: list[int]) -> float:
+    """PCK@0.2 of MediaPipe's torso length on frames that are not key frames."""
+    n = min(joints.shape[0], mp.shape[0])
+    torso = np.linalg.norm(mp[:n, 1] - mp[:n, 8], axis=1)
+    error = np.linalg.norm(joints[:n] - mp[:n], axis=2)
+    valid = np.isfinite(error) & np.isfinite(torso)[:, None]
+    valid[[k for k in keys if k < n]] = False
+    within = (error < 0.2 * torso[:, None]) & valid
+    return float(within.sum() / max(valid.sum(), 1))
+
+
+def track_clip(video: Path, out: Path, mp: np.ndarray, vis: np.ndarray, reuse: bool) -> dict:
+    """Key frames, labels from MediaPipe, tracking: the joints document and what it cost."""
+    joints_file = out / "joints.json"
+    if reuse and joints_file.exists():
+        document = json.loads(joints_file.read_text())
+        # The image evidence again, as the tracker now counts it.
+        joints = np.asarray(document["joints"], dtype=float)
+        grids = change_grids(video)
+        document["motion"] = athlete_motion(grids, joints, tuple(document["size"])).tolist()
+        return document
+    start = time.perf_counter()
+    reference = build_reference_video(video)
+    propose_s = time.perf_counter() - start
+    keys = [int(k) for k in reference.keyframes.indices]
+    labels = {}
+    for k in keys:
+        frame = mp[min(k, mp.shape[0] - 1)].copy()
+        frame[vis[min(k, vis.shape[0] - 1)] < 0.3] = np.nan  # MediaPipe's own "not visible"
+        labels[k] = frame
+    reference.labels = labels
+    save_reference(reference, out / "reference")
+    start = time.perf_counter()
+    result = track_video(video, reference)
+    document = result_document(result)
+    document["bench"] = {
+        "keyframes": keys,
+        "propose_s": propose_s,
+        "track_s": time.perf_counter() - start,
+    }
+    joints_file.write_text(json.dumps(document))
+    return document
+
+
+def change_grids(video: Path) -> np.ndarray:
+    """The per-cell frame changes the tracker counts, for joints tracked elsewhere."""
+    counter = ChangeCounter()
+    for frame in iter_frames(video, max_side=640):
+        counter.add(frame)
+    return counter.grids
+
+
+def motion_of(document: dict) -> Motion:
+    times, motion = document.get("times"), document.get("motion")
+    return Motion(
+        joints=np.asarray(document["joints"], dtype=float),
+        fps=float(document["fps"]),
+        confidence=np.asarray(document["confidence"], dtype=float),
+        keyframe=np.asarray(document["keyframe"], dtype=np.intp),
+        times=None if times is None else np.asarray(times, dtype=float),
+        motion=None if motion is None else np.asarray(motion, dtype=float),
+    )
+
+
+def fmt(value: float | None, digits: int = 1) -> str:
+    return "-" if value is None else f"{value:+.{digits}f}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--data", default=str(DATA / "real"))
+    parser.add_argument("--sample", default=str(DATA / "golf_swing_dtl_30fps.mp4"))
+    parser.add_argument("--clips", nargs="*", help="only these clip names")
+    parser.add_argument("--reuse", action="store_true", help="re-assess earlier tracked joints")
+    parser.add_argument("--out", default=str(HERE / "out" / "real"))
+    args = parser.parse_args()
+    data = Path(args.data)
+    labels: dict[str, Any] = json.loads((data / "labels.json").read_text())["clips"]
+    videos = [data / name for name in labels]
+    if Path(args.sample).exists():
+        videos.append(Path(args.sample))
+    if args.clips:
+        videos = [v for v in videos if v.name in args.clips or v.stem in args.clips]
+    out_root = Path(args.out)
+
+    rows = []
+    for video in videos:
+        label = labels.get(video.name)
+        out = out_root / video.stem
+        out.mkdir(parents=True, exist_ok=True)
+        print(f"\n== {video.name}", flush=True)
+        mp, vis = mediapipe_joints(video, out / "mediapipe.json")
+        row: dict[str, Any] = {"clip": video.name, "label": label}
+        try:
+            document = track_clip(video, out, mp, vis, args.reuse)
+            tracked = run_assessment(motion_of(document))
+            tracked.warnings = list(document.get("warnings", [])) + tracked.warnings
+            row["keyframes"] = len(document["bench"]["keyframes"])
+            row["propose_s"] = document["bench"]["propose_s"]
+            row["pck"] = agreement(
+                np.asarray(document["joints"], dtype=float), mp, document["bench"]["keyframes"]
+            )
+        except CoachError as error:
+            tracked = Outcome(error=f"refused: {type(error).__name__}: {error.message}")
+        except Exception as error:
+            traceback.print_exc()
+            tracked = Outcome(error=f"TRACEBACK {type(error).__name__}: {error}")
+        found = np.isfinite(mp).all(axis=(1, 2))
+        if found.sum() >= 8:
+            filled = fill_gaps(np.where(found[:, None, None], mp, np.nan))
+            try:
+                info = probe_video(video)
+                grids = change_grids(video)
+                motion = athlete_motion(grids, filled, (info.width, info.height))
+                fps = info.fps
+            except CoachError:
+                motion, fps = None, float((label or {}).get("fps", 30.0))
+            n = min(filled.shape[0], motion.size if motion is not None else filled.shape[0])
+            on_mediapipe = run_assessment(
+                Motion(joints=filled[:n], fps=fps, motion=None if motion is None else motion[:n])
+            )
+        else:
+            on_mediapipe = Outcome(error="MediaPipe found no pose")
+        row["tracked"], row["mediapipe"] = tracked, on_mediapipe
+        row["tracked_score"], row["mediapipe_score"] = (
+            score(tracked, label),
+            score(on_mediapipe, label),
+        )
+        rows.append(row)
+        for name, outcome, sc in (
+            ("tracked", tracked, row["tracked_score"]),
+            ("mediapipe", on_mediapipe, row["mediapipe_score"]),
+        ):
+            if outcome.error:
+                print(f"  {name:<9} {outcome.error}")
+                continue
+            ev = ", ".join(f"{k} {v:.1f}" for k, v in outcome.events.items())
+            print(
+                f"  {name:<9} {ev}; tempo {outcome.tempo:.2f}; {outcome.view}, {outcome.handed}"
+                + (f"; swings {outcome.swings}" if outcome.swings is not None else "")
+            )
+            if sc:
+                print(f"  {'':<9} errors: address {fmt(sc.get('address'))}, top {fmt(sc.get('top'))}"
+                      f" ({'hit' if sc['top_hit'] else 'miss'}), impact {fmt(sc.get('impact'))}"
+                      f" ({'hit' if sc['impact_hit'] else 'miss'}), finish {fmt(sc.get('finish'))}"
+                      f", tolerance {sc['tolerance']}; tempo {fmt(100 * sc['tempo_error'] if 'tempo_error' in sc else None, 0)}%"
+                      f" ({'hit' if sc['tempo_hit'] else 'miss'})")  # fmt: skip
+            for warning in outcome.warnings:
+                print(f"  {'':<9} warning: {warning}")
+        if "pck" in row:
+            print(f"  key frames {row['keyframes']} (proposed in {row['propose_s']:.1f} s); "
+                  f"agreement with MediaPipe off key frames {100 * row['pck']:.1f}%")  # fmt: skip
+
+    print("\n== summary ==")
+    header = (f"{'clip':<34} {'keys':>4} {'addr':>6} {'top':>6} {'imp':>6} {'fin':>6} "
+              f"{'tempo':>6} {'view':>5} {'pck':>6} | MediaPipe: {'top':>6} {'imp':>6} {'tempo':>6}")  # fmt: skip
+    print(header)
+    for row in rows:
+        t, m = row["tracked_score"], row["mediapipe_score"]
+
+        def hit(sc: dict[str, Any], name: str) -> str:
+            if name not in sc:
+                return "-"
+            return f"{sc[name]:+.0f}{'' if sc[name + '_hit'] else '!'}"
+
+        tempo = f"{100 * t['tempo_error']:+.0f}%" if "tempo_error" in t else "-"
+        mtempo = f"{100 * m['tempo_error']:+.0f}%" if "tempo_error" in m else "-"
+        view = "-" if not t else ("ok" if t["view_ok"] and t["handed_ok"] else "no")
+        pck = f"{100 * row['pck']:.1f}" if "pck" in row else "-"
+        state = "" if row["tracked"].error is None else " ERR"
+        print(f"{row['clip'][:34]:<34} {row.get('keyframes', '-'):>4} {fmt(t.get('address'), 0):>6} "
+              f"{hit(t, 'top'):>6} {hit(t, 'impact'):>6} {fmt(t.get('finish'), 0):>6} {tempo:>6} "
+              f"{view:>5} {pck:>6} | {'':>10} {hit(m, 'top'):>6} {hit(m, 'impact'):>6} "
+              f"{mtempo:>6}{state}")  # fmt: skip
+
+    labelled = [r for r in rows if r["label"] is not None]
+    for name in ("tracked", "mediapipe"):
+        scores = [r[f"{name}_score"] for r in labelled]
+        n = len(labelled)
+
+        def count(key: str, scores: list[dict[str, Any]] = scores) -> int:
+            return sum(bool(s.get(key)) for s in scores)
+
+        address = [abs(s["address"]) for s in scores if "address" in s]
+        finish = [abs(s["finish"]) for s in scores if "finish" in s]
+        errors = sum(r[name].error is not None for r in labelled)
+        tracebacks = sum(r[name].error is not None and "TRACEBACK" in r[name].error for r in rows)
+        print(
+            f"{name:<9}: top {count('top_hit')}/{n}, impact {count('impact_hit')}/{n}, "
+            f"tempo {count('tempo_hit')}/{n}, view+handed "
+            f"{sum(bool(s.get('view_ok') and s.get('handed_ok')) for s in scores)}/{n}; "
+            f"address median |error| {statistics.median(address) if address else float('nan'):.1f}, "
+            f"finish {statistics.median(finish) if finish else float('nan'):.1f} frames; "
+            f"errors {errors}, tracebacks {tracebacks}"
+        )
+    pcks = [r["pck"] for r in rows if "pck" in r]
+    if pcks:
+        worst = min(rows, key=lambda r: r.get("pck", 2.0))
+        print(
+            f"agreement with MediaPipe off key frames: median {100 * statistics.median(pcks):.1f}%, "
+            f"worst {100 * worst['pck']:.1f}% ({worst['clip']}); "
+            f"clips at 90% or more: {sum(p >= 0.9 for p in pcks)}/{len(pcks)}"
+        )
+    keys = [r["keyframes"] for r in rows if "keyframes" in r]
+    if keys:
+        print(
+            f"key frames per clip: median {statistics.median(keys)}, range {min(keys)}-{max(keys)}"
+        )
+    by_name = {r["clip"]: r for r in rows}
+    pair = ("jpan05_testvideo1.mp4", "jpan05_testvideoslow1.mp4")
+    if all(p in by_name for p in pair):
+        for name in ("tracked", "mediapipe"):
+            a, b = (by_name[p][name].tempo for p in pair)
+            if a and b:
+                print(
+                    f"2x slowed copy, {name}: tempo {a:.2f} vs {b:.2f} ({100 * (b / a - 1):+.1f}%)"
+                )
+
+
+if __name__ == "__main__":
+    main()

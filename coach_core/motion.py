@@ -1,0 +1,140 @@
+"""How much of the picture changes from frame to frame around the athlete: image evidence of
+when a swing starts, turns and stops, beyond the tracked joints.
+
+A golf club is the fastest and longest thing in the picture, and thin: the tracked hands turn
+at the top before the club does (the shaft keeps loading), leave their rest after the club head
+has, and settle into the finish at their own time. The share of pixels that change between two
+frames, counted in a region around the athlete that is large enough to hold the club, falls to
+the still scene's level at address, reaches a minimum where the club reverses at the top, and
+settles again once the finish is held.
+
+Counts are kept per cell of a coarse grid while frames stream past, so that the region, known
+only once the joints are tracked, can be chosen afterwards without a second decode.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from .skeleton import JOINT_INDEX
+
+FloatArray = NDArray[np.float64]
+Image = NDArray[np.uint8]
+
+_HEAD, _ANKLES = JOINT_INDEX["head"], [JOINT_INDEX["right_ankle"], JOINT_INDEX["left_ankle"]]
+
+
+class ChangeCounter:
+    """Per-cell share of changed pixels between consecutive frames, fed one frame at a time.
+
+    Parameters
+    ----------
+    width : int
+        Frames are reduced to this width (grey, lightly blurred) before differencing: the club's
+        motion shows at that size, compression noise and sensor grain mostly do not.
+    threshold : int
+        Grey-level change (0-255) over which a pixel counts as changed.
+    cells : int
+        Grid cells along the frame's longer side.
+    """
+
+    def __init__(self, width: int = 160, threshold: int = 12, cells: int = 32) -> None:
+        self.width = width
+        self.threshold = threshold
+        self.cells = cells
+        self._previous: NDArray[np.int16] | None = None
+        self._grids: list[NDArray[np.float32]] = []
+        self._shape: tuple[int, int] | None = None
+
+    def add(self, frame: Image) -> None:
+        """Count the change from the previous frame (none for the first)."""
+        height, width = frame.shape[:2]
+        size = (self.width, max(round(height * self.width / width), 1))
+        grey = cv2.cvtColor(
+            cv2.resize(frame, size, interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2GRAY
+        )
+        grey = cv2.GaussianBlur(grey, (3, 3), 0).astype(np.int16)
+        if self._shape is None:
+            longer = max(size)
+            self._shape = (
+                max(round(self.cells * size[1] / longer), 1),
+                max(round(self.cells * size[0] / longer), 1),
+            )
+        rows, cols = self._shape
+        if self._previous is None or self._previous.shape != grey.shape:
+            self._grids.append(np.zeros(self._shape, dtype=np.float32))
+        else:
+            changed = (np.abs(grey - self._previous) > self.threshold).astype(np.float32)
+            self._grids.append(
+                cv2.resize(changed, (cols, rows), interpolation=cv2.INTER_AREA).astype(np.float32)
+            )
+        self._previous = grey
+
+    @property
+    def grids(self) -> NDArray[np.float32]:
+        """Array of shape (n_frames, rows, cols): share of changed pixels per cell."""
+        if not self._grids:
+            return np.zeros((0, 1, 1), dtype=np.float32)
+        return np.stack(self._grids)
+
+
+def athlete_motion(
+    grids: NDArray[np.float32],
+    joints: FloatArray,
+    size: tuple[int, int],
+    *,
+    reach: float = 0.9,
+) -> FloatArray:
+    """Share of changed pixels per frame in the region that holds the athlete and the club.
+
+    Parameters
+    ----------
+    grids : ndarray of shape (n_frames, rows, cols)
+        From :class:`ChangeCounter`.
+    joints : ndarray of shape (n_frames, 15, 2)
+        Tracked joints, pixels of a ``size`` frame.
+    size : (width, height)
+    reach : float
+        How far beyond the joints the region reaches, in body heights (a driver held at the top
+        reaches about one body height above and behind the hands).
+
+    Returns
+    -------
+    ndarray of shape (n_frames,)
+        Share in ``[0, 1]``; a frame that repeats the previous one (frame-rate conversion
+        duplicates frames) takes the mean of its neighbours instead of a false stop.
+    """
+    n = min(grids.shape[0], joints.shape[0])
+    if n == 0:
+        return np.zeros(0)
+    rows, cols = grids.shape[1:]
+    width, height = size
+    points = joints[:n].reshape(-1, 2)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    if points.size == 0:
+        region = grids[:n].mean(axis=(1, 2))
+    else:
+        body = float(
+            np.median(np.linalg.norm(joints[:n, _HEAD] - joints[:n, _ANKLES].mean(axis=1), axis=1))
+        )
+        low, high = np.percentile(points, 2, axis=0), np.percentile(points, 98, axis=0)
+        x0 = int(np.clip((low[0] - reach * body) / width * cols, 0, cols - 1))
+        x1 = int(np.clip(np.ceil((high[0] + reach * body) / width * cols), x0 + 1, cols))
+        y0 = int(np.clip((low[1] - reach * body) / height * rows, 0, rows - 1))
+        y1 = int(np.clip(np.ceil(high[1] / height * rows) + 1, y0 + 1, rows))
+        region = grids[:n, y0:y1, x0:x1].mean(axis=(1, 2))
+    return repair_duplicates(region.astype(np.float64))
+
+
+def repair_duplicates(motion: FloatArray, still: float = 1e-4, moving: float = 0.01) -> FloatArray:
+    """Replace the zero change of a duplicated frame, between frames that move, by the mean of
+    its neighbours; a real rest (neighbours still too) is kept."""
+    out = np.array(motion, dtype=np.float64)
+    if out.size < 3:
+        return out
+    for i in range(1, out.size - 1):
+        if out[i] <= still and out[i - 1] > moving and out[i + 1] > moving:
+            out[i] = 0.5 * (out[i - 1] + out[i + 1])
+    return out
