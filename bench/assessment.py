@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import argparse
 import itertools
 import json
 import statistics
@@ -73,26 +74,35 @@ def events_and_tempo() -> None:
     for fps in (30.0, 60.0):
         _, reference = labelled_reference(fps)
         for set_name, tempos, tops, seed in EVENT_SETS:
-            errors: dict[str, list[float]] = {k: [] for k in ("address", "top", "impact", "finish")}
-            ratio_errors = []
+            # The hands alone, and with the picture's motion as the service and CLI use it.
+            sources = ("hands only", "hands + picture")
+            errors = {
+                source: {k: [] for k in ("address", "top", "impact", "finish")}
+                for source in sources
+            }
+            ratio_errors: dict[str, list[float]] = {source: [] for source in sources}
             for i, tempo in enumerate(tempos):
                 shape = {} if tops is None else {"top_angle": tops[i]}
                 swing = SwingParams(backswing_s=0.75 * tempo, downswing_s=0.25 * tempo, **shape)
                 clip, result = track(reference, swing, fps, seed=seed + i)
-                events = detect_golf_events(result.joints, fps)
-                for name, frames in errors.items():
-                    frames.append(events.frames[name] - clip.events[name] * fps)
                 true_ratio = swing.backswing_s / swing.downswing_s
-                ratio_errors.append(abs(events.tempo.ratio - true_ratio) / true_ratio)
-            print(f"{fps:.0f} fps, {len(tempos)} swings, {set_name} "
-                  f"(tempo x{min(tempos)} to x{max(tempos)}):")  # fmt: skip
-            for name, frames in errors.items():
-                absolute = [abs(f) for f in frames]
-                median, worst = statistics.median(absolute), max(absolute)
-                print(f"  {name:<8} median {median:5.2f} frames ({1000 * median / fps:5.1f} ms), "
-                      f"worst {worst:5.2f} frames ({1000 * worst / fps:5.1f} ms)")  # fmt: skip
-            print(f"  tempo ratio error: median {100 * statistics.median(ratio_errors):.1f}%, "
-                  f"worst {100 * max(ratio_errors):.1f}% (target 5%)")  # fmt: skip
+                for source, motion in zip(sources, (None, result.motion), strict=True):
+                    events = detect_golf_events(result.joints, fps, motion=motion)
+                    for name, frames in errors[source].items():
+                        frames.append(events.frames[name] - clip.events[name] * fps)
+                    ratio_errors[source].append(abs(events.tempo.ratio - true_ratio) / true_ratio)
+            for source in sources:
+                print(f"{fps:.0f} fps, {len(tempos)} swings, {set_name} "
+                      f"(tempo x{min(tempos)} to x{max(tempos)}), {source}:")  # fmt: skip
+                for name, frames in errors[source].items():
+                    absolute = [abs(f) for f in frames]
+                    median, worst = statistics.median(absolute), max(absolute)
+                    ms = 1000 / fps
+                    print(f"  {name:<8} median {median:5.2f} frames ({median * ms:5.1f} ms), "
+                          f"worst {worst:5.2f} frames ({worst * ms:5.1f} ms)")  # fmt: skip
+                ratios = ratio_errors[source]
+                print(f"  tempo ratio error: median {100 * statistics.median(ratios):.1f}%, "
+                      f"worst {100 * max(ratios):.1f}% (target 5%)")  # fmt: skip
 
 
 def pace_warp() -> None:
@@ -178,9 +188,8 @@ def validity_sets(reference) -> None:
             clip, result = track(reference, swing, fps, seed=seed + i)
             tracked.append(result.joints)
             truth.append(clip.joints)
-            tops_tracked.append(
-                pose_at(result.joints, detect_golf_events(result.joints, fps).frames["top"])
-            )
+            found = detect_golf_events(result.joints, fps, motion=result.motion)
+            tops_tracked.append(pose_at(result.joints, found.frames["top"]))
             tops_truth.append(pose_at(clip.joints, clip.events["top"] * fps))
         whole = rank_inconsistency(
             dissimilarity_matrix(tracked, motion), dissimilarity_matrix(truth, motion)
@@ -225,10 +234,12 @@ def real_clip() -> None:
 
 
 def main() -> None:
-    events_and_tempo()
-    pace_warp()
-    validity()
-    real_clip()
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--sections", nargs="*", type=int, default=[1, 2, 3, 4])
+    chosen = parser.parse_args().sections
+    for number, section in enumerate((events_and_tempo, pace_warp, validity, real_clip), 1):
+        if number in chosen:
+            section()
 
 
 if __name__ == "__main__":

@@ -11,8 +11,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .backswing import Metric, backswing_metrics, pose_at
-from .errors import InvalidInputError
-from .events import SwingEvents, ViewEstimate, detect_golf_events, detect_view, transfer_events
+from .errors import InvalidInputError, NoSwingError
+from .events import (
+    Swing,
+    SwingEvents,
+    ViewEstimate,
+    detect_golf_events,
+    detect_view,
+    find_swings,
+    main_swing,
+    transfer_events,
+)
 from .pace import Alignment, align, check_joints, hand_height, keyframe_progress, phase_speeds
 from .similarity import (
     Comparison,
@@ -60,6 +69,8 @@ class Assessment:
     view_mismatch: str | None
     similarity: Comparison | None
     top_similarity: Comparison | None
+    swings: tuple[Swing, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     def document(self) -> dict[str, Any]:
         """A JSON-ready summary (curves as lists, rounded)."""
@@ -79,7 +90,21 @@ class Assessment:
             }
 
         tempo = self.events.tempo
+        seconds = self.events.time_of
         return {
+            "swings": [
+                {
+                    "start": s.start,
+                    "end": s.end,
+                    "top": s.top,
+                    "impact": s.impact,
+                    "top_s": r(seconds(s.top), 3),
+                    "impact_s": r(seconds(s.impact), 3),
+                    "analysed": s.start <= self.events.frames["impact"] < s.end,
+                }
+                for s in self.swings
+            ],
+            "warnings": list(self.warnings),
             "events": {
                 "method": self.events.method,
                 "frames": {k: r(v, 2) for k, v in self.events.frames.items()},
@@ -150,6 +175,16 @@ def assess(
     confidence = (
         np.ones(joints.shape[:2]) if trial.confidence is None else np.asarray(trial.confidence)
     )
+    swings: list[Swing] = []
+    if motion == "golf":
+        # First: a clip without a swing gets a message, not numbers measured on nothing.
+        swings = find_swings(joints, trial.fps)
+        if not swings:
+            raise NoSwingError(
+                "no full swing in this clip: the hands never go up from address to a top and "
+                "back down through impact (a waggle, a half swing, or no golf swing at all?)",
+                field="video",
+            )
     refs = dict(references or {})
     # Ranked now, explained below once the events give the phases.
     similarity = (
@@ -161,8 +196,30 @@ def assess(
     if chosen is not None and chosen not in refs:
         raise InvalidInputError(f"unknown reference {chosen!r}", field="primary")
     alignment = align(joints, refs[chosen].joints) if chosen else None
+    notes: list[str] = []
     if motion == "golf":
-        events = detect_golf_events(joints, trial.fps, motion=trial.motion)
+        main = main_swing(swings)
+        end = main.end
+        lost = _untracked_after(confidence, main.impact, round(0.3 * trial.fps))
+        if lost is not None:
+            notes.append(
+                f"frames {lost} to {joints.shape[0] - 1} could not be tracked (nothing in them "
+                "looks like the reference's key frames) and are left out of the events"
+            )
+            end = min(end, lost)
+        span = slice(main.start, end)
+        found = detect_golf_events(
+            joints[span],
+            trial.fps,
+            motion=None if trial.motion is None else np.asarray(trial.motion)[span],
+        )
+        events = _shifted(found, main.start)
+        if len(swings) > 1:
+            notes.append(
+                f"{len(swings)} swings in this clip (tops at frames "
+                + ", ".join(str(s.top) for s in swings)
+                + f"); the one with its top at frame {main.top} is analysed"
+            )
         if trial.times is not None:
             events = dataclasses.replace(events, times=np.asarray(trial.times, dtype=np.float64))
     else:
@@ -235,6 +292,33 @@ def assess(
         view_mismatch=mismatch,
         similarity=similarity,
         top_similarity=top_similarity,
+        swings=tuple(swings),
+        warnings=tuple(notes),
+    )
+
+
+def _untracked_after(confidence: FloatArray, frame: int, span: int) -> int | None:
+    """First frame after ``frame`` of a run of at least ``span`` frames in which no joint was
+    measured, lasting to the clip's end (a cut to something else, a phone's control panel)."""
+    measured = confidence.max(axis=1) > 0
+    if measured[frame:].all():
+        return None
+    seen = np.flatnonzero(measured)
+    last = int(seen[-1]) if seen.size else -1
+    if confidence.shape[0] - 1 - last >= span and last >= frame:
+        return last + 1
+    return None
+
+
+def _shifted(events: SwingEvents, offset: int) -> SwingEvents:
+    """``events`` of a part of a clip that starts at frame ``offset``, in the clip's frames."""
+    if offset == 0:
+        return events
+    pause = events.top_pause
+    return dataclasses.replace(
+        events,
+        frames={name: frame + offset for name, frame in events.frames.items()},
+        top_pause=None if pause is None else (pause[0] + offset, pause[1] + offset),
     )
 
 

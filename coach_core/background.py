@@ -116,6 +116,8 @@ def estimate_background(
     inpaint_radius: int = 7,
     stabilise: bool = True,
     rare_colour: float = 0.02,
+    max_shift: float = 0.03,
+    foreign_share: float = 0.5,
 ) -> tuple[Image, NDArray[np.bool_]]:
     """Estimate the empty scene behind an athlete from frames of the clip.
 
@@ -140,6 +142,12 @@ def estimate_background(
         as the athlete. 0 disables this.
     stabilise : bool
         Register the frames onto each other first (camera drift of a few pixels).
+    max_shift : float
+        Largest drift registered, as a share of the frame's longer side.
+    foreign_share : float
+        A sample differing from the others' median over more than this share of its pixels is
+        not of the scene (an overlay, a cut to another shot, a phone's control panel in a
+        screen recording) and is left out, as long as such samples are a minority.
 
     Returns
     -------
@@ -158,11 +166,16 @@ def estimate_background(
             field="frames",
         )
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    stack = _of_the_scene(stack, motion_threshold, foreign_share)
     median, moving = _median_and_motion(stack, motion_threshold, min_motion_frames, kernel)
     if stabilise:
         # Register every sample onto the rough median through the static scene, then redo.
+        # A shift beyond drift is no drift (a scene change, or the correlation locked onto the
+        # picture's own borders): such a sample is left where it is.
         static = cv2.dilate(moving, kernel, iterations=4) == 0
+        bound = max_shift * max(stack.shape[1:3])
         shifts = [estimate_shift(median, frame, static) for frame in stack]
+        shifts = [(dx, dy) if max(abs(dx), abs(dy)) <= bound else (0.0, 0.0) for dx, dy in shifts]
         stack = np.stack(
             [shift_image(f, dx, dy) for f, (dx, dy) in zip(stack, shifts, strict=True)]
         )
@@ -239,6 +252,15 @@ def estimate_background(
     fill = _fill_holes(fill)
     background = cv2.inpaint(median, fill, inpaint_radius, cv2.INPAINT_TELEA)
     return background, fill.astype(bool)
+
+
+def _of_the_scene(stack: NDArray[np.uint8], threshold: float, share: float) -> NDArray[np.uint8]:
+    """The samples that show the scene: those not differing from the median almost everywhere."""
+    median = np.median(stack, axis=0).astype(np.uint8)
+    foreign = (abs_diff_max(stack, median) > threshold).mean(axis=(1, 2)) > share
+    if foreign.any() and (~foreign).sum() >= max(3, foreign.sum()):
+        return stack[~foreign]
+    return stack
 
 
 def _median_and_motion(

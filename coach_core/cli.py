@@ -149,6 +149,8 @@ def cmd_track(args: argparse.Namespace) -> int:
         pipeline=(os.cpu_count() or 1) > 1,
     )
     _write_json(args.out, result_document(result))
+    for warning in result.warnings:
+        print(f"warning: {warning}")
     measured = 1.0 - float(result.undecidable.mean())
     print(
         f"tracked {result.joints.shape[0]} frames; "
@@ -201,7 +203,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def load_motion(path: str | Path) -> Motion:
     """A joints document (from ``coach track``, or with an "events" object of frame marks)."""
-    document = read_json(path, "joints")
+    return motion_from_document(read_json(path, "joints"), path)
+
+
+def motion_from_document(document: Any, path: str | Path) -> Motion:
+    """The Motion of a joints document read from ``path`` (named in errors)."""
     try:
         joints = np.asarray(document["joints"], dtype=float)
         fps = float(document["fps"])
@@ -223,7 +229,12 @@ def load_motion(path: str | Path) -> Motion:
 
 
 def cmd_assess(args: argparse.Namespace) -> int:
-    trial = load_motion(args.joints)
+    tracked = read_json(args.joints, "joints")
+    trial = motion_from_document(tracked, args.joints)
+    # What the video's decoding worked around (a header's wrong frame count, say).
+    video_warnings = (
+        [str(w) for w in tracked.get("warnings") or []] if isinstance(tracked, dict) else []
+    )
     references: dict[str, Motion] = {}
     for folder in args.reference or []:
         path = Path(folder)
@@ -237,8 +248,10 @@ def cmd_assess(args: argparse.Namespace) -> int:
     document = assessment.document()
     _write_json(args.out, document, indent=1)
     ev = assessment.events
+    for warning in video_warnings + list(assessment.warnings):
+        print(f"warning: {warning}")
     print("events (frame, s): " + ", ".join(
-        f"{n} {f:.2f} ({f / trial.fps:.3f})" for n, f in ev.frames.items()))  # fmt: skip
+        f"{n} {f:.2f} ({ev.seconds[n]:.3f})" for n, f in ev.frames.items()))  # fmt: skip
     if ev.top_pause is not None:
         print(f"the hands rest at the top from frame {ev.top_pause[0]:.0f} to "
               f"{ev.top_pause[1]:.0f} ({ev.top_pause_s:.3f} s); the top is its end")  # fmt: skip

@@ -51,3 +51,9 @@ class LabelError(CoachError, ValueError):
     """Joint labels for key frames are malformed."""
 
     code = "invalid_labels"
+
+
+class NoSwingError(InvalidInputError):
+    """The motion holds no full swing to measure."""
+
+    code = "no_swing"

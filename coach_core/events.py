@@ -25,7 +25,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import median_filter
 
-from .errors import InvalidInputError
+from .errors import InvalidInputError, NoSwingError
+from .motion import repeated_frames
 from .pace import _TORSO, Alignment, body_height, check_joints, hand_height, smooth
 from .skeleton import JOINT_INDEX
 
@@ -307,12 +308,40 @@ def detect_golf_events(
 
     Raises
     ------
-    InvalidInputError
+    NoSwingError
         If the clip holds no swing (no clear top between address and a faster downswing).
     """
     j = check_joints(joints, "joints", 8)
     if fps <= 0:
         raise InvalidInputError(f"fps must be positive, got {fps}", field="fps")
+    if body_height(j) <= 1e-6:
+        raise NoSwingError("no swing found: no athlete was seen", field="joints")
+    if motion is not None and np.size(motion) == j.shape[0]:
+        repeats = repeated_frames(np.asarray(motion, dtype=np.float64))
+        if repeats.any():
+            # Copies of the frame before (slowed playback, rate conversion) carry no time of
+            # their own: the swing is timed on the frames that show something new, at the rate
+            # they come at, and the events mapped back to the clip's frames.
+            kept = np.flatnonzero(~repeats)
+            events = detect_golf_events(
+                j[kept],
+                fps * kept.size / j.shape[0],
+                motion=np.asarray(motion)[kept],
+                rest_speed=rest_speed,
+                pause_speed=pause_speed,
+                min_pause_s=min_pause_s,
+            )
+            index = np.arange(kept.size)
+
+            def back(frame: float) -> float:
+                return float(np.interp(frame, index, kept))
+
+            pause = events.top_pause
+            return SwingEvents(
+                {name: back(frame) for name, frame in events.frames.items()},
+                fps,
+                top_pause=None if pause is None else (back(pause[0]), back(pause[1])),
+            )
     hands = j[:, _WRISTS].mean(axis=1)
     scale = body_height(j)
     raw_height = hand_height(j, centre="torso", window=1)
@@ -320,14 +349,14 @@ def detect_golf_events(
     speed = np.linalg.norm(np.gradient(smooth(hands, 5), axis=0), axis=1) / scale
     fastest = float(speed.max())
     if fastest <= 0:
-        raise InvalidInputError("no swing found: the hands never move fast", field="joints")
+        raise NoSwingError("no swing found: the hands never move fast", field="joints")
     # The first downswing nearly as fast as the fastest: in a clip of several swings the first
     # whole one, rather than whichever is a little faster (perhaps cut off by the clip's end).
     fast = np.flatnonzero(speed >= 0.8 * fastest)
     runs = np.split(fast, np.flatnonzero(np.diff(fast) > 1) + 1)
     peak = int(runs[0][np.argmax(speed[runs[0]])])
     if peak < 3:
-        raise InvalidInputError("no swing found: the hands never move fast", field="joints")
+        raise NoSwingError("no swing found: the hands never move fast", field="joints")
     still = speed < rest_speed * fastest
     span = max(round(0.1 * fps), 2)
     origin = _last_low_rest(still[: peak + 1], height[: peak + 1], span)
@@ -352,7 +381,7 @@ def detect_golf_events(
     before = height[: peak + 1]
     top_index = int(np.argmax(before))
     if top_index < 2:
-        raise InvalidInputError("no swing found: no backswing before the downswing", field="joints")
+        raise NoSwingError("no swing found: no backswing before the downswing", field="joints")
     half_window = max(1, round(0.035 * fps))
     top = turning_point(_along_path(j, scale, top_index), top_index, max(2, round(0.05 * fps)))
     # A rest at the top (common in slowed playback): the hands are highest all through it, and
@@ -527,8 +556,9 @@ class ViewEstimate:
 def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
     """Which side the camera films from, and which hand leads.
 
-    Face-on, both shoulders and both feet show apart at address; down the line, the near ones
-    hide the far ones (the feet, one behind the other, stand close in the image). Face-on,
+    Face-on, both shoulders and both feet show apart at address and the hands hang in front of
+    the body; down the line, the hands hang ahead of it, towards the ball, and the near
+    shoulder and foot hide the far ones (less so from an oblique camera). Face-on,
     the hands of a right-handed golfer go to the viewer's left in the backswing; down the line
     (camera behind the hands), a right-handed golfer faces the viewer's right, leaning the head
     towards the ball.
@@ -545,12 +575,28 @@ def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
 
     width = spread("right_shoulder", "left_shoulder")
     stance = spread("right_ankle", "left_ankle")
-    if width > 0.15 and stance > 0.12:
-        view = "face-on"
-        view_conf = float(min((width - 0.15) / 0.05, (stance - 0.12) / 0.05, 1.0))
-    elif width < 0.1 and stance < 0.1:
+    # Down the line the hands hang ahead of the body, towards the ball, a fifth of the body's
+    # height from the pelvis; face-on they hang in front of it. This holds in an oblique
+    # down-the-line view too, where the shoulders and feet already show apart.
+    hands_ahead = (
+        float(
+            np.median(np.abs(j[before][:, _WRISTS].mean(axis=1)[:, 0] - j[before, J["pelvis"], 0]))
+        )
+        / scale
+    )
+    if hands_ahead > 0.12 or (width < 0.1 and stance < 0.1):
         view = "down-the-line"
-        view_conf = float(min((0.1 - width) / 0.04, (0.1 - stance) / 0.04, 1.0))
+        view_conf = float(
+            max(
+                min((hands_ahead - 0.12) / 0.04, 1.0),
+                min((0.1 - width) / 0.04, (0.1 - stance) / 0.04, 1.0),
+            )
+        )
+    elif width > 0.15 and stance > 0.12:
+        view = "face-on"
+        view_conf = float(
+            min((width - 0.15) / 0.05, (stance - 0.12) / 0.05, (0.12 - hands_ahead) / 0.04, 1.0)
+        )
     else:
         view, view_conf = "other", 0.5
     if view == "down-the-line":
@@ -564,3 +610,127 @@ def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
         handed = "right" if sideways < 0 else "left"
         handed_conf = float(min(abs(sideways) / 0.1, 1.0))
     return ViewEstimate(view, view_conf, handed, handed_conf, float(width))
+
+
+@dataclass(frozen=True)
+class Swing:
+    """One full swing found in a clip.
+
+    Attributes
+    ----------
+    start, end : int
+        The frames it spans, half-open: from the rest before its takeaway to the rest after its
+        finish (or the clip's ends).
+    top, impact : int
+        Frames of the hands' highest point and of their lowest point after it (rough; the
+        events of the analysed swing are timed by :func:`detect_golf_events`).
+    speed : float
+        Mean speed at which the hands come down from the top to impact, body heights per
+        second.
+    """
+
+    start: int
+    end: int
+    top: int
+    impact: int
+    speed: float
+
+
+def find_swings(
+    joints: FloatArray,
+    fps: float,
+    *,
+    min_rise: float = 0.2,
+    relative_rise: float = 0.5,
+    faster: float = 0.5,
+) -> list[Swing]:
+    """Every full swing in a clip, in order: waggles, half swings and the relaxing after a
+    finish are not swings.
+
+    A full swing lifts the hands from low to high and brings them back down faster than they
+    went up: a peak of the hands' height (relative to the torso, in body heights) that rises at
+    least ``min_rise`` above the low point before it, and at least ``relative_rise`` times the
+    clip's largest such rise, from which the hands come down at least half as far, at least
+    ``faster`` times as fast on average as they rose (a 3:1 tempo comes down three times as
+    fast; the default leaves room for a top that tracking smears), and rise again into a
+    follow-through. The finish also lifts the hands, but they
+    come down from it slowly, if at all, and stay down.
+
+    Parameters
+    ----------
+    joints : ndarray of shape (n_frames, 15, 2)
+    fps : float
+        Frames per second (the speeds are per second; the criteria are ratios).
+
+    Returns
+    -------
+    list of Swing
+        Empty when the clip holds no full swing.
+    """
+    j = check_joints(joints, "joints", 8)
+    n = j.shape[0]
+    if body_height(j) <= 1e-6:
+        return []  # no athlete seen: nothing was measured, every joint stands in one place
+    height = hand_height(j, centre="torso", window=5)
+    peaks = [i for i in range(1, n - 1) if height[i] >= height[i - 1] and height[i] > height[i + 1]]
+    by_impact: dict[int, tuple[int, int, float, float]] = {}
+    for top in peaks:
+        # The low points on either side: where the hands stop going down, away from the top.
+        low = _trough(height, top, -1)
+        rise = float(height[top] - height[low])
+        impact = _trough(height, top, 1)
+        drop = float(height[top] - height[impact])
+        if rise < min_rise or drop < 0.5 * rise or impact <= top:
+            continue
+        # Where the rise starts: the last frame near the low point (a rest at address is flat).
+        near_low = np.flatnonzero(height[low : top + 1] <= height[low] + 0.1 * rise)
+        start = low + int(near_low[-1])
+        up = rise / max(top - start, 1)
+        down = drop / (impact - top)
+        if down < faster * up:
+            continue
+        # And a follow-through lifts the hands again (unless the clip ends first); the hands
+        # lowered after a finish stay low.
+        after = height[impact : impact + 3 * (impact - top) + 2]
+        if impact + 3 * (impact - top) + 2 < n and after.max() - height[impact] < 0.3 * rise:
+            continue
+        # Jitter on a slow rise makes several peaks before one downswing: the highest counts.
+        if impact not in by_impact or by_impact[impact][2] < rise:
+            by_impact[impact] = (start, top, rise, down * fps)
+    if not by_impact:
+        return []
+    largest = max(c[2] for c in by_impact.values())
+    kept = sorted(
+        (start, top, impact, speed)
+        for impact, (start, top, rise, speed) in by_impact.items()
+        if rise >= relative_rise * largest
+    )
+    swings: list[Swing] = []
+    for k, (_start, top, impact, speed) in enumerate(kept):
+        begin = 0 if k == 0 else swings[-1].end
+        end = n if k + 1 == len(kept) else max(impact + 1, (impact + kept[k + 1][0]) // 2)
+        swings.append(Swing(begin, end, top, impact, speed))
+    return swings
+
+
+def _trough(
+    values: FloatArray, index: int, step: int, share: float = 0.5, floor: float = 0.05
+) -> int:
+    """The lowest point reached going from the peak at ``index`` in direction ``step`` (+1 or
+    -1) before the values climb back by ``share`` of the way to the peak, and by ``floor`` at
+    least (jitter on a slow stretch climbs back by a little)."""
+    low = k = index
+    while 0 <= k + step < values.size:
+        k += step
+        if values[k] < values[low]:
+            low = k
+        elif values[k] - values[low] > max(share * (values[index] - values[low]), floor):
+            break
+    return low
+
+
+def main_swing(swings: list[Swing], share: float = 0.8) -> Swing:
+    """The swing to analyse: the first whose downswing is nearly as fast as the fastest (a
+    practice swing before it is slower; a slowed replay after it is too)."""
+    fastest = max(s.speed for s in swings)
+    return next(s for s in swings if s.speed >= share * fastest)

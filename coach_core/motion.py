@@ -103,8 +103,8 @@ def athlete_motion(
     Returns
     -------
     ndarray of shape (n_frames,)
-        Share in ``[0, 1]``; a frame that repeats the previous one (frame-rate conversion
-        duplicates frames) takes the mean of its neighbours instead of a false stop.
+        Share in ``[0, 1]``; 0 for the first frame, and for a frame that repeats the one
+        before it (:func:`repeated_frames`).
     """
     n = min(grids.shape[0], joints.shape[0])
     if n == 0:
@@ -125,16 +125,22 @@ def athlete_motion(
         y0 = int(np.clip((low[1] - reach * body) / height * rows, 0, rows - 1))
         y1 = int(np.clip(np.ceil(high[1] / height * rows) + 1, y0 + 1, rows))
         region = grids[:n, y0:y1, x0:x1].mean(axis=(1, 2))
-    return repair_duplicates(region.astype(np.float64))
+    return region.astype(np.float64)
 
 
-def repair_duplicates(motion: FloatArray, still: float = 1e-4, moving: float = 0.01) -> FloatArray:
-    """Replace the zero change of a duplicated frame, between frames that move, by the mean of
-    its neighbours; a real rest (neighbours still too) is kept."""
-    out = np.array(motion, dtype=np.float64)
-    if out.size < 3:
+def repeated_frames(
+    motion: FloatArray, still: float = 1e-5, moving: float = 1e-4
+) -> NDArray[np.bool_]:
+    """Frames that repeat the frame before them while the athlete is moving.
+
+    Playback slowed by doubling frames, and frame-rate conversion (25 to 30 fps repeats every
+    sixth frame), put copies between real frames: nothing changes from the frame before, while
+    the frames around it move. A copy carries no time of its own, and left in it reads as a stop.
+    A still stretch (its neighbours still too) is a real rest and is kept.
+    """
+    m = np.asarray(motion, dtype=np.float64)
+    out = np.zeros(m.size, dtype=bool)
+    if m.size < 3:
         return out
-    for i in range(1, out.size - 1):
-        if out[i] <= still and out[i - 1] > moving and out[i + 1] > moving:
-            out[i] = 0.5 * (out[i - 1] + out[i + 1])
+    out[1:-1] = (m[1:-1] <= still) & (m[:-2] > moving) & (m[2:] > moving)
     return out

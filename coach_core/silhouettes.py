@@ -131,6 +131,7 @@ def extract_silhouette(
     canny_high: float = 110.0,
     stabilise: bool = True,
     static_mask: NDArray[np.bool_] | None = None,
+    max_shift: float = 0.03,
 ) -> Silhouette:
     """Extract the silhouette of the athlete in ``frame``.
 
@@ -151,6 +152,8 @@ def extract_silhouette(
         Undo camera drift against the background before subtracting it.
     static_mask : ndarray of shape (height, width), bool, optional
         Where the scene is known to be static (used to measure the drift).
+    max_shift : float
+        Largest drift undone, as a share of the frame's longer side.
     """
     if frame.shape != background.image.shape:
         raise InvalidInputError(
@@ -163,6 +166,9 @@ def extract_silhouette(
     shift = (0.0, 0.0)
     if stabilise:
         shift = background.shift_estimator(static_mask)(frame)
+        if max(abs(shift[0]), abs(shift[1])) > max_shift * max(frame.shape[:2]):
+            # Beyond drift: a cut or an overlay, not a camera that moved; nothing to undo.
+            shift = (0.0, 0.0)
         if abs(shift[0]) > 0.25 or abs(shift[1]) > 0.25:
             frame = shift_image(frame, -shift[0], -shift[1])
     blurred = cv2.GaussianBlur(frame, (5, 5), 0)

@@ -187,7 +187,7 @@ def _analyse(database, storage, settings, trial_id, progress):
         )  # fmt: skip
     trial_motion = Motion(
         result.joints, result.fps, result.confidence, keyframe=result.keyframe,
-        reference_frames=document["reference_frames"],
+        reference_frames=document["reference_frames"], times=result.times, motion=result.motion,
     )  # fmt: skip
     motion = "golf" if motion_kind == "golf" else "other"
     plots: list[str] = []
@@ -215,6 +215,9 @@ def _analyse(database, storage, settings, trial_id, progress):
         },
         "assessment": assessment,
         "assessment_error": assessment_error,
+        # What the video's decoding worked around, then what the analysis noticed (several
+        # swings, frames that could not be tracked).
+        "warnings": list(result.warnings) + list((assessment or {}).get("warnings", [])),
         "reference_names": {k: n for k, (_, n) in others.items()},
         "plots": plots,
         "videos": videos,

@@ -29,7 +29,9 @@ class Settings(BaseSettings):
     admin_token: str | None = None
     max_upload_bytes: int = Field(200 * 1024 * 1024, ge=1)
     max_video_seconds: float = Field(120.0, gt=0)
-    max_video_pixels: int = Field(1920 * 1080, ge=1)
+    #: Largest frame accepted (8K). Frames are scaled to the working size as they are decoded,
+    #: so this guards only the decoding work: a phone's 4K default is well within it.
+    max_video_pixels: int = Field(7680 * 4320, ge=1)
     working_max_side: int = Field(640, ge=64)
     #: References a trial is compared with in full (aligned, explained): the trial's reference and
     #: the nearest others by their stored features.

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +18,28 @@ from coach_core.synthetic import SwingParams, SyntheticClip, render_clip
 class Rendered:
     clip: SyntheticClip
     frames: list[np.ndarray]
+
+
+def write_mp4(path: Path, frames: Sequence[np.ndarray], times: Sequence[float]) -> None:
+    """An MP4 with its index at the front whose frames are stamped at ``times`` seconds, as
+    PyAV writes it: variable frame rates, and files whose header outlives a cut tail."""
+    import av
+
+    height, width = frames[0].shape[:2]
+    with av.open(str(path), "w", options={"movflags": "faststart"}) as container:
+        stream = container.add_stream("mpeg4", rate=30)
+        stream.width, stream.height = width, height
+        stream.pix_fmt = "yuv420p"
+        stream.codec_context.time_base = Fraction(1, 1000)
+        stream.time_base = Fraction(1, 1000)
+        for image, t in zip(frames, times, strict=True):
+            frame = av.VideoFrame.from_ndarray(image, format="bgr24")
+            frame.pts = round(t * 1000)
+            frame.time_base = Fraction(1, 1000)
+            for packet in stream.encode(frame):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
 
 
 def render(**kwargs: object) -> Rendered:

@@ -13,6 +13,8 @@ from coach_core.errors import (
 from coach_core.synthetic import write_clip
 from coach_core.video import iter_frames, probe_video
 
+from .conftest import write_mp4
+
 
 @pytest.fixture(scope="module")
 def clip_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
@@ -84,3 +86,76 @@ def test_limits(clip_path: Path):
     with pytest.raises(VideoTooLargeError, match="160x120"):
         probe_video(clip_path, max_pixels=100 * 100)
     assert probe_video(clip_path, max_duration_s=2.0, max_pixels=200 * 200).n_frames == 25
+
+
+def _write_with_times(path: Path, times: np.ndarray, size: tuple[int, int] = (160, 120)) -> None:
+    """Frames stamped at ``times``: a white disc moving across a grey ramp, so frames differ."""
+    import cv2
+
+    frames = []
+    for i in range(len(times)):
+        image = np.full((size[1], size[0], 3), (i * 7) % 255, np.uint8)
+        cv2.circle(image, (20 + (3 * i) % 120, 60), 10, (255, 255, 255), -1)
+        frames.append(image)
+    write_mp4(path, frames, list(times))
+
+
+def test_a_header_that_overstates_the_frame_count_is_a_warning_not_an_error(tmp_path: Path):
+    whole = tmp_path / "whole.mp4"
+    _write_with_times(whole, np.arange(60) / 30.0)
+    data = whole.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: len(data) // 2])  # the header still declares 60 frames
+    info = probe_video(cut)
+    assert info.declared_frames == 60
+    assert 10 < info.n_frames < 50
+    assert len(list(iter_frames(cut))) == info.n_frames
+    (warning,) = info.warnings
+    assert f"declares 60 frames but {info.n_frames} decode" in warning
+    assert probe_video(whole).warnings == ()
+
+
+def test_variable_frame_rate_frames_are_timed_by_their_timestamps(tmp_path: Path):
+    # Intervals alternating 25 ms and 50 ms, as a phone in low light records.
+    steps = np.where(np.arange(59) % 2, 0.05, 0.025)
+    times = np.concatenate([[0.0], np.cumsum(steps)])
+    path = tmp_path / "vfr.mp4"
+    _write_with_times(path, times)
+    info = probe_video(path)
+    assert info.variable_rate
+    assert np.allclose(info.times, times, atol=1e-3)
+    assert info.fps == pytest.approx(59 / times[-1], rel=1e-3)
+    assert any("variable frame rate" in w for w in info.warnings)
+    # Evenly spaced frames are not variable, and their times are index / fps.
+    even = tmp_path / "even.mp4"
+    _write_with_times(even, np.arange(30) / 30.0)
+    steady = probe_video(even)
+    assert not steady.variable_rate
+    assert np.allclose(steady.times, np.arange(30) / 30.0, atol=1e-3)
+
+
+def test_frame_times_without_usable_timestamps_fall_back_to_the_frame_rate():
+    from coach_core.video import frame_times
+
+    times, variable, warning = frame_times(np.array([0.0, 33.0, 33.0, 99.0]), 30.0)
+    assert np.allclose(times, np.arange(4) / 30.0)
+    assert not variable and warning is not None and "do not increase" in warning
+
+
+def test_a_4k_clip_is_scaled_to_the_working_size_as_it_is_decoded(tmp_path: Path):
+    import cv2
+
+    from service.settings import Settings
+
+    path = tmp_path / "uhd.mp4"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), 30.0, (3840, 2160))
+    for i in range(3):
+        frame = np.zeros((2160, 3840, 3), np.uint8)
+        cv2.rectangle(frame, (1000 + 100 * i, 500), (1400 + 100 * i, 1800), (200, 180, 160), -1)
+        writer.write(frame)
+    writer.release()
+    # A phone's default is within the service's limit, which guards only the decoding work.
+    info = probe_video(path, max_pixels=Settings().max_video_pixels)
+    assert (info.width, info.height) == (3840, 2160)
+    frames = list(iter_frames(path, max_side=640))
+    assert len(frames) == 3 and all(f.shape == (360, 640, 3) for f in frames)

@@ -8,8 +8,9 @@ import pytest
 from fastapi.testclient import TestClient
 
 from coach_core.skeleton import JOINT_NAMES
+from coach_core.video import iter_frames
 
-from ..conftest import pck
+from ..conftest import pck, write_mp4
 
 
 def upload_reference(
@@ -312,3 +313,51 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
         assert f'data-trial="{trial["trial_id"]}"' in text
         assert f'<td data-field="tempo_ratio">{trial["tempo"]["ratio"]:.2f}</td>' in text
     assert text.count("data:image/png;base64,") == 2
+
+
+def test_a_trial_whose_header_overstates_its_frames_is_analysed_with_a_warning(
+    client: TestClient, coach_headers, clips, tmp_path
+):
+    reference = ready_reference(client, coach_headers, clips)
+    athlete_id, _ = athlete_and_session(client, coach_headers)
+    frames = list(iter_frames(clips["folder"] / "trial.mp4"))
+    frames += [frames[-1]] * 40  # a longer held finish, then the file's tail cut off
+    whole = tmp_path / "whole.mp4"
+    write_mp4(whole, frames, [i / 30.0 for i in range(len(frames))])
+    data = whole.read_bytes()
+    cut = clips["folder"].parent / "cut_trial.mp4"
+    cut.write_bytes(data[: int(len(data) * 0.93)])
+    with cut.open("rb") as handle:
+        response = client.post(
+            "/v1/trials", headers=coach_headers,
+            data={"athlete_id": athlete_id, "reference_id": reference["id"]},
+            files={"video": ("cut.mp4", handle, "video/mp4")},
+        )  # fmt: skip
+    assert response.status_code == 202, response.text
+    trial = client.get(f"/v1/trials/{response.json()['trial']['id']}", headers=coach_headers).json()
+    assert trial["status"] == "done", trial
+    results = trial["results"]
+    assert any(f"declares {len(frames)} frames" in w for w in results["warnings"])
+    assert results["tracking"]["frames"] < len(frames)
+    assert results["assessment"]["swings"][0]["analysed"] is True
+
+
+def test_a_trial_without_a_swing_says_so_instead_of_giving_numbers(
+    client: TestClient, coach_headers, clips, tmp_path
+):
+    reference = ready_reference(client, coach_headers, clips)
+    athlete_id, _ = athlete_and_session(client, coach_headers)
+    first = next(iter_frames(clips["folder"] / "trial.mp4"))
+    still = tmp_path / "still.mp4"
+    write_mp4(still, [first] * 45, [i / 30.0 for i in range(45)])
+    with still.open("rb") as handle:
+        response = client.post(
+            "/v1/trials", headers=coach_headers,
+            data={"athlete_id": athlete_id, "reference_id": reference["id"]},
+            files={"video": ("still.mp4", handle, "video/mp4")},
+        )  # fmt: skip
+    assert response.status_code == 202, response.text
+    trial = client.get(f"/v1/trials/{response.json()['trial']['id']}", headers=coach_headers).json()
+    assert trial["status"] == "done", trial.get("error")
+    assert trial["results"]["assessment"] is None
+    assert "no full swing in this clip" in trial["results"]["assessment_error"]

@@ -1,0 +1,158 @@
+"""Finding the swings in a clip, and timing them whatever the playback speed or frame timing."""
+
+import numpy as np
+import pytest
+
+from coach_core.assess import Motion, assess
+from coach_core.errors import NoSwingError
+from coach_core.events import SwingEvents, club_events, detect_golf_events, detect_view, find_swings
+from coach_core.motion import ChangeCounter, athlete_motion, repeated_frames
+from coach_core.postprocess import fill_gaps_kinematic
+from coach_core.skeleton import JOINT_INDEX
+from coach_core.synthetic import SwingParams, render_clip
+
+
+def swing_clip(fps: float = 30.0, tempo: float = 1.0, *, frames: bool = False, **kwargs):
+    swing = SwingParams(backswing_s=0.75 * tempo, downswing_s=0.25 * tempo, **kwargs)
+    clip, stream = render_clip("golf", swing=swing, fps=fps, keep_frames=frames, noise=1.0)
+    return clip, list(stream) if frames else None
+
+
+def two_swings():
+    """A slow practice swing, a walk back to address over a second, then the swing itself."""
+    practice, _ = swing_clip(30.0, 2.5, top_angle=175.0)
+    real, _ = swing_clip(30.0, 1.0, top_angle=140.0)
+    u = np.linspace(0.0, 1.0, 30)[:, None, None]
+    back = (1 - u) * practice.joints[-1] + u * real.joints[0]
+    return practice, real, np.concatenate([practice.joints, back, real.joints])
+
+
+def test_both_swings_of_a_clip_are_found_and_the_full_speed_one_is_analysed():
+    practice, real, joints = two_swings()
+    offset = practice.joints.shape[0] + 30
+    swings = find_swings(joints, 30.0)
+    assert len(swings) == 2
+    assert swings[0].top == pytest.approx(practice.events["top"] * 30.0, abs=1.5)
+    assert swings[1].top == pytest.approx(real.events["top"] * 30.0 + offset, abs=1.5)
+    assert swings[0].end == swings[1].start
+    assert swings[1].speed > swings[0].speed
+    result = assess(Motion(joints, 30.0))
+    assert [s["analysed"] for s in result.document()["swings"]] == [False, True]
+    assert "2 swings" in result.warnings[0]
+    for name, seconds in real.events.items():
+        assert result.events.frames[name] == pytest.approx(seconds * 30.0 + offset, abs=1.0)
+
+
+def test_one_swing_is_one_swing_and_its_finish_is_not_another():
+    clip, _ = swing_clip(finish_angle=-180.0)  # the hands higher at the finish than at the top
+    (swing,) = find_swings(clip.joints, 30.0)
+    assert swing.top == pytest.approx(clip.events["top"] * 30.0, abs=1.5)
+    assert (swing.start, swing.end) == (0, clip.joints.shape[0])
+
+
+def test_a_clip_without_a_full_swing_says_so():
+    clip, _ = swing_clip()
+    address = round(clip.events["address"] * 30.0)
+    still = np.repeat(clip.joints[address : address + 1], 90, axis=0)
+    # A waggle: the hands a few centimetres back and forth, never up to a top.
+    waggle = still.copy()
+    wave = 0.02 * float(np.ptp(clip.joints[:, :, 1])) * np.sin(np.linspace(0, 6 * np.pi, 90))
+    for wrist in ("right_wrist", "left_wrist"):
+        waggle[:, JOINT_INDEX[wrist], 0] += wave
+    for joints in (still, waggle):
+        assert find_swings(joints, 30.0) == []
+        with pytest.raises(NoSwingError, match="no full swing in this clip"):
+            assess(Motion(joints, 30.0))
+
+
+def test_a_clip_slowed_by_doubling_frames_gives_the_same_tempo():
+    clip, frames = swing_clip(frames=True)
+    assert frames is not None
+    doubled = [frame for frame in frames for _ in range(2)][1:]
+    joints = np.repeat(clip.joints, 2, axis=0)[1:]
+
+    def tempo(frames, joints) -> float:
+        counter = ChangeCounter()
+        for frame in frames:
+            counter.add(frame)
+        motion = athlete_motion(counter.grids, joints, clip.size)
+        return assess(Motion(joints, 30.0, motion=motion)).events.tempo.ratio
+
+    original = tempo(frames, clip.joints)
+    assert original == pytest.approx(3.0, rel=0.05)
+    assert tempo(doubled, joints) == pytest.approx(original, rel=0.03)
+    # Without the picture, the copies read as stops: the doubled clip reads another tempo.
+    hands_only = detect_golf_events(joints, 30.0).tempo.ratio
+    assert abs(hands_only / original - 1) > 0.03
+
+
+def test_a_clip_sped_up_by_dropping_frames_keeps_its_tempo():
+    clip, _ = swing_clip(60.0)
+    kept = np.arange(clip.joints.shape[0]) % 4 != 3  # every fourth frame dropped: 1.33x faster
+    original = detect_golf_events(clip.joints, 60.0).tempo.ratio
+    faster = detect_golf_events(clip.joints[kept], 60.0).tempo.ratio
+    assert faster == pytest.approx(original, rel=0.05)
+
+
+def test_repeated_frames_are_the_copies_between_moving_frames_not_a_rest():
+    motion = np.array([0, 0, 0, 0, 0.002, 0, 0.003, 0, 0.004, 0.005, 0, 0, 0, 0.001])
+    assert np.flatnonzero(repeated_frames(motion)).tolist() == [5, 7]
+
+
+def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
+    # The hands' events against a motion signal whose club leaves at 20.0 (first moving frame
+    # 20), reverses at frame 46 (the hands turned at 43) and settles at frame 80.
+    frames = {"address": 22.7, "top": 43.0, "impact": 52.0, "finish": 85.0}
+    t = np.arange(120, dtype=float)
+    motion = np.zeros(120)
+    motion[20:46] = 0.02 + 0.001 * (t[20:46] - 20)
+    motion[46] = 0.004
+    motion[47:60] = 0.06
+    motion[60:80] = np.linspace(0.06, 0.004, 20)
+    motion[80:] = 0.0005
+    moved = club_events(motion, frames, 30.0)
+    assert moved["address"] == pytest.approx(19.5)
+    assert moved["top"] == pytest.approx(46.0, abs=0.5)
+    assert moved["impact"] == frames["impact"]
+    assert moved["finish"] == pytest.approx(79.0, abs=1.0)
+    # Where the picture agrees with the hands within a frame, the hands' timing is kept.
+    agreeing = {"address": 19.8, "top": 45.6, "impact": 52.0, "finish": 79.5}
+    assert club_events(motion, agreeing, 30.0) == agreeing
+
+
+def test_seconds_come_from_the_frames_timestamps():
+    times = np.concatenate([[0.0], np.cumsum(np.where(np.arange(99) % 2, 0.05, 0.025))])
+    events = SwingEvents(
+        {"address": 10.0, "top": 40.0, "impact": 50.0, "finish": 70.0}, 26.7, times=times
+    )
+    assert events.seconds["top"] == pytest.approx(times[40])
+    assert events.tempo.backswing_s == pytest.approx(times[40] - times[10])
+    assert events.time_of(40.5) == pytest.approx(0.5 * (times[40] + times[41]))
+
+
+def test_an_oblique_down_the_line_view_is_down_the_line():
+    clip, _ = swing_clip()
+    events = detect_golf_events(clip.joints, 30.0)
+    # Seen from behind and to the side: the body narrowed less than straight down the line,
+    # the hands hanging ahead of the pelvis, towards the ball.
+    oblique = clip.joints.copy()
+    centre = oblique[..., 0].mean()
+    oblique[..., 0] = centre + 0.5 * (oblique[..., 0] - centre)
+    height = float(np.ptp(clip.joints[:, :, 1]))
+    for joint in ("right_elbow", "left_elbow"):
+        oblique[:, JOINT_INDEX[joint], 0] += 0.1 * height
+    for joint in ("right_wrist", "left_wrist"):
+        oblique[:, JOINT_INDEX[joint], 0] += 0.2 * height
+    assert detect_view(oblique, events).view == "down-the-line"
+    assert detect_view(clip.joints, events).view == "face-on"
+
+
+def test_a_joint_hidden_in_every_frame_is_placed_not_left_undefined():
+    clip, _ = swing_clip()
+    joints = clip.joints.copy()
+    joints[:, JOINT_INDEX["left_ankle"]] = np.nan
+    joints[:, JOINT_INDEX["head"]] = np.nan
+    filled = fill_gaps_kinematic(joints)
+    assert np.isfinite(filled).all()
+    assert np.allclose(filled[:, JOINT_INDEX["left_ankle"]], joints[:, JOINT_INDEX["right_ankle"]])
+    assert np.allclose(filled[:, JOINT_INDEX["head"]], joints[:, JOINT_INDEX["neck"]])
