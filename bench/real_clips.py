@@ -43,7 +43,7 @@ from mediapipe_compare import run_mediapipe  # noqa: E402
 from coach_core.assess import Motion, assess  # noqa: E402
 from coach_core.cli import result_document  # noqa: E402
 from coach_core.errors import CoachError  # noqa: E402
-from coach_core.motion import ChangeCounter, athlete_motion  # noqa: E402
+from coach_core.motion import ChangeCounter, athlete_motion, club_motion  # noqa: E402
 from coach_core.postprocess import fill_gaps  # noqa: E402
 from coach_core.reference import build_reference_video, save_reference, track_video  # noqa: E402
 from coach_core.video import iter_frames, probe_video  # noqa: E402
@@ -160,7 +160,9 @@ def track_clip(video: Path, out: Path, mp: np.ndarray, vis: np.ndarray, reuse: b
         # The image evidence again, as the tracker now counts it.
         joints = np.asarray(document["joints"], dtype=float)
         grids = change_grids(video)
-        document["motion"] = athlete_motion(grids, joints, tuple(document["size"])).tolist()
+        size = tuple(document["size"])
+        document["motion"] = athlete_motion(grids, joints, size).tolist()
+        document["club_motion"] = club_motion(grids, joints, size).tolist()
         return document
     start = time.perf_counter()
     reference = build_reference_video(video)
@@ -194,7 +196,7 @@ def change_grids(video: Path) -> np.ndarray:
 
 
 def motion_of(document: dict) -> Motion:
-    times, motion = document.get("times"), document.get("motion")
+    times, motion, club = document.get("times"), document.get("motion"), document.get("club_motion")
     return Motion(
         joints=np.asarray(document["joints"], dtype=float),
         fps=float(document["fps"]),
@@ -202,6 +204,7 @@ def motion_of(document: dict) -> Motion:
         keyframe=np.asarray(document["keyframe"], dtype=np.intp),
         times=None if times is None else np.asarray(times, dtype=float),
         motion=None if motion is None else np.asarray(motion, dtype=float),
+        club_motion=None if club is None else np.asarray(club, dtype=float),
     )
 
 
@@ -254,13 +257,20 @@ def main() -> None:
             try:
                 info = probe_video(video)
                 grids = change_grids(video)
-                motion = athlete_motion(grids, filled, (info.width, info.height))
+                size = (info.width, info.height)
+                motion = athlete_motion(grids, filled, size)
+                club = club_motion(grids, filled, size)
                 fps = info.fps
             except CoachError:
-                motion, fps = None, float((label or {}).get("fps", 30.0))
+                motion, club, fps = None, None, float((label or {}).get("fps", 30.0))
             n = min(filled.shape[0], motion.size if motion is not None else filled.shape[0])
             on_mediapipe = run_assessment(
-                Motion(joints=filled[:n], fps=fps, motion=None if motion is None else motion[:n])
+                Motion(
+                    joints=filled[:n],
+                    fps=fps,
+                    motion=None if motion is None else motion[:n],
+                    club_motion=None if club is None else club[:n],
+                )
             )
         else:
             on_mediapipe = Outcome(error="MediaPipe found no pose")

@@ -41,8 +41,9 @@ class Motion:
     ``confidence`` defaults to ones; ``keyframe`` (reference frame per trial frame, -1 none) and
     ``reference_frames`` enable the key-frame pace curve; ``events`` are marks in this motion's
     own frames (a coach's marks on a reference); ``times`` (seconds per frame, from a
-    variable-rate video's timestamps) and ``motion`` (changed pixels around the athlete per
-    frame, :mod:`coach_core.motion`) come with a tracked video.
+    variable-rate video's timestamps), ``motion`` and ``club_motion`` (changed pixels around
+    the athlete per frame, and outside the body's box: :mod:`coach_core.motion`) come with a
+    tracked video.
     """
 
     joints: FloatArray
@@ -53,6 +54,7 @@ class Motion:
     events: dict[str, float] = field(default_factory=dict)
     times: FloatArray | None = None
     motion: FloatArray | None = None
+    club_motion: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -212,6 +214,7 @@ def assess(
             joints[span],
             trial.fps,
             motion=None if trial.motion is None else np.asarray(trial.motion)[span],
+            club_motion=None if trial.club_motion is None else np.asarray(trial.club_motion)[span],
         )
         events = _shifted(found, main.start)
         if len(swings) > 1:

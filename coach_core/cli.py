@@ -94,6 +94,9 @@ def result_document(result: TrackResult) -> dict[str, Any]:
         "times": None if result.times is None else np.round(result.times, 5).tolist(),
         "warnings": list(result.warnings),
         "motion": None if result.motion is None else np.round(result.motion, 5).tolist(),
+        "club_motion": None
+        if result.club_motion is None
+        else np.round(result.club_motion, 5).tolist(),
     }
 
 
@@ -215,7 +218,7 @@ def motion_from_document(document: Any, path: str | Path) -> Motion:
         raise CoachError(f"{path} is not a joints document ({error})", field="joints") from None
     confidence = document.get("confidence")
     keyframe = document.get("keyframe")
-    times, motion = document.get("times"), document.get("motion")
+    times, motion, club = document.get("times"), document.get("motion"), document.get("club_motion")
     return Motion(
         joints=joints,
         fps=fps,
@@ -225,6 +228,7 @@ def motion_from_document(document: Any, path: str | Path) -> Motion:
         events={k: float(v) for k, v in (document.get("events") or {}).items()},
         times=None if times is None else np.asarray(times, dtype=float),
         motion=None if motion is None else np.asarray(motion, dtype=float),
+        club_motion=None if club is None else np.asarray(club, dtype=float),
     )
 
 

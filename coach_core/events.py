@@ -286,6 +286,7 @@ def detect_golf_events(
     fps: float,
     *,
     motion: FloatArray | None = None,
+    club_motion: FloatArray | None = None,
     rest_speed: float = 0.03,
     pause_speed: float = 0.05,
     min_pause_s: float = 0.15,
@@ -300,6 +301,9 @@ def detect_golf_events(
         Share of changed pixels around the athlete per frame (:mod:`coach_core.motion`). Where
         it tells a different frame from the hands for the club leaving address, turning at the
         top or coming to rest in the finish, its frame is taken (:func:`club_events`).
+    club_motion : ndarray of shape (n_frames,), optional
+        The same, outside the body's box (:func:`coach_core.motion.club_motion`): where the
+        club turns at the top.
     rest_speed : float
         Share of the peak hand speed under which the hands count as at rest.
     pause_speed, min_pause_s : float
@@ -327,6 +331,7 @@ def detect_golf_events(
                 j[kept],
                 fps * kept.size / j.shape[0],
                 motion=np.asarray(motion)[kept],
+                club_motion=None if club_motion is None else np.asarray(club_motion)[kept],
                 rest_speed=rest_speed,
                 pause_speed=pause_speed,
                 min_pause_s=min_pause_s,
@@ -367,6 +372,7 @@ def detect_golf_events(
             j[origin:],
             fps,
             motion=None if motion is None else motion[origin:],
+            club_motion=None if club_motion is None else club_motion[origin:],
             rest_speed=rest_speed,
             pause_speed=pause_speed,
             min_pause_s=min_pause_s,
@@ -436,7 +442,10 @@ def detect_golf_events(
     finish = hold_end - _onset(tail, follow_travel)
     frames = {"address": address, "top": top, "impact": impact, "finish": float(finish)}
     if motion is not None and np.size(motion) == j.shape[0]:
-        frames = club_events(np.asarray(motion, dtype=np.float64), frames, fps)
+        club = None
+        if club_motion is not None and np.size(club_motion) == j.shape[0]:
+            club = np.asarray(club_motion, dtype=np.float64)
+        frames = club_events(np.asarray(motion, dtype=np.float64), frames, fps, club=club)
     return SwingEvents(frames, fps, top_pause=top_pause)
 
 
@@ -458,8 +467,9 @@ def club_events(
     frames: dict[str, float],
     fps: float,
     *,
+    club: FloatArray | None = None,
     agree: float = 1.0,
-    start_share: float = 0.08,
+    start_share: float = 0.04,
     settle_share: float = 0.05,
 ) -> dict[str, float]:
     """Address, top and finish moved to where the picture says the club moves, turns, stops.
@@ -469,17 +479,24 @@ def club_events(
     changed pixels around the athlete per frame) is at the still scene's level at address,
     lowest at the top where the club reverses, and back at rest once the finish is held.
 
-    - top: the lowest ``motion`` between the last fifth of the backswing and halfway down
-      (the middle of a run of equally low frames, or a parabola's vertex);
+    - top: the lowest ``club`` (the change outside the body's box, where the club is at the
+      top; ``motion`` without it) from just before the hands turn (the club turns after them)
+      to halfway down (the middle of a run of equally low frames, or a parabola's vertex),
+      less half a frame;
     - address: the first frame of the last climb from the rest level (the rest's lowest decile
       plus ``start_share`` of the way to the backswing's median), less half a frame (the
       onset lies between it and the frame before), looked for within a second before the
       hands' takeaway;
     - finish: the first frame after the follow-through's peak that is back within
-      ``settle_share`` of the way from the final rest level to that peak.
+      ``settle_share`` of the way from the final rest level to that peak, less half a frame.
 
-    Each is taken only when it lies more than ``agree`` frames from the hands' own estimate,
-    which keeps the hands' sub-frame timing where both agree.
+    ``motion[k]`` is the change from frame ``k - 1`` to ``k``, so it stands for the instant half a
+    frame before ``k``.
+
+    The top is the picture's whenever its low is clear (under three quarters of the backswing's
+    level): the hands turn a frame or two before the club. Address and finish are taken only
+    when they lie more than ``agree`` frames from the hands' own estimates, which keeps the
+    hands' sub-frame timing where both agree.
     """
     out = dict(frames)
     n = motion.size
@@ -488,17 +505,22 @@ def club_events(
         return out
     calm = median_filter(motion, size=3, mode="nearest")
     # Top.
-    lo = int(np.floor(top - 0.2 * (top - address)))
+    # The club turns after the hands: from a little before their turn (its error, a tenth of
+    # the downswing) to halfway down.
+    lo = int(np.floor(top - max(1.0, 0.1 * (impact - top))))
     hi = int(np.ceil(top + 0.5 * (impact - top)))
     lo, hi = max(lo, 0), min(hi, n - 1)
+    turning = motion if club is None else club
     backswing = float(np.median(motion[int(address) : int(top) + 1]))
-    if hi - lo >= 2 and backswing > 0:
-        low_index = lo + int(np.argmin(motion[lo : hi + 1]))
-        lowest = float(motion[low_index])
-        if lowest < 0.75 * backswing:
-            turn = _plateau_middle(motion, low_index, lowest + 0.05 * (backswing - lowest))
-            if abs(turn - top) > agree:
-                out["top"] = float(turn)
+    club_backswing = float(np.median(turning[int(address) : int(top) + 1]))
+    if hi - lo >= 2 and club_backswing > 0:
+        low_index = lo + int(np.argmin(turning[lo : hi + 1]))
+        lowest = float(turning[low_index])
+        if lowest < 0.75 * club_backswing:
+            # ``motion[k]`` is the change from frame k - 1 to k: it stands for the instant
+            # half a frame before k.
+            level = lowest + 0.05 * (club_backswing - lowest)
+            out["top"] = _plateau_middle(turning, low_index, level) - 0.5
     # Address.
     start = round(address)
     earliest = max(start - round(fps), 0)
@@ -525,7 +547,7 @@ def club_events(
         settled = float(np.percentile(after, 10))
         still = np.flatnonzero(after[peak_at:] <= settled + settle_share * (peak - settled))
         if still.size and peak > settled:
-            finish = float(int(impact) + peak_at + int(still[0]))
+            finish = float(int(impact) + peak_at + int(still[0])) - 0.5
             if abs(finish - frames["finish"]) > agree:
                 out["finish"] = finish
     return out
@@ -717,14 +739,16 @@ def _trough(
     values: FloatArray, index: int, step: int, share: float = 0.5, floor: float = 0.05
 ) -> int:
     """The lowest point reached going from the peak at ``index`` in direction ``step`` (+1 or
-    -1) before the values climb back by ``share`` of the way to the peak, and by ``floor`` at
-    least (jitter on a slow stretch climbs back by a little)."""
+    -1) before the values climb back by ``share`` of the peak's height above the clip's lowest
+    value, and by ``floor`` at least: jitter on a slow stretch, or a tracking glitch near the
+    top, climbs back by a little; the next swing, or the follow-through, by much more."""
+    climb = max(share * float(values[index] - values.min()), floor)
     low = k = index
     while 0 <= k + step < values.size:
         k += step
         if values[k] < values[low]:
             low = k
-        elif values[k] - values[low] > max(share * (values[index] - values[low]), floor):
+        elif values[k] - values[low] > climb:
             break
     return low
 

@@ -110,22 +110,11 @@ def athlete_motion(
     if n == 0:
         return np.zeros(0)
     rows, cols = grids.shape[1:]
-    width, height = size
-    points = joints[:n].reshape(-1, 2)
-    points = points[np.all(np.isfinite(points), axis=1)]
-    if points.size == 0:
-        region = grids[:n].mean(axis=(1, 2))
-    else:
-        body = float(
-            np.median(np.linalg.norm(joints[:n, _HEAD] - joints[:n, _ANKLES].mean(axis=1), axis=1))
-        )
-        low, high = np.percentile(points, 2, axis=0), np.percentile(points, 98, axis=0)
-        x0 = int(np.clip((low[0] - reach * body) / width * cols, 0, cols - 1))
-        x1 = int(np.clip(np.ceil((high[0] + reach * body) / width * cols), x0 + 1, cols))
-        y0 = int(np.clip((low[1] - reach * body) / height * rows, 0, rows - 1))
-        y1 = int(np.clip(np.ceil(high[1] / height * rows) + 1, y0 + 1, rows))
-        region = grids[:n, y0:y1, x0:x1].mean(axis=(1, 2))
-    return region.astype(np.float64)
+    region = _region(joints[:n], size, rows, cols, reach)
+    if region is None:
+        return np.asarray(grids[:n].mean(axis=(1, 2)), dtype=np.float64)
+    x0, x1, y0, y1 = region
+    return np.asarray(grids[:n, y0:y1, x0:x1].mean(axis=(1, 2)), dtype=np.float64)
 
 
 def repeated_frames(
@@ -144,3 +133,77 @@ def repeated_frames(
         return out
     out[1:-1] = (m[1:-1] <= still) & (m[:-2] > moving) & (m[2:] > moving)
     return out
+
+
+#: Joints of the body without the arms: at the top of the backswing the club is outside their box.
+_BODY = [
+    JOINT_INDEX[name]
+    for name in (
+        "head", "neck", "right_shoulder", "left_shoulder", "pelvis", "right_hip", "left_hip",
+        "right_knee", "left_knee", "right_ankle", "left_ankle",
+    )
+]  # fmt: skip
+
+
+def club_motion(
+    grids: NDArray[np.float32],
+    joints: FloatArray,
+    size: tuple[int, int],
+    *,
+    reach: float = 0.9,
+    margin: float = 0.05,
+) -> FloatArray:
+    """Share of changed pixels per frame around the athlete but outside the body's own box.
+
+    At the top of the backswing the club (and the hands) are above and behind the head, outside
+    the box of the head, torso and legs, which start the downswing before the club turns: the
+    change counted there is the club's. Parameters as :func:`athlete_motion`; ``margin`` widens
+    each frame's body box, in body heights.
+    """
+    n = min(grids.shape[0], joints.shape[0])
+    if n == 0:
+        return np.zeros(0)
+    rows, cols = grids.shape[1:]
+    width, height = size
+    region = _region(joints[:n], size, rows, cols, reach)
+    if region is None:
+        return np.zeros(n)
+    x0, x1, y0, y1 = region
+    body = _body_height(joints[:n])
+    out = np.zeros(n)
+    for k in range(n):
+        box = joints[k, _BODY]
+        low, high = box.min(axis=0) - margin * body, box.max(axis=0) + margin * body
+        bx0 = int(np.clip(np.floor(low[0] / width * cols), x0, x1))
+        bx1 = int(np.clip(np.ceil(high[0] / width * cols), bx0, x1))
+        by0 = int(np.clip(np.floor(low[1] / height * rows), y0, y1))
+        by1 = int(np.clip(np.ceil(high[1] / height * rows), by0, y1))
+        total = float(grids[k, y0:y1, x0:x1].sum()) - float(grids[k, by0:by1, bx0:bx1].sum())
+        cells = (y1 - y0) * (x1 - x0) - (by1 - by0) * (bx1 - bx0)
+        out[k] = total / cells if cells > 0 else 0.0
+    return out
+
+
+def _body_height(joints: FloatArray) -> float:
+    return float(
+        np.median(np.linalg.norm(joints[:, _HEAD] - joints[:, _ANKLES].mean(axis=1), axis=1))
+    )
+
+
+def _region(
+    joints: FloatArray, size: tuple[int, int], rows: int, cols: int, reach: float
+) -> tuple[int, int, int, int] | None:
+    """Grid cells ``(x0, x1, y0, y1)`` (half-open) around every joint of the clip, widened by
+    ``reach`` body heights to the sides and above (not below the feet)."""
+    points = joints.reshape(-1, 2)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    if points.size == 0:
+        return None
+    width, height = size
+    body = _body_height(joints)
+    low, high = np.percentile(points, 2, axis=0), np.percentile(points, 98, axis=0)
+    x0 = int(np.clip((low[0] - reach * body) / width * cols, 0, cols - 1))
+    x1 = int(np.clip(np.ceil((high[0] + reach * body) / width * cols), x0 + 1, cols))
+    y0 = int(np.clip((low[1] - reach * body) / height * rows, 0, rows - 1))
+    y1 = int(np.clip(np.ceil(high[1] / height * rows) + 1, y0 + 1, rows))
+    return x0, x1, y0, y1

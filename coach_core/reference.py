@@ -26,7 +26,7 @@ from threadpoolctl import threadpool_limits
 from .background import abs_diff_max, estimate_background
 from .errors import InvalidInputError, LabelError
 from .keyframes import KeyFrameSet, propose_keyframes
-from .motion import ChangeCounter, athlete_motion
+from .motion import ChangeCounter, athlete_motion, club_motion
 from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
 from .skeleton import JOINT_INDEX, JOINT_NAMES, N_JOINTS
@@ -251,8 +251,10 @@ def track_frames(
             timings=clock,
         )
         with clock.measure("motion"):
-            motion = athlete_motion(changes.grids, result.joints, size)
-        return dataclasses.replace(result, motion=motion)
+            grids = changes.grids
+            motion = athlete_motion(grids, result.joints, size)
+            club = club_motion(grids, result.joints, size)
+        return dataclasses.replace(result, motion=motion, club_motion=club)
 
 
 def _counted(frames: Iterator[Image], counter: ChangeCounter, clock: StageTimes) -> Iterator[Image]:

@@ -257,9 +257,9 @@ class TrackResult:
         spaced at ``fps``).
     warnings : tuple of str
         What was wrong with the input and was worked around, in words for the user.
-    motion : ndarray of shape (n_frames,), optional
-        Share of pixels changed from the previous frame around the athlete
-        (:func:`coach_core.motion.athlete_motion`), image evidence for the swing's events.
+    motion, club_motion : ndarray of shape (n_frames,), optional
+        Share of pixels changed from the previous frame around the athlete, and outside the
+        body's box (:mod:`coach_core.motion`): image evidence for the swing's events.
     """
 
     joints: FloatArray
@@ -273,6 +273,7 @@ class TrackResult:
     times: FloatArray | None = None
     warnings: tuple[str, ...] = ()
     motion: FloatArray | None = None
+    club_motion: FloatArray | None = None
 
 
 def _relative_match(distances: FloatArray, factor: float) -> FloatArray:
