@@ -86,8 +86,13 @@ def events_and_tempo() -> None:
                 swing = SwingParams(backswing_s=0.75 * tempo, downswing_s=0.25 * tempo, **shape)
                 clip, result = track(reference, swing, fps, seed=seed + i)
                 true_ratio = swing.backswing_s / swing.downswing_s
-                for source, motion in zip(sources, (None, result.motion), strict=True):
-                    events = detect_golf_events(result.joints, fps, motion=motion)
+                picture = {
+                    "motion": result.motion,
+                    "club_motion": result.club_motion,
+                    "repeated": result.repeated,
+                }
+                for source, evidence in zip(sources, ({}, picture), strict=True):
+                    events = detect_golf_events(result.joints, fps, **evidence)
                     for name, frames in errors[source].items():
                         frames.append(events.frames[name] - clip.events[name] * fps)
                     ratio_errors[source].append(abs(events.tempo.ratio - true_ratio) / true_ratio)
@@ -188,7 +193,13 @@ def validity_sets(reference) -> None:
             clip, result = track(reference, swing, fps, seed=seed + i)
             tracked.append(result.joints)
             truth.append(clip.joints)
-            found = detect_golf_events(result.joints, fps, motion=result.motion)
+            found = detect_golf_events(
+                result.joints,
+                fps,
+                motion=result.motion,
+                club_motion=result.club_motion,
+                repeated=result.repeated,
+            )
             tops_tracked.append(pose_at(result.joints, found.frames["top"]))
             tops_truth.append(pose_at(clip.joints, clip.events["top"] * fps))
         whole = rank_inconsistency(

@@ -43,7 +43,12 @@ from mediapipe_compare import run_mediapipe  # noqa: E402
 from coach_core.assess import Motion, assess  # noqa: E402
 from coach_core.cli import result_document  # noqa: E402
 from coach_core.errors import CoachError  # noqa: E402
-from coach_core.motion import ChangeCounter, athlete_motion, club_motion  # noqa: E402
+from coach_core.motion import (  # noqa: E402
+    ChangeCounter,
+    athlete_motion,
+    club_motion,
+    repeated_frames,
+)
 from coach_core.postprocess import fill_gaps  # noqa: E402
 from coach_core.reference import build_reference_video, save_reference, track_video  # noqa: E402
 from coach_core.video import iter_frames, probe_video  # noqa: E402
@@ -159,10 +164,11 @@ def track_clip(video: Path, out: Path, mp: np.ndarray, vis: np.ndarray, reuse: b
         document = json.loads(joints_file.read_text())
         # The image evidence again, as the tracker now counts it.
         joints = np.asarray(document["joints"], dtype=float)
-        grids = change_grids(video)
+        counts = change_counts(video, document.get("camera_shift"))
         size = tuple(document["size"])
-        document["motion"] = athlete_motion(grids, joints, size).tolist()
-        document["club_motion"] = club_motion(grids, joints, size).tolist()
+        document["motion"] = athlete_motion(counts.grids, joints, size).tolist()
+        document["club_motion"] = club_motion(counts.grids, joints, size).tolist()
+        document["repeated_frames"] = np.flatnonzero(repeated_frames(counts.raw)).tolist()
         return document
     start = time.perf_counter()
     reference = build_reference_video(video)
@@ -187,16 +193,23 @@ def track_clip(video: Path, out: Path, mp: np.ndarray, vis: np.ndarray, reuse: b
     return document
 
 
-def change_grids(video: Path) -> np.ndarray:
-    """The per-cell frame changes the tracker counts, for joints tracked elsewhere."""
+def change_counts(video: Path, shifts: list | None = None) -> ChangeCounter:
+    """The frame changes the tracker counts, for joints tracked elsewhere, with the camera
+    drift the tracker measured (full-resolution pixels) undone."""
+    info = probe_video(video)
+    scale = min(640 / max(info.width, info.height), 1.0)
     counter = ChangeCounter()
-    for frame in iter_frames(video, max_side=640):
-        counter.add(frame)
-    return counter.grids
+    for i, frame in enumerate(iter_frames(video, max_side=640)):
+        shift = (0.0, 0.0) if not shifts or i >= len(shifts) else tuple(shifts[i])
+        counter.add(frame, (shift[0] * scale, shift[1] * scale))
+    return counter
 
 
 def motion_of(document: dict) -> Motion:
     times, motion, club = document.get("times"), document.get("motion"), document.get("club_motion")
+    n = len(document["joints"])
+    repeated = np.zeros(n, dtype=bool)
+    repeated[[i for i in document.get("repeated_frames") or [] if i < n]] = True
     return Motion(
         joints=np.asarray(document["joints"], dtype=float),
         fps=float(document["fps"]),
@@ -205,6 +218,7 @@ def motion_of(document: dict) -> Motion:
         times=None if times is None else np.asarray(times, dtype=float),
         motion=None if motion is None else np.asarray(motion, dtype=float),
         club_motion=None if club is None else np.asarray(club, dtype=float),
+        repeated=repeated,
     )
 
 
@@ -237,6 +251,7 @@ def main() -> None:
         print(f"\n== {video.name}", flush=True)
         mp, vis = mediapipe_joints(video, out / "mediapipe.json")
         row: dict[str, Any] = {"clip": video.name, "label": label}
+        document = None
         try:
             document = track_clip(video, out, mp, vis, args.reuse)
             tracked = run_assessment(motion_of(document))
@@ -256,13 +271,15 @@ def main() -> None:
             filled = fill_gaps(np.where(found[:, None, None], mp, np.nan))
             try:
                 info = probe_video(video)
-                grids = change_grids(video)
+                counts = change_counts(video, (document or {}).get("camera_shift"))
                 size = (info.width, info.height)
-                motion = athlete_motion(grids, filled, size)
-                club = club_motion(grids, filled, size)
+                motion = athlete_motion(counts.grids, filled, size)
+                club = club_motion(counts.grids, filled, size)
+                repeated = repeated_frames(counts.raw)
                 fps = info.fps
             except CoachError:
-                motion, club, fps = None, None, float((label or {}).get("fps", 30.0))
+                motion, club, repeated = None, None, None
+                fps = float((label or {}).get("fps", 30.0))
             n = min(filled.shape[0], motion.size if motion is not None else filled.shape[0])
             on_mediapipe = run_assessment(
                 Motion(
@@ -270,6 +287,7 @@ def main() -> None:
                     fps=fps,
                     motion=None if motion is None else motion[:n],
                     club_motion=None if club is None else club[:n],
+                    repeated=None if repeated is None else repeated[:n],
                 )
             )
         else:

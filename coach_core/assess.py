@@ -42,8 +42,8 @@ class Motion:
     ``reference_frames`` enable the key-frame pace curve; ``events`` are marks in this motion's
     own frames (a coach's marks on a reference); ``times`` (seconds per frame, from a
     variable-rate video's timestamps), ``motion`` and ``club_motion`` (changed pixels around
-    the athlete per frame, and outside the body's box: :mod:`coach_core.motion`) come with a
-    tracked video.
+    the athlete per frame, and outside the body's box) and ``repeated`` (frames that repeat the
+    one before: :mod:`coach_core.motion`) come with a tracked video.
     """
 
     joints: FloatArray
@@ -55,6 +55,7 @@ class Motion:
     times: FloatArray | None = None
     motion: FloatArray | None = None
     club_motion: FloatArray | None = None
+    repeated: NDArray[np.bool_] | None = None
 
 
 @dataclass(frozen=True)
@@ -215,6 +216,8 @@ def assess(
             trial.fps,
             motion=None if trial.motion is None else np.asarray(trial.motion)[span],
             club_motion=None if trial.club_motion is None else np.asarray(trial.club_motion)[span],
+            repeated=None if trial.repeated is None else np.asarray(trial.repeated)[span],
+            downswing=(main.top - main.start, main.impact - main.start),
         )
         events = _shifted(found, main.start)
         if len(swings) > 1:

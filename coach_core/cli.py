@@ -93,6 +93,12 @@ def result_document(result: TrackResult) -> dict[str, Any]:
         "silhouette_quality": rounded(result.quality),
         "times": None if result.times is None else np.round(result.times, 5).tolist(),
         "warnings": list(result.warnings),
+        "camera_shift": None
+        if result.camera_shift is None
+        else np.round(result.camera_shift, 3).tolist(),
+        "repeated_frames": None
+        if result.repeated is None
+        else np.flatnonzero(result.repeated).tolist(),
         "motion": None if result.motion is None else np.round(result.motion, 5).tolist(),
         "club_motion": None
         if result.club_motion is None
@@ -219,6 +225,7 @@ def motion_from_document(document: Any, path: str | Path) -> Motion:
     confidence = document.get("confidence")
     keyframe = document.get("keyframe")
     times, motion, club = document.get("times"), document.get("motion"), document.get("club_motion")
+    repeated = document.get("repeated_frames")
     return Motion(
         joints=joints,
         fps=fps,
@@ -229,7 +236,14 @@ def motion_from_document(document: Any, path: str | Path) -> Motion:
         times=None if times is None else np.asarray(times, dtype=float),
         motion=None if motion is None else np.asarray(motion, dtype=float),
         club_motion=None if club is None else np.asarray(club, dtype=float),
+        repeated=None if repeated is None else _frame_mask(repeated, joints.shape[0]),
     )
+
+
+def _frame_mask(indices: list[int], n_frames: int) -> np.ndarray:
+    mask = np.zeros(n_frames, dtype=bool)
+    mask[[i for i in indices if 0 <= int(i) < n_frames]] = True
+    return mask
 
 
 def cmd_assess(args: argparse.Namespace) -> int:

@@ -287,6 +287,9 @@ def detect_golf_events(
     *,
     motion: FloatArray | None = None,
     club_motion: FloatArray | None = None,
+    repeated: NDArray[np.bool_] | None = None,
+    downswing: tuple[int, int] | None = None,
+    slowed_share: float = 0.3,
     rest_speed: float = 0.03,
     pause_speed: float = 0.05,
     min_pause_s: float = 0.15,
@@ -304,6 +307,15 @@ def detect_golf_events(
     club_motion : ndarray of shape (n_frames,), optional
         The same, outside the body's box (:func:`coach_core.motion.club_motion`): where the
         club turns at the top.
+    repeated : ndarray of shape (n_frames,), bool, optional
+        Frames that repeat the one before (:func:`coach_core.motion.repeated_frames`); found
+        from ``motion`` when not given.
+    downswing : (int, int), optional
+        Rough frames of the top and of impact (:func:`find_swings`): the swing is timed there,
+        whatever faster jolt of tracking lies elsewhere in the clip.
+    slowed_share : float
+        Playback counts as slowed by repeated frames when at least this share of the frames in
+        motion are copies; they are then dropped before timing.
     rest_speed : float
         Share of the peak hand speed under which the hands count as at rest.
     pause_speed, min_pause_s : float
@@ -320,18 +332,34 @@ def detect_golf_events(
         raise InvalidInputError(f"fps must be positive, got {fps}", field="fps")
     if body_height(j) <= 1e-6:
         raise NoSwingError("no swing found: no athlete was seen", field="joints")
+    repeats = np.zeros(j.shape[0], dtype=bool)
     if motion is not None and np.size(motion) == j.shape[0]:
-        repeats = repeated_frames(np.asarray(motion, dtype=np.float64))
-        if repeats.any():
-            # Copies of the frame before (slowed playback, rate conversion) carry no time of
-            # their own: the swing is timed on the frames that show something new, at the rate
-            # they come at, and the events mapped back to the clip's frames.
+        repeats = (
+            repeated_frames(np.asarray(motion, dtype=np.float64))
+            if repeated is None or np.size(repeated) != j.shape[0]
+            else np.asarray(repeated, dtype=bool)
+        )
+        m = np.asarray(motion, dtype=np.float64)
+        moving = m > 1e-4
+        if repeats.sum() >= slowed_share * max(int((moving | repeats).sum()), 1):
+            # Playback slowed by repeating frames: the copies carry no time of their own, and
+            # the hands' path stalls at each. The swing is timed on the frames that show
+            # something new, at the rate they come at, and the events mapped back to the
+            # clip's frames. A copy here and there (25 to 30 fps conversion) stays: dropping it
+            # would move the events by the fraction of a frame the copy stood in for.
             kept = np.flatnonzero(~repeats)
             events = detect_golf_events(
                 j[kept],
                 fps * kept.size / j.shape[0],
                 motion=np.asarray(motion)[kept],
                 club_motion=None if club_motion is None else np.asarray(club_motion)[kept],
+                repeated=np.zeros(kept.size, dtype=bool),
+                downswing=None
+                if downswing is None
+                else (
+                    int(np.searchsorted(kept, downswing[0])),
+                    int(np.searchsorted(kept, downswing[1])),
+                ),
                 rest_speed=rest_speed,
                 pause_speed=pause_speed,
                 min_pause_s=min_pause_s,
@@ -357,9 +385,14 @@ def detect_golf_events(
         raise NoSwingError("no swing found: the hands never move fast", field="joints")
     # The first downswing nearly as fast as the fastest: in a clip of several swings the first
     # whole one, rather than whichever is a little faster (perhaps cut off by the clip's end).
-    fast = np.flatnonzero(speed >= 0.8 * fastest)
-    runs = np.split(fast, np.flatnonzero(np.diff(fast) > 1) + 1)
-    peak = int(runs[0][np.argmax(speed[runs[0]])])
+    if downswing is not None:
+        rough_top, rough_impact = downswing
+        peak = rough_top + int(np.argmax(speed[rough_top : rough_impact + 3]))
+        fastest = float(speed[peak])
+    else:
+        fast = np.flatnonzero(speed >= 0.8 * fastest)
+        runs = np.split(fast, np.flatnonzero(np.diff(fast) > 1) + 1)
+        peak = int(runs[0][np.argmax(speed[runs[0]])])
     if peak < 3:
         raise NoSwingError("no swing found: the hands never move fast", field="joints")
     still = speed < rest_speed * fastest
@@ -373,6 +406,10 @@ def detect_golf_events(
             fps,
             motion=None if motion is None else motion[origin:],
             club_motion=None if club_motion is None else club_motion[origin:],
+            repeated=None if repeated is None else np.asarray(repeated)[origin:],
+            downswing=None
+            if downswing is None
+            else (max(downswing[0] - origin, 0), max(downswing[1] - origin, 1)),
             rest_speed=rest_speed,
             pause_speed=pause_speed,
             min_pause_s=min_pause_s,
@@ -383,9 +420,11 @@ def detect_golf_events(
             fps,
             top_pause=None if pause is None else (pause[0] + origin, pause[1] + origin),
         )
-    # The top: highest hands before the fastest motion (the downswing).
+    # The top: highest hands before the fastest motion (the downswing), near the rough top
+    # when there is one.
     before = height[: peak + 1]
-    top_index = int(np.argmax(before))
+    since = 0 if downswing is None else max(downswing[0] - 3 * (downswing[1] - downswing[0]), 0)
+    top_index = since + int(np.argmax(before[since:]))
     if top_index < 2:
         raise NoSwingError("no swing found: no backswing before the downswing", field="joints")
     half_window = max(1, round(0.035 * fps))
@@ -444,9 +483,21 @@ def detect_golf_events(
     if motion is not None and np.size(motion) == j.shape[0]:
         club = None
         if club_motion is not None and np.size(club_motion) == j.shape[0]:
-            club = np.asarray(club_motion, dtype=np.float64)
-        frames = club_events(np.asarray(motion, dtype=np.float64), frames, fps, club=club)
+            club = _bridge(np.asarray(club_motion, dtype=np.float64), repeats)
+        picture = _bridge(np.asarray(motion, dtype=np.float64), repeats)
+        frames = club_events(picture, frames, fps, club=club)
     return SwingEvents(frames, fps, top_pause=top_pause)
+
+
+def _bridge(values: FloatArray, gaps: NDArray[np.bool_]) -> FloatArray:
+    """``values`` with the entries at ``gaps`` interpolated from the others (the change at a
+    repeated frame is no stop of the athlete)."""
+    if not gaps.any() or gaps.all():
+        return values
+    index = np.arange(values.size)
+    out = values.copy()
+    out[gaps] = np.interp(index[gaps], index[~gaps], values[~gaps])
+    return out
 
 
 def _plateau_middle(values: FloatArray, index: int, level: float) -> float:
@@ -462,13 +513,19 @@ def _plateau_middle(values: FloatArray, index: int, level: float) -> float:
     return _parabola_peak(values, index)
 
 
+LATER = 1.0
+
+
 def club_events(
     motion: FloatArray,
     frames: dict[str, float],
     fps: float,
     *,
     club: FloatArray | None = None,
-    agree: float = 1.0,
+    later: float = 0.1,
+    finish_agree: float = 0.5,
+    agree: float = 0.3,
+    clean: float = 0.03,
     start_share: float = 0.04,
     settle_share: float = 0.05,
 ) -> dict[str, float]:
@@ -481,28 +538,34 @@ def club_events(
 
     - top: the lowest ``club`` (the change outside the body's box, where the club is at the
       top; ``motion`` without it) from just before the hands turn (the club turns after them)
-      to halfway down (the middle of a run of equally low frames, or a parabola's vertex),
-      less half a frame;
+      to halfway down (the middle of a run of equally low frames, or a parabola's vertex);
     - address: the first frame of the last climb from the rest level (the rest's lowest decile
       plus ``start_share`` of the way to the backswing's median), less half a frame (the
       onset lies between it and the frame before), looked for within a second before the
-      hands' takeaway;
+      hands' takeaway, when that rest is still: its flicker (80th percentile over the lowest
+      decile) under ``clean`` times the backswing's level;
     - finish: the first frame after the follow-through's peak that is back within
-      ``settle_share`` of the way from the final rest level to that peak, less half a frame.
+      ``settle_share`` of the way from the final rest level to that peak, less half a frame,
+      when the picture stays that still for half a downswing after it.
 
     ``motion[k]`` is the change from frame ``k - 1`` to ``k``, so it stands for the instant half a
     frame before ``k``.
 
-    The top is the picture's whenever its low is clear (under three quarters of the backswing's
-    level): the hands turn a frame or two before the club. Address and finish are taken only
-    when they lie more than ``agree`` frames from the hands' own estimates, which keeps the
-    hands' sub-frame timing where both agree.
+    Each is taken only on the side the club's own timing allows, and by a margin measured in
+    the downswing's length (about 8 frames at 30 fps, so the margins hold at any frame rate and
+    playback speed): the top when the picture's low is clear (under three quarters of the
+    backswing's level) and comes more than ``later`` after the hands' turn (the club turns
+    after the hands, never before); the address when it comes more than ``agree`` before the
+    hands' onset (the club head leaves first); the finish when it comes more than
+    ``finish_agree`` before the hands settle (the held pose is reached before the hands come to
+    rest). Elsewhere the hands' sub-frame timing is kept.
     """
     out = dict(frames)
     n = motion.size
     address, top, impact = frames["address"], frames["top"], frames["impact"]
     if not (0 <= address < top < impact < n):
         return out
+    downswing = impact - top
     calm = median_filter(motion, size=3, mode="nearest")
     # Top.
     # The club turns after the hands: from a little before their turn (its error, a tenth of
@@ -517,16 +580,27 @@ def club_events(
         low_index = lo + int(np.argmin(turning[lo : hi + 1]))
         lowest = float(turning[low_index])
         if lowest < 0.75 * club_backswing:
-            # ``motion[k]`` is the change from frame k - 1 to k: it stands for the instant
-            # half a frame before k.
+            # ``motion[k]`` is the change from frame k - 1 to k, centred half a frame before k;
+            # but the hands and club arrive at the top slowly and leave fast, which puts the
+            # least change on the slow side, about as much earlier: the two cancel (within 0.6
+            # frames on synthetic swings whose club turns with the hands).
             level = lowest + 0.05 * (club_backswing - lowest)
-            out["top"] = _plateau_middle(turning, low_index, level) - 0.5
+            turn = _plateau_middle(turning, low_index, level)
+            # The club turns after the hands, never before: a picture that says earlier is
+            # noise around the hands' own, sub-frame, turn.
+            if turn > top + later * downswing:
+                out["top"] = turn
     # Address.
     start = round(address)
     earliest = max(start - round(fps), 0)
-    rest = float(np.percentile(motion[earliest : start + 1], 10))
+    # The rest before the hands' takeaway (the club may already move in its last frame).
+    quiet = motion[earliest : max(start - 1, earliest + 1)]
+    rest = float(np.percentile(quiet, 10))
     moving = rest + start_share * (backswing - rest)
-    if backswing > rest:
+    # Only a still picture can tell when the club starts: a shaking camera, a waggle or
+    # flickering light at address leave the hands' own onset.
+    flicker = float(np.percentile(quiet, 80)) - rest
+    if backswing > rest and flicker < clean * (backswing - rest):
         first = start
         if calm[first] > moving:
             while first > earliest and calm[first - 1] > moving:
@@ -536,8 +610,9 @@ def club_events(
             while first < min(reach, n - 1) and calm[first] <= moving:
                 first += 1
         onset = first - 0.5
-        shift = abs(onset - address)
-        if first > earliest and agree < shift < 0.5 * (top - address):
+        # The club head leaves before the hands visibly do, never after them.
+        earlier = address - onset
+        if first > earliest and agree * downswing < earlier < 0.5 * (top - address):
             out["address"] = float(onset)
     # Finish.
     after = calm[int(impact) :]
@@ -545,10 +620,16 @@ def club_events(
         peak_at = int(np.argmax(after))
         peak = float(after[peak_at])
         settled = float(np.percentile(after, 10))
-        still = np.flatnonzero(after[peak_at:] <= settled + settle_share * (peak - settled))
+        level = settled + settle_share * (peak - settled)
+        still = np.flatnonzero(after[peak_at:] <= level)
         if still.size and peak > settled:
-            finish = float(int(impact) + peak_at + int(still[0])) - 0.5
-            if abs(finish - frames["finish"]) > agree:
+            settle = int(impact) + peak_at + int(still[0])
+            held = motion[settle : settle + max(4, round(0.5 * downswing))]
+            finish = settle - 0.5
+            # Held still, as a finish is: not a lull in a camera's zoom or pan, or in a shake.
+            steady = float(held.max()) <= settled + 2 * (level - settled)
+            # The finish is held before the hands settle into their rest, not after.
+            if steady and frames["finish"] - finish > finish_agree * downswing:
                 out["finish"] = finish
     return out
 

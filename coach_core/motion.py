@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from .background import shift_image
 from .skeleton import JOINT_INDEX
 
 FloatArray = NDArray[np.float64]
@@ -45,17 +46,34 @@ class ChangeCounter:
         self.threshold = threshold
         self.cells = cells
         self._previous: NDArray[np.int16] | None = None
+        self._previous_raw: NDArray[np.int16] | None = None
         self._grids: list[NDArray[np.float32]] = []
+        self._raw: list[float] = []
         self._shape: tuple[int, int] | None = None
 
-    def add(self, frame: Image) -> None:
-        """Count the change from the previous frame (none for the first)."""
+    def add(self, frame: Image, shift: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Count the change from the previous frame (none for the first).
+
+        ``shift`` is the camera's drift in this frame, ``(dx, dy)`` in its pixels (as
+        :func:`coach_core.background.estimate_shift` measures it); it is undone first, so that
+        a shaking camera does not count as motion.
+        """
         height, width = frame.shape[:2]
-        size = (self.width, max(round(height * self.width / width), 1))
-        grey = cv2.cvtColor(
-            cv2.resize(frame, size, interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2GRAY
-        )
-        grey = cv2.GaussianBlur(grey, (3, 3), 0).astype(np.int16)
+        ratio = self.width / width
+        size = (self.width, max(round(height * ratio), 1))
+        small = cv2.resize(frame, size, interpolation=cv2.INTER_AREA)
+        # As decoded, for telling a repeated frame (nothing changed at all), whose drift
+        # estimate may differ from its original's by a little.
+        raw = cv2.GaussianBlur(cv2.cvtColor(small, cv2.COLOR_BGR2GRAY), (3, 3), 0)
+        raw = raw.astype(np.int16)
+        if self._previous_raw is None or self._previous_raw.shape != raw.shape:
+            self._raw.append(0.0)
+        else:
+            self._raw.append(float((np.abs(raw - self._previous_raw) > self.threshold).mean()))
+        self._previous_raw = raw
+        steady = shift_image(small, -shift[0] * ratio, -shift[1] * ratio)
+        grey = cv2.GaussianBlur(cv2.cvtColor(steady, cv2.COLOR_BGR2GRAY), (3, 3), 0)
+        grey = grey.astype(np.int16)
         if self._shape is None:
             longer = max(size)
             self._shape = (
@@ -71,6 +89,11 @@ class ChangeCounter:
                 cv2.resize(changed, (cols, rows), interpolation=cv2.INTER_AREA).astype(np.float32)
             )
         self._previous = grey
+
+    @property
+    def raw(self) -> FloatArray:
+        """Array of shape (n_frames,): share of the whole frame changed, drift not undone."""
+        return np.asarray(self._raw, dtype=np.float64)
 
     @property
     def grids(self) -> NDArray[np.float32]:

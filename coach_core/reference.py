@@ -26,7 +26,7 @@ from threadpoolctl import threadpool_limits
 from .background import abs_diff_max, estimate_background
 from .errors import InvalidInputError, LabelError
 from .keyframes import KeyFrameSet, propose_keyframes
-from .motion import ChangeCounter, athlete_motion, club_motion
+from .motion import ChangeCounter, athlete_motion, club_motion, repeated_frames
 from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
 from .skeleton import JOINT_INDEX, JOINT_NAMES, N_JOINTS
@@ -106,14 +106,19 @@ def describe_frames(
     *,
     n_points: int = 200,
     timings: StageTimes | None = None,
+    changes: ChangeCounter | None = None,
 ) -> Iterator[SilhouetteDescriptor]:
-    """Silhouette descriptors of a stream of frames, one at a time."""
+    """Silhouette descriptors of a stream of frames, one at a time; ``changes``, when given,
+    also counts each frame's change from the one before, with the camera's drift undone."""
     clock = timings if timings is not None else StageTimes()
     for frame in frames:
         with clock.measure("silhouette"):
             silhouette = extract_silhouette(
                 frame, background, n_points=n_points, static_mask=static_mask
             )
+        if changes is not None:
+            with clock.measure("motion"):
+                changes.add(frame, silhouette.shift)
         with clock.measure("descriptors"):
             descriptor = SilhouetteDescriptor.of(silhouette)
         yield descriptor
@@ -237,7 +242,7 @@ def track_frames(
                 model, static = background_from_frames(list(samples))
         changes = ChangeCounter()
         descriptors: Iterator[SilhouetteDescriptor] = describe_frames(
-            _counted(stream, changes, clock), model, static, timings=clock
+            stream, model, static, timings=clock, changes=changes
         )
         if pipeline:
             descriptors = prefetch(descriptors)
@@ -254,15 +259,8 @@ def track_frames(
             grids = changes.grids
             motion = athlete_motion(grids, result.joints, size)
             club = club_motion(grids, result.joints, size)
-        return dataclasses.replace(result, motion=motion, club_motion=club)
-
-
-def _counted(frames: Iterator[Image], counter: ChangeCounter, clock: StageTimes) -> Iterator[Image]:
-    """The frames, each also counted by ``counter`` as it passes."""
-    for frame in frames:
-        with clock.measure("motion"):
-            counter.add(frame)
-        yield frame
+            repeated = repeated_frames(changes.raw)
+        return dataclasses.replace(result, motion=motion, club_motion=club, repeated=repeated)
 
 
 _DONE = object()

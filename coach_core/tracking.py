@@ -257,6 +257,11 @@ class TrackResult:
         spaced at ``fps``).
     warnings : tuple of str
         What was wrong with the input and was worked around, in words for the user.
+    camera_shift : ndarray of shape (n_frames, 2), optional
+        The camera's drift in each frame against the background, ``(dx, dy)`` pixels.
+    repeated : ndarray of shape (n_frames,), bool, optional
+        Frames that repeat the one before while the athlete moves (slowed playback, rate
+        conversion): :func:`coach_core.motion.repeated_frames`.
     motion, club_motion : ndarray of shape (n_frames,), optional
         Share of pixels changed from the previous frame around the athlete, and outside the
         body's box (:mod:`coach_core.motion`): image evidence for the swing's events.
@@ -272,6 +277,8 @@ class TrackResult:
     size: tuple[int, int]
     times: FloatArray | None = None
     warnings: tuple[str, ...] = ()
+    camera_shift: FloatArray | None = None
+    repeated: NDArray[np.bool_] | None = None
     motion: FloatArray | None = None
     club_motion: FloatArray | None = None
 
@@ -328,6 +335,7 @@ def track_descriptors(
     support is not trusted, and the joints there are filled from the frames around.
     """
     joints, confidence, keys, distances, quality, scales = [], [], [], [], [], []
+    shifts: list[tuple[float, float]] = []
     edges: list[tuple[NDArray[np.float32], NDArray[np.float16], float]] = []
     clock = timings if timings is not None else StageTimes()
     for i, descriptor in enumerate(descriptors):
@@ -348,6 +356,7 @@ def track_descriptors(
         keys.append(result.keyframe)
         distances.append(result.distance)
         quality.append(descriptor.silhouette.quality)
+        shifts.append(descriptor.silhouette.shift)
         if descriptor.silhouette.quality > 0.2:
             scales.append(descriptor.silhouette.scale)
         if progress is not None:
@@ -386,4 +395,5 @@ def track_descriptors(
         quality=np.asarray(quality),
         fps=fps,
         size=size,
+        camera_shift=np.asarray(shifts, dtype=np.float64).reshape(-1, 2) * to_output,
     )

@@ -188,7 +188,7 @@ def _analyse(database, storage, settings, trial_id, progress):
     trial_motion = Motion(
         result.joints, result.fps, result.confidence, keyframe=result.keyframe,
         reference_frames=document["reference_frames"], times=result.times, motion=result.motion,
-        club_motion=result.club_motion,
+        club_motion=result.club_motion, repeated=result.repeated,
     )  # fmt: skip
     motion = "golf" if motion_kind == "golf" else "other"
     plots: list[str] = []

@@ -101,8 +101,8 @@ def test_repeated_frames_are_the_copies_between_moving_frames_not_a_rest():
 
 def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
     # motion[k] is the change from frame k - 1 to k. The club leaves between frames 19 and 20,
-    # is slowest (reverses) between 45 and 46, a frame after the hands turned, and has settled
-    # by frame 80, five frames before the hands' estimate.
+    # changes least at frame 46, more than a frame after the hands turned, and has settled by
+    # frame 80, five frames before the hands' estimate.
     frames = {"address": 22.7, "top": 44.6, "impact": 52.0, "finish": 85.0}
     t = np.arange(120, dtype=float)
     motion = np.zeros(120)
@@ -113,20 +113,21 @@ def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
     motion[80:] = 0.0005
     moved = club_events(motion, frames, 30.0)
     assert moved["address"] == pytest.approx(19.5)
-    assert moved["top"] == pytest.approx(45.5, abs=0.3)
+    # The vertex of the parabola through frames 45-47 (0.045, 0.004, 0.06).
+    assert moved["top"] == pytest.approx(46 - 0.0075 / (2 * 0.0485), abs=1e-6)
     assert moved["impact"] == frames["impact"]
-    assert moved["finish"] == pytest.approx(78.5, abs=1.0)
+    assert moved["finish"] == pytest.approx(79.5)
     # Outside the body's box (``club``) the turn shows later than around the athlete: the
     # parabola through frames 46-48 (0.01, 0.003, 0.06) has its vertex at 47 - 0.39.
     club = motion.copy()
     club[46], club[47] = 0.01, 0.003
-    assert club_events(motion, frames, 30.0, club=club)["top"] == pytest.approx(46.11, abs=0.01)
-    # Where the picture agrees with the hands within a frame on address and finish, the hands'
-    # sub-frame timing is kept; the top is the club's.
-    agreeing = {"address": 19.8, "top": 45.2, "impact": 52.0, "finish": 79.0}
-    kept = club_events(motion, agreeing, 30.0)
-    assert (kept["address"], kept["finish"]) == (19.8, 79.0)
-    assert kept["top"] == pytest.approx(45.5, abs=0.3)
+    assert club_events(motion, frames, 30.0, club=club)["top"] == pytest.approx(46.61, abs=0.01)
+    # The club never turns before the hands: a picture that says so, or that agrees with the
+    # hands within a frame at address and two at the finish, leaves their sub-frame timing.
+    agreeing = {"address": 19.8, "top": 45.5, "impact": 52.0, "finish": 79.0}
+    assert club_events(motion, agreeing, 30.0) == agreeing
+    hands_later = {**agreeing, "top": 46.5}
+    assert club_events(motion, hands_later, 30.0)["top"] == 46.5
 
 
 def test_seconds_come_from_the_frames_timestamps():
