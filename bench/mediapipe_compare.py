@@ -62,6 +62,18 @@ def run_mediapipe(video: Path, repeats: int) -> dict:
     return json.loads(completed.stdout.strip().splitlines()[-1])
 
 
+def mediapipe_labels(
+    joints: np.ndarray, visibility: np.ndarray, keys: list[int]
+) -> dict[int, np.ndarray]:
+    """Key-frame labels from MediaPipe's landmarks, a joint it calls not visible left out."""
+    labels = {}
+    for k in keys:
+        frame = joints[min(k, joints.shape[0] - 1)].copy()
+        frame[visibility[min(k, visibility.shape[0] - 1)] < 0.3] = np.nan
+        labels[k] = frame
+    return labels
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("video", nargs="?", default=str(DEFAULT_VIDEO))
@@ -84,12 +96,7 @@ def main() -> None:
     reference = build_reference_video(video)
     reference_seconds = time.perf_counter() - start
     keys = [int(k) for k in reference.keyframes.indices]
-    labels = {}
-    for k in keys:
-        joints = mp_joints[k].copy()
-        joints[mp_visibility[k] < 0.3] = np.nan  # MediaPipe's own "not visible"
-        labels[k] = joints
-    reference.labels = labels
+    reference.labels = mediapipe_labels(mp_joints, mp_visibility, keys)
     save_reference(reference, out / "reference")
 
     rates, result, serial = [], None, StageTimes()

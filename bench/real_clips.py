@@ -38,7 +38,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from mediapipe_compare import run_mediapipe  # noqa: E402
+from mediapipe_compare import mediapipe_labels, run_mediapipe  # noqa: E402
 
 from coach_core.assess import Motion, assess  # noqa: E402
 from coach_core.cli import result_document  # noqa: E402
@@ -174,12 +174,7 @@ def track_clip(video: Path, out: Path, mp: np.ndarray, vis: np.ndarray, reuse: b
     reference = build_reference_video(video)
     propose_s = time.perf_counter() - start
     keys = [int(k) for k in reference.keyframes.indices]
-    labels = {}
-    for k in keys:
-        frame = mp[min(k, mp.shape[0] - 1)].copy()
-        frame[vis[min(k, vis.shape[0] - 1)] < 0.3] = np.nan  # MediaPipe's own "not visible"
-        labels[k] = frame
-    reference.labels = labels
+    reference.labels = mediapipe_labels(mp, vis, keys)
     save_reference(reference, out / "reference")
     start = time.perf_counter()
     result = track_video(video, reference)

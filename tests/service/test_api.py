@@ -63,8 +63,10 @@ def athlete_and_session(client: TestClient, headers: dict[str, str]) -> tuple[st
     return athlete["id"], practice.json()["id"]
 
 
-def upload_trial(client, headers, clips, athlete_id, reference_id, session_id=None, key=None):  # type: ignore[no-untyped-def]
-    path: Path = clips["folder"] / "trial.mp4"
+def upload_trial(
+    client, headers, clips, athlete_id, reference_id, session_id=None, key=None, path=None
+):  # type: ignore[no-untyped-def]
+    path = path or clips["folder"] / "trial.mp4"
     extra = {"Idempotency-Key": key} if key else {}
     data = {"athlete_id": athlete_id, "reference_id": reference_id}
     if session_id:
@@ -327,12 +329,7 @@ def test_a_trial_whose_header_overstates_its_frames_is_analysed_with_a_warning(
     data = whole.read_bytes()
     cut = clips["folder"].parent / "cut_trial.mp4"
     cut.write_bytes(data[: int(len(data) * 0.93)])
-    with cut.open("rb") as handle:
-        response = client.post(
-            "/v1/trials", headers=coach_headers,
-            data={"athlete_id": athlete_id, "reference_id": reference["id"]},
-            files={"video": ("cut.mp4", handle, "video/mp4")},
-        )  # fmt: skip
+    response = upload_trial(client, coach_headers, clips, athlete_id, reference["id"], path=cut)
     assert response.status_code == 202, response.text
     trial = client.get(f"/v1/trials/{response.json()['trial']['id']}", headers=coach_headers).json()
     assert trial["status"] == "done", trial
@@ -350,12 +347,7 @@ def test_a_trial_without_a_swing_says_so_instead_of_giving_numbers(
     first = next(iter_frames(clips["folder"] / "trial.mp4"))
     still = tmp_path / "still.mp4"
     write_mp4(still, [first] * 45, [i / 30.0 for i in range(45)])
-    with still.open("rb") as handle:
-        response = client.post(
-            "/v1/trials", headers=coach_headers,
-            data={"athlete_id": athlete_id, "reference_id": reference["id"]},
-            files={"video": ("still.mp4", handle, "video/mp4")},
-        )  # fmt: skip
+    response = upload_trial(client, coach_headers, clips, athlete_id, reference["id"], path=still)
     assert response.status_code == 202, response.text
     trial = client.get(f"/v1/trials/{response.json()['trial']['id']}", headers=coach_headers).json()
     assert trial["status"] == "done", trial.get("error")
