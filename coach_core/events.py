@@ -570,8 +570,8 @@ def club_events(
     # Top.
     # The club turns after the hands: from a little before their turn (its error, a tenth of
     # the downswing) to halfway down.
-    lo = int(np.floor(top - max(1.0, 0.1 * (impact - top))))
-    hi = int(np.ceil(top + 0.5 * (impact - top)))
+    lo = int(np.floor(top - max(1.0, 0.1 * downswing)))
+    hi = int(np.ceil(top + 0.5 * downswing))
     lo, hi = max(lo, 0), min(hi, n - 1)
     turning = motion if club is None else club
     backswing = float(np.median(motion[int(address) : int(top) + 1]))
@@ -600,15 +600,11 @@ def club_events(
     # Only a still picture can tell when the club starts: a shaking camera, a waggle or
     # flickering light at address leave the hands' own onset.
     flicker = float(np.percentile(quiet, 80)) - rest
-    if backswing > rest and flicker < clean * (backswing - rest):
+    if backswing > rest and flicker < clean * (backswing - rest) and calm[start] > moving:
+        # Back from the hands' onset, through the club's motion, to the rest it left.
         first = start
-        if calm[first] > moving:
-            while first > earliest and calm[first - 1] > moving:
-                first -= 1
-        else:
-            reach = start + max(1, round(0.3 * (out["top"] - address)))
-            while first < min(reach, n - 1) and calm[first] <= moving:
-                first += 1
+        while first > earliest and calm[first - 1] > moving:
+            first -= 1
         onset = first - 0.5
         # The club head leaves before the hands visibly do, never after them.
         earlier = address - onset
