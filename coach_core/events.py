@@ -542,8 +542,8 @@ def club_events(
     - address: the first frame of the last climb from the rest level (the rest's lowest decile
       plus ``start_share`` of the way to the backswing's median), less half a frame (the
       onset lies between it and the frame before), looked for within a second before the
-      hands' takeaway, when that rest is still: its flicker (80th percentile over the lowest
-      decile) under ``clean`` times the backswing's level;
+      hands' takeaway, when the rest just before it is still: its flicker (80th percentile
+      over the lowest decile) under ``clean`` times the backswing's level;
     - finish: the first frame after the follow-through's peak that is back within
       ``settle_share`` of the way from the final rest level to that peak, less half a frame,
       when the picture stays that still for half a downswing after it.
@@ -593,22 +593,23 @@ def club_events(
     # Address.
     start = round(address)
     earliest = max(start - round(fps), 0)
-    # The rest before the hands' takeaway (the club may already move in its last frame).
-    quiet = motion[earliest : max(start - 1, earliest + 1)]
-    rest = float(np.percentile(quiet, 10))
+    rest = float(np.percentile(motion[earliest : start + 1], 10))
     moving = rest + start_share * (backswing - rest)
-    # Only a still picture can tell when the club starts: a shaking camera, a waggle or
-    # flickering light at address leave the hands' own onset.
-    flicker = float(np.percentile(quiet, 80)) - rest
-    if backswing > rest and flicker < clean * (backswing - rest) and calm[start] > moving:
+    if backswing > rest and calm[start] > moving:
         # Back from the hands' onset, through the club's motion, to the rest it left.
         first = start
         while first > earliest and calm[first - 1] > moving:
             first -= 1
         onset = first - 0.5
+        # Only a still picture can tell when the club starts: a shaking camera, a waggle or
+        # flickering light just before leave the hands' own onset.
+        quiet = motion[max(first - max(3, round(0.5 * downswing)), earliest) : first]
+        at_rest = quiet.size >= 2 and float(np.percentile(quiet, 80)) - rest < clean * (
+            backswing - rest
+        )
         # The club head leaves before the hands visibly do, never after them.
         earlier = address - onset
-        if first > earliest and agree * downswing < earlier < 0.5 * (top - address):
+        if at_rest and first > earliest and agree * downswing < earlier < 0.5 * (top - address):
             out["address"] = float(onset)
     # Finish.
     after = calm[int(impact) :]
@@ -742,6 +743,7 @@ def find_swings(
     min_rise: float = 0.2,
     relative_rise: float = 0.5,
     faster: float = 0.5,
+    relative_speed: float = 0.3,
 ) -> list[Swing]:
     """Every full swing in a clip, in order: waggles, half swings and the relaxing after a
     finish are not swings.
@@ -752,8 +754,10 @@ def find_swings(
     clip's largest such rise, from which the hands come down at least half as far, at least
     ``faster`` times as fast on average as they rose (a 3:1 tempo comes down three times as
     fast; the default leaves room for a top that tracking smears), and rise again into a
-    follow-through. The finish also lifts the hands, but they
-    come down from it slowly, if at all, and stay down.
+    follow-through. Its downswing is at least ``relative_speed`` times as fast on average as
+    the clip's fastest (a slow-motion replay at up to about 3x is still listed; the hands
+    lowered from a finish at the clip's end are not a swing). The finish also lifts the hands,
+    but they come down from it slowly, if at all, and stay down.
 
     Parameters
     ----------
@@ -799,10 +803,13 @@ def find_swings(
     if not by_impact:
         return []
     largest = max(c[2] for c in by_impact.values())
+    fastest = max(c[3] for c in by_impact.values())
+    # Lowering the hands from a held finish, or walking off, is a slow descent from high: a
+    # downswing is at least ``relative_speed`` times as fast as the clip's fastest.
     kept = sorted(
         (start, top, impact, speed)
         for impact, (start, top, rise, speed) in by_impact.items()
-        if rise >= relative_rise * largest
+        if rise >= relative_rise * largest and speed >= relative_speed * fastest
     )
     swings: list[Swing] = []
     for k, (_start, top, impact, speed) in enumerate(kept):

@@ -50,6 +50,17 @@ def test_one_swing_is_one_swing_and_its_finish_is_not_another():
     assert (swing.start, swing.end) == (0, clip.joints.shape[0])
 
 
+def test_hands_lowered_slowly_from_the_finish_at_the_clips_end_are_no_second_swing():
+    clip, _ = swing_clip(finish_angle=-200.0)
+    # After the held finish the golfer lowers the club over a second, and the clip ends.
+    u = np.linspace(0.0, 1.0, 30)[:, None, None]
+    lowered = (1 - u) * clip.joints[-1] + u * clip.joints[0]
+    joints = np.concatenate([clip.joints, lowered])
+    (swing,) = find_swings(joints, 30.0)
+    assert swing.top == pytest.approx(clip.events["top"] * 30.0, abs=1.5)
+    assert swing.end == joints.shape[0]
+
+
 def test_a_clip_without_a_full_swing_says_so():
     clip, _ = swing_clip()
     address = round(clip.events["address"] * 30.0)
