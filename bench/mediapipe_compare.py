@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from coach_core.cli import result_document, write_overlay
-from coach_core.reference import build_reference_video, save_reference, track_video
+from coach_core.reference import Reference, build_reference_video, save_reference, track_video
 from coach_core.skeleton import JOINT_NAMES
 from coach_core.tracking import StageTimes
 
@@ -74,6 +74,20 @@ def mediapipe_labels(
     return labels
 
 
+def mediapipe_reference(
+    video: Path, joints: np.ndarray, visibility: np.ndarray, out: Path
+) -> tuple[Reference, float]:
+    """The clip's key frames proposed and labelled from MediaPipe, saved to ``out/reference``;
+    and the seconds the proposal took."""
+    start = time.perf_counter()
+    reference = build_reference_video(video)
+    seconds = time.perf_counter() - start
+    keys = [int(k) for k in reference.keyframes.indices]
+    reference.labels = mediapipe_labels(joints, visibility, keys)
+    save_reference(reference, out / "reference")
+    return reference, seconds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("video", nargs="?", default=str(DEFAULT_VIDEO))
@@ -92,12 +106,8 @@ def main() -> None:
     )
     mp_visibility = np.asarray(mp["visibility"])
 
-    start = time.perf_counter()
-    reference = build_reference_video(video)
-    reference_seconds = time.perf_counter() - start
+    reference, reference_seconds = mediapipe_reference(video, mp_joints, mp_visibility, out)
     keys = [int(k) for k in reference.keyframes.indices]
-    reference.labels = mediapipe_labels(mp_joints, mp_visibility, keys)
-    save_reference(reference, out / "reference")
 
     rates, result, serial = [], None, StageTimes()
     for _ in range(args.repeats):

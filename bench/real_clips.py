@@ -38,10 +38,10 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from mediapipe_compare import mediapipe_labels, run_mediapipe  # noqa: E402
+from mediapipe_compare import mediapipe_reference, run_mediapipe  # noqa: E402
 
 from coach_core.assess import Motion, assess  # noqa: E402
-from coach_core.cli import result_document  # noqa: E402
+from coach_core.cli import motion_from_document, result_document  # noqa: E402
 from coach_core.errors import CoachError  # noqa: E402
 from coach_core.motion import (  # noqa: E402
     ChangeCounter,
@@ -50,7 +50,7 @@ from coach_core.motion import (  # noqa: E402
     repeated_frames,
 )
 from coach_core.postprocess import fill_gaps  # noqa: E402
-from coach_core.reference import build_reference_video, save_reference, track_video  # noqa: E402
+from coach_core.reference import track_video  # noqa: E402
 from coach_core.video import iter_frames, probe_video  # noqa: E402
 
 DATA = HERE.parent.parent / "shared" / "data"
@@ -170,12 +170,8 @@ def track_clip(video: Path, out: Path, mp: np.ndarray, vis: np.ndarray, reuse: b
         document["club_motion"] = club_motion(counts.grids, joints, size).tolist()
         document["repeated_frames"] = np.flatnonzero(repeated_frames(counts.raw)).tolist()
         return document
-    start = time.perf_counter()
-    reference = build_reference_video(video)
-    propose_s = time.perf_counter() - start
+    reference, propose_s = mediapipe_reference(video, mp, vis, out)
     keys = [int(k) for k in reference.keyframes.indices]
-    reference.labels = mediapipe_labels(mp, vis, keys)
-    save_reference(reference, out / "reference")
     start = time.perf_counter()
     result = track_video(video, reference)
     document = result_document(result)
@@ -198,23 +194,6 @@ def change_counts(video: Path, shifts: list | None = None) -> ChangeCounter:
         shift = (0.0, 0.0) if not shifts or i >= len(shifts) else tuple(shifts[i])
         counter.add(frame, (shift[0] * scale, shift[1] * scale))
     return counter
-
-
-def motion_of(document: dict) -> Motion:
-    times, motion, club = document.get("times"), document.get("motion"), document.get("club_motion")
-    n = len(document["joints"])
-    repeated = np.zeros(n, dtype=bool)
-    repeated[[i for i in document.get("repeated_frames") or [] if i < n]] = True
-    return Motion(
-        joints=np.asarray(document["joints"], dtype=float),
-        fps=float(document["fps"]),
-        confidence=np.asarray(document["confidence"], dtype=float),
-        keyframe=np.asarray(document["keyframe"], dtype=np.intp),
-        times=None if times is None else np.asarray(times, dtype=float),
-        motion=None if motion is None else np.asarray(motion, dtype=float),
-        club_motion=None if club is None else np.asarray(club, dtype=float),
-        repeated=repeated,
-    )
 
 
 def fmt(value: float | None, digits: int = 1) -> str:
@@ -249,7 +228,7 @@ def main() -> None:
         document = None
         try:
             document = track_clip(video, out, mp, vis, args.reuse)
-            tracked = run_assessment(motion_of(document))
+            tracked = run_assessment(motion_from_document(document, video.name))
             tracked.warnings = list(document.get("warnings", [])) + tracked.warnings
             row["keyframes"] = len(document["bench"]["keyframes"])
             row["propose_s"] = document["bench"]["propose_s"]

@@ -777,7 +777,10 @@ def find_swings(
     height = hand_height(j, centre="torso", window=5)
     peaks = [i for i in range(1, n - 1) if height[i] >= height[i - 1] and height[i] > height[i + 1]]
     by_impact: dict[int, tuple[int, int, float, float]] = {}
+    lowest = float(height.min())
     for top in peaks:
+        if height[top] - lowest < min_rise:
+            continue  # jitter at address: no low point lies far enough below it
         # The low points on either side: where the hands stop going down, away from the top.
         low = _trough(height, top, -1)
         rise = float(height[top] - height[low])

@@ -19,12 +19,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .background import shift_image
+from .pace import body_height
 from .skeleton import JOINT_INDEX
 
 FloatArray = NDArray[np.float64]
 Image = NDArray[np.uint8]
-
-_HEAD, _ANKLES = JOINT_INDEX["head"], [JOINT_INDEX["right_ankle"], JOINT_INDEX["left_ankle"]]
 
 
 class ChangeCounter:
@@ -192,7 +191,7 @@ def club_motion(
     if region is None:
         return np.zeros(n)
     x0, x1, y0, y1 = region
-    body = _body_height(joints[:n])
+    body = body_height(joints[:n])
     out = np.zeros(n)
     for k in range(n):
         box = joints[k, _BODY]
@@ -207,12 +206,6 @@ def club_motion(
     return out
 
 
-def _body_height(joints: FloatArray) -> float:
-    return float(
-        np.median(np.linalg.norm(joints[:, _HEAD] - joints[:, _ANKLES].mean(axis=1), axis=1))
-    )
-
-
 def _region(
     joints: FloatArray, size: tuple[int, int], rows: int, cols: int, reach: float
 ) -> tuple[int, int, int, int] | None:
@@ -223,7 +216,7 @@ def _region(
     if points.size == 0:
         return None
     width, height = size
-    body = _body_height(joints)
+    body = body_height(joints)
     low, high = np.percentile(points, 2, axis=0), np.percentile(points, 98, axis=0)
     x0 = int(np.clip((low[0] - reach * body) / width * cols, 0, cols - 1))
     x1 = int(np.clip(np.ceil((high[0] + reach * body) / width * cols), x0 + 1, cols))
