@@ -25,15 +25,24 @@ from .errors import (
     VideoTooLongError,
 )
 from .joint_transfer import apply_homography, fit_affine, fit_homography, transfer_joints
-from .keyframes import KeyFrameSet, association_strength, propose_keyframes
+from .keyframes import (
+    KeyFrameSet,
+    associate,
+    association_strength,
+    cover_keyframes,
+    propose_keyframes,
+)
+from .labelling import Proposal, labelling_order, propose_labels
 from .postprocess import fill_gaps, refine_trajectories
 from .reference import (
     Reference,
+    add_keyframe,
     build_reference,
     build_reference_video,
     labels_document,
     load_reference,
     parse_labels,
+    remove_keyframe,
     save_reference,
     track_frames,
     track_video,
@@ -71,6 +80,7 @@ __all__ = [
     "Match",
     "MatchWeights",
     "NotAVideoError",
+    "Proposal",
     "Reference",
     "Silhouette",
     "SilhouetteDescriptor",
@@ -79,10 +89,13 @@ __all__ = [
     "VideoInfo",
     "VideoTooLargeError",
     "VideoTooLongError",
+    "add_keyframe",
     "apply_homography",
+    "associate",
     "association_strength",
     "build_reference",
     "build_reference_video",
+    "cover_keyframes",
     "eq72_distance",
     "estimate_background",
     "estimate_shift",
@@ -92,6 +105,7 @@ __all__ = [
     "fit_homography",
     "greedy_match",
     "iter_frames",
+    "labelling_order",
     "labels_document",
     "load_reference",
     "match_silhouettes",
@@ -99,7 +113,9 @@ __all__ = [
     "point_costs",
     "probe_video",
     "propose_keyframes",
+    "propose_labels",
     "refine_trajectories",
+    "remove_keyframe",
     "save_reference",
     "shape_context",
     "track_frames",

@@ -310,8 +310,12 @@ def build_parser() -> argparse.ArgumentParser:
     keyframes.add_argument("video")
     keyframes.add_argument("--out", required=True, help="reference folder to write")
     keyframes.add_argument("--background", help="background plate image (optional)")
-    keyframes.add_argument("--max-keyframes", type=int, default=40)
-    keyframes.add_argument("--gamma", type=float, help="similarity threshold (default: automatic)")
+    keyframes.add_argument(
+        "--max-keyframes", type=int, default=12, help="key frames to propose (default: 12)"
+    )
+    keyframes.add_argument(
+        "--gamma", type=float, help="the thesis's similarity threshold instead of a budget"
+    )
     keyframes.add_argument("--max-side", type=int, default=640, help="working resolution")
     keyframes.set_defaults(run=cmd_keyframes)
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -81,12 +80,61 @@ def _nearest(
     return best, best_d
 
 
+def cover_keyframes(
+    coarse: FloatArray,
+    budget: int,
+    *,
+    time_weight: float = 0.5,
+    first: int = 0,
+) -> list[int]:
+    """Choose ``budget`` frames that cover a clip's poses: greedy k-centre (farthest point).
+
+    The thesis's rule (eq. 4.1) fixes the threshold γ and lets the number of key frames follow;
+    a coach has a budget instead. For a fixed number of key frames, the threshold that covers
+    every frame is smallest when each new key frame is the frame farthest from all chosen so far
+    (within twice the optimum; Gonzalez's k-centre bound), so that is how they are picked. Starting
+    from the clip's first usable frame (the address), the extreme poses come next: the top, the
+    finish, then the downswing, where the pose changes fastest.
+
+    Parameters
+    ----------
+    coarse : ndarray of shape (n_frames, n_features)
+        Each usable frame's coarse silhouette descriptor (unit vectors).
+    budget : int
+        Number of frames to choose (all of them when there are fewer).
+    time_weight : float
+        Distance added per clip length of separation in time: a downswing frame that looks like a
+        backswing frame (the impact and the address) still carries other joint positions.
+    first : int
+        Row of ``coarse`` chosen first.
+
+    Returns
+    -------
+    list of int
+        Rows of ``coarse``, ascending.
+    """
+    n = coarse.shape[0]
+    if n == 0 or budget < 1:
+        return []
+    times = np.arange(n, dtype=np.float64) / max(n - 1, 1)
+    chosen = [first]
+    nearest = np.full(n, np.inf)
+    while len(chosen) < min(budget, n):
+        newest = chosen[-1]
+        distance = np.linalg.norm(coarse - coarse[newest], axis=1)
+        distance += time_weight * np.abs(times - times[newest])
+        nearest = np.minimum(nearest, distance)
+        nearest[chosen] = -1.0
+        chosen.append(int(np.argmax(nearest)))
+    return sorted(chosen)
+
+
 def propose_keyframes(
     descriptors: Sequence[SilhouetteDescriptor],
     *,
     gamma: float | None = None,
-    gamma_factor: float = 2.0,
-    max_keyframes: int = 40,
+    max_keyframes: int = 12,
+    time_weight: float = 0.5,
     shortlist: int = 4,
     threshold: float = 0.45,
     weights: MatchWeights = MatchWeights(),
@@ -95,21 +143,24 @@ def propose_keyframes(
 ) -> KeyFrameSet:
     """Propose key frames for a reference clip and associate every frame with one.
 
-    A frame becomes a key frame when no key frame chosen so far is within ``gamma`` of it
-    (eq. 4.1), scanning the clip in time order; then every frame is associated with its nearest
-    key frame. Frames with a silhouette quality under ``min_quality`` never become key frames.
+    By default the key frames are a budget: the ``max_keyframes`` frames that cover the clip's
+    poses best (:func:`cover_keyframes`); γ is then the largest distance of a frame to its key
+    frame, so that every frame is represented (strength 0). With ``gamma`` given, the thesis's own
+    rule (eq. 4.1): scanning the clip in time order, a frame becomes a key frame when no key frame
+    chosen so far is within ``gamma`` of it, up to ``max_keyframes``; frames beyond the bound that
+    are farther than γ stay out of W_K. Frames with a silhouette quality under ``min_quality``
+    never become key frames.
 
     Parameters
     ----------
     descriptors : sequence of SilhouetteDescriptor
         One per frame of the reference clip.
     gamma : float, optional
-        Similarity threshold γ of eq. 4.1. By default ``gamma_factor`` times the median distance
-        between consecutive frames, so that γ follows the clip's own frame-to-frame change.
+        Similarity threshold γ of eq. 4.1.
     max_keyframes : int
-        Upper bound on |K|. With an automatic γ, a clip that would need more gets a γ widened
-        until |K| fits; with ``gamma`` given, frames beyond the bound that are farther than γ
-        stay out of W_K.
+        The budget, or the upper bound on |K| with ``gamma`` given.
+    time_weight : float
+        See :func:`cover_keyframes`.
     shortlist : int
         Key frames kept by the coarse prefilter for the detailed comparison.
     threshold : float
@@ -130,63 +181,86 @@ def propose_keyframes(
             field="descriptors",
         )
     if gamma is None:
-        steps = [
-            match_silhouettes(
-                descriptors[a],
-                descriptors[b],
-                threshold=threshold,
-                weights=weights,
-                alpha_offset=alpha_offset,
-            ).distance
-            for a, b in itertools.pairwise(usable)
-        ]
-        finite = np.asarray([s for s in steps if np.isfinite(s)])
-        gamma = gamma_factor * float(np.median(finite)) if finite.size else 1.0
-        gamma = max(gamma, 1e-6)
-        automatic = True
+        coarse = np.stack([descriptors[i].coarse for i in usable])
+        keys = [usable[r] for r in cover_keyframes(coarse, max_keyframes, time_weight=time_weight)]
     else:
-        automatic = False
+        keys = scan_keyframes(
+            descriptors, usable, gamma, max_keyframes, shortlist, threshold, weights, alpha_offset
+        )
+    return associate(
+        descriptors,
+        keys,
+        gamma,
+        shortlist=shortlist,
+        threshold=threshold,
+        weights=weights,
+        alpha_offset=alpha_offset,
+    )
 
-    def scan(threshold_gamma: float) -> tuple[list[int], bool]:
-        chosen = [usable[0]]
-        for i in usable[1:]:
-            _, d = _nearest(
-                descriptors[i],
-                [descriptors[k] for k in chosen],
-                shortlist,
-                threshold,
-                weights,
-                alpha_offset,
-            )
-            if d > threshold_gamma:
-                if len(chosen) >= max_keyframes:
-                    return chosen, False
-                chosen.append(i)
-        return chosen, True
 
-    keys, complete = scan(gamma)
-    # With the threshold chosen automatically, a clip that needs more key frames than allowed
-    # gets a wider threshold rather than key frames that stop short of its end.
-    for _ in range(12):
-        if complete or not automatic:
-            break
-        gamma *= 1.25
-        keys, complete = scan(gamma)
+def scan_keyframes(
+    descriptors: Sequence[SilhouetteDescriptor],
+    usable: Sequence[int],
+    gamma: float,
+    max_keyframes: int,
+    shortlist: int = 4,
+    threshold: float = 0.45,
+    weights: MatchWeights = MatchWeights(),
+    alpha_offset: float = 0.0,
+) -> list[int]:
+    """The thesis's key frames (eq. 4.1): in time order, each frame farther than ``gamma`` from
+    every key frame so far becomes one, up to ``max_keyframes``."""
+    chosen = [usable[0]]
+    for i in usable[1:]:
+        _, d = _nearest(
+            descriptors[i],
+            [descriptors[k] for k in chosen],
+            shortlist,
+            threshold,
+            weights,
+            alpha_offset,
+        )
+        if d > gamma:
+            if len(chosen) >= max_keyframes:
+                break
+            chosen.append(i)
+    return chosen
+
+
+def associate(
+    descriptors: Sequence[SilhouetteDescriptor],
+    keys: Sequence[int],
+    gamma: float | None = None,
+    *,
+    shortlist: int = 4,
+    threshold: float = 0.45,
+    weights: MatchWeights = MatchWeights(),
+    alpha_offset: float = 0.0,
+) -> KeyFrameSet:
+    """The association map A, strength a and distances of every frame to the key frames ``keys``.
+
+    ``gamma`` None takes the largest distance of a frame to its key frame (every frame in W_K).
+    """
+    n = len(descriptors)
+    keys = sorted({int(k) for k in keys})
     key_descriptors = [descriptors[k] for k in keys]
-    association = np.full(n, -1, dtype=np.intp)
+    nearest = np.full(n, -1, dtype=np.intp)
     distance = np.full(n, np.inf)
     for i in range(n):
         k, d = _nearest(
             descriptors[i], key_descriptors, shortlist, threshold, weights, alpha_offset
         )
-        distance[i] = d
-        if k >= 0 and d < gamma:
-            association[i] = keys[k]
+        if k >= 0:
+            nearest[i], distance[i] = keys[k], d
     for k in keys:
-        association[k], distance[k] = k, 0.0
+        nearest[k], distance[k] = k, 0.0
+    if gamma is None:
+        finite = distance[np.isfinite(distance)]
+        gamma = float(finite.max()) + 1e-9 if finite.size else 1.0
+    association = np.where(distance < gamma, nearest, -1)
     in_w = association >= 0
     return KeyFrameSet(
-        indices=np.asarray(sorted(keys), dtype=np.intp),
+        indices=np.asarray(keys, dtype=np.intp),
         association=association,
         strength=association_strength(in_w),
         distance=distance,

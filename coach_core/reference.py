@@ -25,7 +25,7 @@ from threadpoolctl import threadpool_limits
 
 from .background import abs_diff_max, estimate_background
 from .errors import InvalidInputError, LabelError
-from .keyframes import KeyFrameSet, propose_keyframes
+from .keyframes import KeyFrameSet, association_strength, propose_keyframes
 from .motion import ChangeCounter, athlete_motion, club_motion, repeated_frames
 from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
@@ -351,6 +351,90 @@ def track_video(
     n = result.joints.shape[0]
     times = np.asarray(info.times[:n], dtype=np.float64) if info.variable_rate else None
     return dataclasses.replace(result, times=times, warnings=info.warnings)
+
+
+def add_keyframe(
+    reference: Reference,
+    path: str | os.PathLike[str],
+    frame: int,
+    *,
+    max_side: int | None = 640,
+) -> Reference:
+    """``reference`` with frame ``frame`` of its video ``path`` made a key frame (unlabelled).
+
+    The frame's silhouette is cut against the reference's own background plate, as its other
+    key frames were. Adding a frame that already is a key frame changes nothing.
+
+    Raises
+    ------
+    InvalidInputError
+        When ``frame`` is not a frame of the video, or shows no silhouette.
+    """
+    info = probe_video(path)
+    if not 0 <= frame < info.n_frames:
+        raise InvalidInputError(
+            f"frame {frame} is not in the clip (frames 0 to {info.n_frames - 1})", field="frame"
+        )
+    if frame in reference.descriptors:
+        return reference
+    image = next(iter(iter_frames(path, max_side=max_side, only=[frame])), None)
+    if image is None:
+        raise InvalidInputError(f"frame {frame} does not decode", field="frame")
+    plate = _plate(reference.background, image.shape)
+    assert plate is not None
+    with _one_blas_thread():
+        silhouette = extract_silhouette(image, BackgroundModel(plate))
+    if silhouette.points.shape[0] < 8:
+        raise InvalidInputError(
+            f"frame {frame} shows no athlete against the reference's background", field="frame"
+        )
+    keys = reference.keyframes
+    indices = np.asarray(sorted({*keys.indices.tolist(), frame}), dtype=np.intp)
+    association, distance = keys.association.copy(), keys.distance.copy()
+    association[frame], distance[frame] = frame, 0.0
+    keyframes = dataclasses.replace(
+        keys,
+        indices=indices,
+        association=association,
+        distance=distance,
+        strength=association_strength(association >= 0),
+    )
+    descriptors = {**reference.descriptors, frame: SilhouetteDescriptor.of(silhouette)}
+    return dataclasses.replace(reference, keyframes=keyframes, descriptors=descriptors)
+
+
+def remove_keyframe(reference: Reference, frame: int) -> Reference:
+    """``reference`` without key frame ``frame`` (and its labels).
+
+    Frames it represented keep no association (-1) until the reference is proposed again.
+
+    Raises
+    ------
+    InvalidInputError
+        When ``frame`` is not a key frame, or is the last one.
+    """
+    keys = reference.keyframes
+    if frame not in keys.indices.tolist():
+        raise InvalidInputError(
+            f"frame {frame} is not a key frame (key frames: {keys.indices.tolist()})",
+            field="frame",
+        )
+    if keys.indices.size == 1:
+        raise InvalidInputError("a reference keeps at least one key frame", field="frame")
+    association = np.where(keys.association == frame, -1, keys.association)
+    distance = np.where(keys.association == frame, np.inf, keys.distance)
+    keyframes = dataclasses.replace(
+        keys,
+        indices=keys.indices[keys.indices != frame],
+        association=association,
+        distance=distance,
+        strength=association_strength(association >= 0),
+    )
+    descriptors = {k: d for k, d in reference.descriptors.items() if k != frame}
+    labels = {k: j for k, j in reference.labels.items() if k != frame}
+    return dataclasses.replace(
+        reference, keyframes=keyframes, descriptors=descriptors, labels=labels
+    )
 
 
 # --- labels -------------------------------------------------------------------------------

@@ -21,7 +21,9 @@ from .schemas import (
     CoachIn,
     ComparisonIn,
     JobOut,
+    KeyFrameIn,
     KeyFrameOut,
+    LabelProposalsOut,
     LabelsIn,
     NewCoachOut,
     Problem,
@@ -252,6 +254,57 @@ def put_labels(
     session: SessionDep, coach: CoachDep,
 ) -> Any:  # fmt: skip
     reference, job = services.set_labels(session, coach, reference_id, body.model_dump())
+    _commit_and_enqueue(request, session, job)
+    return {"reference": reference_out(request, reference), "job": job_out(request, job)}
+
+
+@router.get(
+    "/references/{reference_id}/proposals",
+    response_model=LabelProposalsOut,
+    tags=["references"],
+)
+def label_proposals(
+    reference_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
+) -> Any:
+    """Joints proposed for the key frames not labelled yet, tracked from the labelled ones (and
+    from the coach's earlier references of the same motion and frame size), each point with its
+    confidence; ``order`` is the order to show them in. Save a confirmed frame with
+    ``PUT .../labels`` and ask again: every confirmed frame improves the rest."""
+    return services.label_proposals(session, request.app.state.storage, coach, reference_id)
+
+
+@router.post(
+    "/references/{reference_id}/keyframes",
+    status_code=201,
+    response_model=ReferenceOut,
+    tags=["references"],
+)
+def add_keyframe(
+    reference_id: uuid.UUID, body: KeyFrameIn, request: Request, session: SessionDep,
+    coach: CoachDep,
+) -> Any:  # fmt: skip
+    """Make any frame of the reference's video a key frame, to be labelled."""
+    state = request.app.state
+    reference = services.add_keyframe(
+        session, state.storage, state.settings, coach, reference_id, body.frame
+    )
+    session.commit()
+    return reference_out(request, reference)
+
+
+@router.delete(
+    "/references/{reference_id}/keyframes/{frame}",
+    response_model=ReferenceAccepted,
+    tags=["references"],
+)
+def remove_keyframe(
+    reference_id: uuid.UUID, frame: int, request: Request, session: SessionDep, coach: CoachDep
+) -> Any:
+    """Drop a key frame and its labels; the reference is tracked again once every key frame
+    left is labelled."""
+    reference, job = services.remove_keyframe(
+        session, request.app.state.storage, coach, reference_id, frame
+    )
     _commit_and_enqueue(request, session, job)
     return {"reference": reference_out(request, reference), "job": job_out(request, job)}
 

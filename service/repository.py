@@ -159,3 +159,21 @@ def reference_features(session: Session, coach_id: uuid.UUID, motion: str) -> Se
         Reference.top_features.is_not(None),
     )
     return session.execute(statement).all()
+
+
+def labelled_references(
+    session: Session, coach_id: uuid.UUID, motion: str, size: tuple[int, int]
+) -> Sequence[Reference]:
+    """The coach's references of ``motion`` at frame ``size``, newest first."""
+    return session.scalars(
+        select(Reference)
+        .where(
+            Reference.coach_id == coach_id,
+            Reference.motion == motion,
+            Reference.width == size[0],
+            Reference.height == size[1],
+            Reference.folder_key.is_not(None),
+        )
+        .order_by(Reference.created_at.desc())
+        .limit(8)
+    ).all()

@@ -102,6 +102,33 @@ class LabelsIn(BaseModel):
     events: dict[str, float] | None = Field(None, examples=[{"top": 121, "impact": 143}])
 
 
+class KeyFrameIn(BaseModel):
+    frame: int = Field(ge=0, examples=[121], description="Frame of the reference's video.")
+
+
+class ProposedPoint(BaseModel):
+    x: float
+    y: float
+    confidence: float = Field(ge=0, le=1, description="The tracker's trust in the point.")
+
+
+class KeyFrameProposal(BaseModel):
+    source: int = Field(description="The labelled key frame the joints were tracked from.")
+    origin: str = Field(
+        description='"this" reference, or the id of the earlier reference the source is of.'
+    )
+    joints: dict[str, ProposedPoint | None] = Field(
+        description="Joint name to its proposed point (full-resolution pixels), null if hidden."
+    )
+
+
+class LabelProposalsOut(BaseModel):
+    order: list[int] = Field(description="Key frames not labelled yet, in the order to show.")
+    keyframes: dict[str, KeyFrameProposal] = Field(
+        description="Per key frame not labelled yet; empty until one key frame is labelled."
+    )
+
+
 class Accepted(BaseModel):
     job: JobOut | None
 

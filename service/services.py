@@ -10,11 +10,15 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 from sqlalchemy.orm import Session
 
 from coach_core.errors import CoachError, LabelError
+from coach_core.labelling import labelling_order, propose_labels
+from coach_core.reference import add_keyframe as add_keyframe_to
 from coach_core.reference import load_reference, parse_labels, save_reference
+from coach_core.reference import remove_keyframe as remove_keyframe_from
 from coach_core.similarity import (
     classical_mds,
     dissimilarity_matrix,
@@ -23,7 +27,8 @@ from coach_core.similarity import (
     rank_inconsistency,
     vector_dissimilarities,
 )
-from coach_core.video import VideoInfo, probe_video
+from coach_core.skeleton import JOINT_NAMES
+from coach_core.video import VideoInfo, iter_frames, probe_video
 
 from . import repository as repo
 from .errors import BadVideo, Conflict, Forbidden, Invalid, NotFound, TooLarge, UnsupportedMedia
@@ -223,6 +228,136 @@ def set_labels(
     session.flush()
     job = repo.add(session, Job(coach_id=coach.id, kind="track_reference", target_id=reference.id))
     return reference, job
+
+
+def _labelled_frames(reference: Reference) -> dict[str, Any]:
+    return dict(((reference.labels or {}).get("keyframes") or {}).items())
+
+
+def _editable(reference: Reference) -> None:
+    if reference.status not in ("labelling", "ready", "failed") or not reference.keyframes:
+        raise Conflict(
+            f"reference {reference.id} is {reference.status}: its key frames are not proposed yet"
+        )
+
+
+def _after_keyframes_changed(session: Session, coach: Coach, reference: Reference) -> Job | None:
+    """Labelling again while a key frame lacks labels; tracking again once all have them."""
+    labelled = _labelled_frames(reference)
+    if any(str(k) not in labelled for k in reference.keyframes or []):
+        reference.status = "labelling"
+        session.flush()
+        return None
+    reference.status = "tracking"
+    session.flush()
+    return repo.add(session, Job(coach_id=coach.id, kind="track_reference", target_id=reference.id))
+
+
+def add_keyframe(
+    session: Session,
+    storage: LocalStorage,
+    settings: Settings,
+    coach: Coach,
+    reference_id: uuid.UUID,
+    frame: int,
+) -> Reference:
+    """Make ``frame`` of the reference's video a key frame, to be labelled."""
+    reference = get_owned(session, Reference, coach, reference_id, "reference")
+    _editable(reference)
+    if frame in (reference.keyframes or []):
+        return reference
+    folder = storage.path(reference.folder_key)
+    try:
+        model = load_reference(folder, labels={"keyframes": {}})
+        model = add_keyframe_to(
+            model, storage.path(reference.video_key), frame, max_side=settings.working_max_side
+        )
+    except CoachError as error:
+        raise Invalid(error.message, field=error.field) from None
+    image = next(iter_frames(storage.path(reference.video_key), only=[frame]), None)
+    if image is None:
+        raise Invalid(f"frame {frame} does not decode", field="frame")
+    save_reference(model, folder)
+    write_thumbnail(folder, frame, image)
+    reference.keyframes = sorted({*(reference.keyframes or []), frame})
+    _after_keyframes_changed(session, coach, reference)
+    return reference
+
+
+def remove_keyframe(
+    session: Session, storage: LocalStorage, coach: Coach, reference_id: uuid.UUID, frame: int
+) -> tuple[Reference, Job | None]:
+    """Drop key frame ``frame`` and its labels; track again when every other one is labelled."""
+    reference = get_owned(session, Reference, coach, reference_id, "reference")
+    _editable(reference)
+    if frame not in (reference.keyframes or []):
+        raise NotFound(
+            f"frame {frame} is not a key frame of reference {reference_id}", field="frame"
+        )
+    folder = storage.path(reference.folder_key)
+    try:
+        model = remove_keyframe_from(load_reference(folder, labels={"keyframes": {}}), frame)
+    except CoachError as error:
+        raise Invalid(error.message, field=error.field) from None
+    save_reference(model, folder)
+    reference.keyframes = [k for k in reference.keyframes or [] if k != frame]
+    labelled = _labelled_frames(reference)
+    labelled.pop(str(frame), None)
+    reference.labels = {"keyframes": labelled}
+    if reference.events:
+        reference.events = {k: v for k, v in reference.events.items() if v != frame} or None
+    job = _after_keyframes_changed(session, coach, reference)
+    return reference, job
+
+
+def label_proposals(
+    session: Session, storage: LocalStorage, coach: Coach, reference_id: uuid.UUID
+) -> dict[str, Any]:
+    """Joints proposed for every key frame not labelled yet, from the labelled ones and from
+    the coach's earlier references of the same motion filmed at the same size."""
+    reference = get_owned(session, Reference, coach, reference_id, "reference")
+    _editable(reference)
+    labelled = _labelled_frames(reference)
+    model = load_reference(storage.path(reference.folder_key), labels={"keyframes": labelled})
+    earlier: dict[str, Any] = {}
+    for other in repo.labelled_references(
+        session, coach.id, reference.motion, (reference.width or 0, reference.height or 0)
+    ):
+        has_labels = bool((other.labels or {}).get("keyframes"))
+        if other.id != reference.id and has_labels and other.folder_key and len(earlier) < 3:
+            earlier[str(other.id)] = load_reference(
+                storage.path(other.folder_key), labels=other.labels
+            )
+    pending = [k for k in reference.keyframes or [] if str(k) not in labelled]
+    proposals = {}
+    if model.labels or any(m.labels for m in earlier.values()):
+        proposals = propose_labels(model, earlier=earlier)
+    order = labelling_order(proposals, model.labels) if proposals else pending
+    return {
+        "order": order,
+        "keyframes": {
+            str(frame): {
+                "source": proposal.source,
+                "origin": proposal.origin,
+                "joints": {
+                    name: None
+                    if not np.all(np.isfinite(proposal.joints[i]))
+                    else {
+                        "x": round(float(proposal.joints[i][0]), 1),
+                        "y": round(float(proposal.joints[i][1]), 1),
+                        "confidence": round(float(proposal.confidence[i]), 3),
+                    }
+                    for i, name in enumerate(JOINT_NAMES)
+                },
+            }
+            for frame, proposal in sorted(proposals.items())
+        },
+    }
+
+
+def write_thumbnail(folder: Any, frame: int, image: Any) -> None:
+    """The full-resolution picture of key frame ``frame``, for the labelling page."""
+    cv2.imwrite(str(folder / f"keyframe_{frame:05d}.png"), image)
 
 
 def create_trial(

@@ -1,8 +1,10 @@
+import itertools
+
 import numpy as np
 import pytest
 
 from coach_core.errors import InvalidInputError
-from coach_core.keyframes import association_strength, propose_keyframes
+from coach_core.keyframes import association_strength, cover_keyframes, propose_keyframes
 from coach_core.reference import build_reference
 
 from .conftest import Rendered
@@ -79,12 +81,36 @@ def test_bad_parameters_are_named(proposal):
         propose_keyframes(descriptors, max_keyframes=0)
 
 
-def test_an_automatic_gamma_widens_rather_than_stop_short_of_the_clips_end(proposal):
+def test_a_budget_covers_every_phase_of_the_swing(proposal, reference_clip):
     _, descriptors = proposal
-    free = propose_keyframes(descriptors)
-    capped = propose_keyframes(descriptors, max_keyframes=5)
-    assert free.indices.size > 5 and capped.indices.size <= 5
-    assert capped.gamma > free.gamma
-    # Every frame is still represented, the end of the swing included.
-    assert (capped.association >= 0).all()
-    assert capped.indices.max() > 0.6 * len(descriptors)
+    keys = propose_keyframes(descriptors, max_keyframes=8)
+    assert keys.indices.size == 8
+    assert keys.indices[0] == 0
+    # Every frame is represented, and every phase of the swing has a key frame of its own.
+    assert (keys.association >= 0).all()
+    events = {k: v * reference_clip.clip.fps for k, v in reference_clip.clip.events.items()}
+    for start, end in (("address", "top"), ("top", "impact"), ("impact", "finish")):
+        inside = (keys.indices > events[start]) & (keys.indices <= events[end])
+        assert inside.any(), (start, end)
+
+
+def test_cover_keyframes_picks_the_extremes_of_a_line():
+    # Poses along a line: the farthest from the first is the other end, then the middle.
+    points = np.column_stack([np.linspace(0.0, 1.0, 11), np.zeros(11)])
+    assert cover_keyframes(points, 3, time_weight=0.0) == [0, 5, 10]
+    assert cover_keyframes(points, 1) == [0]
+    assert cover_keyframes(points, 50, time_weight=0.0) == list(range(11))
+
+
+def _radius(points: np.ndarray, chosen: list[int]) -> float:
+    distance = np.linalg.norm(points[:, None] - points[chosen][None], axis=2)
+    return float(distance.min(axis=1).max())
+
+
+def test_cover_keyframes_is_within_twice_the_best_covering_radius():
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        points = rng.normal(size=(9, 3))
+        chosen = cover_keyframes(points, 3, time_weight=0.0)
+        best = min(_radius(points, list(c)) for c in itertools.combinations(range(9), 3))
+        assert _radius(points, chosen) <= 2.0 * best + 1e-12

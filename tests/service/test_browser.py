@@ -151,3 +151,152 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
             browser.close()
     finally:
         stop(process)
+
+
+def touch_drag(page: Any, start: tuple[float, float], end: tuple[float, float]) -> None:
+    """One finger from ``start`` to ``end`` (page pixels), as a touch screen sends it."""
+    client = page.context.new_cdp_session(page)
+    client.send("Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": [{"x": start[0], "y": start[1]}]})  # fmt: skip
+    for t in np.linspace(0.2, 1.0, 5):
+        x, y = start[0] + t * (end[0] - start[0]), start[1] + t * (end[1] - start[1])
+        client.send("Input.dispatchTouchEvent", {"type": "touchMove", "touchPoints": [{"x": x, "y": y}]})  # fmt: skip
+    client.send("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
+    # The finger rests longer than a double tap lasts before the next touch.
+    page.wait_for_timeout(400)
+
+
+def pinch(page: Any, centre: tuple[float, float], start: float, end: float) -> None:
+    """Two fingers about ``centre``, from ``start`` to ``end`` pixels apart."""
+    client = page.context.new_cdp_session(page)
+
+    def points(half: float) -> list[dict[str, float]]:
+        return [{"x": centre[0] - half, "y": centre[1], "id": 0},
+                {"x": centre[0] + half, "y": centre[1], "id": 1}]  # fmt: skip
+
+    client.send(
+        "Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": points(start / 2)}
+    )
+    for d in np.linspace(start, end, 6)[1:]:
+        client.send("Input.dispatchTouchEvent", {"type": "touchMove", "touchPoints": points(d / 2)})
+    client.send("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
+
+
+def on_screen(page: Any, point: np.ndarray) -> tuple[float, float]:
+    """Page pixels of image point ``point`` under the page's current zoom and pan."""
+    return tuple(page.evaluate(  # type: ignore[no-any-return]
+        """([x, y]) => { const c = document.getElementById("canvas"), b = c.getBoundingClientRect();
+            const [cx, cy] = toCanvas([x, y]);
+            return [b.left + c.clientLeft + cx * c.clientWidth / c.width,
+                    b.top + c.clientTop + cy * c.clientHeight / c.height]; }""",
+        [float(point[0]), float(point[1])],
+    ))  # fmt: skip
+
+
+def test_a_coach_labels_a_reference_by_touch_on_a_tablet(tmp_path: Path, swing_files):
+    """At 768x1024 with touch only: the first key frame tapped joint by joint (one point
+    corrected by a drag, one placed zoomed in by a pinch), the rest confirmed from the page's
+    proposals or dragged where they are off, until the reference is ready."""
+    from playwright.sync_api import sync_playwright
+
+    ARTIFACTS.mkdir(exist_ok=True)
+    process, base = serve(embedded_env(tmp_path), tmp_path)
+    try:
+        key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
+        headers = {"Authorization": f"Bearer {key}"}
+        with (swing_files["folder"] / "reference.mp4").open("rb") as handle:
+            created = httpx.post(f"{base}/v1/references", headers=headers, data={"name": "model"},
+                                 files={"video": ("r.mp4", handle, "video/mp4")}, timeout=60).json()  # fmt: skip
+        reference_id = created["reference"]["id"]
+        wait_for(lambda: httpx.get(created["job"]["url"], headers=headers).json()["state"] == "done",
+                 120, "key frames")  # fmt: skip
+        truth = swing_files["reference"].joints
+        torso = float(np.median(np.linalg.norm(truth[:, 1] - truth[:, 8], axis=1)))
+        with sync_playwright() as p:
+            browser = launch(p)
+            context = browser.new_context(viewport={"width": 768, "height": 1024}, has_touch=True,
+                                          is_mobile=True, device_scale_factor=2)  # fmt: skip
+            page = context.new_page()
+            page.goto(f"{base}/pages/references/{reference_id}/label")
+            page.fill("#api-key", "not-a-key")
+            page.tap("#use-key")
+            page.wait_for_selector("#status[data-state=error]", timeout=30_000)
+            assert "API key was refused" in page.inner_text("#status")
+            page.fill("#api-key", key)
+            page.tap("#use-key")
+            page.wait_for_selector("body[data-ready=true]", timeout=30_000)
+            # The page fits the tablet's width: nothing to scroll sideways.
+            assert page.evaluate("document.documentElement.scrollWidth") <= 768
+            first = int(page.inner_text("#frame-number"))
+            for j, name in enumerate(JOINT_NAMES):
+                assert name.replace("_", " ") in page.inner_text("#prompt")
+                target = truth[first, j] + (np.array([9.0, 6.0]) if name == "head" else 0.0)
+                if name == "left_wrist":
+                    # Zoomed in by a pinch about the wrist, the tap lands as precisely.
+                    pinch(page, on_screen(page, truth[first, j]), 60, 180)
+                    assert page.evaluate("view.zoom") > 2.0
+                    page.screenshot(path=str(ARTIFACTS / "labelling_zoomed.png"))
+                page.touchscreen.tap(*on_screen(page, target))
+                if name == "left_wrist":
+                    page.tap("#zoom-reset")
+            # The head was tapped off its place: dragged back by touch.
+            page.tap('#joints li[data-joint="head"]')
+            touch_drag(
+                page,
+                on_screen(page, truth[first, 0] + [9.0, 6.0]),
+                on_screen(page, truth[first, 0]),
+            )
+            page.screenshot(path=str(ARTIFACTS / "labelling_tablet_first.png"))
+            page.tap("#confirm")
+            dragged = 0
+            for _ in range(40):
+                page.wait_for_selector("body[data-ready=true]:not([data-busy])", timeout=30_000)
+                if "Every key frame is confirmed" in page.inner_text("#status"):
+                    break
+                frame = int(page.inner_text("#frame-number"))
+                proposal = page.evaluate(f"proposals['{frame}'].joints")
+                for j, name in enumerate(JOINT_NAMES):
+                    point = proposal[name]
+                    if (
+                        point is not None
+                        and np.hypot(
+                            point["x"] - truth[frame, j, 0], point["y"] - truth[frame, j, 1]
+                        )
+                        <= 0.1 * torso
+                    ):
+                        continue
+                    page.tap(f'#joints li[data-joint="{name}"]')
+                    if point is None:
+                        page.touchscreen.tap(*on_screen(page, truth[frame, j]))
+                    else:
+                        touch_drag(
+                            page,
+                            on_screen(page, np.array([point["x"], point["y"]])),
+                            on_screen(page, truth[frame, j]),
+                        )
+                        dragged += 1
+                if dragged and not (ARTIFACTS / "labelling_tablet_proposals.png").exists():
+                    page.screenshot(path=str(ARTIFACTS / "labelling_tablet_proposals.png"))
+                # A finger lifts for longer than a double tap lasts before it taps the button.
+                page.wait_for_timeout(400)
+                page.tap("#confirm")
+                page.wait_for_selector("body[data-ready=true]:not([data-busy])", timeout=30_000)
+            else:
+                raise AssertionError("the page never said every key frame was confirmed")
+            page.screenshot(path=str(ARTIFACTS / "labelling_tablet_done.png"))
+            browser.close()
+        assert dragged > 0
+        wait_for(lambda: httpx.get(f"{base}/v1/references/{reference_id}", headers=headers).json()["status"] == "ready",
+                 120, "the reference to be ready")  # fmt: skip
+        saved = httpx.get(f"{base}/v1/references/{reference_id}", headers=headers).json()
+        labels = saved["labels"]["keyframes"]
+        assert sorted(int(k) for k in labels) == [k["frame"] for k in saved["keyframes"]]
+        for frame, points in labels.items():
+            placed = np.array([points[name] for name in JOINT_NAMES], dtype=float)
+            assert np.all(
+                np.linalg.norm(placed - truth[int(frame)], axis=1) <= 0.1 * torso + 1.5
+            ), frame
+        # The corrected head and the pinched wrist landed where the fingers put them.
+        first_points = np.array([labels[str(first)][n] for n in JOINT_NAMES], dtype=float)
+        assert np.abs(first_points - truth[first]).max() <= 1.5
+    finally:
+        stop(process)

@@ -1,0 +1,249 @@
+"""What a ready reference costs a coach: clicks, with key frames on a budget and labels propagated.
+
+    .venv/bin/python bench/labelling_effort.py [--clips NAME ...] [--budgets 6 8 12 16 24]
+                                               [--no-real]
+
+A script plays the coach on each reference. Key frames are proposed (the default budget); the
+coach labels the first one, then every other key frame is proposed from the labelled ones
+(:func:`coach_core.labelling.propose_labels`) and shown nearest in time to a labelled one
+first. The coach confirms
+a proposed point that lies within 0.1 torso lengths of the truth and places it otherwise; a joint
+the truth has hidden costs a click unless the proposal hides it too. Each confirmed frame
+re-propagates to the rest. Counted: the points placed or moved.
+
+Truth is the renderer's joints on synthetic swings, and MediaPipe's landmarks (visibility 0.3 and
+up; cached by ``bench/real_clips.py``) on the sample clip and on ``../shared/data/real/``.
+
+Also printed:
+- the seconds the key-frame proposal took, per clip and per 10 s of video;
+- no loss for it, on synthetic swings: PCK@0.2 of trials tracked against the coach's budgeted
+  reference and against a fully labelled one (the thesis's automatic gamma, every key frame labelled
+  from the truth), side by side (on real clips, ``bench/real_clips.py --coach`` against
+  ``bench/real_clips.py``);
+- the accuracy each budget gives on the synthetic swings (``--budgets``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from accuracy import TRIALS, scores  # noqa: E402
+from real_clips import DATA, mediapipe_joints  # noqa: E402
+
+from coach_core.errors import LabelError  # noqa: E402
+from coach_core.keyframes import associate, propose_keyframes  # noqa: E402
+from coach_core.labelling import labelling_order, propose_labels  # noqa: E402
+from coach_core.reference import (  # noqa: E402
+    Reference,
+    build_reference,
+    build_reference_video,
+    track_frames,
+)
+from coach_core.shape_matching import match_silhouettes  # noqa: E402
+from coach_core.synthetic import SwingParams, render_clip  # noqa: E402
+from coach_core.video import probe_video  # noqa: E402
+
+TOLERANCE = 0.1
+#: Synthetic references: (name, swing parameters, seed).
+SYNTHETIC = [
+    ("synthetic default", SwingParams(), 1),
+    ("synthetic long top", SwingParams(backswing_s=0.9, downswing_s=0.28), 11),
+    ("synthetic short", SwingParams(backswing_s=0.6, downswing_s=0.22), 21),
+]
+
+
+@dataclasses.dataclass
+class Session:
+    """One coach's labelling of one reference."""
+
+    clicks: int
+    points: int
+    frames: int
+    order: list[int]
+
+
+def torso_length(truth: np.ndarray) -> float:
+    """Median neck-to-pelvis distance of the truth over the clip (pixels)."""
+    lengths = np.linalg.norm(truth[:, 1] - truth[:, 8], axis=1)
+    return float(np.nanmedian(lengths))
+
+
+def corrections(proposed: np.ndarray, truth: np.ndarray, tolerance: float) -> np.ndarray:
+    """Joints (15,) the coach must place or move: a proposal farther than ``tolerance`` from
+    the truth, a proposal where the truth is hidden, or none where the truth is seen."""
+    seen = np.isfinite(truth).all(axis=1)
+    proposed_seen = np.isfinite(proposed).all(axis=1)
+    error = np.linalg.norm(np.where(seen[:, None], truth, 0) - np.nan_to_num(proposed), axis=1)
+    close = seen & proposed_seen & (error <= tolerance)
+    return ~close & (seen | proposed_seen)
+
+
+def play_coach(
+    reference: Reference,
+    truth: np.ndarray,
+    *,
+    tolerance: float = TOLERANCE,
+    earlier: dict[str, Reference] | None = None,
+) -> tuple[Reference, Session]:
+    """Label every key frame of ``reference`` as the coach would; ``truth`` per clip frame."""
+    keys = [int(k) for k in reference.keyframes.indices]
+    limit = tolerance * torso_length(truth)
+    labelled = dataclasses.replace(reference, labels={})
+    clicks, order = 0, []
+    while len(labelled.labels) < len(keys):
+        try:
+            proposals = propose_labels(labelled, earlier=earlier)
+        except LabelError:  # nothing labelled yet, or only frames with every joint hidden
+            frame = next(k for k in keys if k not in labelled.labels)
+            proposed = np.full_like(truth[frame], np.nan)
+        else:
+            frame = labelling_order(proposals, labelled.labels)[0]
+            proposed = proposals[frame].joints
+        target = truth[frame]
+        wrong = corrections(proposed, target, limit)
+        clicks += int(wrong.sum())
+        confirmed = proposed.copy()
+        confirmed[wrong] = target[wrong]
+        labelled.labels = {**labelled.labels, frame: confirmed}
+        order.append(frame)
+    points = int(sum(np.isfinite(truth[k]).all(axis=1).sum() for k in keys))
+    return labelled, Session(clicks, points, len(keys), order)
+
+
+def thesis_keyframes(descriptors: list[Any], factor: float = 2.0) -> list[int]:
+    """The full proposal of eq. 4.1: γ twice the median distance between consecutive frames."""
+    steps = [
+        match_silhouettes(a, b, threshold=0.45).distance
+        for a, b in itertools.pairwise(descriptors)
+        if a.silhouette.quality >= 0.2 and b.silhouette.quality >= 0.2
+    ]
+    gamma = factor * float(np.median([s for s in steps if np.isfinite(s)]))
+    return [int(k) for k in propose_keyframes(descriptors, gamma=gamma, max_keyframes=40).indices]
+
+
+def with_keyframes(reference: Reference, descriptors: list[Any], keys: list[int]) -> Reference:
+    return dataclasses.replace(
+        reference,
+        keyframes=associate(descriptors, keys),
+        descriptors={k: descriptors[k] for k in keys},
+        labels={},
+    )
+
+
+def track_pck(reference: Reference, trials: list[tuple[Any, list[np.ndarray]]]) -> list[float]:
+    out = []
+    for clip, frames in trials:
+        result = track_frames(
+            reference, frames, fps=clip.fps, size=clip.size, background=clip.background
+        )
+        out.append(100 * float(scores(result.joints, clip.joints)["pck20"]))
+    return out
+
+
+def synthetic(budgets: list[int]) -> list[int]:
+    clicks = []
+    trials = []
+    for _, tempo, seed in TRIALS:
+        swing = SwingParams(backswing_s=0.75 * tempo, downswing_s=0.25 * tempo)
+        clip, frames = render_clip("golf", swing=swing, noise=2.0, shake_px=0.5, seed=seed)
+        trials.append((clip, list(frames)))
+    print("\n== synthetic swings (truth: the renderer's joints) ==")
+    print(
+        f"{'reference':<20} {'key':>4} {'clicks':>7} {'of':>5}   PCK@0.2 of the trials: "
+        "coach's budgeted reference | fully labelled (thesis gamma)"
+    )
+    curve: dict[int, list[float]] = {b: [] for b in budgets}
+    for name, swing, seed in SYNTHETIC:
+        clip, stream = render_clip("golf", swing=swing, noise=2.0, seed=seed)
+        frames = list(stream)
+        reference, descriptors = build_reference(frames, fps=clip.fps, background=clip.background)
+        coached, session = play_coach(reference, clip.joints)
+        clicks.append(session.clicks)
+        full = with_keyframes(reference, descriptors, thesis_keyframes(descriptors))
+        full.labels = {int(k): clip.joints[int(k)] for k in full.keyframes.indices}
+        ours, theirs = track_pck(coached, trials), track_pck(full, trials)
+        print(
+            f"{name:<20} {session.frames:>4} {session.clicks:>7} {session.points:>5}   "
+            f"{' '.join(f'{v:5.1f}' for v in ours)} | {' '.join(f'{v:5.1f}' for v in theirs)}"
+            f"  ({len(full.keyframes.indices)} key frames)   change "
+            f"{statistics.mean(ours) - statistics.mean(theirs):+.1f}",
+            flush=True,
+        )
+        for budget in budgets:
+            keys = propose_keyframes(descriptors, max_keyframes=budget).indices.tolist()
+            budgeted = with_keyframes(reference, descriptors, keys)
+            budgeted.labels = {k: clip.joints[k] for k in keys}
+            curve[budget].append(statistics.mean(track_pck(budgeted, trials)))
+    if budgets:
+        print("\naccuracy per budget (PCK@0.2, mean of the trials and references; truth labels):")
+        for budget in budgets:
+            print(f"  {budget:>3} key frames: {statistics.mean(curve[budget]):5.1f}%")
+    return clicks
+
+
+def real(clips: list[Path], out_root: Path) -> list[int]:
+    print("\n== real clips (truth: MediaPipe's landmarks, visibility >= 0.3) ==")
+    print(f"{'clip':<34} {'key':>4} {'clicks':>7} {'of':>5} {'propose':>8} {'per 10 s':>9}")
+    clicks = []
+    for video in clips:
+        mp, visibility = mediapipe_joints(video, out_root / video.stem / "mediapipe.json")
+        truth = mp.copy()
+        truth[visibility < 0.3] = np.nan
+        start = time.perf_counter()
+        reference = build_reference_video(video)
+        seconds = time.perf_counter() - start
+        info = probe_video(video)
+        duration = info.n_frames / info.fps
+        n = min(truth.shape[0], reference.keyframes.association.size)
+        padded = np.full((reference.keyframes.association.size, 15, 2), np.nan)
+        padded[:n] = truth[:n]
+        _, session = play_coach(reference, padded)
+        clicks.append(session.clicks)
+        print(
+            f"{video.name:<34} {session.frames:>4} {session.clicks:>7} {session.points:>5} "
+            f"{seconds:7.1f}s {10 * seconds / duration:8.1f}s",
+            flush=True,
+        )
+    return clicks
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--data", default=str(DATA / "real"))
+    parser.add_argument("--sample", default=str(DATA / "golf_swing_dtl_30fps.mp4"))
+    parser.add_argument("--clips", nargs="*", help="only these real clips")
+    parser.add_argument("--budgets", nargs="*", type=int, default=[4, 6, 8, 12, 16, 24])
+    parser.add_argument("--no-real", action="store_true", help="synthetic swings only")
+    parser.add_argument("--out", default=str(HERE / "out" / "real"))
+    args = parser.parse_args()
+    clicks = synthetic(args.budgets)
+    if not args.no_real:
+        data = Path(args.data)
+        names = json.loads((data / "labels.json").read_text())["clips"]
+        videos = [data / name for name in names]
+        if Path(args.sample).exists():
+            videos.append(Path(args.sample))
+        if args.clips:
+            videos = [v for v in videos if v.name in args.clips or v.stem in args.clips]
+        clicks += real(videos, Path(args.out))
+    print(
+        f"\nclicks to a ready reference: median {statistics.median(clicks):.0f} over "
+        f"{len(clicks)} references (target at most 60), worst {max(clicks)}"
+    )
+
+
+if __name__ == "__main__":
+    main()
