@@ -14,20 +14,20 @@ re-propagates to the rest. Counted: the points placed or moved.
 Truth is the renderer's joints on synthetic swings, and MediaPipe's landmarks (visibility 0.3 and
 up; cached by ``bench/real_clips.py``) on the sample clip and on ``../shared/data/real/``.
 
+The key frames are the default proposal (the thesis's rule), or ``--budget N`` of them.
 Also printed:
 - the seconds the key-frame proposal took, per clip and per 10 s of video;
-- no loss for it, on synthetic swings: PCK@0.2 of trials tracked against the coach's budgeted
-  reference and against a fully labelled one (the thesis's automatic gamma, every key frame labelled
-  from the truth), side by side (on real clips, ``bench/real_clips.py --coach`` against
-  ``bench/real_clips.py``);
-- the accuracy each budget gives on the synthetic swings (``--budgets``).
+- no loss for it, on synthetic swings: PCK@0.2 of trials tracked against the coach's reference
+  and against the same key frames labelled from the truth, side by side;
+- per budget (``--budgets``): the accuracy and the clicks on the synthetic swings; with
+  ``--real-curve``, on the real clips: agreement with MediaPipe (every key frame labelled from
+  it) and clicks, beside the default proposal.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import itertools
 import json
 import statistics
 import sys
@@ -41,7 +41,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from accuracy import TRIALS, scores  # noqa: E402
-from real_clips import DATA, mediapipe_joints  # noqa: E402
+from mediapipe_compare import mediapipe_labels  # noqa: E402
+from real_clips import DATA, agreement, mediapipe_joints  # noqa: E402
 
 from coach_core.errors import LabelError  # noqa: E402
 from coach_core.keyframes import associate, propose_keyframes  # noqa: E402
@@ -51,10 +52,10 @@ from coach_core.reference import (  # noqa: E402
     build_reference,
     build_reference_video,
     track_frames,
+    track_video,
 )
-from coach_core.shape_matching import match_silhouettes  # noqa: E402
 from coach_core.synthetic import SwingParams, render_clip  # noqa: E402
-from coach_core.video import probe_video  # noqa: E402
+from coach_core.video import iter_frames, probe_video, working_scale  # noqa: E402
 
 TOLERANCE = 0.1
 #: Synthetic references: (name, swing parameters, seed).
@@ -123,17 +124,6 @@ def play_coach(
     return labelled, Session(clicks, points, len(keys), order)
 
 
-def thesis_keyframes(descriptors: list[Any], factor: float = 2.0) -> list[int]:
-    """The full proposal of eq. 4.1: γ twice the median distance between consecutive frames."""
-    steps = [
-        match_silhouettes(a, b, threshold=0.45).distance
-        for a, b in itertools.pairwise(descriptors)
-        if a.silhouette.quality >= 0.2 and b.silhouette.quality >= 0.2
-    ]
-    gamma = factor * float(np.median([s for s in steps if np.isfinite(s)]))
-    return [int(k) for k in propose_keyframes(descriptors, gamma=gamma, max_keyframes=40).indices]
-
-
 def with_keyframes(reference: Reference, descriptors: list[Any], keys: list[int]) -> Reference:
     return dataclasses.replace(
         reference,
@@ -153,7 +143,7 @@ def track_pck(reference: Reference, trials: list[tuple[Any, list[np.ndarray]]]) 
     return out
 
 
-def synthetic(budgets: list[int]) -> list[int]:
+def synthetic(budgets: list[int], budget: int | None) -> list[int]:
     clicks = []
     trials = []
     for _, tempo, seed in TRIALS:
@@ -162,39 +152,44 @@ def synthetic(budgets: list[int]) -> list[int]:
         trials.append((clip, list(frames)))
     print("\n== synthetic swings (truth: the renderer's joints) ==")
     print(
-        f"{'reference':<20} {'key':>4} {'clicks':>7} {'of':>5}   PCK@0.2 of the trials: "
-        "coach's budgeted reference | fully labelled (thesis gamma)"
+        f"{'reference':<20} {'key':>4} {'clicks':>7} {'of':>5}   PCK@0.2 of the three trials: "
+        "the coach's labels | the truth's, same key frames"
     )
-    curve: dict[int, list[float]] = {b: [] for b in budgets}
+    curve: dict[int, list[tuple[float, int]]] = {b: [] for b in budgets}
     for name, swing, seed in SYNTHETIC:
         clip, stream = render_clip("golf", swing=swing, noise=2.0, seed=seed)
         frames = list(stream)
-        reference, descriptors = build_reference(frames, fps=clip.fps, background=clip.background)
+        reference, descriptors = build_reference(
+            frames, fps=clip.fps, background=clip.background, budget=budget
+        )
         coached, session = play_coach(reference, clip.joints)
         clicks.append(session.clicks)
-        full = with_keyframes(reference, descriptors, thesis_keyframes(descriptors))
-        full.labels = {int(k): clip.joints[int(k)] for k in full.keyframes.indices}
-        ours, theirs = track_pck(coached, trials), track_pck(full, trials)
+        exact = dataclasses.replace(
+            reference, labels={int(k): clip.joints[int(k)] for k in reference.keyframes.indices}
+        )
+        ours, theirs = track_pck(coached, trials), track_pck(exact, trials)
         print(
             f"{name:<20} {session.frames:>4} {session.clicks:>7} {session.points:>5}   "
             f"{' '.join(f'{v:5.1f}' for v in ours)} | {' '.join(f'{v:5.1f}' for v in theirs)}"
-            f"  ({len(full.keyframes.indices)} key frames)   change "
-            f"{statistics.mean(ours) - statistics.mean(theirs):+.1f}",
+            f"   change {statistics.mean(ours) - statistics.mean(theirs):+.1f}",
             flush=True,
         )
-        for budget in budgets:
-            keys = propose_keyframes(descriptors, max_keyframes=budget).indices.tolist()
+        for size in budgets:
+            keys = propose_keyframes(descriptors, budget=size).indices.tolist()
             budgeted = with_keyframes(reference, descriptors, keys)
+            _, played = play_coach(budgeted, clip.joints)
             budgeted.labels = {k: clip.joints[k] for k in keys}
-            curve[budget].append(statistics.mean(track_pck(budgeted, trials)))
+            curve[size].append((statistics.mean(track_pck(budgeted, trials)), played.clicks))
     if budgets:
-        print("\naccuracy per budget (PCK@0.2, mean of the trials and references; truth labels):")
-        for budget in budgets:
-            print(f"  {budget:>3} key frames: {statistics.mean(curve[budget]):5.1f}%")
+        print("\nper budget (mean PCK@0.2 of the trials, truth labels; median clicks):")
+        for size in budgets:
+            pck = statistics.mean(v for v, _ in curve[size])
+            cost = statistics.median(c for _, c in curve[size])
+            print(f"  {size:>3} key frames: {pck:5.1f}%  {cost:4.0f} clicks")
     return clicks
 
 
-def real(clips: list[Path], out_root: Path) -> list[int]:
+def real(clips: list[Path], out_root: Path, budget: int | None) -> list[int]:
     print("\n== real clips (truth: MediaPipe's landmarks, visibility >= 0.3) ==")
     print(f"{'clip':<34} {'key':>4} {'clicks':>7} {'of':>5} {'propose':>8} {'per 10 s':>9}")
     clicks = []
@@ -203,7 +198,7 @@ def real(clips: list[Path], out_root: Path) -> list[int]:
         truth = mp.copy()
         truth[visibility < 0.3] = np.nan
         start = time.perf_counter()
-        reference = build_reference_video(video)
+        reference = build_reference_video(video, budget=budget)
         seconds = time.perf_counter() - start
         info = probe_video(video)
         duration = info.n_frames / info.fps
@@ -220,6 +215,44 @@ def real(clips: list[Path], out_root: Path) -> list[int]:
     return clicks
 
 
+def real_curve(clips: list[Path], out_root: Path, budgets: list[int]) -> None:
+    """Agreement with MediaPipe (PCK@0.2 off key frames) per budget, every key frame labelled
+    from MediaPipe, beside the thesis's full proposal: what the budget costs in accuracy."""
+    print("\n== accuracy per budget on real clips (agreement with MediaPipe off key frames) ==")
+    print("agreement % / clicks per budget, and for the thesis's full proposal (its key frames)")
+    print(f"{'clip':<34} " + " ".join(f"{b:>10}" for b in budgets) + "     thesis")
+    table: dict[int | str, list[float]] = {b: [] for b in [*budgets, "thesis"]}
+    clicks: dict[int | str, list[int]] = {b: [] for b in [*budgets, "thesis"]}
+    for video in clips:
+        mp, visibility = mediapipe_joints(video, out_root / video.stem / "mediapipe.json")
+        info = probe_video(video)
+        scale = working_scale(info.width, info.height, 640)
+        frames = list(iter_frames(video, max_side=640))
+        base, descriptors = build_reference(frames, fps=info.fps, scale=scale)
+        base.size = (info.width, info.height)
+        row: list[str] = []
+        choices: list[tuple[int | str, list[int]]] = [
+            (b, propose_keyframes(descriptors, budget=b).indices.tolist()) for b in budgets
+        ]
+        choices.append(("thesis", propose_keyframes(descriptors).indices.tolist()))
+        for name, keys in choices:
+            reference = with_keyframes(base, descriptors, keys)
+            reference.labels = mediapipe_labels(mp, visibility, keys)
+            result = track_video(video, reference)
+            value = 100 * agreement(result.joints, mp, keys)
+            truth = mp.copy()
+            truth[visibility < 0.3] = np.nan
+            _, session = play_coach(dataclasses.replace(reference, labels={}), truth)
+            table[name].append(value)
+            clicks[name].append(session.clicks)
+            row.append(f"{value:5.1f}/{session.clicks:<4}")
+        print(f"{video.name:<34} " + " ".join(row) + f" ({len(choices[-1][1])})", flush=True)
+    names: list[int | str] = [*budgets, "thesis"]
+    for label, pick in (("median", statistics.median), ("worst", min)):
+        cells = [f"{pick(table[n]):5.1f}/{statistics.median(clicks[n]):<4.0f}" for n in names]
+        print(f"{label + ' (clicks: median)':<34} " + " ".join(cells))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--data", default=str(DATA / "real"))
@@ -227,18 +260,25 @@ def main() -> None:
     parser.add_argument("--clips", nargs="*", help="only these real clips")
     parser.add_argument("--budgets", nargs="*", type=int, default=[4, 6, 8, 12, 16, 24])
     parser.add_argument("--no-real", action="store_true", help="synthetic swings only")
+    parser.add_argument("--budget", type=int, help="the coach labels budgeted key frames")
+    parser.add_argument(
+        "--real-curve", action="store_true", help="accuracy per budget on the real clips only"
+    )
     parser.add_argument("--out", default=str(HERE / "out" / "real"))
     args = parser.parse_args()
-    clicks = synthetic(args.budgets)
+    data = Path(args.data)
+    names = json.loads((data / "labels.json").read_text())["clips"]
+    videos = [data / name for name in names]
+    if Path(args.sample).exists():
+        videos.append(Path(args.sample))
+    if args.clips:
+        videos = [v for v in videos if v.name in args.clips or v.stem in args.clips]
+    if args.real_curve:
+        real_curve(videos, Path(args.out), args.budgets)
+        return
+    clicks = synthetic(args.budgets, args.budget)
     if not args.no_real:
-        data = Path(args.data)
-        names = json.loads((data / "labels.json").read_text())["clips"]
-        videos = [data / name for name in names]
-        if Path(args.sample).exists():
-            videos.append(Path(args.sample))
-        if args.clips:
-            videos = [v for v in videos if v.name in args.clips or v.stem in args.clips]
-        clicks += real(videos, Path(args.out))
+        clicks += real(videos, Path(args.out), args.budget)
     print(
         f"\nclicks to a ready reference: median {statistics.median(clicks):.0f} over "
         f"{len(clicks)} references (target at most 60), worst {max(clicks)}"

@@ -16,6 +16,7 @@ import numpy as np
 
 from .assess import Motion, assess
 from .errors import CoachError, InvalidInputError
+from .labelling import labelling_order, propose_labels
 from .overlay import draw_skeleton
 from .plots import write_plots
 from .reference import (
@@ -131,6 +132,7 @@ def cmd_keyframes(args: argparse.Namespace) -> int:
         background=_read_image(args.background),
         max_side=args.max_side,
         max_keyframes=args.max_keyframes,
+        budget=args.budget,
         **({"gamma": args.gamma} if args.gamma is not None else {}),
     )
     folder = save_reference(reference, args.out)
@@ -142,6 +144,30 @@ def cmd_keyframes(args: argparse.Namespace) -> int:
     (folder / "labels.template.json").write_text(json.dumps(template, indent=1))
     print(f"{len(wanted)} key frames (gamma {reference.keyframes.gamma:.3f}): {sorted(wanted)}")
     print(f"thumbnails and labels.template.json in {folder}; fill in labels.json there to track")
+    return 0
+
+
+def cmd_propose(args: argparse.Namespace) -> int:
+    folder = Path(args.reference)
+    labels = read_json(args.labels, "labels") if args.labels else None
+    reference = load_reference(folder, labels=labels)
+    proposals = propose_labels(reference)
+    merged = {**reference.labels, **{frame: p.joints for frame, p in proposals.items()}}
+    _write_json(str(folder / "labels.proposed.json"), labels_document(merged), indent=1)
+    print(
+        f"{len(reference.labels)} key frames labelled, {len(proposals)} proposed: "
+        f"{folder / 'labels.proposed.json'} (check it, then save it as labels.json)"
+    )
+    for frame in labelling_order(proposals, reference.labels):
+        proposal = proposals[frame]
+        doubtful = [
+            JOINT_NAMES[j] for j in np.argsort(proposal.confidence) if proposal.confidence[j] < 0.35
+        ]
+        print(
+            f"  key frame {frame}: from {proposal.source}, confidence "
+            f"{float(np.mean(proposal.confidence)):.2f}"
+            + (f"; check {', '.join(doubtful)}" if doubtful else "")
+        )
     return 0
 
 
@@ -311,13 +337,24 @@ def build_parser() -> argparse.ArgumentParser:
     keyframes.add_argument("--out", required=True, help="reference folder to write")
     keyframes.add_argument("--background", help="background plate image (optional)")
     keyframes.add_argument(
-        "--max-keyframes", type=int, default=12, help="key frames to propose (default: 12)"
+        "--max-keyframes", type=int, default=40, help="at most this many key frames (default 40)"
     )
     keyframes.add_argument(
-        "--gamma", type=float, help="the thesis's similarity threshold instead of a budget"
+        "--budget",
+        type=int,
+        help="exactly this many key frames, chosen to cover the poses: fewer to label, at a "
+        "cost in accuracy (bench/labelling_effort.py)",
     )
+    keyframes.add_argument("--gamma", type=float, help="similarity threshold (default: automatic)")
     keyframes.add_argument("--max-side", type=int, default=640, help="working resolution")
     keyframes.set_defaults(run=cmd_keyframes)
+
+    propose = sub.add_parser(
+        "propose", help="propose the joints of a reference's unlabelled key frames"
+    )
+    propose.add_argument("reference", help="reference folder with a partial labels.json")
+    propose.add_argument("--labels", help="labels JSON (default: the folder's labels.json)")
+    propose.set_defaults(run=cmd_propose)
 
     track = sub.add_parser("track", help="track a trial against a labelled reference")
     track.add_argument("video")

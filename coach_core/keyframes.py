@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -132,8 +133,10 @@ def cover_keyframes(
 def propose_keyframes(
     descriptors: Sequence[SilhouetteDescriptor],
     *,
+    budget: int | None = None,
     gamma: float | None = None,
-    max_keyframes: int = 12,
+    gamma_factor: float = 2.0,
+    max_keyframes: int = 40,
     time_weight: float = 0.5,
     shortlist: int = 4,
     threshold: float = 0.45,
@@ -143,22 +146,26 @@ def propose_keyframes(
 ) -> KeyFrameSet:
     """Propose key frames for a reference clip and associate every frame with one.
 
-    By default the key frames are a budget: the ``max_keyframes`` frames that cover the clip's
-    poses best (:func:`cover_keyframes`); γ is then the largest distance of a frame to its key
-    frame, so that every frame is represented (strength 0). With ``gamma`` given, the thesis's own
-    rule (eq. 4.1): scanning the clip in time order, a frame becomes a key frame when no key frame
-    chosen so far is within ``gamma`` of it, up to ``max_keyframes``; frames beyond the bound that
-    are farther than γ stay out of W_K. Frames with a silhouette quality under ``min_quality``
-    never become key frames.
+    By default the thesis's rule (eq. 4.1): scanning the clip in time order, a frame becomes a
+    key frame when no key frame chosen so far is within γ of it. With ``budget``, exactly that
+    many frames that cover the clip's poses best (:func:`cover_keyframes`) instead, γ then being
+    the largest distance of a frame to its key frame (every frame represented). A budget is
+    fewer frames to label, at a cost in accuracy between them that ``bench/labelling_effort.py``
+    measures. Frames with a silhouette quality under ``min_quality`` never become key frames.
 
     Parameters
     ----------
     descriptors : sequence of SilhouetteDescriptor
         One per frame of the reference clip.
+    budget : int, optional
+        Number of key frames to choose by covering, in place of the threshold rule.
     gamma : float, optional
-        Similarity threshold γ of eq. 4.1.
+        Similarity threshold γ of eq. 4.1. By default ``gamma_factor`` times the median distance
+        between consecutive frames, so that γ follows the clip's own frame-to-frame change.
     max_keyframes : int
-        The budget, or the upper bound on |K| with ``gamma`` given.
+        Upper bound on |K| by the threshold rule. With an automatic γ, a clip that would need
+        more gets a γ widened until |K| fits; with ``gamma`` given, frames beyond the bound that
+        are farther than γ stay out of W_K.
     time_weight : float
         See :func:`cover_keyframes`.
     shortlist : int
@@ -171,6 +178,8 @@ def propose_keyframes(
         raise InvalidInputError("descriptors is empty: the clip has no frame", field="descriptors")
     if max_keyframes < 1:
         raise InvalidInputError("max_keyframes must be at least 1", field="max_keyframes")
+    if budget is not None and budget < 1:
+        raise InvalidInputError(f"budget must be at least 1, got {budget}", field="budget")
     if gamma is not None and gamma <= 0:
         raise InvalidInputError(f"gamma must be positive, got {gamma}", field="gamma")
     usable = [i for i, d in enumerate(descriptors) if d.silhouette.quality >= min_quality]
@@ -180,22 +189,40 @@ def propose_keyframes(
             "the background right?",
             field="descriptors",
         )
-    if gamma is None:
+    if budget is not None:
         coarse = np.stack([descriptors[i].coarse for i in usable])
-        keys = [usable[r] for r in cover_keyframes(coarse, max_keyframes, time_weight=time_weight)]
-    else:
-        keys = scan_keyframes(
-            descriptors, usable, gamma, max_keyframes, shortlist, threshold, weights, alpha_offset
-        )
-    return associate(
-        descriptors,
-        keys,
-        gamma,
-        shortlist=shortlist,
-        threshold=threshold,
-        weights=weights,
-        alpha_offset=alpha_offset,
-    )
+        keys = [usable[r] for r in cover_keyframes(coarse, budget, time_weight=time_weight)]
+        return associate(descriptors, keys, None, shortlist=shortlist, threshold=threshold,
+                         weights=weights, alpha_offset=alpha_offset)  # fmt: skip
+    automatic = gamma is None
+    if gamma is None:
+        steps = [
+            match_silhouettes(
+                descriptors[a],
+                descriptors[b],
+                threshold=threshold,
+                weights=weights,
+                alpha_offset=alpha_offset,
+            ).distance
+            for a, b in itertools.pairwise(usable)
+        ]
+        finite = np.asarray([s for s in steps if np.isfinite(s)])
+        gamma = max(gamma_factor * float(np.median(finite)) if finite.size else 1.0, 1e-6)
+
+    def scan(threshold_gamma: float) -> tuple[list[int], bool]:
+        return scan_keyframes(descriptors, usable, threshold_gamma, max_keyframes, shortlist,
+                              threshold, weights, alpha_offset)  # fmt: skip
+
+    keys, complete = scan(gamma)
+    # With the threshold chosen automatically, a clip that needs more key frames than allowed
+    # gets a wider threshold rather than key frames that stop short of its end.
+    for _ in range(12):
+        if complete or not automatic:
+            break
+        gamma *= 1.25
+        keys, complete = scan(gamma)
+    return associate(descriptors, keys, gamma, shortlist=shortlist, threshold=threshold,
+                     weights=weights, alpha_offset=alpha_offset)  # fmt: skip
 
 
 def scan_keyframes(
@@ -207,9 +234,10 @@ def scan_keyframes(
     threshold: float = 0.45,
     weights: MatchWeights = MatchWeights(),
     alpha_offset: float = 0.0,
-) -> list[int]:
+) -> tuple[list[int], bool]:
     """The thesis's key frames (eq. 4.1): in time order, each frame farther than ``gamma`` from
-    every key frame so far becomes one, up to ``max_keyframes``."""
+    every key frame so far becomes one, up to ``max_keyframes``; and whether the scan reached
+    the clip's end within that bound."""
     chosen = [usable[0]]
     for i in usable[1:]:
         _, d = _nearest(
@@ -222,9 +250,9 @@ def scan_keyframes(
         )
         if d > gamma:
             if len(chosen) >= max_keyframes:
-                break
+                return chosen, False
             chosen.append(i)
-    return chosen
+    return chosen, True
 
 
 def associate(

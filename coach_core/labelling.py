@@ -99,11 +99,18 @@ def propose_labels(
         [KeyFrame(i, key.descriptor, key.joints) for i, (_, _, key) in enumerate(sources)],
         shortlist=min(shortlist, len(sources)),
     )
+    # Of this reference's labelled key frames, the nearest in time on either side are always
+    # compared too: a pose next in the swing is often the best source even where the coarse
+    # shortlist misses it (a top that the address outscores, arms up against arms down).
+    own = sorted((frame, i) for i, (origin, frame, _) in enumerate(sources) if origin == "this")
+    times = np.asarray([frame for frame, _ in own], dtype=np.intp)
     out: dict[int, Proposal] = {}
     for frame in (int(k) for k in reference.keyframes.indices):
         if frame in reference.labels or frame not in reference.descriptors:
             continue
-        track = tracker.track(reference.descriptors[frame])
+        at = int(np.searchsorted(times, frame))
+        neighbours = [own[j][1] for j in (at - 1, at) if 0 <= j < len(own)]
+        track = tracker.track(reference.descriptors[frame], also=neighbours)
         if track.keyframe < 0:
             out[frame] = Proposal(np.full((N_JOINTS, 2), np.nan), np.zeros(N_JOINTS), -1, "none")
             continue

@@ -154,15 +154,20 @@ class KeyFrameTracker:
             for k in self.keyframes
         ]
 
-    def track(self, frame: SilhouetteDescriptor) -> FrameTrack:
-        """Joints of one frame from its most similar key frame."""
+    def track(self, frame: SilhouetteDescriptor, also: Iterable[int] = ()) -> FrameTrack:
+        """Joints of one frame from its most similar key frame.
+
+        ``also`` names key frames (by frame number) compared in full besides the coarse
+        shortlist: the neighbours in time of a frame of the reference clip itself.
+        """
         nothing = FrameTrack(np.full((N_JOINTS, 2), np.nan), np.zeros(N_JOINTS), -1, float("inf"))
         if frame.normalised.shape[0] < 8:
             return nothing
         prefilter = np.linalg.norm(self._coarse - frame.coarse, axis=1)
-        order = np.argsort(prefilter, kind="stable")[: self.shortlist]
+        order = np.argsort(prefilter, kind="stable")[: self.shortlist].tolist()
+        order += [self._by_frame[f] for f in also if f in self._by_frame]
         best = None
-        for k in order.tolist():
+        for k in dict.fromkeys(order):
             match = match_silhouettes(
                 self.keyframes[k].descriptor, frame, threshold=self.threshold, weights=self.weights
             )

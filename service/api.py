@@ -122,7 +122,8 @@ def reference_out(request: Request, reference: Reference) -> ReferenceOut:
     return ReferenceOut(
         id=reference.id, name=reference.name, motion=reference.motion, status=reference.status,
         fps=reference.fps, width=reference.width, height=reference.height,
-        n_frames=reference.n_frames, keyframes=frames, events=reference.events,
+        n_frames=reference.n_frames, keyframe_budget=reference.keyframe_budget,
+        keyframes=frames, events=reference.events,
         labels=reference.labels,
         error=reference.error, created_at=reference.created_at,
     )  # fmt: skip
@@ -199,6 +200,9 @@ def create_reference(
     name: Annotated[str, Form(min_length=1, max_length=200)],
     motion: Annotated[str, Form(max_length=40)] = "golf",
     background: Annotated[UploadFile | None, File(description="empty-scene plate")] = None,
+    keyframes: Annotated[int | None, Form(ge=1, le=40, description=(
+        "Propose exactly this many key frames, chosen to cover the poses: fewer to label, "
+        "less accurate between them. Default: the thesis's threshold rule (up to 40)."))] = None,
 ) -> Any:  # fmt: skip
     state = request.app.state
     reference, job = services.create_reference(
@@ -206,6 +210,7 @@ def create_reference(
         video=_chunks(video), video_type=video.content_type,
         background=_chunks(background) if background is not None else None,
         background_type=background.content_type if background is not None else None,
+        keyframe_budget=keyframes,
     )  # fmt: skip
     _commit_and_enqueue(request, session, job)
     return {"reference": reference_out(request, reference), "job": job_out(request, job)}

@@ -29,7 +29,7 @@ from coach_core.video import iter_frames
 
 from . import repository as repo
 from .db import Database
-from .services import FeatureIndex
+from .services import FeatureIndex, write_thumbnail
 from .settings import Settings
 from .storage import LocalStorage
 
@@ -109,17 +109,18 @@ def _propose(
         row = repo.reference(session, reference_id)
         assert row is not None
         video, background_key, folder = row.video_key, row.background_key, row.folder_key
+        budget = row.keyframe_budget
     assert folder is not None
     model = build_reference_video(
         storage.path(video), background=_background(storage, background_key),
-        max_side=settings.working_max_side,
+        max_side=settings.working_max_side, budget=budget,
     )  # fmt: skip
     target = storage.path(folder)
     save_reference(model, target)
     wanted = {int(k) for k in model.keyframes.indices}
     for i, frame in enumerate(iter_frames(storage.path(video))):
         if i in wanted:
-            cv2.imwrite(str(target / f"keyframe_{i:05d}.png"), frame)
+            write_thumbnail(target, i, frame)
     with database.session_scope() as session:
         row = repo.reference(session, reference_id)
         assert row is not None

@@ -92,6 +92,8 @@ class Reference(Timestamped, Base):
     width: Mapped[int | None] = mapped_column(Integer)
     height: Mapped[int | None] = mapped_column(Integer)
     n_frames: Mapped[int | None] = mapped_column(Integer)
+    #: Key frames to propose by covering the poses; None: the thesis's threshold rule.
+    keyframe_budget: Mapped[int | None] = mapped_column(Integer)
     keyframes: Mapped[list[int] | None] = mapped_column(JSON)
     labels: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     events: Mapped[dict[str, float] | None] = mapped_column(JSON)

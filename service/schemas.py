@@ -87,6 +87,9 @@ class ReferenceOut(BaseModel):
     width: int | None
     height: int | None
     n_frames: int | None
+    keyframe_budget: int | None = Field(
+        None, description="Key frames proposed by covering the poses; null: threshold rule."
+    )
     keyframes: list[KeyFrameOut]
     events: dict[str, float] | None
     labels: dict[str, Any] | None = None

@@ -161,6 +161,7 @@ def create_reference(
     video_type: str | None,
     background: Iterable[bytes] | None = None,
     background_type: str | None = None,
+    keyframe_budget: int | None = None,
 ) -> tuple[Reference, Job]:
     reference_id = uuid.uuid4()
     base = f"coaches/{coach.id}/references/{reference_id}"
@@ -179,7 +180,7 @@ def create_reference(
                 id=reference_id, coach_id=coach.id, name=name, motion=motion,
                 video_key=f"{base}/video.mp4", background_key=background_key,
                 folder_key=f"{base}/model", fps=info.fps, width=info.width,
-                height=info.height, n_frames=info.n_frames,
+                height=info.height, n_frames=info.n_frames, keyframe_budget=keyframe_budget,
             ),
         )  # fmt: skip
         job = repo.add(

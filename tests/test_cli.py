@@ -88,3 +88,26 @@ def test_bad_input_exits_2_with_a_message(clips, tmp_path: Path, capsys):
     assert main(["assess", str(joints), "--out", str(taken)]) == 2
     assert "[out]" in capsys.readouterr().err
     assert (taken / "kept.txt").read_text() == "mine"
+
+
+def test_propose_fills_the_unlabelled_key_frames(clips, tmp_path: Path, capsys):
+    folder, reference, _ = clips
+    ref_dir = tmp_path / "ref"
+    assert main(["keyframes", str(folder / "reference.mp4"), "--out", str(ref_dir),
+                 "--budget", "5"]) == 0  # fmt: skip
+    keys = json.loads((ref_dir / "reference.json").read_text())["keyframes"]
+    assert len(keys) == 5
+    names = json.loads((ref_dir / "labels.template.json").read_text())["keyframes"][str(keys[0])]
+    first = {n: [float(v) for v in reference.joints[keys[0]][i]] for i, n in enumerate(names)}
+    (ref_dir / "labels.json").write_text(json.dumps({"keyframes": {str(keys[0]): first}}))
+    assert main(["propose", str(ref_dir)]) == 0
+    proposed = json.loads((ref_dir / "labels.proposed.json").read_text())["keyframes"]
+    assert sorted(int(k) for k in proposed) == keys
+    # The coach's own labels are kept as they are (to the document's 0.01 px).
+    kept = np.array([proposed[str(keys[0])][n] for n in names])
+    np.testing.assert_allclose(kept, np.array([first[n] for n in names]), atol=0.006)
+    assert "1 key frames labelled, 4 proposed" in capsys.readouterr().out
+    # Nothing labelled yet: said, not a traceback.
+    (ref_dir / "labels.json").write_text(json.dumps({"keyframes": {}}))
+    assert main(["propose", str(ref_dir)]) == 2
+    assert "label at least one key frame" in capsys.readouterr().err

@@ -79,11 +79,13 @@ def test_bad_parameters_are_named(proposal):
         propose_keyframes(descriptors, gamma=-1.0)
     with pytest.raises(InvalidInputError, match="max_keyframes"):
         propose_keyframes(descriptors, max_keyframes=0)
+    with pytest.raises(InvalidInputError, match="budget"):
+        propose_keyframes(descriptors, budget=0)
 
 
 def test_a_budget_covers_every_phase_of_the_swing(proposal, reference_clip):
     _, descriptors = proposal
-    keys = propose_keyframes(descriptors, max_keyframes=8)
+    keys = propose_keyframes(descriptors, budget=8)
     assert keys.indices.size == 8
     assert keys.indices[0] == 0
     # Every frame is represented, and every phase of the swing has a key frame of its own.
@@ -114,3 +116,14 @@ def test_cover_keyframes_is_within_twice_the_best_covering_radius():
         chosen = cover_keyframes(points, 3, time_weight=0.0)
         best = min(_radius(points, list(c)) for c in itertools.combinations(range(9), 3))
         assert _radius(points, chosen) <= 2.0 * best + 1e-12
+
+
+def test_an_automatic_gamma_widens_rather_than_stop_short_of_the_clips_end(proposal):
+    _, descriptors = proposal
+    free = propose_keyframes(descriptors)
+    capped = propose_keyframes(descriptors, max_keyframes=5)
+    assert free.indices.size > 5 and capped.indices.size <= 5
+    assert capped.gamma > free.gamma
+    # Every frame is still represented, the end of the swing included.
+    assert (capped.association >= 0).all()
+    assert capped.indices.max() > 0.6 * len(descriptors)

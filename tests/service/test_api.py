@@ -353,3 +353,64 @@ def test_a_trial_without_a_swing_says_so_instead_of_giving_numbers(
     assert trial["status"] == "done", trial.get("error")
     assert trial["results"]["assessment"] is None
     assert "no full swing in this clip" in trial["results"]["assessment_error"]
+
+
+def test_labels_are_proposed_confirmed_and_key_frames_added_or_removed(
+    client: TestClient, coach_headers, clips
+):
+    headers = coach_headers
+    path: Path = clips["folder"] / "reference.mp4"
+    with path.open("rb") as handle:
+        quick = client.post(
+            "/v1/references", headers=headers, data={"name": "quick", "keyframes": "6"},
+            files={"video": ("reference.mp4", handle, "video/mp4")},
+        ).json()  # fmt: skip
+    quick = client.get(f"/v1/references/{quick['reference']['id']}", headers=headers).json()
+    assert quick["keyframe_budget"] == 6 and len(quick["keyframes"]) == 6
+    created = upload_reference(client, headers, clips)
+    url = f"/v1/references/{created['reference']['id']}"
+    reference = client.get(url, headers=headers).json()
+    assert reference["keyframe_budget"] is None
+    frames = [k["frame"] for k in reference["keyframes"]]
+    truth = clips["reference"].joints
+    # Nothing labelled: no proposal yet, the key frames in time order.
+    nothing = client.get(f"{url}/proposals", headers=headers).json()
+    assert nothing == {"order": frames, "keyframes": {}}
+    first = {n: [float(v) for v in truth[frames[0]][i]] for i, n in enumerate(JOINT_NAMES)}
+    client.put(f"{url}/labels", headers=headers, json={"keyframes": {str(frames[0]): first}})
+    proposals = client.get(f"{url}/proposals", headers=headers).json()
+    assert sorted(int(f) for f in proposals["keyframes"]) == frames[1:]
+    assert proposals["order"][0] == frames[1]
+    second = proposals["keyframes"][str(frames[1])]
+    assert second["origin"] == "this" and second["source"] == frames[0]
+    points = np.array([[second["joints"][n]["x"], second["joints"][n]["y"]] for n in JOINT_NAMES])
+    torso = np.linalg.norm(truth[frames[1], 1] - truth[frames[1], 8])
+    # The next key frame in time, proposed from the first: most points need no correction.
+    close = np.linalg.norm(points - truth[frames[1]], axis=1) < 0.1 * torso
+    assert close.sum() >= 10, close
+    # A key frame added anywhere, with its thumbnail; one removed with its labels.
+    new = next(f for f in range(frames[0] + 1, len(truth)) if f not in frames)
+    added = client.post(f"{url}/keyframes", headers=headers, json={"frame": new})
+    assert added.status_code == 201, added.text
+    assert new in [k["frame"] for k in added.json()["keyframes"]]
+    assert client.get(f"{url}/keyframes/{new}/thumbnail", headers=headers).status_code == 200
+    assert str(new) in client.get(f"{url}/proposals", headers=headers).json()["keyframes"]
+    removed = client.delete(f"{url}/keyframes/{frames[0]}", headers=headers)
+    assert removed.status_code == 200, removed.text
+    after = removed.json()["reference"]
+    assert frames[0] not in [k["frame"] for k in after["keyframes"]]
+    assert str(frames[0]) not in after["labels"]["keyframes"]
+    assert after["status"] == "labelling"
+    # Bad requests name the field; nothing stored is lost.
+    outside = client.post(f"{url}/keyframes", headers=headers, json={"frame": 10_000})
+    assert outside.status_code == 422 and outside.json()["field"] == "frame"
+    assert "not in the clip" in outside.json()["detail"]
+    missing = client.delete(f"{url}/keyframes/{frames[0]}", headers=headers)
+    assert missing.status_code == 404 and missing.json()["field"] == "frame"
+    with path.open("rb") as handle:
+        zero = client.post(
+            "/v1/references", headers=headers, data={"name": "none", "keyframes": "0"},
+            files={"video": ("reference.mp4", handle, "video/mp4")},
+        )  # fmt: skip
+    assert zero.status_code == 422 and "keyframes" in zero.json()["field"]
+    assert len(client.get(url, headers=headers).json()["keyframes"]) == len(frames)  # +1 -1

@@ -224,8 +224,14 @@ def test_a_coach_labels_a_reference_by_touch_on_a_tablet(tmp_path: Path, swing_f
             page.fill("#api-key", key)
             page.tap("#use-key")
             page.wait_for_selector("body[data-ready=true]", timeout=30_000)
-            # The page fits the tablet's width: nothing to scroll sideways.
+            # The page fits the tablet: nothing to scroll sideways, and the frame, the joint list
+            # and the confirm button are all in view at once.
             assert page.evaluate("document.documentElement.scrollWidth") <= 768
+            for selector in ("#canvas", "#joints", "#confirm"):
+                box = page.locator(selector).bounding_box()
+                assert box is not None and box["y"] >= 0 and box["y"] + box["height"] <= 1024, (
+                    selector
+                )
             first = int(page.inner_text("#frame-number"))
             for j, name in enumerate(JOINT_NAMES):
                 assert name.replace("_", " ") in page.inner_text("#prompt")
@@ -234,6 +240,9 @@ def test_a_coach_labels_a_reference_by_touch_on_a_tablet(tmp_path: Path, swing_f
                     # Zoomed in by a pinch about the wrist, the tap lands as precisely.
                     pinch(page, on_screen(page, truth[first, j]), 60, 180)
                     assert page.evaluate("view.zoom") > 2.0
+                    # The pinch placed nothing: the wrist is still to be tapped.
+                    assert "left_wrist" not in page.evaluate(f"labels['{first}'] || {{}}")
+                    assert page.inner_text("#status") == ""
                     page.screenshot(path=str(ARTIFACTS / "labelling_zoomed.png"))
                 page.touchscreen.tap(*on_screen(page, target))
                 if name == "left_wrist":
@@ -247,8 +256,8 @@ def test_a_coach_labels_a_reference_by_touch_on_a_tablet(tmp_path: Path, swing_f
             )
             page.screenshot(path=str(ARTIFACTS / "labelling_tablet_first.png"))
             page.tap("#confirm")
-            dragged = 0
-            for _ in range(40):
+            dragged, shot = 0, False
+            for _ in range(60):
                 page.wait_for_selector("body[data-ready=true]:not([data-busy])", timeout=30_000)
                 if "Every key frame is confirmed" in page.inner_text("#status"):
                     break
@@ -264,18 +273,21 @@ def test_a_coach_labels_a_reference_by_touch_on_a_tablet(tmp_path: Path, swing_f
                         <= 0.1 * torso
                     ):
                         continue
+                    page.wait_for_timeout(350)  # a coach's pace: taps apart, not a double tap
                     page.tap(f'#joints li[data-joint="{name}"]')
+                    page.wait_for_function(f"JOINTS[joint] === '{name}'", timeout=5_000)
                     if point is None:
                         page.touchscreen.tap(*on_screen(page, truth[frame, j]))
                     else:
-                        touch_drag(
-                            page,
+                        a, b = (
                             on_screen(page, np.array([point["x"], point["y"]])),
                             on_screen(page, truth[frame, j]),
                         )
+                        touch_drag(page, a, b)
                         dragged += 1
-                if dragged and not (ARTIFACTS / "labelling_tablet_proposals.png").exists():
+                if dragged and not shot:
                     page.screenshot(path=str(ARTIFACTS / "labelling_tablet_proposals.png"))
+                    shot = True
                 # A finger lifts for longer than a double tap lasts before it taps the button.
                 page.wait_for_timeout(400)
                 page.tap("#confirm")
