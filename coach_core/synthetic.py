@@ -446,5 +446,6 @@ def write_clip(path: str | os.PathLike[str], **kwargs: object) -> SyntheticClip:
     """Render a clip straight to an MP4 file (frames are not kept); returns its ground truth."""
     kwargs.setdefault("keep_frames", False)
     clip, frames = render_clip(**kwargs)  # type: ignore[arg-type]
-    write_video(path, frames, clip.fps)
+    # MPEG-4 Part 2, as many phones record, and as the test clips were always written.
+    write_video(path, frames, clip.fps, codec="mp4v")
     return clip

@@ -5,7 +5,9 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -14,6 +16,7 @@ from numpy.typing import NDArray
 from .errors import (
     CorruptVideoError,
     EmptyVideoError,
+    InvalidInputError,
     NotAVideoError,
     VideoTooLargeError,
     VideoTooLongError,
@@ -283,9 +286,55 @@ def iter_frames(
 
 
 def write_video(
+    path: str | os.PathLike[str],
+    frames: Iterator[NDArray[np.uint8]],
+    fps: float,
+    *,
+    codec: str = "h264",
+    crf: int = 23,
+) -> int:
+    """Write BGR frames to an MP4 file; returns the number written.
+
+    ``codec="h264"`` (the default) writes H.264 in yuv420p with the index at the front
+    (``faststart``), which every browser and phone plays and can start before the file has
+    loaded; frames of odd width or height get one black row or column. ``codec="mp4v"`` writes
+    MPEG-4 Part 2 with OpenCV, as many older phones record: browsers do not play it.
+    """
+    if codec == "mp4v":
+        return _write_mp4v(path, frames, fps)
+    if codec != "h264":
+        raise InvalidInputError(f"codec must be 'h264' or 'mp4v', got {codec!r}", field="codec")
+    import av  # PyAV: FFmpeg's libx264, which OpenCV's wheels do not carry
+
+    count = 0
+    container = av.open(str(path), mode="w", options={"movflags": "faststart"})
+    try:
+        stream: Any = None
+        for frame in frames:
+            if stream is None:
+                height, width = frame.shape[:2]
+                stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
+                stream.width, stream.height = width + width % 2, height + height % 2
+                stream.pix_fmt = "yuv420p"
+                stream.options = {"crf": str(crf), "preset": "veryfast"}
+            if frame.shape[0] % 2 or frame.shape[1] % 2:
+                frame = cv2.copyMakeBorder(
+                    frame, 0, frame.shape[0] % 2, 0, frame.shape[1] % 2, cv2.BORDER_CONSTANT
+                )
+            for packet in stream.encode(av.VideoFrame.from_ndarray(frame, format="bgr24")):
+                container.mux(packet)
+            count += 1
+        if stream is not None:
+            for packet in stream.encode():
+                container.mux(packet)
+    finally:
+        container.close()
+    return count
+
+
+def _write_mp4v(
     path: str | os.PathLike[str], frames: Iterator[NDArray[np.uint8]], fps: float
 ) -> int:
-    """Write BGR frames to an MP4 file; returns the number written."""
     writer: cv2.VideoWriter | None = None
     count = 0
     try:

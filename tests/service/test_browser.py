@@ -148,6 +148,23 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
             first = next(t for t in report["trials"] if t["trial_id"] == trial_ids[0])
             assert f"ratio {first['tempo']['ratio']:.2f}:1" in page.inner_text("#tempo")
             page.screenshot(path=str(ARTIFACTS / "trial_page.png"), full_page=True)
+            # On a phone: the page fits its width, and every video decodes and plays.
+            page.set_viewport_size({"width": 390, "height": 844})
+            page.reload()
+            page.wait_for_selector("body[data-ready=true]", timeout=30_000)
+            assert page.evaluate("document.documentElement.scrollWidth") <= 390
+            videos = page.locator("video")
+            assert videos.count() >= 1
+            for k in range(videos.count()):
+                video = videos.nth(k)
+                video.evaluate("v => v.play()")
+                page.wait_for_function(
+                    "v => !v.error && v.readyState >= 2 && v.currentTime > 0.1",
+                    arg=video.element_handle(), timeout=30_000,
+                )  # fmt: skip
+                width = video.evaluate("v => v.videoWidth")
+                assert width > 0 and video.bounding_box()["width"] <= 390
+            page.screenshot(path=str(ARTIFACTS / "trial_page_phone.png"), full_page=True)
             browser.close()
     finally:
         stop(process)
