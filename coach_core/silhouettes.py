@@ -183,6 +183,9 @@ def extract_silhouette(
     areas = stats[1:, cv2.CC_STAT_AREA]
     largest = float(areas.max())
     keep = 1 + np.flatnonzero(areas >= max(0.05 * largest, 20))
+    if keep.size == 0:
+        # Only specks differ from the background (a grey or broken frame of a cut-off clip).
+        return empty
     member = np.zeros(n_blobs, dtype=np.uint8)
     member[keep] = 1
     dominance = largest / float(areas[keep - 1].sum())

@@ -9,6 +9,11 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
+# FFmpeg inside OpenCV prints every decoding complaint of a damaged clip to the terminal; what
+# matters reaches the user as this module's errors and warnings instead. Read when OpenCV first
+# opens a video, so a user's own setting is kept.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray

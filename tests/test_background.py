@@ -79,6 +79,17 @@ def test_a_frame_that_is_the_background_has_no_silhouette(trial_clip: Rendered):
     assert len(silhouette.points) == 0
 
 
+def test_a_frame_with_only_a_speck_has_no_silhouette(trial_clip: Rendered):
+    # A frame that differs from the background by one speck too small to be anyone (as the
+    # broken frames at the end of a cut-off clip do): no silhouette, and no error.
+    model = BackgroundModel(trial_clip.clip.background)
+    frame = trial_clip.clip.background.astype(int)
+    frame[100:105, 100:105] += 50
+    speck = np.clip(frame, 0, 255).astype(np.uint8)
+    silhouette = extract_silhouette(speck, model, stabilise=False)
+    assert silhouette.points.shape == (0, 2) and silhouette.quality == 0.0
+
+
 def test_silhouette_rejects_a_frame_of_another_size(trial_clip: Rendered):
     model = BackgroundModel(trial_clip.clip.background)
     with pytest.raises(InvalidInputError, match="does not match"):

@@ -1,4 +1,5 @@
 import json
+import os
 from pathlib import Path
 
 import cv2
@@ -111,3 +112,33 @@ def test_propose_fills_the_unlabelled_key_frames(clips, tmp_path: Path, capsys):
     (ref_dir / "labels.json").write_text(json.dumps({"keyframes": {}}))
     assert main(["propose", str(ref_dir)]) == 2
     assert "label at least one key frame" in capsys.readouterr().err
+
+
+def test_a_cut_off_clip_gets_a_message_without_ffmpeg_noise(clips, tmp_path: Path):
+    import subprocess
+    import sys
+
+    from coach_core.synthetic import render_clip
+
+    from .conftest import write_mp4
+
+    clip, frames = render_clip("golf", noise=2.0, seed=4)
+    images = list(frames)
+    whole = tmp_path / "whole.mp4"
+    write_mp4(whole, images, [i / clip.fps for i in range(len(images))])
+    cut = tmp_path / "cut.mp4"
+    data = whole.read_bytes()
+    cut.write_bytes(data[: len(data) // 3])
+    environment = {k: v for k, v in os.environ.items() if k != "OPENCV_FFMPEG_LOGLEVEL"}
+    done = subprocess.run(
+        [sys.executable, "-m", "coach_core.cli", "keyframes", str(cut),
+         "--out", str(tmp_path / "r")],
+        capture_output=True, text=True, env=environment, timeout=120,
+    )  # fmt: skip
+    # Either the decodable part is proposed, or a message says why not: never a traceback, and
+    # none of FFmpeg's own complaints about the damaged stream.
+    assert "Traceback" not in done.stderr
+    assert "@ 0x" not in done.stderr and "@ 0x" not in done.stdout, done.stderr
+    assert done.returncode in (0, 2)
+    if done.returncode == 2:
+        assert done.stderr.startswith("coach: error")
