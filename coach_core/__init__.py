@@ -12,55 +12,139 @@ Nothing here reads settings, touches a database or knows about HTTP; every numer
 a documented keyword argument with a default.
 """
 
-from .background import estimate_background, estimate_shift
-from .errors import (
-    CoachError,
-    CorruptVideoError,
-    EmptyVideoError,
-    InvalidInputError,
-    LabelError,
-    NotAVideoError,
-    VideoError,
-    VideoTooLargeError,
-    VideoTooLongError,
-)
-from .joint_transfer import apply_homography, fit_affine, fit_homography, transfer_joints
-from .keyframes import (
-    KeyFrameSet,
-    associate,
-    association_strength,
-    cover_keyframes,
-    propose_keyframes,
-)
-from .labelling import Proposal, labelling_order, propose_labels
-from .postprocess import fill_gaps, refine_trajectories
-from .reference import (
-    Reference,
-    add_keyframe,
-    build_reference,
-    build_reference_video,
-    labels_document,
-    load_reference,
-    parse_labels,
-    remove_keyframe,
-    save_reference,
-    track_frames,
-    track_video,
-)
-from .shape_matching import (
-    Match,
-    MatchWeights,
-    SilhouetteDescriptor,
-    eq72_distance,
-    greedy_match,
-    match_silhouettes,
-    point_costs,
-    shape_context,
-)
-from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
-from .skeleton import JOINT_INDEX, JOINT_NAMES, LIMBS, N_JOINTS, SYMMETRIC_JOINTS
-from .tracking import KeyFrame, KeyFrameTracker, TrackResult
-from .video import VideoInfo, iter_frames, probe_video
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .background import estimate_background, estimate_shift
+    from .errors import (
+        CoachError,
+        CorruptVideoError,
+        EmptyVideoError,
+        InvalidInputError,
+        LabelError,
+        NotAVideoError,
+        VideoError,
+        VideoTooLargeError,
+        VideoTooLongError,
+    )
+    from .joint_transfer import apply_homography, fit_affine, fit_homography, transfer_joints
+    from .keyframes import (
+        KeyFrameSet,
+        associate,
+        association_strength,
+        cover_keyframes,
+        propose_keyframes,
+    )
+    from .labelling import Proposal, labelling_order, propose_labels
+    from .postprocess import fill_gaps, refine_trajectories
+    from .reference import (
+        Reference,
+        add_keyframe,
+        build_reference,
+        build_reference_video,
+        labels_document,
+        load_reference,
+        parse_labels,
+        remove_keyframe,
+        save_reference,
+        track_frames,
+        track_video,
+    )
+    from .shape_matching import (
+        Match,
+        MatchWeights,
+        SilhouetteDescriptor,
+        eq72_distance,
+        greedy_match,
+        match_silhouettes,
+        point_costs,
+        shape_context,
+    )
+    from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
+    from .skeleton import JOINT_INDEX, JOINT_NAMES, LIMBS, N_JOINTS, SYMMETRIC_JOINTS
+    from .tracking import KeyFrame, KeyFrameTracker, TrackResult
+    from .video import VideoInfo, iter_frames, probe_video
+
+# Each public name, by the module that defines it: a module is imported when one of its names is
+# first used, so that a command which needs none of the analysis (``coach --help``) starts at
+# once, and ``from coach_core import x`` still works as ever.
+_MODULES: dict[str, str] = {
+    "estimate_background": "background",
+    "estimate_shift": "background",
+    "CoachError": "errors",
+    "CorruptVideoError": "errors",
+    "EmptyVideoError": "errors",
+    "InvalidInputError": "errors",
+    "LabelError": "errors",
+    "NotAVideoError": "errors",
+    "VideoError": "errors",
+    "VideoTooLargeError": "errors",
+    "VideoTooLongError": "errors",
+    "apply_homography": "joint_transfer",
+    "fit_affine": "joint_transfer",
+    "fit_homography": "joint_transfer",
+    "transfer_joints": "joint_transfer",
+    "KeyFrameSet": "keyframes",
+    "associate": "keyframes",
+    "association_strength": "keyframes",
+    "cover_keyframes": "keyframes",
+    "propose_keyframes": "keyframes",
+    "Proposal": "labelling",
+    "labelling_order": "labelling",
+    "propose_labels": "labelling",
+    "fill_gaps": "postprocess",
+    "refine_trajectories": "postprocess",
+    "Reference": "reference",
+    "add_keyframe": "reference",
+    "build_reference": "reference",
+    "build_reference_video": "reference",
+    "labels_document": "reference",
+    "load_reference": "reference",
+    "parse_labels": "reference",
+    "remove_keyframe": "reference",
+    "save_reference": "reference",
+    "track_frames": "reference",
+    "track_video": "reference",
+    "Match": "shape_matching",
+    "MatchWeights": "shape_matching",
+    "SilhouetteDescriptor": "shape_matching",
+    "eq72_distance": "shape_matching",
+    "greedy_match": "shape_matching",
+    "match_silhouettes": "shape_matching",
+    "point_costs": "shape_matching",
+    "shape_context": "shape_matching",
+    "BackgroundModel": "silhouettes",
+    "Silhouette": "silhouettes",
+    "extract_silhouette": "silhouettes",
+    "JOINT_INDEX": "skeleton",
+    "JOINT_NAMES": "skeleton",
+    "LIMBS": "skeleton",
+    "N_JOINTS": "skeleton",
+    "SYMMETRIC_JOINTS": "skeleton",
+    "KeyFrame": "tracking",
+    "KeyFrameTracker": "tracking",
+    "TrackResult": "tracking",
+    "VideoInfo": "video",
+    "iter_frames": "video",
+    "probe_video": "video",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _MODULES.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_MODULES])
+
 
 __all__ = [
     "JOINT_INDEX",

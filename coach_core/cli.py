@@ -9,29 +9,19 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
 
-from .assess import Motion, assess
 from .errors import CoachError, InvalidInputError
-from .labelling import labelling_order, propose_labels
-from .overlay import draw_skeleton
-from .plots import write_plots
-from .reference import (
-    build_reference,
-    build_reference_video,
-    labels_document,
-    load_reference,
-    save_reference,
-    track_frames,
-    track_video,
-)
 from .skeleton import JOINT_NAMES
-from .synthetic import SwingParams, render_clip
-from .tracking import TrackResult
-from .video import iter_frames, write_video
+
+# The analysis is imported by the commands that run it, so that ``coach --help`` and a mistyped
+# command answer at once (SciPy and the rest take about a second to load).
+if TYPE_CHECKING:
+    from .assess import Motion
+    from .tracking import TrackResult
 
 
 class Progress:
@@ -108,6 +98,9 @@ def result_document(result: TrackResult) -> dict[str, Any]:
 
 
 def write_overlay(video: str, result: TrackResult, out: str) -> int:
+    from .overlay import draw_skeleton
+    from .video import iter_frames, write_video
+
     frames = (
         draw_skeleton(frame, result.joints[i], result.confidence[i])
         for i, frame in enumerate(iter_frames(video))
@@ -127,6 +120,9 @@ def _write_json(path: str, document: Any, indent: int | None = None) -> None:
 
 
 def cmd_keyframes(args: argparse.Namespace) -> int:
+    from .reference import build_reference_video, labels_document, save_reference
+    from .video import iter_frames
+
     reference = build_reference_video(
         args.video,
         background=_read_image(args.background),
@@ -148,6 +144,9 @@ def cmd_keyframes(args: argparse.Namespace) -> int:
 
 
 def cmd_propose(args: argparse.Namespace) -> int:
+    from .labelling import labelling_order, propose_labels
+    from .reference import labels_document, load_reference
+
     folder = Path(args.reference)
     labels = read_json(args.labels, "labels") if args.labels else None
     reference = load_reference(folder, labels=labels)
@@ -172,6 +171,8 @@ def cmd_propose(args: argparse.Namespace) -> int:
 
 
 def cmd_track(args: argparse.Namespace) -> int:
+    from .reference import load_reference, track_video
+
     labels = read_json(args.labels, "labels") if args.labels else None
     reference = load_reference(args.reference, labels=labels)
     result = track_video(
@@ -200,6 +201,11 @@ def cmd_track(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """Synthetic reference and trial: label key frames from the truth, track, score."""
+    from .overlay import draw_skeleton
+    from .reference import build_reference, save_reference, track_frames
+    from .synthetic import SwingParams, render_clip
+    from .video import write_video
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     ref_clip, ref_stream = render_clip("golf", noise=2.0, seed=1)
@@ -243,6 +249,8 @@ def load_motion(path: str | Path) -> Motion:
 
 def motion_from_document(document: Any, path: str | Path) -> Motion:
     """The Motion of a joints document read from ``path`` (named in errors)."""
+    from .assess import Motion
+
     try:
         joints = np.asarray(document["joints"], dtype=float)
         fps = float(document["fps"])
@@ -273,6 +281,9 @@ def _frame_mask(indices: list[int], n_frames: int) -> np.ndarray:
 
 
 def cmd_assess(args: argparse.Namespace) -> int:
+    from .assess import assess
+    from .plots import write_plots
+
     tracked = read_json(args.joints, "joints")
     trial = motion_from_document(tracked, args.joints)
     # What the video's decoding worked around (a header's wrong frame count, say).
