@@ -40,23 +40,26 @@ def signed_in(browser: Any, url: str, key: str, width: int, height: int) -> Any:
     return page
 
 
+def proposed_reference(base: str, folder: Path) -> tuple[str, dict[str, str], str]:
+    """A new coach's key, auth headers, and a reference of ``folder``'s clip whose key frames
+    are proposed, waiting for labels."""
+    key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
+    headers = {"Authorization": f"Bearer {key}"}
+    with (folder / "reference.mp4").open("rb") as handle:
+        created = httpx.post(f"{base}/v1/references", headers=headers, data={"name": "model"},
+                             files={"video": ("r.mp4", handle, "video/mp4")}, timeout=60).json()  # fmt: skip
+    wait_for(lambda: httpx.get(created["job"]["url"], headers=headers).json()["state"] == "done",
+             120, "key frames")  # fmt: skip
+    return key, headers, created["reference"]["id"]
+
+
 def test_label_every_key_frame_in_the_browser(tmp_path: Path, swing_files):
     from playwright.sync_api import sync_playwright
 
     ARTIFACTS.mkdir(exist_ok=True)
     process, base = serve(embedded_env(tmp_path), tmp_path)
     try:
-        key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
-        headers = {"Authorization": f"Bearer {key}"}
-        with (swing_files["folder"] / "reference.mp4").open("rb") as handle:
-            created = httpx.post(f"{base}/v1/references", headers=headers, data={"name": "model"},
-                                 files={"video": ("r.mp4", handle, "video/mp4")}, timeout=60).json()  # fmt: skip
-        reference_id = created["reference"]["id"]
-        wait_for(
-            lambda: httpx.get(created["job"]["url"], headers=headers).json()["state"] == "done",
-            120,
-            "key frames",
-        )
+        key, headers, reference_id = proposed_reference(base, swing_files["folder"])
         frames = [
             k["frame"]
             for k in httpx.get(f"{base}/v1/references/{reference_id}", headers=headers).json()[
@@ -218,14 +221,7 @@ def test_a_coach_labels_a_reference_by_touch_on_a_tablet(tmp_path: Path, swing_f
     ARTIFACTS.mkdir(exist_ok=True)
     process, base = serve(embedded_env(tmp_path), tmp_path)
     try:
-        key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
-        headers = {"Authorization": f"Bearer {key}"}
-        with (swing_files["folder"] / "reference.mp4").open("rb") as handle:
-            created = httpx.post(f"{base}/v1/references", headers=headers, data={"name": "model"},
-                                 files={"video": ("r.mp4", handle, "video/mp4")}, timeout=60).json()  # fmt: skip
-        reference_id = created["reference"]["id"]
-        wait_for(lambda: httpx.get(created["job"]["url"], headers=headers).json()["state"] == "done",
-                 120, "key frames")  # fmt: skip
+        key, headers, reference_id = proposed_reference(base, swing_files["folder"])
         truth = swing_files["reference"].joints
         torso = float(np.median(np.linalg.norm(truth[:, 1] - truth[:, 8], axis=1)))
         with sync_playwright() as p:
