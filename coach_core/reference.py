@@ -353,33 +353,29 @@ def track_video(
     return dataclasses.replace(result, times=times, warnings=info.warnings)
 
 
-def add_keyframe(
-    reference: Reference,
-    path: str | os.PathLike[str],
-    frame: int,
-    *,
-    max_side: int | None = 640,
-) -> Reference:
-    """``reference`` with frame ``frame`` of its video ``path`` made a key frame (unlabelled).
+def add_keyframe(reference: Reference, frame: int, image: Image) -> Reference:
+    """``reference`` with frame ``frame`` made a key frame (unlabelled).
 
-    The frame's silhouette is cut against the reference's own background plate, as its other
-    key frames were. Adding a frame that already is a key frame changes nothing.
+    ``image`` is that frame at full resolution, as decoded; it is brought to the working
+    resolution as :func:`.video.iter_frames` brings every frame, and its silhouette is cut
+    against the reference's own background plate, as its other key frames' were. Adding a
+    frame that already is a key frame changes nothing.
 
     Raises
     ------
     InvalidInputError
-        When ``frame`` is not a frame of the video, or shows no silhouette.
+        When ``frame`` is outside the clip, or shows no silhouette.
     """
-    info = probe_video(path)
-    if not 0 <= frame < info.n_frames:
+    n_frames = reference.keyframes.association.size
+    if not 0 <= frame < n_frames:
         raise InvalidInputError(
-            f"frame {frame} is not in the clip (frames 0 to {info.n_frames - 1})", field="frame"
+            f"frame {frame} is not in the clip (frames 0 to {n_frames - 1})", field="frame"
         )
     if frame in reference.descriptors:
         return reference
-    image = next(iter(iter_frames(path, max_side=max_side, only=[frame])), None)
-    if image is None:
-        raise InvalidInputError(f"frame {frame} does not decode", field="frame")
+    height, width = reference.background.shape[:2]
+    if image.shape[:2] != (height, width):
+        image = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
     plate = _plate(reference.background, image.shape)
     assert plate is not None
     with _one_blas_thread():

@@ -267,17 +267,17 @@ def add_keyframe(
     _editable(reference)
     if frame in (reference.keyframes or []):
         return reference
-    folder = storage.path(reference.folder_key)
-    try:
-        model = load_reference(folder, labels={"keyframes": {}})
-        model = add_keyframe_to(
-            model, storage.path(reference.video_key), frame, max_side=settings.working_max_side
-        )
-    except CoachError as error:
-        raise Invalid(error.message, field=error.field) from None
+    last = (reference.n_frames or 0) - 1
+    if not 0 <= frame <= last:
+        raise Invalid(f"frame {frame} is not in the clip (frames 0 to {last})", field="frame")
     image = next(iter_frames(storage.path(reference.video_key), only=[frame]), None)
     if image is None:
         raise Invalid(f"frame {frame} does not decode", field="frame")
+    folder = storage.path(reference.folder_key)
+    try:
+        model = add_keyframe_to(load_reference(folder, labels={"keyframes": {}}), frame, image)
+    except CoachError as error:
+        raise Invalid(error.message, field=error.field) from None
     save_reference(model, folder)
     write_thumbnail(folder, frame, image)
     reference.keyframes = sorted({*(reference.keyframes or []), frame})
@@ -330,9 +330,10 @@ def label_proposals(
                 storage.path(other.folder_key), labels=other.labels
             )
     pending = [k for k in reference.keyframes or [] if str(k) not in labelled]
-    proposals = {}
-    if model.labels or any(m.labels for m in earlier.values()):
+    try:
         proposals = propose_labels(model, earlier=earlier)
+    except LabelError:  # nothing labelled yet, or only frames with every joint hidden
+        proposals = {}
     order = labelling_order(proposals, model.labels) if proposals else pending
     return {
         "order": order,

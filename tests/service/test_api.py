@@ -376,6 +376,12 @@ def test_labels_are_proposed_confirmed_and_key_frames_added_or_removed(
     # Nothing labelled: no proposal yet, the key frames in time order.
     nothing = client.get(f"{url}/proposals", headers=headers).json()
     assert nothing == {"order": frames, "keyframes": {}}
+    # A frame labelled with every joint hidden gives nothing to propose from: still no proposal.
+    hidden = {"keyframes": {str(frames[0]): {n: None for n in JOINT_NAMES}}}
+    client.put(f"{url}/labels", headers=headers, json=hidden)
+    response = client.get(f"{url}/proposals", headers=headers)
+    assert response.status_code == 200, response.text
+    assert response.json()["keyframes"] == {}
     first = {n: [float(v) for v in truth[frames[0]][i]] for i, n in enumerate(JOINT_NAMES)}
     client.put(f"{url}/labels", headers=headers, json={"keyframes": {str(frames[0]): first}})
     proposals = client.get(f"{url}/proposals", headers=headers).json()
