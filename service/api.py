@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import errno
+import logging
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -10,11 +12,14 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, Response, UploadFile
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
+from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from . import reports, services
 from .errors import NotFound, ServiceError
-from .models import Coach, Job, PracticeSession, Reference, Trial
+from .jobs import hand_over
+from .models import Coach, Job, PracticeSession, Reference, Trial, now
 from .schemas import (
     AthleteIn,
     AthleteOut,
@@ -36,9 +41,11 @@ from .schemas import (
     TrialOut,
 )  # fmt: skip
 
+log = logging.getLogger("virtual_coach.api")
+
 PROBLEMS: dict[int | str, dict[str, Any]] = {
     code: {"model": Problem, "content": {"application/problem+json": {}}}
-    for code in (400, 401, 403, 404, 409, 413, 415, 422)
+    for code in (400, 401, 403, 404, 409, 413, 415, 422, 503)
 }
 
 
@@ -50,6 +57,8 @@ def problem_response(
 
 
 def install_handlers(app: Any) -> None:
+    """Every error the service answers is a problem document (RFC 9457)."""
+
     @app.exception_handler(ServiceError)
     async def _service_error(_: Request, error: ServiceError) -> JSONResponse:
         return problem_response(error.status, error.type, error.title, error.detail, error.field)
@@ -66,6 +75,44 @@ def install_handlers(app: Any) -> None:
         return problem_response(
             422, "/problems/invalid", "Invalid input", str(first.get("msg")), field
         )
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, error: StarletteHTTPException) -> JSONResponse:
+        titles = {404: "No such resource", 405: "Method not allowed", 400: "Bad request"}
+        detail = str(error.detail)
+        if error.status_code == 404 and detail == "Not Found":
+            detail = f"no route {request.url.path}"
+        elif error.status_code == 405:
+            detail = f"{request.method} is not allowed on {request.url.path}"
+        response = problem_response(
+            error.status_code, "about:blank", titles.get(error.status_code, "HTTP error"),
+            detail, None,
+        )  # fmt: skip
+        response.headers.update(error.headers or {})
+        return response
+
+    @app.exception_handler(OperationalError)
+    async def _database_down(_: Request, error: OperationalError) -> JSONResponse:
+        log.error("database unavailable: %s", error.orig)
+        response = problem_response(
+            503, "/problems/unavailable", "Service unavailable",
+            "the database does not answer; nothing was changed, try again shortly", None,
+        )  # fmt: skip
+        response.headers["Retry-After"] = "5"
+        return response
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, error: Exception) -> JSONResponse:
+        if isinstance(error, OSError) and error.errno == errno.ENOSPC:
+            return problem_response(
+                507, "/problems/storage-full", "Insufficient storage",
+                "the service's storage is full; nothing was stored", None,
+            )  # fmt: skip
+        log.error("%s %s failed", request.method, request.url.path, exc_info=error)
+        return problem_response(
+            500, "/problems/internal", "Internal error",
+            "the service failed on this request; it has been logged", None,
+        )  # fmt: skip
 
 
 def get_session(request: Request) -> Iterator[Session]:
@@ -91,12 +138,15 @@ CoachDep = Annotated[Coach, Depends(get_coach)]
 
 
 def _commit_and_enqueue(request: Request, session: Session, job: Job | None) -> None:
-    """Commit the request's work, then hand the job to the workers: a job never runs before
-    the rows and files it needs are durable, and a crash between the two leaves a queued job
-    that the next start (or a retry) picks up."""
+    """Commit the request's work with its job (the job row is the outbox), then hand the job
+    to the workers. A job never runs before the rows and files it needs are durable; a hand-off
+    that fails leaves the job queued and marked undelivered, and the dispatcher's sweep hands
+    it over again (so does the next start)."""
+    if job is not None:
+        job.dispatched_at = now()
     session.commit()
     if job is not None:
-        request.app.state.dispatcher.enqueue(job.id)
+        hand_over(request.app.state.database, request.app.state.dispatcher, job.id)
 
 
 def job_out(request: Request, job: Job | None) -> JobOut | None:
@@ -411,6 +461,15 @@ def similar_to_trial(
 @router.get("/jobs/{job_id}", response_model=JobOut, tags=["jobs"], name="get_job")
 def get_job(job_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep) -> Any:
     return job_out(request, services.get_owned(session, Job, coach, job_id, "job"))
+
+
+@router.post("/jobs/{job_id}/retry", status_code=202, response_model=JobOut, tags=["jobs"])
+def retry_job(job_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep) -> Any:
+    """Run a failed job again (a new job; the failed one stays for the record). Its trial or
+    reference goes back to the state before the job."""
+    job = services.retry_job(session, coach, job_id)
+    _commit_and_enqueue(request, session, job)
+    return job_out(request, job)
 
 
 @router.post("/comparisons", tags=["comparisons"])

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.responses import JSONResponse
+from sqlalchemy import text
 
 from . import repository as repo
 from .api import install_handlers, pages, router
 from .db import Database
-from .jobs import CeleryDispatcher, Dispatcher, InProcessDispatcher
+from .jobs import CeleryDispatcher, Dispatcher, InProcessDispatcher, Sweeper, hand_over
 from .services import FeatureIndex
 from .settings import Settings, get_settings
 from .storage import LocalStorage
@@ -26,15 +29,20 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
             if settings.worker == "celery"
             else InProcessDispatcher(settings)
         )
+        database = app.state.database
         if settings.worker == "inprocess" and dispatcher is None:
-            # Jobs a previous run left queued or running are picked up again.
-            with app.state.database.session_scope() as session:
-                pending = [job.id for job in repo.unfinished_jobs(session)]
+            # The embedded queue died with the previous run: its queued jobs are handed over
+            # again (running ones come back when their lease runs out).
+            with database.session_scope() as session:
+                pending = [job.id for job in repo.unfinished_jobs(session) if job.state == "queued"]
             for job_id in pending:
-                app.state.dispatcher.enqueue(job_id)
+                hand_over(database, app.state.dispatcher, job_id)
+        sweeper = Sweeper(database, app.state.dispatcher, settings)
+        sweeper.start()
         yield
+        sweeper.stop()
         app.state.dispatcher.close()
-        app.state.database.engine.dispose()
+        database.engine.dispose()
 
     app = FastAPI(
         title="Virtual Coach",
@@ -53,6 +61,45 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
 
     @app.get("/health", tags=["health"])
     def health() -> dict[str, str]:
+        """Liveness: the process answers. Readiness is ``/ready``."""
         return {"status": "ok"}
 
+    @app.get("/ready", tags=["health"], responses={503: {"description": "not ready"}})
+    def ready() -> JSONResponse:
+        """Readiness: the database answers, storage is writable, and jobs can be handed to
+        workers that are alive. 503 with what is wrong otherwise."""
+        checks = {
+            "database": _check_database(app.state.database),
+            "storage": _check_storage(app.state.storage),
+            "workers": app.state.dispatcher.check() if hasattr(app.state, "dispatcher") else None,
+        }
+        failing = {name: problem for name, problem in checks.items() if problem}
+        body = {
+            "status": "not ready" if failing else "ready",
+            "checks": {name: problem or "ok" for name, problem in checks.items()},
+        }
+        if failing:
+            return JSONResponse(body, status_code=503, headers={"Retry-After": "5"})
+        return JSONResponse(body)
+
     return app
+
+
+def _check_database(database: Database) -> str | None:
+    try:
+        with database.engine.connect() as connection:
+            connection.execute(text("SELECT 1"))
+    except Exception as error:
+        return f"the database does not answer: {type(error).__name__}"
+    return None
+
+
+def _check_storage(storage: LocalStorage) -> str | None:
+    probe = storage.root / f".ready-{uuid.uuid4().hex}"
+    try:
+        storage.root.mkdir(parents=True, exist_ok=True)
+        probe.write_bytes(b"ok")
+        probe.unlink()
+    except OSError as error:
+        return f"storage is not writable: {error.strerror}"
+    return None

@@ -10,9 +10,13 @@ duplicates.
 from __future__ import annotations
 
 import json
+import logging
+import threading
 import traceback
 import uuid
-from concurrent.futures import Executor, ProcessPoolExecutor
+from collections.abc import Callable
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 import cv2
@@ -33,21 +37,59 @@ from .services import FeatureIndex, write_thumbnail
 from .settings import Settings
 from .storage import LocalStorage
 
+log = logging.getLogger("virtual_coach.jobs")
+
+Progress = Callable[[int, int], None]
+Handler = Callable[["Database", LocalStorage, Settings, uuid.UUID, Progress], None]
+
+
+class _Heartbeat:
+    """While a job runs, its ``updated_at`` is touched every third of the lease, so the
+    dispatcher can tell a slow job from one whose worker died."""
+
+    def __init__(self, database: Database, job_id: uuid.UUID, lease_s: float) -> None:
+        self.database, self.job_id, self.period = database, job_id, lease_s / 3.0
+        self.stopped = threading.Event()
+        self.thread = threading.Thread(target=self._beat, name="job-heartbeat", daemon=True)
+
+    def _beat(self) -> None:
+        while not self.stopped.wait(self.period):
+            try:
+                with self.database.session_scope() as session:
+                    repo.heartbeat(session, self.job_id)
+            except Exception:  # a missed beat is retried; the lease is three beats long
+                log.warning("job %s: heartbeat failed", self.job_id, exc_info=True)
+
+    def __enter__(self) -> _Heartbeat:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.stopped.set()
+        self.thread.join()
+
 
 def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
-    """Run one job to its end; returns its final state. Safe to call again for the same job."""
+    """Run one job to its end; returns its final state. Safe to call again for the same job:
+    a job that another worker holds (its heartbeat is fresh) or that is finished is left alone."""
     settings = Settings(**(settings_values or {}))
     database = Database(settings.database_url)
     storage = LocalStorage(settings.storage_dir)
     identifier = uuid.UUID(job_id)
     try:
         with database.session_scope() as session:
-            if not repo.claim_job(session, identifier):
-                job = repo.job(session, identifier)
-                return job.state if job else "missing"
+            claimed = repo.claim_job(
+                session, identifier, lease_s=settings.job_lease_s,
+                max_attempts=settings.job_max_attempts,
+            )  # fmt: skip
             job = repo.job(session, identifier)
-            assert job is not None
-            kind, target = job.kind, job.target_id
+            if job is None:
+                return "missing"
+            kind, target, attempts = job.kind, job.target_id, job.attempts
+            if not claimed:
+                return job.state
+        handler = HANDLERS.get(kind)
+        log.info("job %s: %s of %s, attempt %d", identifier, kind, target, attempts)
 
         def progress(done: int, total: int) -> None:
             if done % 10 == 0 or done == total:
@@ -55,43 +97,43 @@ def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
                     repo.set_progress(s, identifier, done, total)
 
         try:
-            if kind == "propose_keyframes":
-                _propose(database, storage, settings, target)
-            elif kind == "track_reference":
-                _track_reference(database, storage, settings, target, progress)
-            elif kind == "analyse_trial":
-                _analyse(database, storage, settings, target, progress)
-            else:
-                raise ValueError(f"unknown job kind {kind!r}")
+            with _Heartbeat(database, identifier, settings.job_lease_s):
+                if handler is None:
+                    raise ValueError(f"unknown job kind {kind!r}")
+                handler(database, storage, settings, target, progress)
         except Exception as error:
             message = error.message if isinstance(error, CoachError) else repr(error)
-            _fail(database, identifier, kind, target, message, traceback.format_exc())
+            log.error("job %s failed: %s", identifier, message, exc_info=True)
+            fail_job(database, identifier, message, traceback.format_exc())
             return "failed"
         with database.session_scope() as session:
             job = repo.job(session, identifier)
-            assert job is not None
-            job.state = "done"
-            if job.progress_total == 0:
-                job.progress_total = job.progress_done = 1
+            if job is not None:
+                job.state = "done"
+                if job.progress_total == 0:
+                    job.progress_total = job.progress_done = 1
+        log.info("job %s: done", identifier)
         return "done"
     finally:
         database.engine.dispose()
 
 
-def _fail(
-    database: Database, job_id: uuid.UUID, kind: str, target: uuid.UUID, message: str, trace: str
-) -> None:
+def fail_job(database: Database, job_id: uuid.UUID, message: str, trace: str | None = None) -> None:
+    """The job and its trial or reference end in ``failed`` with ``message``; the traceback,
+    when there is one, is kept on the job for whoever looks into it."""
     with database.session_scope() as session:
         job = repo.job(session, job_id)
-        if job is not None:
-            job.state = "failed"
-            job.error = message
-        if kind == "analyse_trial":
-            trial = repo.trial(session, target)
+        if job is None:
+            return
+        job.state = "failed"
+        job.error = message
+        job.traceback = trace
+        if job.kind == "analyse_trial":
+            trial = repo.trial(session, job.target_id)
             if trial is not None:
                 trial.status, trial.error = "failed", message
         else:
-            reference = repo.reference(session, target)
+            reference = repo.reference(session, job.target_id)
             if reference is not None:
                 reference.status, reference.error = "failed", message
 
@@ -103,8 +145,9 @@ def _background(storage: LocalStorage, key: str | None) -> np.ndarray | None:
 
 
 def _propose(
-    database: Database, storage: LocalStorage, settings: Settings, reference_id: uuid.UUID
-) -> None:
+    database: Database, storage: LocalStorage, settings: Settings, reference_id: uuid.UUID,
+    _progress: Progress,
+) -> None:  # fmt: skip
     with database.session_scope() as session:
         row = repo.reference(session, reference_id)
         assert row is not None
@@ -236,6 +279,13 @@ def _analyse(database, storage, settings, trial_id, progress):
         _write_session_report(database, storage, settings, coach_id, session_id)
 
 
+#: The job kinds and what runs them.
+HANDLERS: dict[str, Handler] = {
+    "propose_keyframes": _propose,
+    "track_reference": _track_reference,
+    "analyse_trial": _analyse,
+}
+
 #: Stored reference features, per worker process, reloaded when a coach's set changes.
 _FEATURES = FeatureIndex()
 
@@ -359,22 +409,66 @@ class Dispatcher:
     def enqueue(self, job_id: uuid.UUID) -> None:
         raise NotImplementedError
 
+    def check(self) -> str | None:
+        """None when jobs can be handed over and run, else what is wrong."""
+        return None
+
     def close(self) -> None:
         pass
 
 
 class InProcessDispatcher(Dispatcher):
-    """The embedded mode: a pool of worker processes beside the API (never its event loop)."""
+    """The embedded mode: a pool of worker processes beside the API (never its event loop).
+
+    A pool whose process died (killed, out of memory) is broken for good in
+    :mod:`concurrent.futures`; it is replaced by a new one, and the jobs it lost are handed to
+    the new pool (the one that was running comes back through its lease)."""
 
     def __init__(self, settings: Settings, executor: Executor | None = None) -> None:
         self.settings_values = settings.model_dump(mode="json")
-        self.executor = executor or ProcessPoolExecutor(max_workers=settings.worker_processes)
+        self.workers = settings.worker_processes
+        self.lock = threading.Lock()
+        self.executor = executor or self._new_pool()
+
+    def _new_pool(self) -> Executor:
+        return ProcessPoolExecutor(max_workers=self.workers)
+
+    def _replace(self, broken: Executor) -> Executor:
+        with self.lock:
+            if self.executor is broken:
+                log.warning("the embedded worker pool died; starting a new one")
+                broken.shutdown(wait=False, cancel_futures=True)
+                self.executor = self._new_pool()
+            return self.executor
 
     def enqueue(self, job_id: uuid.UUID) -> None:
-        self.executor.submit(run_job, str(job_id), self.settings_values)
+        executor = self.executor
+        try:
+            future = executor.submit(run_job, str(job_id), self.settings_values)
+        except BrokenProcessPool:
+            future = self._replace(executor).submit(run_job, str(job_id), self.settings_values)
+
+        def lost(done: Future[str]) -> None:
+            if not done.cancelled() and isinstance(done.exception(), BrokenProcessPool):
+                try:
+                    self._replace(executor).submit(run_job, str(job_id), self.settings_values)
+                except RuntimeError:  # shutting down: the next start hands it over
+                    pass
+
+        future.add_done_callback(lost)
+
+    def check(self) -> str | None:
+        if getattr(self.executor, "_broken", False):
+            return "the embedded worker pool is broken"
+        return None
 
     def close(self) -> None:
-        self.executor.shutdown(wait=False, cancel_futures=False)
+        # The pool's processes would finish their job as orphans; a job cut short here is
+        # handed over again after the next start (its lease runs out).
+        processes = list((getattr(self.executor, "_processes", None) or {}).values())
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
 
 
 class CeleryDispatcher(Dispatcher):
@@ -389,6 +483,87 @@ class CeleryDispatcher(Dispatcher):
         self.client.conf.broker_transport_options = {
             "visibility_timeout": settings.visibility_timeout_s
         }
+        # A broker that is down fails the hand-off in about a second (the job is kept and
+        # handed over by the sweep), instead of holding the request.
+        self.retry_policy = {"max_retries": 1, "interval_start": 0.2, "interval_step": 0.5}
 
     def enqueue(self, job_id: uuid.UUID) -> None:
-        self.client.send_task("virtual_coach.run_job", args=[str(job_id)], queue=self.queue)
+        self.client.send_task(
+            "virtual_coach.run_job", args=[str(job_id)], queue=self.queue,
+            retry=True, retry_policy=self.retry_policy,
+        )  # fmt: skip
+
+    def check(self) -> str | None:
+        try:
+            with self.client.connection_for_write() as connection:
+                connection.ensure_connection(max_retries=1, interval_start=0.2)
+        except Exception as error:
+            return f"the broker does not answer: {error}"
+        return None
+
+
+def hand_over(database: Database, dispatcher: Dispatcher, job_id: uuid.UUID) -> bool:
+    """Give a committed job to the workers. A failure is not the client's: the job stays
+    queued, marked as not handed over, and :func:`sweep` tries again."""
+    try:
+        dispatcher.enqueue(job_id)
+        return True
+    except Exception:
+        log.warning("job %s: hand-off failed; it will be retried", job_id, exc_info=True)
+        try:
+            with database.session_scope() as session:
+                repo.mark_dispatched(session, job_id, None)
+        except Exception:  # the database too: the job is found again by its age
+            log.warning("job %s: could not mark it undelivered", job_id, exc_info=True)
+        return False
+
+
+def sweep(database: Database, dispatcher: Dispatcher, settings: Settings) -> int:
+    """Hand over again every job that is due (see :func:`repository.due_jobs`); a job whose
+    worker stopped on each of its attempts fails with that reason. Returns the jobs handed."""
+    handed = 0
+    with database.session_scope() as session:
+        due = repo.due_jobs(
+            session, lease_s=settings.job_lease_s,
+            redeliver_after_s=settings.job_redeliver_after_s,
+        )  # fmt: skip
+        spent = [j.id for j in due if j.attempts >= settings.job_max_attempts]
+        chosen = [
+            j.id
+            for j in due
+            if j.attempts < settings.job_max_attempts and repo.take_for_dispatch(session, j)
+        ]
+    for job_id in spent:
+        fail_job(
+            database, job_id,
+            f"the worker stopped during each of its {settings.job_max_attempts} attempts "
+            f"(out of memory, killed or timed out); retry with POST /v1/jobs/{job_id}/retry",
+        )  # fmt: skip
+    for job_id in chosen:
+        handed += hand_over(database, dispatcher, job_id)
+    return handed
+
+
+class Sweeper:
+    """Runs :func:`sweep` every ``dispatch_interval_s`` in a thread of the API process."""
+
+    def __init__(self, database: Database, dispatcher: Dispatcher, settings: Settings) -> None:
+        self.database, self.dispatcher, self.settings = database, dispatcher, settings
+        self.stopped = threading.Event()
+        self.thread = threading.Thread(target=self._run, name="job-sweeper", daemon=True)
+
+    def _run(self) -> None:
+        while not self.stopped.wait(self.settings.dispatch_interval_s):
+            try:
+                sweep(self.database, self.dispatcher, self.settings)
+            except Exception:  # the database may be down for a while; try at the next tick
+                log.warning("job sweep failed", exc_info=True)
+
+    def start(self) -> None:
+        if self.settings.dispatch_interval_s > 0:
+            self.thread.start()
+
+    def stop(self) -> None:
+        self.stopped.set()
+        if self.thread.is_alive():
+            self.thread.join(timeout=10)

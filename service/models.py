@@ -141,9 +141,14 @@ class Job(Timestamped, Base):
     kind: Mapped[str] = mapped_column(String(32))
     target_id: Mapped[uuid.UUID] = mapped_column(index=True)
     #: queued -> running -> done, or failed
-    state: Mapped[str] = mapped_column(String(16), default="queued")
+    state: Mapped[str] = mapped_column(String(16), default="queued", index=True)
     progress_done: Mapped[int] = mapped_column(Integer, default=0)
     progress_total: Mapped[int] = mapped_column(Integer, default=0)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     error: Mapped[str | None] = mapped_column(Text)
+    #: When the job was last handed to the workers; None while that has not succeeded (the
+    #: dispatcher hands it over again). A running job's ``updated_at`` is its heartbeat.
+    dispatched_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    #: The traceback of a failure, for whoever looks into it (not part of the API).
+    traceback: Mapped[str | None] = mapped_column(Text)
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=now, onupdate=now)

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import uuid
 from collections.abc import Sequence
+from datetime import datetime, timedelta
 from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import and_, or_, select, update
 from sqlalchemy.orm import Session
 
 from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial, now
@@ -79,15 +80,28 @@ def job(session: Session, job_id: uuid.UUID) -> Job | None:
     return session.get(Job, job_id)
 
 
-def claim_job(session: Session, job_id: uuid.UUID) -> bool:
-    """Move a queued (or abandoned running) job to running; False if another worker has it done."""
+def claim_job(session: Session, job_id: uuid.UUID, *, lease_s: float, max_attempts: int) -> bool:
+    """Move a queued job, or a running one whose heartbeat stopped ``lease_s`` ago (its worker
+    died), to running; False if another worker holds it, it is finished, or its attempts are
+    spent."""
+    stale = now() - timedelta(seconds=lease_s)
     statement = (
         update(Job)
-        .where(Job.id == job_id, Job.state.in_(("queued", "running")))
+        .where(
+            Job.id == job_id,
+            Job.attempts < max_attempts,
+            or_(Job.state == "queued", and_(Job.state == "running", Job.updated_at < stale)),
+        )
         .values(state="running", attempts=Job.attempts + 1, updated_at=now())
     )
     result = session.execute(statement)
     return bool(getattr(result, "rowcount", 0))
+
+
+def heartbeat(session: Session, job_id: uuid.UUID) -> None:
+    session.execute(
+        update(Job).where(Job.id == job_id, Job.state == "running").values(updated_at=now())
+    )
 
 
 def set_progress(session: Session, job_id: uuid.UUID, done: int, total: int) -> None:
@@ -100,6 +114,44 @@ def set_progress(session: Session, job_id: uuid.UUID, done: int, total: int) -> 
 
 def unfinished_jobs(session: Session) -> Sequence[Job]:
     return session.scalars(select(Job).where(Job.state.in_(("queued", "running")))).all()
+
+
+def mark_dispatched(session: Session, job_id: uuid.UUID, when: datetime | None) -> None:
+    # ``updated_at`` is a running job's heartbeat: kept as it is (it has an onupdate).
+    statement = update(Job).where(Job.id == job_id)
+    session.execute(statement.values(dispatched_at=when, updated_at=Job.updated_at))
+
+
+def due_jobs(session: Session, *, lease_s: float, redeliver_after_s: float) -> Sequence[Job]:
+    """Jobs to hand to the workers again: queued ones never handed over (the hand-off failed)
+    or handed over ``redeliver_after_s`` ago and still not claimed (the broker lost them), and
+    running ones whose heartbeat stopped ``lease_s`` ago (their worker died)."""
+    moment = now()
+    statement = select(Job).where(
+        or_(
+            and_(
+                Job.state == "queued",
+                or_(
+                    Job.dispatched_at.is_(None),
+                    Job.dispatched_at < moment - timedelta(seconds=redeliver_after_s),
+                ),
+            ),
+            and_(Job.state == "running", Job.updated_at < moment - timedelta(seconds=lease_s)),
+        )
+    )
+    return session.scalars(statement.order_by(Job.created_at)).all()
+
+
+def take_for_dispatch(session: Session, job: Job) -> bool:
+    """Claim the right to hand ``job`` over (several API processes may sweep at once): True for
+    the one whose update found the job as it was read."""
+    statement = update(Job).where(Job.id == job.id, Job.state == job.state)
+    if job.dispatched_at is None:
+        statement = statement.where(Job.dispatched_at.is_(None))
+    else:
+        statement = statement.where(Job.dispatched_at == job.dispatched_at)
+    result = session.execute(statement.values(dispatched_at=now(), updated_at=Job.updated_at))
+    return bool(getattr(result, "rowcount", 0))
 
 
 def trial(session: Session, trial_id: uuid.UUID) -> Trial | None:
@@ -121,14 +173,18 @@ __all__ = [
     "api_key_rows",
     "claim_job",
     "coach_by_key_digest",
+    "due_jobs",
+    "heartbeat",
     "job",
     "list_owned",
+    "mark_dispatched",
     "owned",
     "recent_reference_ids",
     "reference",
     "references_by_id",
     "session_trials",
     "set_progress",
+    "take_for_dispatch",
     "trial",
     "trial_by_idempotency_key",
     "unfinished_jobs",

@@ -425,6 +425,29 @@ def reanalyse(session: Session, coach: Coach, trial_id: uuid.UUID, reference_id:
     return repo.add(session, Job(coach_id=coach.id, kind="analyse_trial", target_id=trial.id))
 
 
+def retry_job(session: Session, coach: Coach, job_id: uuid.UUID) -> Job:
+    """A new job doing what a failed one did, its trial or reference back in the state before
+    it; the failed job stays as it was, for the record."""
+    job = get_owned(session, Job, coach, job_id, "job")
+    if job.state != "failed":
+        raise Conflict(f"job {job_id} is {job.state}; only a failed job can be retried")
+    if job.kind == "analyse_trial":
+        trial = get_owned(session, Trial, coach, job.target_id, "trial")
+        if trial.status != "failed":
+            raise Conflict(f"trial {trial.id} is {trial.status}: a later job has taken it over")
+        trial.status, trial.error = "queued", None
+    else:
+        reference = get_owned(session, Reference, coach, job.target_id, "reference")
+        if reference.status != "failed":
+            raise Conflict(
+                f"reference {reference.id} is {reference.status}: a later job has taken it over"
+            )
+        reference.status = "processing" if job.kind == "propose_keyframes" else "tracking"
+        reference.error = None
+    session.flush()
+    return repo.add(session, Job(coach_id=coach.id, kind=job.kind, target_id=job.target_id))
+
+
 # --- comparisons ---------------------------------------------------------------------------
 
 

@@ -26,6 +26,16 @@ class Settings(BaseSettings):
     queue: str = "virtual-coach"
     #: Seconds before the broker hands an unacknowledged job (its worker died) to another.
     visibility_timeout_s: int = Field(3600, ge=1)
+    #: A running job's worker writes a heartbeat every third of this; a job whose heartbeat is
+    #: this old is taken to have lost its worker and is handed over again.
+    job_lease_s: float = Field(60.0, gt=0)
+    #: Deliveries of one job before it fails for good (a job that kills its worker each time).
+    job_max_attempts: int = Field(3, ge=1, le=100)
+    #: A queued job handed over this long ago and never claimed is handed over again (a broker
+    #: that lost it, a pool that died with it).
+    job_redeliver_after_s: float = Field(600.0, gt=0)
+    #: How often the API process looks for jobs to hand over again; 0 turns the sweep off.
+    dispatch_interval_s: float = Field(5.0, ge=0)
     admin_token: str | None = None
     max_upload_bytes: int = Field(200 * 1024 * 1024, ge=1)
     max_video_seconds: float = Field(120.0, gt=0)

@@ -50,9 +50,11 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str
 @pytest.fixture
 def settings(database_url: str, tmp_path: Path) -> Settings:
     command.upgrade(alembic_config(database_url), "head")
+    # No sweep thread: tests hand jobs over again by calling ``sweep`` themselves.
     return Settings(
-        database_url=database_url, storage_dir=tmp_path / "storage", working_max_side=320
-    )
+        database_url=database_url, storage_dir=tmp_path / "storage", working_max_side=320,
+        dispatch_interval_s=0,
+    )  # fmt: skip
 
 
 class InlineDispatcher(Dispatcher):

@@ -138,6 +138,48 @@ def test_uvicorn_with_the_embedded_worker_pool(tmp_path: Path, swing_files):
         stop(process)
 
 
+def children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+def test_a_killed_embedded_worker_is_replaced_and_its_job_finished(tmp_path: Path, swing_files):
+    env = {**embedded_env(tmp_path), "COACH_JOB_LEASE_S": "6", "COACH_DISPATCH_INTERVAL_S": "1"}
+    process, base = serve(env, tmp_path)
+    try:
+        headers, reference, athlete = coach_with_reference(base, swing_files)
+        folder = swing_files["folder"]
+        accepted = upload_trial(base, headers, folder / "long.mp4", athlete, reference)
+        job_url = accepted["job"]["url"]
+        wait_for(lambda: httpx.get(job_url, headers=headers).json()["progress_done"] >= 20, 120,
+                 "the job to be under way")  # fmt: skip
+        workers = children(process.pid)
+        assert workers, "the embedded pool has no process"
+        for pid in workers:
+            os.kill(pid, signal.SIGKILL)  # the pool's process dies mid-job
+        # Uploads go on being accepted and run on a new pool.
+        second = upload_trial(base, headers, folder / "trial.mp4", athlete, reference)
+        for url in (job_url, second["job"]["url"]):
+            wait_for(lambda u=url: httpx.get(u, headers=headers).json()["state"] == "done", 240,
+                     "the jobs after the kill")  # fmt: skip
+        assert httpx.get(job_url, headers=headers).json()["attempts"] == 2
+        assert httpx.get(f"{base}/ready").json()["checks"]["workers"] == "ok"
+        trial = httpx.get(f"{base}/v1/trials/{accepted['trial']['id']}", headers=headers).json()
+        assert trial["results"]["tracking"]["frames"] == swing_files["long"].joints.shape[0]
+    finally:
+        stop(process)
+    assert not [p for p in workers if Path(f"/proc/{p}").exists()]
+
+
 @pytest.fixture
 def postgres_url() -> Any:
     name = f"coach_celery_{uuid.uuid4().hex[:10]}"
@@ -161,6 +203,8 @@ def celery_env(tmp_path: Path, database_url: str) -> dict[str, str]:
         "COACH_BROKER_URL": "redis://127.0.0.1:6379/0",
         "COACH_QUEUE": f"test-{uuid.uuid4().hex[:8]}",
         "COACH_VISIBILITY_TIMEOUT_S": "5",
+        "COACH_JOB_LEASE_S": "6",
+        "COACH_DISPATCH_INTERVAL_S": "1",
         "COACH_WORKING_MAX_SIDE": "320",
     }
 

@@ -1,0 +1,164 @@
+"""Jobs are never lost: the job row is committed with the upload, a failed hand-off is retried
+by the sweep, a job whose worker died is handed over again after its lease, attempts are
+bounded, a failed job can be retried, and a dead embedded pool is replaced. On the machine's
+SQLite and PostgreSQL, with a broker that is really unreachable."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+import uuid
+from datetime import timedelta
+from typing import Any
+
+import sqlalchemy as sa
+from fastapi.testclient import TestClient
+
+from service.jobs import CeleryDispatcher, InProcessDispatcher, run_job, sweep
+from service.models import Job, now
+from service.settings import Settings
+
+from .test_api import athlete_and_session, ready_reference, upload_trial
+
+#: Nothing listens on port 1: every hand-off to this broker fails.
+DEAD_BROKER = "redis://127.0.0.1:1/0"
+
+
+def queued_trial_with_the_broker_down(
+    client: TestClient, headers: dict[str, str], clips: dict[str, Any], settings: Settings
+) -> tuple[dict[str, Any], Any]:
+    reference = ready_reference(client, headers, clips)
+    athlete, _ = athlete_and_session(client, headers)
+    working = client.app.state.dispatcher  # type: ignore[attr-defined]
+    client.app.state.dispatcher = CeleryDispatcher(  # type: ignore[attr-defined]
+        settings.model_copy(update={"broker_url": DEAD_BROKER})
+    )
+    try:
+        response = upload_trial(client, headers, clips, athlete, reference["id"])
+    finally:
+        client.app.state.dispatcher = working  # type: ignore[attr-defined]
+    assert response.status_code == 202, response.text
+    return response.json(), working
+
+
+def set_job(settings: Settings, job_id: str, **values: Any) -> None:
+    engine = sa.create_engine(settings.database_url)
+    with engine.begin() as connection:
+        connection.execute(sa.update(Job).where(Job.id == uuid.UUID(job_id)).values(**values))
+    engine.dispose()
+
+
+def test_an_upload_whose_hand_off_fails_is_kept_and_delivered_by_the_sweep(
+    client: TestClient, coach_headers, clips, settings
+):
+    accepted, working = queued_trial_with_the_broker_down(client, coach_headers, clips, settings)
+    job = client.get(accepted["job"]["url"], headers=coach_headers).json()
+    assert job["state"] == "queued"
+    trial_url = f"/v1/trials/{accepted['trial']['id']}"
+    assert client.get(trial_url, headers=coach_headers).json()["status"] == "queued"
+
+    database = client.app.state.database  # type: ignore[attr-defined]
+    assert sweep(database, working, settings) == 1
+    assert working.states[-1] == "done"
+    assert client.get(trial_url, headers=coach_headers).json()["status"] == "done"
+    assert sweep(database, working, settings) == 0  # nothing left to hand over
+
+
+def test_a_job_whose_worker_died_is_run_again_then_given_up_then_retried(
+    client: TestClient, coach_headers, clips, settings
+):
+    accepted, working = queued_trial_with_the_broker_down(client, coach_headers, clips, settings)
+    job_id = accepted["job"]["id"]
+    database = client.app.state.database  # type: ignore[attr-defined]
+    trial_url = f"/v1/trials/{accepted['trial']['id']}"
+
+    # Claimed by a worker that is still beating: a second delivery leaves it alone.
+    set_job(settings, job_id, state="running", attempts=1, updated_at=now(), dispatched_at=now())
+    assert run_job(job_id, settings.model_dump(mode="json")) == "running"
+    assert sweep(database, working, settings) == 0
+
+    # Its heartbeat stopped a lease ago: the worker died; the job is handed over and finished.
+    stale = now() - timedelta(seconds=settings.job_lease_s + 1)
+    set_job(settings, job_id, updated_at=stale)
+    assert sweep(database, working, settings) == 1
+    job = client.get(accepted["job"]["url"], headers=coach_headers).json()
+    assert (job["state"], job["attempts"]) == ("done", 2)
+
+    # A job that killed its worker on every attempt fails with the reason, not for ever.
+    set_job(settings, job_id, state="running", attempts=settings.job_max_attempts,
+            updated_at=stale)  # fmt: skip
+    assert sweep(database, working, settings) == 0
+    job = client.get(accepted["job"]["url"], headers=coach_headers).json()
+    assert job["state"] == "failed"
+    assert f"each of its {settings.job_max_attempts} attempts" in job["error"]
+    trial = client.get(trial_url, headers=coach_headers).json()
+    assert trial["status"] == "failed" and trial["error"] == job["error"]
+
+    retried = client.post(f"/v1/jobs/{job_id}/retry", headers=coach_headers)
+    assert retried.status_code == 202, retried.text
+    assert retried.json()["id"] != job_id
+    assert client.get(trial_url, headers=coach_headers).json()["status"] == "done"
+    again = client.post(f"/v1/jobs/{job_id}/retry", headers=coach_headers)
+    assert again.status_code == 409
+    assert "later job" in again.json()["detail"]
+    assert (
+        client.post(f"/v1/jobs/{retried.json()['id']}/retry", headers=coach_headers).status_code
+        == 409
+    )
+
+
+def test_a_dead_embedded_pool_is_replaced(settings: Settings, tmp_path):
+    dispatcher = InProcessDispatcher(settings)
+    try:
+        # A job that does not exist, run to its end: the pool has an idle process.
+        idle = dispatcher.executor.submit(run_job, str(uuid.uuid4()), dispatcher.settings_values)
+        assert idle.result(timeout=60) == "missing"
+        broken = dispatcher.executor
+        for pid in list(broken._processes):  # type: ignore[attr-defined]
+            os.kill(pid, signal.SIGKILL)
+        deadline = time.monotonic() + 60
+        while dispatcher.check() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert dispatcher.check() == "the embedded worker pool is broken"
+        dispatcher.enqueue(uuid.uuid4())  # would raise BrokenProcessPool on the dead pool
+        assert dispatcher.executor is not broken
+        assert dispatcher.check() is None
+        future = dispatcher.executor.submit(run_job, str(uuid.uuid4()), dispatcher.settings_values)
+        assert future.result(timeout=60) == "missing"
+    finally:
+        dispatcher.close()
+
+
+def test_readiness_names_what_is_wrong(client: TestClient, settings):
+    ready = client.get("/ready")
+    assert ready.status_code == 200, ready.text
+    assert ready.json() == {
+        "status": "ready", "checks": {"database": "ok", "storage": "ok", "workers": "ok"}
+    }  # fmt: skip
+    working = client.app.state.dispatcher  # type: ignore[attr-defined]
+    client.app.state.dispatcher = CeleryDispatcher(  # type: ignore[attr-defined]
+        settings.model_copy(update={"broker_url": DEAD_BROKER})
+    )
+    try:
+        down = client.get("/ready")
+    finally:
+        client.app.state.dispatcher = working  # type: ignore[attr-defined]
+    assert down.status_code == 503
+    assert down.headers["retry-after"] == "5"
+    body = down.json()
+    assert body["status"] == "not ready"
+    assert body["checks"]["workers"].startswith("the broker does not answer")
+    assert body["checks"]["database"] == "ok"
+
+
+def test_unknown_routes_and_methods_are_problem_documents(client: TestClient, coach_headers):
+    missing = client.get("/v1/nothing-here", headers=coach_headers)
+    assert missing.status_code == 404
+    assert missing.headers["content-type"] == "application/problem+json"
+    assert missing.json()["detail"] == "no route /v1/nothing-here"
+    wrong = client.delete("/v1/athletes", headers=coach_headers)
+    assert wrong.status_code == 405
+    assert wrong.headers["content-type"] == "application/problem+json"
+    assert wrong.json()["detail"] == "DELETE is not allowed on /v1/athletes"
+    assert "GET" in wrong.headers["allow"]
