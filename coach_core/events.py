@@ -513,16 +513,13 @@ def _plateau_middle(values: FloatArray, index: int, level: float) -> float:
     return _parabola_peak(values, index)
 
 
-LATER = 1.0
-
-
 def club_events(
     motion: FloatArray,
     frames: dict[str, float],
     fps: float,
     *,
     club: FloatArray | None = None,
-    later: float = 0.1,
+    top_agree: float = 0.1,
     finish_agree: float = 0.5,
     agree: float = 0.3,
     clean: float = 0.03,
@@ -537,8 +534,8 @@ def club_events(
     lowest at the top where the club reverses, and back at rest once the finish is held.
 
     - top: the lowest ``club`` (the change outside the body's box, where the club is at the
-      top; ``motion`` without it) from just before the hands turn (the club turns after them)
-      to halfway down (the middle of a run of equally low frames, or a parabola's vertex);
+      top; ``motion`` without it) within half a downswing of the hands' turn (the middle of a
+      run of equally low frames, or a parabola's vertex);
     - address: the first frame of the last climb from the rest level (the rest's lowest decile
       plus ``start_share`` of the way to the backswing's median), less half a frame (the
       onset lies between it and the frame before), looked for within a second before the
@@ -551,13 +548,16 @@ def club_events(
     ``motion[k]`` is the change from frame ``k - 1`` to ``k``, so it stands for the instant half a
     frame before ``k``.
 
-    Each is taken only on the side the club's own timing allows, and by a margin measured in
-    the downswing's length (about 8 frames at 30 fps, so the margins hold at any frame rate and
-    playback speed): the top when the picture's low is clear (under three quarters of the
-    backswing's level) and comes more than ``later`` after the hands' turn (the club turns
-    after the hands, never before); the address when it comes more than ``agree`` before the
-    hands' onset (the club head leaves first); the finish when it comes more than
-    ``finish_agree`` before the hands settle (the held pose is reached before the hands come to
+    Each is taken by a margin measured in the downswing's length (about 8 frames at 30 fps,
+    so the margins hold at any frame rate and playback speed):
+    the top when the picture's low is clear (under three quarters of the backswing's level)
+    and more than ``top_agree`` away from the hands' turn, on either side (the top is where
+    the club reverses, which the picture sees and the hands only suggest: the club lags the
+    hands, and tracked hands can turn late where the torso moves at the transition; within
+    the band the hands' sub-frame turn is the finer clock); the address when it comes more
+    than ``agree`` before the hands' onset (the club head leaves first); the finish when it
+    comes more than ``finish_agree`` before the hands settle (the held pose is reached before
+    the hands come to
     rest). Elsewhere the hands' sub-frame timing is kept.
     """
     out = dict(frames)
@@ -568,9 +568,8 @@ def club_events(
     downswing = impact - top
     calm = median_filter(motion, size=3, mode="nearest")
     # Top.
-    # The club turns after the hands: from a little before their turn (its error, a tenth of
-    # the downswing) to halfway down.
-    lo = int(np.floor(top - max(1.0, 0.1 * downswing)))
+    # Within half a downswing of the hands' turn, on either side.
+    lo = int(np.floor(top - max(1.0, 0.5 * downswing)))
     hi = int(np.ceil(top + 0.5 * downswing))
     lo, hi = max(lo, 0), min(hi, n - 1)
     turning = motion if club is None else club
@@ -586,9 +585,9 @@ def club_events(
             # frames on synthetic swings whose club turns with the hands).
             level = lowest + 0.05 * (club_backswing - lowest)
             turn = _plateau_middle(turning, low_index, level)
-            # The club turns after the hands, never before: a picture that says earlier is
-            # noise around the hands' own, sub-frame, turn.
-            if turn > top + later * downswing:
+            # Near the hands' own sub-frame turn the picture is the coarser clock (its change
+            # is counted per frame): it is taken where the two disagree by more than that.
+            if abs(turn - top) > top_agree * downswing:
                 out["top"] = turn
     # Address.
     start = round(address)

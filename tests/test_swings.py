@@ -133,12 +133,15 @@ def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
     club = motion.copy()
     club[46], club[47] = 0.01, 0.003
     assert club_events(motion, frames, 30.0, club=club)["top"] == pytest.approx(46.61, abs=0.01)
-    # The club never turns before the hands: a picture that says so, or that agrees with the
-    # hands within a frame at address and two at the finish, leaves their sub-frame timing.
-    agreeing = {"address": 19.8, "top": 45.5, "impact": 52.0, "finish": 79.0}
+    # A picture that agrees with the hands within a tenth of the downswing at the top, within
+    # a frame at address and two at the finish, leaves their sub-frame timing.
+    agreeing = {"address": 19.8, "top": 46.2, "impact": 52.0, "finish": 79.0}
     assert club_events(motion, agreeing, 30.0) == agreeing
-    hands_later = {**agreeing, "top": 46.5}
-    assert club_events(motion, hands_later, 30.0)["top"] == 46.5
+    # Hands that turn two frames after the club reversed (tracked hands late at the
+    # transition) give way to the picture, as hands that turn too early do.
+    vertex = 46 - 0.0075 / (2 * 0.0485)
+    for hands in (47.9, 44.0):
+        assert club_events(motion, {**agreeing, "top": hands}, 30.0)["top"] == pytest.approx(vertex)
 
 
 def test_seconds_come_from_the_frames_timestamps():
