@@ -120,7 +120,9 @@ def get_session(request: Request) -> Iterator[Session]:
         yield session
 
 
-SessionDep = Annotated[Session, Depends(get_session)]
+#: The request's transaction commits when the route returns, before the response is sent: a
+#: 201 is only ever sent for what is stored, and a failing commit answers with its error.
+SessionDep = Annotated[Session, Depends(get_session, scope="function")]
 
 
 def get_coach(

@@ -162,3 +162,36 @@ def test_unknown_routes_and_methods_are_problem_documents(client: TestClient, co
     assert wrong.headers["content-type"] == "application/problem+json"
     assert wrong.json()["detail"] == "DELETE is not allowed on /v1/athletes"
     assert "GET" in wrong.headers["allow"]
+
+
+def test_the_transaction_commits_before_the_response_is_sent(settings: Settings):
+    from service.app import create_app
+
+    from .conftest import InlineDispatcher
+
+    order: list[str] = []
+    app = create_app(settings, dispatcher=InlineDispatcher(settings))
+    sa.event.listen(app.state.database.engine, "commit", lambda _: order.append("commit"))
+
+    class Spy:
+        def __init__(self, inner: Any) -> None:
+            self.inner = inner
+
+        async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+            async def spied(message: dict[str, Any]) -> None:
+                if message["type"] == "http.response.start":
+                    order.append(f"response {message['status']}")
+                await send(message)
+
+            await self.inner(scope, receive, spied)
+
+    app.add_middleware(Spy)
+    with TestClient(app) as client:
+        order.clear()
+        created = client.post("/v1/coaches", json={"name": "Ann"})
+        assert created.status_code == 201
+        assert order == ["commit", "response 201"]
+        headers = {"Authorization": f"Bearer {created.json()['api_key']}"}
+        order.clear()
+        assert client.post("/v1/athletes", headers=headers, json={"name": "Sam"}).status_code == 201
+        assert order == ["commit", "response 201"]
