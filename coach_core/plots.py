@@ -6,11 +6,32 @@ import os
 from pathlib import Path
 from typing import Literal
 
+import functools
+from collections.abc import Callable
+from typing import ParamSpec, TypeVar
+
+import matplotlib
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from .assess import Assessment
+
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def plain_text(draw: Callable[P, R]) -> Callable[P, R]:
+    """Run ``draw`` with matplotlib's mathtext off: names are data, and a name such as
+    ``$5 lesson $`` is drawn as typed instead of being parsed as TeX (or failing)."""
+
+    @functools.wraps(draw)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
+        with matplotlib.rc_context({"text.parse_math": False}):
+            return draw(*args, **kwargs)
+
+    return wrapper
+
 
 _COLOURS = {"address": "#4c72b0", "top": "#dd8452", "impact": "#c44e52", "finish": "#55a868"}
 
@@ -22,6 +43,7 @@ def _mark_events(axis: Axes, assessment: Assessment, fps: float) -> None:
                   rotation=90, va="top", fontsize=8, color=_COLOURS.get(name, "grey"))  # fmt: skip
 
 
+@plain_text
 def write_plots(
     assessment: Assessment,
     fps: float,

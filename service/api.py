@@ -30,6 +30,7 @@ from .schemas import (
     KeyFrameOut,
     LabelProposalsOut,
     LabelsIn,
+    Name,
     NewCoachOut,
     Problem,
     ReanalyseIn,
@@ -78,6 +79,11 @@ def install_handlers(app: Any) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, error: StarletteHTTPException) -> JSONResponse:
+        cause = error.__cause__
+        if isinstance(cause, ServiceError):  # raised while the body was read (its limit)
+            return problem_response(
+                cause.status, cause.type, cause.title, cause.detail, cause.field
+            )
         titles = {404: "No such resource", 405: "Method not allowed", 400: "Bad request"}
         detail = str(error.detail)
         if error.status_code == 404 and detail == "Not Found":
@@ -249,7 +255,7 @@ def session_report_html(
 def create_reference(
     request: Request, response: Response, session: SessionDep, coach: CoachDep,
     video: Annotated[UploadFile, File(description="the reference trial, MP4/MOV/AVI/MKV")],
-    name: Annotated[str, Form(min_length=1, max_length=200)],
+    name: Annotated[Name, Form()],
     motion: Annotated[str, Form(max_length=40)] = "golf",
     background: Annotated[UploadFile | None, File(description="empty-scene plate")] = None,
     keyframes: Annotated[int | None, Form(ge=1, le=40, description=(

@@ -11,9 +11,10 @@ from fastapi.responses import JSONResponse
 from sqlalchemy import text
 
 from . import repository as repo
-from .api import install_handlers, pages, router
+from .api import PAGES, install_handlers, pages, router
 from .db import Database
 from .jobs import CeleryDispatcher, Dispatcher, InProcessDispatcher, Sweeper, hand_over
+from .middleware import BodyLimit, SecurityHeaders
 from .services import FeatureIndex
 from .settings import Settings, get_settings
 from .storage import LocalStorage
@@ -56,6 +57,8 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
     app.state.storage = LocalStorage(settings.storage_dir)
     app.state.features = FeatureIndex()
     install_handlers(app)
+    app.add_middleware(BodyLimit, upload=settings.max_upload_bytes, small=settings.max_body_bytes)
+    app.add_middleware(SecurityHeaders, pages=PAGES)
     app.include_router(router)
     app.include_router(pages)
 

@@ -20,6 +20,7 @@ from coach_core.backswing import pose_at
 from coach_core.errors import CoachError
 from coach_core.events import detect_golf_events
 from coach_core.pace import hand_height
+from coach_core.plots import plain_text
 from coach_core.similarity import classical_mds, dissimilarity_matrix, pose_dissimilarity
 
 from . import repository as repo
@@ -181,6 +182,7 @@ def _png(figure: Figure) -> str:
     return base64.b64encode(buffer.getvalue()).decode()
 
 
+@plain_text
 def report_plots(report: dict[str, Any]) -> dict[str, str]:
     """Base64 PNGs: every trial's hand-height curve aligned at its top, over the reference's;
     and the MDS map of the backswing tops (figs. 7.8-7.10)."""

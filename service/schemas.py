@@ -4,9 +4,23 @@ from __future__ import annotations
 
 import uuid
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+
+
+def _printable(value: str) -> str:
+    """Names are text a person typed: no NUL or other control characters (tabs aside)."""
+    bad = next((c for c in value if (ord(c) < 32 and c != "\t") or ord(c) == 127), None)
+    if bad is not None:
+        raise ValueError(f"must not contain control characters (found U+{ord(bad):04X})")
+    if not value.strip():
+        raise ValueError("must not be blank")
+    return value
+
+
+#: A name: 1 to 200 printable characters.
+Name = Annotated[str, Field(min_length=1, max_length=200), AfterValidator(_printable)]
 
 
 class Problem(BaseModel):
@@ -18,7 +32,7 @@ class Problem(BaseModel):
 
 
 class CoachIn(BaseModel):
-    name: str = Field(min_length=1, max_length=200, examples=["Ann Coach"])
+    name: Name = Field(examples=["Ann Coach"])
 
 
 class CoachOut(BaseModel):
@@ -34,7 +48,7 @@ class NewCoachOut(BaseModel):
 
 
 class AthleteIn(BaseModel):
-    name: str = Field(min_length=1, max_length=200, examples=["Sam"])
+    name: Name = Field(examples=["Sam"])
     handed: Literal["right", "left"] | None = None
 
 
@@ -48,7 +62,7 @@ class AthleteOut(BaseModel):
 
 class SessionIn(BaseModel):
     athlete_id: uuid.UUID
-    name: str = Field(min_length=1, max_length=200, examples=["Tuesday range"])
+    name: Name = Field(examples=["Tuesday range"])
 
 
 class SessionOut(BaseModel):
@@ -160,7 +174,23 @@ class ReanalyseIn(BaseModel):
     reference_id: uuid.UUID
 
 
+#: Items one comparison may hold: its matrices grow with the square of their number.
+MAX_COMPARED = 50
+
+
+def _distinct(ids: list[uuid.UUID]) -> list[uuid.UUID]:
+    seen = set()
+    for item in ids:
+        if item in seen:
+            raise ValueError(f"lists {item} twice")
+        seen.add(item)
+    return ids
+
+
+Compared = Annotated[list[uuid.UUID], Field(max_length=MAX_COMPARED), AfterValidator(_distinct)]
+
+
 class ComparisonIn(BaseModel):
-    trial_ids: list[uuid.UUID] = Field(default_factory=list)
-    reference_ids: list[uuid.UUID] = Field(default_factory=list)
+    trial_ids: Compared = Field(default_factory=list)
+    reference_ids: Compared = Field(default_factory=list)
     pose: Literal["top", "motion"] = "top"

@@ -8,6 +8,7 @@ import secrets
 import uuid
 from collections.abc import Iterable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import cv2
@@ -111,6 +112,41 @@ def _check_type(content_type: str | None, allowed: tuple[str, ...], field: str) 
         )
 
 
+def sniff(head: bytes) -> str | None:
+    """The container or image format the first bytes of a file show, or None."""
+    if head[4:8] in (b"ftyp", b"moov", b"mdat", b"wide", b"free", b"skip"):
+        return "mp4"
+    if head[:4] == b"RIFF" and head[8:12] == b"AVI ":
+        return "avi"
+    if head[:4] == b"\x1a\x45\xdf\xa3":
+        return "mkv"
+    if head[:8] == b"\x89PNG\r\n\x1a\n":
+        return "png"
+    if head[:3] == b"\xff\xd8\xff":
+        return "jpeg"
+    return None
+
+
+def image_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) read from a PNG or JPEG header without decoding the image."""
+    with path.open("rb") as handle:
+        head = handle.read(32)
+        if sniff(head) == "png" and head[12:16] == b"IHDR":
+            return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+        if sniff(head) != "jpeg":
+            return None
+        handle.seek(2)
+        while marker := handle.read(4):
+            if len(marker) < 4 or marker[0] != 0xFF:
+                return None
+            kind, length = marker[1], int.from_bytes(marker[2:4], "big")
+            if 0xC0 <= kind <= 0xCF and kind not in (0xC4, 0xC8, 0xCC):  # start of frame
+                frame = handle.read(5)
+                return int.from_bytes(frame[3:5], "big"), int.from_bytes(frame[1:3], "big")
+            handle.seek(length - 2, 1)
+    return None
+
+
 def store_video(
     storage: LocalStorage,
     settings: Settings,
@@ -126,11 +162,21 @@ def store_video(
         raise TooLarge(
             f"video is larger than the limit of {settings.max_upload_bytes} bytes", field="video"
         ) from None
+    with storage.path(key).open("rb") as handle:
+        found = sniff(handle.read(16))
+    if found not in ("mp4", "avi", "mkv"):
+        storage.delete(key)
+        raise UnsupportedMedia(
+            "video is not an MP4, MOV, AVI or MKV file"
+            + (f" (its bytes are a {found.upper()} image)" if found else ""),
+            field="video",
+        )
     try:
         return probe_video(
             storage.path(key),
             max_duration_s=settings.max_video_seconds,
             max_pixels=settings.max_video_pixels,
+            max_frames=settings.max_video_frames,
         )
     except CoachError as error:
         storage.delete(key)
@@ -138,12 +184,25 @@ def store_video(
 
 
 def store_image(
-    storage: LocalStorage, key: str, chunks: Iterable[bytes], content_type: str | None
-) -> None:
+    storage: LocalStorage, settings: Settings, key: str, chunks: Iterable[bytes],
+    content_type: str | None,
+) -> None:  # fmt: skip
+    """Stream an image upload to ``key``; its size is read from its header and checked before
+    it is decoded (a small file can decode to gigabytes)."""
     import cv2
 
     _check_type(content_type, IMAGE_TYPES, "background")
     storage.write_stream(key, chunks, limit=50 * 1024 * 1024)
+    size = image_size(storage.path(key))
+    if size is None:
+        storage.delete(key)
+        raise Invalid("background is not a PNG or JPEG image", field="background")
+    if size[0] * size[1] > settings.max_video_pixels or min(size) < 1:
+        storage.delete(key)
+        raise Invalid(
+            f"background is {size[0]}x{size[1]}; the limit is {settings.max_video_pixels} pixels",
+            field="background",
+        )
     if cv2.imread(str(storage.path(key)), cv2.IMREAD_COLOR) is None:
         storage.delete(key)
         raise Invalid("background is not a readable PNG or JPEG image", field="background")
@@ -172,7 +231,7 @@ def create_reference(
         background_key = None
         if background is not None:
             background_key = f"{base}/background.png"
-            store_image(storage, background_key, background, background_type)
+            store_image(storage, settings, background_key, background, background_type)
             written.append(background_key)
         reference = repo.add(
             session,

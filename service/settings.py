@@ -38,10 +38,15 @@ class Settings(BaseSettings):
     dispatch_interval_s: float = Field(5.0, ge=0)
     admin_token: str | None = None
     max_upload_bytes: int = Field(200 * 1024 * 1024, ge=1)
+    #: Largest JSON body (labels, comparisons): a reference's labels take a few tens of KB.
+    max_body_bytes: int = Field(1024 * 1024, ge=1024)
     max_video_seconds: float = Field(120.0, gt=0)
     #: Largest frame accepted (8K). Frames are scaled to the working size as they are decoded,
     #: so this guards only the decoding work: a phone's 4K default is well within it.
     max_video_pixels: int = Field(7680 * 4320, ge=1)
+    #: Most frames a clip may hold (60 s at 120 fps): the work grows with them, whatever the
+    #: duration says (a 100 s clip at 1000 fps would hold 100,000).
+    max_video_frames: int = Field(7200, ge=1)
     working_max_side: int = Field(640, ge=64)
     #: References a trial is compared with in full (aligned, explained): the trial's reference and
     #: the nearest others by their stored features.

@@ -171,7 +171,7 @@ def test_bad_uploads_get_problems_and_leave_nothing(
     storage = settings.storage_dir
     before = sorted(p for p in storage.rglob("*") if p.is_file())
     cases = [
-        (b"these are not frames", "video/mp4", 422, "/problems/bad-video"),
+        (b"these are not frames", "video/mp4", 415, "/problems/unsupported-media-type"),
         (b"hello", "text/plain", 415, "/problems/unsupported-media-type"),
         (
             (clips["folder"] / "reference.mp4").read_bytes()[:3000],
