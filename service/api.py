@@ -379,7 +379,10 @@ def create_trial(
     athlete_id: Annotated[uuid.UUID, Form()],
     reference_id: Annotated[uuid.UUID, Form()],
     session_id: Annotated[uuid.UUID | None, Form()] = None,
-    idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+    idempotency_key: Annotated[str | None, Header(max_length=200, description=(
+        "Send the same key again (after a lost response) to get the first trial and job back, "
+        "with the header Idempotent-Replayed: true; a key reused for another upload is a 422."
+    ))] = None,
 ) -> Any:  # fmt: skip
     state = request.app.state
     trial, job, created = services.create_trial(
@@ -387,9 +390,10 @@ def create_trial(
         reference_id=reference_id, session_id=session_id, video=_chunks(video),
         video_type=video.content_type, idempotency_key=idempotency_key,
     )  # fmt: skip
-    if not created:
-        response.status_code = 200
-    _commit_and_enqueue(request, session, job)
+    if created:
+        _commit_and_enqueue(request, session, job)
+    else:  # a replay: the first response again, marked as such
+        response.headers["Idempotent-Replayed"] = "true"
     return {"trial": trial, "job": job_out(request, job)}
 
 

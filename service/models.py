@@ -123,6 +123,9 @@ class Trial(Timestamped, Base):
         ForeignKey("reference.id", ondelete="RESTRICT"), index=True
     )
     idempotency_key: Mapped[str | None] = mapped_column(String(200))
+    #: SHA-256 of what the upload asked for (athlete, reference, session, video bytes): a
+    #: repeated idempotency key must come with the same request.
+    request_digest: Mapped[str | None] = mapped_column(String(64))
     #: queued -> processing -> done, or failed
     status: Mapped[str] = mapped_column(String(16), default="queued")
     video_key: Mapped[str] = mapped_column(String(300))

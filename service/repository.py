@@ -44,6 +44,11 @@ def trial_by_idempotency_key(session: Session, coach_id: uuid.UUID, key: str) ->
     return session.scalars(statement).first()
 
 
+def first_job(session: Session, target_id: uuid.UUID) -> Job | None:
+    statement = select(Job).where(Job.target_id == target_id).order_by(Job.created_at).limit(1)
+    return session.scalars(statement).first()
+
+
 def references_by_id(session: Session, ids: Sequence[uuid.UUID]) -> Sequence[Reference]:
     """The references of ``ids`` that are ready, in the order of ``ids``."""
     if not ids:
@@ -174,6 +179,7 @@ __all__ = [
     "claim_job",
     "coach_by_key_digest",
     "due_jobs",
+    "first_job",
     "heartbeat",
     "job",
     "list_owned",

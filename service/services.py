@@ -6,13 +6,14 @@ import hashlib
 import json
 import secrets
 import uuid
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from coach_core.errors import CoachError, LabelError
@@ -421,6 +422,22 @@ def write_thumbnail(folder: Any, frame: int, image: Any) -> None:
     cv2.imwrite(str(folder / f"keyframe_{frame:05d}.png"), image)
 
 
+class _Digest:
+    """Chunks passed through while their SHA-256 is taken, over what else the request asks."""
+
+    def __init__(self, chunks: Iterable[bytes], *parts: object) -> None:
+        self.chunks = chunks
+        self.hash = hashlib.sha256("|".join(str(p) for p in parts).encode())
+
+    def __iter__(self) -> Iterator[bytes]:
+        for chunk in self.chunks:
+            self.hash.update(chunk)
+            yield chunk
+
+    def hexdigest(self) -> str:
+        return self.hash.hexdigest()
+
+
 def create_trial(
     session: Session,
     storage: LocalStorage,
@@ -434,12 +451,56 @@ def create_trial(
     video_type: str | None,
     idempotency_key: str | None,
 ) -> tuple[Trial, Job | None, bool]:
-    """Store a trial and its job; returns (trial, job, created). A repeated idempotency key
-    returns the first trial and created False."""
-    if idempotency_key:
-        existing = repo.trial_by_idempotency_key(session, coach.id, idempotency_key)
+    """Store a trial and its job; returns (trial, job, created).
+
+    An idempotency key is bound to its request (athlete, reference, session and the video's
+    bytes): the same key with the same request returns the first trial and its job, created
+    False, however many arrive at once; with another request it is a 422.
+    """
+    trial_id = uuid.uuid4()
+    folder = f"coaches/{coach.id}/trials/{trial_id}"
+    digest = _Digest(video, athlete_id, reference_id, session_id)
+    existing = (
+        repo.trial_by_idempotency_key(session, coach.id, idempotency_key)
+        if idempotency_key
+        else None
+    )
+    try:
+        if existing is None:
+            _check_trial_targets(session, coach, athlete_id, reference_id, session_id)
+        store_video(storage, settings, f"{folder}/video.mp4", digest, video_type)
         if existing is not None:
-            return existing, None, False
+            storage.delete(folder)
+            return _replay(session, existing, digest.hexdigest(), idempotency_key)
+        trial = repo.add(
+            session,
+            Trial(
+                id=trial_id, coach_id=coach.id, athlete_id=athlete_id, session_id=session_id,
+                reference_id=reference_id, idempotency_key=idempotency_key,
+                request_digest=digest.hexdigest(), video_key=f"{folder}/video.mp4",
+            ),
+        )  # fmt: skip
+        job = repo.add(session, Job(coach_id=coach.id, kind="analyse_trial", target_id=trial.id))
+    except IntegrityError:
+        # Another request with the same key stored its trial first (the database held this one
+        # until that one committed): this one is its replay.
+        session.rollback()
+        storage.delete(folder)
+        winner = repo.trial_by_idempotency_key(session, coach.id, idempotency_key or "")
+        if winner is None:
+            raise
+        return _replay(session, winner, digest.hexdigest(), idempotency_key)
+    except BaseException:
+        session.rollback()
+        storage.delete(folder)
+        raise
+    return trial, job, True
+
+
+def _check_trial_targets(
+    session: Session, coach: Coach, athlete_id: uuid.UUID, reference_id: uuid.UUID,
+    session_id: uuid.UUID | None,
+) -> None:  # fmt: skip
     get_owned(session, Athlete, coach, athlete_id, "athlete")
     if session_id is not None:
         practice = get_owned(session, PracticeSession, coach, session_id, "session")
@@ -450,23 +511,18 @@ def create_trial(
         raise Conflict(
             f"reference {reference_id} is {reference.status}, not ready", field="reference_id"
         )
-    trial_id = uuid.uuid4()
-    key = f"coaches/{coach.id}/trials/{trial_id}/video.mp4"
-    try:
-        store_video(storage, settings, key, video, video_type)
-        trial = repo.add(
-            session,
-            Trial(
-                id=trial_id, coach_id=coach.id, athlete_id=athlete_id, session_id=session_id,
-                reference_id=reference_id, idempotency_key=idempotency_key, video_key=key,
-            ),
-        )  # fmt: skip
-        job = repo.add(session, Job(coach_id=coach.id, kind="analyse_trial", target_id=trial.id))
-    except BaseException:
-        session.rollback()
-        storage.delete(f"coaches/{coach.id}/trials/{trial_id}")
-        raise
-    return trial, job, True
+
+
+def _replay(
+    session: Session, trial: Trial, digest: str, key: str | None
+) -> tuple[Trial, Job | None, bool]:
+    if trial.request_digest is not None and trial.request_digest != digest:
+        raise Invalid(
+            f"Idempotency-Key {key!r} was used for another request (another video, athlete, "
+            "reference or session); use a new key for a new upload",
+            field="Idempotency-Key",
+        )
+    return trial, repo.first_job(session, trial.id), False
 
 
 def reanalyse(session: Session, coach: Coach, trial_id: uuid.UUID, reference_id: uuid.UUID) -> Job:

@@ -137,14 +137,43 @@ def test_tracked_joints_match_the_truth(client: TestClient, coach_headers, clips
     assert pck(joints, clips["trial"].joints, 0.2) >= 0.9
 
 
-def test_idempotency_key_returns_the_first_trial(client: TestClient, coach_headers, clips):
+def test_idempotency_key_replays_the_first_response_and_is_bound_to_its_request(
+    client: TestClient, coach_headers, clips, settings
+):
+    from concurrent.futures import ThreadPoolExecutor
+
     reference = ready_reference(client, coach_headers, clips)
-    athlete_id, _ = athlete_and_session(client, coach_headers)
-    first = upload_trial(client, coach_headers, clips, athlete_id, reference["id"], key="upload-1")
-    again = upload_trial(client, coach_headers, clips, athlete_id, reference["id"], key="upload-1")
-    assert first.status_code == 202 and again.status_code == 200
-    assert first.json()["trial"]["id"] == again.json()["trial"]["id"]
-    assert again.json()["job"] is None
+    athlete_id, practice = athlete_and_session(client, coach_headers)
+
+    def send(_: int) -> Any:
+        return upload_trial(client, coach_headers, clips, athlete_id, reference["id"], key="k-1")
+
+    with ThreadPoolExecutor(6) as pool:  # at once, one key
+        responses = list(pool.map(send, range(6)))
+    assert [r.status_code for r in responses] == [202] * 6, [r.text for r in responses]
+    replayed = [r.headers.get("idempotent-replayed") == "true" for r in responses]
+    assert replayed.count(False) == 1
+    assert len({r.json()["trial"]["id"] for r in responses}) == 1
+    assert len({r.json()["job"]["id"] for r in responses}) == 1  # the replay names the job too
+    import sqlalchemy as sa
+
+    engine = sa.create_engine(settings.database_url)
+    with engine.connect() as connection:
+        assert connection.execute(sa.text("select count(*) from trial")).scalar_one() == 1
+    engine.dispose()
+    # The same key with another request: refused, and the first trial stays as it was.
+    other = upload_trial(client, coach_headers, clips, athlete_id, reference["id"],
+                         session_id=practice, key="k-1")  # fmt: skip
+    assert other.status_code == 422
+    assert other.json()["field"] == "Idempotency-Key"
+    first = responses[replayed.index(False)].json()["trial"]
+    assert (
+        client.get(f"/v1/trials/{first['id']}", headers=coach_headers).json()["session_id"] is None
+    )
+    stored = [
+        p for p in (settings.storage_dir / "coaches").rglob("video.mp4") if "trials" in str(p)
+    ]
+    assert len(stored) == 1
 
 
 def test_another_coach_sees_404_for_foreign_ids(client: TestClient, coach_headers, clips):
