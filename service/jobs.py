@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
+import time
 import traceback
 import uuid
 from collections.abc import Callable
@@ -33,6 +34,7 @@ from coach_core.video import iter_frames
 
 from . import repository as repo
 from .db import Database
+from .orphans import sweep_orphans
 from .services import FeatureIndex, write_thumbnail
 from .settings import Settings
 from .storage import LocalStorage
@@ -553,9 +555,16 @@ class Sweeper:
         self.thread = threading.Thread(target=self._run, name="job-sweeper", daemon=True)
 
     def _run(self) -> None:
+        last_orphan_sweep = 0.0
         while not self.stopped.wait(self.settings.dispatch_interval_s):
             try:
                 sweep(self.database, self.dispatcher, self.settings)
+                if time.monotonic() - last_orphan_sweep > self.settings.orphan_sweep_s:
+                    last_orphan_sweep = time.monotonic()
+                    sweep_orphans(
+                        self.database, LocalStorage(self.settings.storage_dir),
+                        self.settings.orphan_sweep_s,
+                    )  # fmt: skip
             except Exception:  # the database may be down for a while; try at the next tick
                 log.warning("job sweep failed", exc_info=True)
 

@@ -36,6 +36,9 @@ class Settings(BaseSettings):
     job_redeliver_after_s: float = Field(600.0, gt=0)
     #: How often the API process looks for jobs to hand over again; 0 turns the sweep off.
     dispatch_interval_s: float = Field(5.0, ge=0)
+    #: Files no row refers to (an upload cut off between its file and its row) are removed
+    #: once this old, checked as often.
+    orphan_sweep_s: float = Field(3600.0, gt=0)
     admin_token: str | None = None
     max_upload_bytes: int = Field(200 * 1024 * 1024, ge=1)
     #: Largest JSON body (labels, comparisons): a reference's labels take a few tens of KB.

@@ -195,3 +195,34 @@ def test_the_transaction_commits_before_the_response_is_sent(settings: Settings)
         order.clear()
         assert client.post("/v1/athletes", headers=headers, json={"name": "Sam"}).status_code == 201
         assert order == ["commit", "response 201"]
+
+
+def test_files_no_row_refers_to_are_swept_once_old(
+    client: TestClient, coach_headers, clips, settings
+):
+    from service.orphans import sweep_orphans
+
+    reference = ready_reference(client, coach_headers, clips)
+    storage = client.app.state.storage  # type: ignore[attr-defined]
+    database = client.app.state.database  # type: ignore[attr-defined]
+    (coach_folder,) = storage.path("coaches").iterdir()
+    # What a killed upload leaves: a stored video without its row, and a cut-off part file.
+    orphan = coach_folder / "trials" / str(uuid.uuid4())
+    orphan.mkdir(parents=True)
+    (orphan / "video.mp4").write_bytes(b"\0" * 1000)
+    part = coach_folder / "trials" / ".video.mp4.0123.part"
+    part.write_bytes(b"\0" * 10)
+    kept = sorted(
+        p for p in storage.root.rglob("*") if p.is_file() and p not in (part, orphan / "video.mp4")
+    )
+
+    assert sweep_orphans(database, storage, older_than_s=3600) == []  # too recent to tell
+    old = time.time() - 7200
+    for path in (orphan / "video.mp4", orphan, part):
+        os.utime(path, (old, old))
+    removed = sweep_orphans(database, storage, older_than_s=3600)
+    assert sorted(removed) == sorted(str(p.relative_to(storage.root)) for p in (orphan, part))
+    assert not orphan.exists() and not part.exists()
+    assert sorted(p for p in storage.root.rglob("*") if p.is_file()) == kept
+    reference_now = client.get(f"/v1/references/{reference['id']}", headers=coach_headers).json()
+    assert reference_now["status"] == "ready"

@@ -1,0 +1,66 @@
+"""Files nothing refers to: an upload whose request died between storing the video and
+committing its row (a killed API process), or a temporary ``.part`` file of an upload cut
+short. They are removed once they are old enough that no request can still be writing them."""
+
+from __future__ import annotations
+
+import logging
+import time
+import uuid
+from pathlib import Path
+
+from sqlalchemy import select
+
+from .db import Database
+from .models import Coach, Reference, Trial
+from .storage import LocalStorage
+
+log = logging.getLogger("virtual_coach.orphans")
+
+#: Folders under a coach whose names are the ids of rows.
+_OWNED = ("trials", "references")
+
+
+def sweep_orphans(database: Database, storage: LocalStorage, older_than_s: float) -> list[str]:
+    """Delete what no row refers to and nothing has touched for ``older_than_s``; returns the
+    storage keys deleted."""
+    cutoff = time.time() - older_than_s
+    removed: list[str] = []
+    for part in storage.root.rglob(".*.part"):
+        if part.stat().st_mtime < cutoff:
+            part.unlink(missing_ok=True)
+            removed.append(str(part.relative_to(storage.root)))
+    coaches_dir = storage.root / "coaches"
+    if not coaches_dir.is_dir():
+        return removed
+    with database.session_scope() as session:
+        coaches = {str(c) for c in session.scalars(select(Coach.id))}
+        known = {
+            "trials": {str(i) for i in session.scalars(select(Trial.id))},
+            "references": {str(i) for i in session.scalars(select(Reference.id))},
+        }
+    for coach_dir in coaches_dir.iterdir():
+        for kind in _OWNED:
+            for folder in (coach_dir / kind).glob("*"):
+                if not _is_uuid(folder.name) or folder.name in known[kind]:
+                    continue
+                if coach_dir.name in coaches and _newest(folder) >= cutoff:
+                    continue  # perhaps an upload still on its way to its row
+                storage.delete(str(folder.relative_to(storage.root)))
+                removed.append(str(folder.relative_to(storage.root)))
+    for key in removed:
+        log.info("removed orphan %s", key)
+    return removed
+
+
+def _is_uuid(name: str) -> bool:
+    try:
+        uuid.UUID(name)
+    except ValueError:
+        return False
+    return True
+
+
+def _newest(folder: Path) -> float:
+    """The latest modification time of ``folder`` or anything in it."""
+    return max([p.stat().st_mtime for p in folder.rglob("*")] + [folder.stat().st_mtime])
