@@ -13,6 +13,7 @@ from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, Resp
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from sqlalchemy.orm import Session
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -55,6 +56,12 @@ def problem_response(
 ) -> JSONResponse:
     body = {"type": type_, "title": title, "status": status, "detail": detail, "field": field}
     return JSONResponse(body, status_code=status, media_type="application/problem+json")
+
+
+def _unavailable(detail: str) -> JSONResponse:
+    response = problem_response(503, "/problems/unavailable", "Service unavailable", detail, None)
+    response.headers["Retry-After"] = "5"
+    return response
 
 
 def install_handlers(app: Any) -> None:
@@ -100,12 +107,12 @@ def install_handlers(app: Any) -> None:
     @app.exception_handler(OperationalError)
     async def _database_down(_: Request, error: OperationalError) -> JSONResponse:
         log.error("database unavailable: %s", error.orig)
-        response = problem_response(
-            503, "/problems/unavailable", "Service unavailable",
-            "the database does not answer; nothing was changed, try again shortly", None,
-        )  # fmt: skip
-        response.headers["Retry-After"] = "5"
-        return response
+        return _unavailable("the database does not answer; nothing was changed, try again shortly")
+
+    @app.exception_handler(PoolTimeout)
+    async def _busy(_: Request, error: PoolTimeout) -> JSONResponse:
+        log.error("no database connection free: %s", error)
+        return _unavailable("the service is too busy to answer; nothing was changed, try again")
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, error: Exception) -> JSONResponse:
@@ -126,8 +133,10 @@ def get_session(request: Request) -> Iterator[Session]:
         yield session
 
 
-#: The request's transaction commits when the route returns, before the response is sent: a
-#: 201 is only ever sent for what is stored, and a failing commit answers with its error.
+#: The request's transaction commits before the response is sent: a 201 is only ever sent for
+#: what is stored, and a failing commit answers with its error. Routes that write commit
+#: themselves, in the thread that wrote: a write lock (SQLite) is never held while the request
+#: waits for another thread to finish it.
 SessionDep = Annotated[Session, Depends(get_session, scope="function")]
 
 
@@ -201,12 +210,15 @@ def create_coach(
     x_admin_token: Annotated[str | None, Header()] = None,
 ) -> Any:  # fmt: skip
     created = services.create_coach(session, request.app.state.settings, body.name, x_admin_token)
+    session.commit()
     return {"coach": created.coach, "api_key": created.api_key}
 
 
 @router.post("/athletes", status_code=201, response_model=AthleteOut, tags=["athletes"])
 def create_athlete(body: AthleteIn, session: SessionDep, coach: CoachDep) -> Any:
-    return services.create_athlete(session, coach, body.name, body.handed)
+    athlete = services.create_athlete(session, coach, body.name, body.handed)
+    session.commit()
+    return athlete
 
 
 @router.get("/athletes", response_model=list[AthleteOut], tags=["athletes"])
@@ -219,7 +231,9 @@ def list_athletes(session: SessionDep, coach: CoachDep) -> Any:
 
 @router.post("/sessions", status_code=201, response_model=SessionOut, tags=["sessions"])
 def create_session(body: SessionIn, session: SessionDep, coach: CoachDep) -> Any:
-    return services.create_session(session, coach, body.athlete_id, body.name)
+    practice = services.create_session(session, coach, body.athlete_id, body.name)
+    session.commit()
+    return practice
 
 
 @router.get("/sessions/{session_id}", response_model=SessionOut, tags=["sessions"])

@@ -23,12 +23,21 @@ class Base(DeclarativeBase):
     metadata = MetaData(naming_convention=NAMING)
 
 
+#: Connections for every thread that can hold one at once: the 40 threads FastAPI runs sync
+#: routes in, and the sweep and heartbeat threads. A smaller pool makes requests that hold a
+#: connection wait for a thread while threads wait for a connection (a convoy that only the
+#: pool's timeout breaks).
+POOL = {"pool_size": 20, "max_overflow": 40, "pool_timeout": 30}
+
+
 def make_engine(url: str) -> Engine:
     if url.startswith("sqlite"):
         path = url.split("///", 1)[-1]
         if path and path != ":memory:":
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-        engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
+        engine = create_engine(
+            url, connect_args={"check_same_thread": False, "timeout": 30}, **POOL
+        )
 
         @event.listens_for(engine, "connect")
         def _sqlite_pragmas(connection, _record):
@@ -38,7 +47,7 @@ def make_engine(url: str) -> Engine:
             cursor.close()
 
         return engine
-    return create_engine(url, pool_pre_ping=True)
+    return create_engine(url, pool_pre_ping=True, **POOL)
 
 
 class Database:

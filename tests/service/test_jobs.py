@@ -226,3 +226,24 @@ def test_files_no_row_refers_to_are_swept_once_old(
     assert sorted(p for p in storage.root.rglob("*") if p.is_file()) == kept
     reference_now = client.get(f"/v1/references/{reference['id']}", headers=coach_headers).json()
     assert reference_now["status"] == "ready"
+
+
+def test_a_database_that_does_not_answer_is_a_503_with_retry_after(tmp_path):
+    from service.app import create_app
+
+    from .conftest import InlineDispatcher
+
+    down = Settings(
+        database_url="postgresql+psycopg://postgres@127.0.0.1:1/test?connect_timeout=2",
+        storage_dir=tmp_path / "storage", dispatch_interval_s=0,
+    )  # fmt: skip
+    with TestClient(create_app(down, dispatcher=InlineDispatcher(down))) as client:
+        response = client.post("/v1/coaches", json={"name": "Ann"})
+        assert response.status_code == 503
+        assert response.headers["content-type"] == "application/problem+json"
+        assert response.headers["retry-after"] == "5"
+        assert "the database does not answer" in response.json()["detail"]
+        ready = client.get("/ready")
+        assert ready.status_code == 503
+        assert ready.json()["checks"]["database"].startswith("the database does not answer")
+        assert ready.json()["checks"]["storage"] == "ok"

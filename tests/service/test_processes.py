@@ -138,6 +138,34 @@ def test_uvicorn_with_the_embedded_worker_pool(tmp_path: Path, swing_files):
         stop(process)
 
 
+def test_the_embedded_default_answers_many_clients_at_once_without_failures(tmp_path: Path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    process, base = serve(embedded_env(tmp_path), tmp_path)
+    try:
+        key = httpx.post(f"{base}/v1/coaches", json={"name": "Ann"}).json()["api_key"]
+        headers = {"Authorization": f"Bearer {key}"}
+
+        def client(n: int) -> list[int]:
+            statuses = []
+            with httpx.Client(base_url=base, headers=headers, timeout=60) as http:
+                for i in range(8):
+                    athlete = http.post("/v1/athletes", json={"name": f"a{n}-{i}"})
+                    made = http.post("/v1/sessions", json={"athlete_id": athlete.json()["id"],
+                                                           "name": "range"})  # fmt: skip
+                    read = http.get(f"/v1/sessions/{made.json()['id']}")  # at once: committed
+                    statuses += [athlete.status_code, made.status_code, read.status_code,
+                                 http.get("/v1/athletes").status_code]  # fmt: skip
+            return statuses
+
+        with ThreadPoolExecutor(50) as pool:
+            statuses = [s for batch in pool.map(client, range(50)) for s in batch]
+        assert statuses.count(201) == 50 * 8 * 2 and statuses.count(200) == 50 * 8 * 2
+        assert len(httpx.get(f"{base}/v1/athletes", headers=headers).json()) == 400
+    finally:
+        stop(process)
+
+
 def children(pid: int) -> list[int]:
     """The processes whose parent is ``pid``."""
     found = []
