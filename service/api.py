@@ -22,6 +22,7 @@ from .errors import NotFound, ServiceError
 from .jobs import hand_over
 from .models import Coach, Job, PracticeSession, Reference, Trial, now
 from .schemas import (
+    ApiKeyOut,
     AthleteIn,
     AthleteOut,
     CoachIn,
@@ -32,6 +33,7 @@ from .schemas import (
     LabelProposalsOut,
     LabelsIn,
     Name,
+    NewApiKeyOut,
     NewCoachOut,
     Problem,
     ReanalyseIn,
@@ -214,6 +216,38 @@ def create_coach(
     return {"coach": created.coach, "api_key": created.api_key}
 
 
+def _erase(request: Request, session: Session, folders: list[str]) -> Response:
+    """Commit a deletion, then remove its files (a file left by a failure here is swept as an
+    orphan; a file removed before a failed commit would be lost)."""
+    session.commit()
+    for folder in folders:
+        request.app.state.storage.delete(folder)
+    return Response(status_code=204)
+
+
+@router.get("/keys", response_model=list[ApiKeyOut], tags=["coaches"])
+def list_keys(session: SessionDep, coach: CoachDep) -> Any:
+    """The coach's API keys (their prefixes), revoked ones included."""
+    return services.list_keys(session, coach)
+
+
+@router.post("/keys", status_code=201, response_model=NewApiKeyOut, tags=["coaches"])
+def create_key(session: SessionDep, coach: CoachDep) -> Any:
+    """A new API key for the same coach (to rotate: create one, switch, revoke the old)."""
+    key = services.issue_key(session, coach)
+    session.commit()
+    row = next(k for k in services.list_keys(session, coach) if key.startswith(k.prefix))
+    return {"key": row, "api_key": key}
+
+
+@router.delete("/keys/{prefix}", response_model=ApiKeyOut, tags=["coaches"])
+def revoke_key(prefix: str, session: SessionDep, coach: CoachDep) -> Any:
+    """Revoke a key by its prefix: requests with it are refused from now on."""
+    key = services.revoke_key(session, coach, prefix)
+    session.commit()
+    return key
+
+
 @router.post("/athletes", status_code=201, response_model=AthleteOut, tags=["athletes"])
 def create_athlete(body: AthleteIn, session: SessionDep, coach: CoachDep) -> Any:
     athlete = services.create_athlete(session, coach, body.name, body.handed)
@@ -229,6 +263,15 @@ def list_athletes(session: SessionDep, coach: CoachDep) -> Any:
     return list_owned(session, Athlete, coach.id)
 
 
+@router.delete("/athletes/{athlete_id}", status_code=204, tags=["athletes"])
+def delete_athlete(
+    athlete_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
+) -> Response:
+    """Erase an athlete and everything stored of them: trials with their videos, joints, plots
+    and drawn videos, practice sessions with their reports, and the jobs of those trials."""
+    return _erase(request, session, services.delete_athlete(session, coach, athlete_id))
+
+
 @router.post("/sessions", status_code=201, response_model=SessionOut, tags=["sessions"])
 def create_session(body: SessionIn, session: SessionDep, coach: CoachDep) -> Any:
     practice = services.create_session(session, coach, body.athlete_id, body.name)
@@ -239,6 +282,14 @@ def create_session(body: SessionIn, session: SessionDep, coach: CoachDep) -> Any
 @router.get("/sessions/{session_id}", response_model=SessionOut, tags=["sessions"])
 def get_practice_session(session_id: uuid.UUID, session: SessionDep, coach: CoachDep) -> Any:
     return services.get_owned(session, PracticeSession, coach, session_id, "session")
+
+
+@router.delete("/sessions/{session_id}", status_code=204, tags=["sessions"])
+def delete_practice_session(
+    session_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
+) -> Response:
+    """Remove a practice session and its report; its trials stay, without a session."""
+    return _erase(request, session, services.delete_session(session, coach, session_id))
 
 
 @router.get("/sessions/{session_id}/report", tags=["sessions"])
@@ -302,6 +353,14 @@ def get_reference(
     return reference_out(
         request, services.get_owned(session, Reference, coach, reference_id, "reference")
     )
+
+
+@router.delete("/references/{reference_id}", status_code=204, tags=["references"])
+def delete_reference(
+    reference_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
+) -> Response:
+    """Remove a reference that no trial is measured against (409 otherwise), with its files."""
+    return _erase(request, session, services.delete_reference(session, coach, reference_id))
 
 
 @router.get(
@@ -414,6 +473,14 @@ def create_trial(
 @router.get("/trials/{trial_id}", response_model=TrialOut, tags=["trials"], name="get_trial")
 def get_trial(trial_id: uuid.UUID, session: SessionDep, coach: CoachDep) -> Any:
     return services.get_owned(session, Trial, coach, trial_id, "trial")
+
+
+@router.delete("/trials/{trial_id}", status_code=204, tags=["trials"])
+def delete_trial(
+    trial_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
+) -> Response:
+    """Remove a trial with its video, joints, plots and drawn videos."""
+    return _erase(request, session, services.delete_trial(session, coach, trial_id))
 
 
 @router.get("/trials/{trial_id}/joints", tags=["trials"], response_class=FileResponse)

@@ -18,7 +18,7 @@ import uuid
 from collections.abc import Callable
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -140,6 +140,19 @@ def fail_job(database: Database, job_id: uuid.UUID, message: str, trace: str | N
                 reference.status, reference.error = "failed", message
 
 
+class Gone(Exception):
+    """What a job works on was deleted while it was queued or running."""
+
+
+T = TypeVar("T")
+
+
+def _present(row: T | None, what: str, row_id: object) -> T:
+    if row is None:
+        raise Gone(f"the {what} {row_id} was deleted")
+    return row
+
+
 def _background(storage: LocalStorage, key: str | None) -> np.ndarray | None:
     if key is None:
         return None
@@ -151,11 +164,11 @@ def _propose(
     _progress: Progress,
 ) -> None:  # fmt: skip
     with database.session_scope() as session:
-        row = repo.reference(session, reference_id)
-        assert row is not None
+        row = _present(repo.reference(session, reference_id), "reference", reference_id)
         video, background_key, folder = row.video_key, row.background_key, row.folder_key
         budget = row.keyframe_budget
-    assert folder is not None
+    if folder is None:
+        raise Gone(f"reference {reference_id} has no model folder")
     model = build_reference_video(
         storage.path(video), background=_background(storage, background_key),
         max_side=settings.working_max_side, budget=budget,
@@ -167,16 +180,14 @@ def _propose(
         if i in wanted:
             write_thumbnail(target, i, frame)
     with database.session_scope() as session:
-        row = repo.reference(session, reference_id)
-        assert row is not None
+        row = _present(repo.reference(session, reference_id), "reference", reference_id)
         row.keyframes = sorted(wanted)
         row.status = "labelling"
 
 
 def _track_reference(database, storage, settings, reference_id, progress):
     with database.session_scope() as session:
-        row = repo.reference(session, reference_id)
-        assert row is not None
+        row = _present(repo.reference(session, reference_id), "reference", reference_id)
         video, folder, labels = row.video_key, row.folder_key, row.labels
         background_key, events = row.background_key, row.events
     model = load_reference(storage.path(folder), labels=labels)
@@ -190,8 +201,7 @@ def _track_reference(database, storage, settings, reference_id, progress):
     storage.write_stream(joints_key, [json.dumps(document).encode()])
     features = _features(result.joints, result.fps, events)
     with database.session_scope() as session:
-        row = repo.reference(session, reference_id)
-        assert row is not None
+        row = _present(repo.reference(session, reference_id), "reference", reference_id)
         row.joints_key = joints_key
         row.top_features, row.motion_features = features
         row.status = "ready"
@@ -200,11 +210,11 @@ def _track_reference(database, storage, settings, reference_id, progress):
 
 def _analyse(database, storage, settings, trial_id, progress):
     with database.session_scope() as session:
-        trial = repo.trial(session, trial_id)
-        assert trial is not None
+        trial = _present(repo.trial(session, trial_id), "trial", trial_id)
         trial.status = "processing"
-        reference = repo.reference(session, trial.reference_id)
-        assert reference is not None
+        reference = _present(
+            repo.reference(session, trial.reference_id), "reference", trial.reference_id
+        )
         video, folder, labels = trial.video_key, reference.folder_key, reference.labels
         reference_video = reference.video_key
         motion_kind = reference.motion
@@ -270,8 +280,7 @@ def _analyse(database, storage, settings, trial_id, progress):
         "videos": videos,
     }
     with database.session_scope() as session:
-        trial = repo.trial(session, trial_id)
-        assert trial is not None
+        trial = _present(repo.trial(session, trial_id), "trial", trial_id)
         trial.joints_key = joints_key
         trial.results = results
         trial.status = "done"
@@ -393,8 +402,7 @@ def _write_session_report(
         trials = repo.session_trials(session, coach_id, session_id)
         if any(t.status in ("queued", "processing") for t in trials):
             return
-        coach = session.get(Coach, coach_id)
-        assert coach is not None
+        coach = _present(session.get(Coach, coach_id), "coach", coach_id)
         try:
             report = session_report(session, storage, coach, session_id)
         except Exception:  # a report is a convenience; the trial's own results stand

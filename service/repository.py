@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from datetime import datetime, timedelta
 from typing import Any
 
-from sqlalchemy import and_, or_, select, update
+from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial, now
@@ -47,6 +47,38 @@ def trial_by_idempotency_key(session: Session, coach_id: uuid.UUID, key: str) ->
 def first_job(session: Session, target_id: uuid.UUID) -> Job | None:
     statement = select(Job).where(Job.target_id == target_id).order_by(Job.created_at).limit(1)
     return session.scalars(statement).first()
+
+
+def delete_jobs_of(session: Session, target_ids: Sequence[uuid.UUID]) -> None:
+    if target_ids:
+        session.execute(delete(Job).where(Job.target_id.in_(target_ids)))
+
+
+def detach_trials(session: Session, session_id: uuid.UUID) -> None:
+    """The trials of a practice session, left without one."""
+    session.execute(update(Trial).where(Trial.session_id == session_id).values(session_id=None))
+
+
+def athlete_rows(
+    session: Session, athlete_id: uuid.UUID
+) -> tuple[Sequence[uuid.UUID], Sequence[uuid.UUID]]:
+    """The ids of an athlete's trials and practice sessions."""
+    trials = session.scalars(select(Trial.id).where(Trial.athlete_id == athlete_id)).all()
+    sessions = session.scalars(
+        select(PracticeSession.id).where(PracticeSession.athlete_id == athlete_id)
+    ).all()
+    return trials, sessions
+
+
+def delete_athlete_rows(session: Session, athlete_id: uuid.UUID) -> None:
+    session.execute(delete(Trial).where(Trial.athlete_id == athlete_id))
+    session.execute(delete(PracticeSession).where(PracticeSession.athlete_id == athlete_id))
+    session.execute(delete(Athlete).where(Athlete.id == athlete_id))
+
+
+def trials_using(session: Session, reference_id: uuid.UUID) -> int:
+    statement = select(func.count(Trial.id)).where(Trial.reference_id == reference_id)
+    return int(session.scalar(statement) or 0)
 
 
 def references_by_id(session: Session, ids: Sequence[uuid.UUID]) -> Sequence[Reference]:
@@ -176,8 +208,12 @@ __all__ = [
     "PracticeSession",
     "add",
     "api_key_rows",
+    "athlete_rows",
     "claim_job",
     "coach_by_key_digest",
+    "delete_athlete_rows",
+    "delete_jobs_of",
+    "detach_trials",
     "due_jobs",
     "first_job",
     "heartbeat",
@@ -193,6 +229,7 @@ __all__ = [
     "take_for_dispatch",
     "trial",
     "trial_by_idempotency_key",
+    "trials_using",
     "unfinished_jobs",
 ]
 

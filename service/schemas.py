@@ -47,6 +47,18 @@ class NewCoachOut(BaseModel):
     api_key: str = Field(description="Shown once; only its hash is stored.")
 
 
+class ApiKeyOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+    prefix: str = Field(description="The key's first characters: how to tell keys apart.")
+    created_at: datetime
+    revoked_at: datetime | None
+
+
+class NewApiKeyOut(BaseModel):
+    key: ApiKeyOut
+    api_key: str = Field(description="Shown once; only its hash is stored.")
+
+
 class AthleteIn(BaseModel):
     name: Name = Field(examples=["Sam"])
     handed: Literal["right", "left"] | None = None

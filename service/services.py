@@ -34,7 +34,7 @@ from coach_core.video import VideoInfo, iter_frames, probe_video
 
 from . import repository as repo
 from .errors import BadVideo, Conflict, Forbidden, Invalid, NotFound, TooLarge, UnsupportedMedia
-from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial
+from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial, now
 from .settings import Settings
 from .storage import LocalStorage, StorageError
 
@@ -561,6 +561,77 @@ def retry_job(session: Session, coach: Coach, job_id: uuid.UUID) -> Job:
         reference.error = None
     session.flush()
     return repo.add(session, Job(coach_id=coach.id, kind=job.kind, target_id=job.target_id))
+
+
+# --- erasure and keys -------------------------------------------------------------------
+
+
+def _folder(coach_id: uuid.UUID, kind: str, row_id: uuid.UUID) -> str:
+    return f"coaches/{coach_id}/{kind}/{row_id}"
+
+
+def delete_trial(session: Session, coach: Coach, trial_id: uuid.UUID) -> list[str]:
+    """Remove a trial and its jobs; returns its storage folder, to delete once committed."""
+    trial = get_owned(session, Trial, coach, trial_id, "trial")
+    repo.delete_jobs_of(session, [trial.id])
+    session.delete(trial)
+    session.flush()
+    return [_folder(coach.id, "trials", trial_id)]
+
+
+def delete_session(session: Session, coach: Coach, session_id: uuid.UUID) -> list[str]:
+    """Remove a practice session and its report; its trials stay, without a session."""
+    practice = get_owned(session, PracticeSession, coach, session_id, "session")
+    repo.detach_trials(session, practice.id)
+    session.delete(practice)
+    session.flush()
+    return [_folder(coach.id, "sessions", session_id)]
+
+
+def delete_athlete(session: Session, coach: Coach, athlete_id: uuid.UUID) -> list[str]:
+    """Erase an athlete: their trials (videos, joints, plots, videos drawn), their sessions and
+    reports, and the jobs that worked on them; returns the folders to delete once committed."""
+    athlete = get_owned(session, Athlete, coach, athlete_id, "athlete")
+    trials, sessions = repo.athlete_rows(session, athlete.id)
+    repo.delete_jobs_of(session, trials)
+    session.expunge(athlete)
+    repo.delete_athlete_rows(session, athlete_id)
+    session.flush()
+    return [_folder(coach.id, "trials", t) for t in trials] + [
+        _folder(coach.id, "sessions", s) for s in sessions
+    ]
+
+
+def delete_reference(session: Session, coach: Coach, reference_id: uuid.UUID) -> list[str]:
+    """Remove a reference no trial is measured against, its jobs and (returned) its files."""
+    reference = get_owned(session, Reference, coach, reference_id, "reference")
+    used = repo.trials_using(session, reference.id)
+    if used:
+        raise Conflict(
+            f"reference {reference_id} is the reference of {used} trial(s); delete them or "
+            "reanalyse them against another reference first",
+            field="reference_id",
+        )
+    repo.delete_jobs_of(session, [reference.id])
+    session.delete(reference)
+    session.flush()
+    return [_folder(coach.id, "references", reference_id)]
+
+
+def list_keys(session: Session, coach: Coach) -> list[ApiKey]:
+    return list(repo.api_key_rows(session, coach.id))
+
+
+def revoke_key(session: Session, coach: Coach, prefix: str) -> ApiKey:
+    """Revoke the coach's key that starts with ``prefix`` (as listed); it stops working at once."""
+    found = [k for k in repo.api_key_rows(session, coach.id) if k.prefix == prefix]
+    if not found:
+        raise NotFound(f"no key {prefix!r}", field="prefix")
+    key = found[0]
+    if key.revoked_at is None:
+        key.revoked_at = now()
+        session.flush()
+    return key
 
 
 # --- comparisons ---------------------------------------------------------------------------

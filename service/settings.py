@@ -39,7 +39,10 @@ class Settings(BaseSettings):
     #: Files no row refers to (an upload cut off between its file and its row) are removed
     #: once this old, checked as often.
     orphan_sweep_s: float = Field(3600.0, gt=0)
-    admin_token: str | None = None
+    #: Required (as X-Admin-Token) to register coaches when set; unset, anyone who reaches the
+    #: service can register, which suits the embedded default on one machine only. Set but too
+    #: short (an empty variable) is a configuration error, not an open door.
+    admin_token: str | None = Field(None, min_length=12)
     max_upload_bytes: int = Field(200 * 1024 * 1024, ge=1)
     #: Largest JSON body (labels, comparisons): a reference's labels take a few tens of KB.
     max_body_bytes: int = Field(1024 * 1024, ge=1024)

@@ -14,7 +14,7 @@ from fastapi.testclient import TestClient
 from service.app import create_app
 
 from .conftest import InlineDispatcher
-from .test_api import athlete_and_session, label_from_truth, upload_trial
+from .test_api import athlete_and_session, label_from_truth, ready_reference, upload_trial
 
 
 def png_header(width: int, height: int) -> bytes:
@@ -156,3 +156,48 @@ def test_pages_carry_a_content_security_policy(client: TestClient):
     api = client.get("/health")
     assert api.headers["x-content-type-options"] == "nosniff"
     assert "content-security-policy" not in api.headers
+
+
+def test_an_athlete_is_erased_with_every_file_and_keys_rotate(
+    client: TestClient, coach_headers, clips, settings
+):
+    reference = ready_reference(client, coach_headers, clips)
+    athlete, practice = athlete_and_session(client, coach_headers)
+    accepted = upload_trial(client, coach_headers, clips, athlete, reference["id"], practice)
+    trial_id = accepted.json()["trial"]["id"]
+    assert client.get(f"/v1/trials/{trial_id}", headers=coach_headers).json()["status"] == "done"
+    trial_files = [p for p in stored_files(settings) if trial_id in str(p)]
+    assert len(trial_files) >= 4  # video, joints, plots, drawn videos
+    assert client.delete(f"/v1/references/{reference['id']}",
+                         headers=coach_headers).status_code == 409  # fmt: skip
+
+    erased = client.delete(f"/v1/athletes/{athlete}", headers=coach_headers)
+    assert erased.status_code == 204
+    assert [p for p in stored_files(settings) if trial_id in str(p) or practice in str(p)] == []
+    for url in (f"/v1/trials/{trial_id}", f"/v1/sessions/{practice}"):
+        assert client.get(url, headers=coach_headers).status_code == 404
+    assert client.delete(f"/v1/athletes/{athlete}", headers=coach_headers).status_code == 404
+    assert client.delete(f"/v1/references/{reference['id']}",
+                         headers=coach_headers).status_code == 204  # fmt: skip
+    assert [p for p in stored_files(settings) if reference["id"] in str(p)] == []
+
+    # Rotation: a new key works, the old one revoked stops working at once.
+    new = client.post("/v1/keys", headers=coach_headers)
+    assert new.status_code == 201
+    fresh = {"Authorization": f"Bearer {new.json()['api_key']}"}
+    old_prefix = coach_headers["Authorization"].split()[1][:10]
+    revoked = client.delete(f"/v1/keys/{old_prefix}", headers=fresh)
+    assert revoked.status_code == 200 and revoked.json()["revoked_at"] is not None
+    assert client.get("/v1/athletes", headers=coach_headers).status_code == 401
+    assert client.get("/v1/athletes", headers=fresh).status_code == 200
+    listed = client.get("/v1/keys", headers=fresh).json()
+    assert sorted(k["revoked_at"] is None for k in listed) == [False, True]
+
+
+def test_an_empty_admin_token_is_a_configuration_error():
+    from pydantic import ValidationError
+
+    from service.settings import Settings
+
+    with pytest.raises(ValidationError, match="admin_token"):
+        Settings(admin_token="")
