@@ -166,6 +166,15 @@ def test_the_embedded_default_answers_many_clients_at_once_without_failures(tmp_
         stop(process)
 
 
+def _alive(pid: int) -> bool:
+    """A process that exists and is not a zombie."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
 def children(pid: int) -> list[int]:
     """The processes whose parent is ``pid``."""
     found = []
@@ -183,6 +192,7 @@ def children(pid: int) -> list[int]:
 def test_a_killed_embedded_worker_is_replaced_and_its_job_finished(tmp_path: Path, swing_files):
     env = {**embedded_env(tmp_path), "COACH_JOB_LEASE_S": "6", "COACH_DISPATCH_INTERVAL_S": "1"}
     process, base = serve(env, tmp_path)
+    replacements: list[int] = []
     try:
         headers, reference, athlete = coach_with_reference(base, swing_files)
         folder = swing_files["folder"]
@@ -203,9 +213,15 @@ def test_a_killed_embedded_worker_is_replaced_and_its_job_finished(tmp_path: Pat
         assert httpx.get(f"{base}/ready").json()["checks"]["workers"] == "ok"
         trial = httpx.get(f"{base}/v1/trials/{accepted['trial']['id']}", headers=headers).json()
         assert trial["results"]["tracking"]["frames"] == swing_files["long"].joints.shape[0]
+        replacements = children(process.pid)
+        assert replacements and not set(replacements) & set(workers)
     finally:
         stop(process)
-    assert not [p for p in workers if Path(f"/proc/{p}").exists()]
+    # A stopped service leaves no pool process behind (orphaned to init, still running).
+    deadline = time.monotonic() + 10
+    while any(Path(f"/proc/{p}").exists() for p in replacements) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [p for p in replacements if _alive(p)]
 
 
 @pytest.fixture
