@@ -60,25 +60,43 @@ def association_strength(in_w: NDArray[np.bool_], window: int = 4) -> IntArray:
     return strength
 
 
-def _nearest(
-    frame: SilhouetteDescriptor,
-    candidates: Sequence[SilhouetteDescriptor],
-    shortlist: int,
-    threshold: float,
-    weights: MatchWeights,
-    alpha_offset: float = 0.0,
-) -> tuple[int, float]:
-    coarse = np.stack([c.coarse for c in candidates])
-    prefilter = np.linalg.norm(coarse - frame.coarse, axis=1)
-    order = np.argsort(prefilter, kind="stable")[:shortlist]
-    best, best_d = -1, float("inf")
-    for k in order.tolist():
-        d = match_silhouettes(
-            frame, candidates[k], threshold=threshold, weights=weights, alpha_offset=alpha_offset
-        ).distance
-        if d < best_d:
-            best, best_d = k, d
-    return best, best_d
+class _Distances:
+    """Detailed silhouette distances of a clip's frames to key frames, each pair computed once.
+
+    The threshold rule scans the clip, a scan that ends short of the clip is repeated with a
+    wider γ, and the association compares every frame again: they ask for many of the same
+    pairs (a frame and the key frames its coarse descriptor shortlists), which the detailed
+    match is the cost of."""
+
+    def __init__(
+        self, descriptors: Sequence[SilhouetteDescriptor], threshold: float,
+        weights: MatchWeights, alpha_offset: float,
+    ) -> None:  # fmt: skip
+        self.descriptors = descriptors
+        self.threshold, self.weights, self.alpha_offset = threshold, weights, alpha_offset
+        self.known: dict[tuple[int, int], float] = {}
+
+    def __call__(self, frame: int, key: int) -> float:
+        pair = (frame, key)
+        if pair not in self.known:
+            self.known[pair] = match_silhouettes(
+                self.descriptors[frame], self.descriptors[key], threshold=self.threshold,
+                weights=self.weights, alpha_offset=self.alpha_offset,
+            ).distance  # fmt: skip
+        return self.known[pair]
+
+    def nearest(self, frame: int, keys: Sequence[int], shortlist: int) -> tuple[int, float]:
+        """Position in ``keys`` of the key frame nearest ``frame`` among the ``shortlist``
+        closest by the coarse descriptor, and its distance."""
+        coarse = np.stack([self.descriptors[k].coarse for k in keys])
+        prefilter = np.linalg.norm(coarse - self.descriptors[frame].coarse, axis=1)
+        order = np.argsort(prefilter, kind="stable")[:shortlist]
+        best, best_d = -1, float("inf")
+        for position in order.tolist():
+            d = self(frame, keys[position])
+            if d < best_d:
+                best, best_d = position, d
+        return best, best_d
 
 
 def cover_keyframes(
@@ -195,23 +213,15 @@ def propose_keyframes(
         return associate(descriptors, keys, None, shortlist=shortlist, threshold=threshold,
                          weights=weights, alpha_offset=alpha_offset)  # fmt: skip
     automatic = gamma is None
+    pairs = _Distances(descriptors, threshold, weights, alpha_offset)
     if gamma is None:
-        steps = [
-            match_silhouettes(
-                descriptors[a],
-                descriptors[b],
-                threshold=threshold,
-                weights=weights,
-                alpha_offset=alpha_offset,
-            ).distance
-            for a, b in itertools.pairwise(usable)
-        ]
+        steps = [pairs(a, b) for a, b in itertools.pairwise(usable)]
         finite = np.asarray([s for s in steps if np.isfinite(s)])
         gamma = max(gamma_factor * float(np.median(finite)) if finite.size else 1.0, 1e-6)
 
     def scan(threshold_gamma: float) -> tuple[list[int], bool]:
         return scan_keyframes(descriptors, usable, threshold_gamma, max_keyframes, shortlist,
-                              threshold, weights, alpha_offset)  # fmt: skip
+                              threshold, weights, alpha_offset, distances=pairs)  # fmt: skip
 
     keys, complete = scan(gamma)
     # With the threshold chosen automatically, a clip that needs more key frames than allowed
@@ -222,7 +232,7 @@ def propose_keyframes(
         gamma *= 1.25
         keys, complete = scan(gamma)
     return associate(descriptors, keys, gamma, shortlist=shortlist, threshold=threshold,
-                     weights=weights, alpha_offset=alpha_offset)  # fmt: skip
+                     weights=weights, alpha_offset=alpha_offset, distances=pairs)  # fmt: skip
 
 
 def scan_keyframes(
@@ -234,20 +244,16 @@ def scan_keyframes(
     threshold: float = 0.45,
     weights: MatchWeights = MatchWeights(),
     alpha_offset: float = 0.0,
+    *,
+    distances: _Distances | None = None,
 ) -> tuple[list[int], bool]:
     """The thesis's key frames (eq. 4.1): in time order, each frame farther than ``gamma`` from
     every key frame so far becomes one, up to ``max_keyframes``; and whether the scan reached
     the clip's end within that bound."""
+    distance = distances or _Distances(descriptors, threshold, weights, alpha_offset)
     chosen = [usable[0]]
     for i in usable[1:]:
-        _, d = _nearest(
-            descriptors[i],
-            [descriptors[k] for k in chosen],
-            shortlist,
-            threshold,
-            weights,
-            alpha_offset,
-        )
+        _, d = distance.nearest(i, chosen, shortlist)
         if d > gamma:
             if len(chosen) >= max_keyframes:
                 return chosen, False
@@ -264,6 +270,7 @@ def associate(
     threshold: float = 0.45,
     weights: MatchWeights = MatchWeights(),
     alpha_offset: float = 0.0,
+    distances: _Distances | None = None,
 ) -> KeyFrameSet:
     """The association map A, strength a and distances of every frame to the key frames ``keys``.
 
@@ -271,13 +278,11 @@ def associate(
     """
     n = len(descriptors)
     keys = sorted({int(k) for k in keys})
-    key_descriptors = [descriptors[k] for k in keys]
+    pairs = distances or _Distances(descriptors, threshold, weights, alpha_offset)
     nearest = np.full(n, -1, dtype=np.intp)
     distance = np.full(n, np.inf)
     for i in range(n):
-        k, d = _nearest(
-            descriptors[i], key_descriptors, shortlist, threshold, weights, alpha_offset
-        )
+        k, d = pairs.nearest(i, keys, shortlist)
         if k >= 0:
             nearest[i], distance[i] = keys[k], d
     for k in keys:
