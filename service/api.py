@@ -6,28 +6,33 @@ import errno
 import logging
 import uuid
 from collections.abc import Iterator
+from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, Response, UploadFile
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
+from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from sqlalchemy.orm import Session
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from . import reports, services
+from . import repository as repo
 from .errors import NotFound, ServiceError
 from .jobs import hand_over
-from .models import Coach, Job, PracticeSession, Reference, Trial, now
+from .models import Athlete, Coach, Job, PracticeSession, Reference, Trial, now
 from .schemas import (
     ApiKeyOut,
     AthleteIn,
     AthleteOut,
     CoachIn,
     ComparisonIn,
+    JobKind,
     JobOut,
+    JobState,
     KeyFrameIn,
     KeyFrameOut,
     LabelProposalsOut,
@@ -39,10 +44,13 @@ from .schemas import (
     ReanalyseIn,
     ReferenceAccepted,
     ReferenceOut,
+    ReferenceStatus,
     SessionIn,
     SessionOut,
     TrialAccepted,
     TrialOut,
+    TrialStatus,
+    TrialSummaryOut,
 )  # fmt: skip
 
 log = logging.getLogger("virtual_coach.api")
@@ -142,15 +150,41 @@ def get_session(request: Request) -> Iterator[Session]:
 SessionDep = Annotated[Session, Depends(get_session, scope="function")]
 
 
+#: The two ways to send a coach's API key, declared so the OpenAPI document (and its
+#: "Authorize" button) knows them; the key itself is checked in :func:`get_coach`.
+BEARER = HTTPBearer(auto_error=False, description="The coach's API key as a bearer token.")
+API_KEY = APIKeyHeader(name="X-API-Key", auto_error=False, description="The coach's API key.")
+
+
 def get_coach(
     session: SessionDep,
-    authorization: Annotated[str | None, Header()] = None,
-    x_api_key: Annotated[str | None, Header()] = None,
+    bearer: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)] = None,
+    x_api_key: Annotated[str | None, Depends(API_KEY)] = None,
 ) -> Coach:
-    key = x_api_key
-    if authorization and authorization.lower().startswith("bearer "):
-        key = authorization[7:].strip()
+    key = bearer.credentials.strip() if bearer is not None else x_api_key
     return services.authenticate(session, key)
+
+
+class Page:
+    """``limit`` and ``offset`` of a list; the answer carries ``X-Total-Count`` and, while
+    there is more, a ``Link: <...>; rel="next"`` header."""
+
+    def __init__(
+        self,
+        limit: Annotated[int, Query(ge=1, le=500, description="Items per page.")] = 100,
+        offset: Annotated[int, Query(ge=0, description="Items to skip.")] = 0,
+    ) -> None:
+        self.limit, self.offset = limit, offset
+
+    def answer(self, request: Request, response: Response, rows: Any, total: int) -> Any:
+        response.headers["X-Total-Count"] = str(total)
+        if self.offset + self.limit < total:
+            following = request.url.include_query_params(offset=self.offset + self.limit)
+            response.headers["Link"] = f'<{following}>; rel="next"'
+        return rows
+
+
+PageDep = Annotated[Page, Depends()]
 
 
 CoachDep = Annotated[Coach, Depends(get_coach)]
@@ -211,6 +245,8 @@ def create_coach(
     body: CoachIn, request: Request, session: SessionDep,
     x_admin_token: Annotated[str | None, Header()] = None,
 ) -> Any:  # fmt: skip
+    """Register a coach; the answer holds its API key, shown this once. When the service
+    sets ``COACH_ADMIN_TOKEN``, send it as ``X-Admin-Token``."""
     created = services.create_coach(session, request.app.state.settings, body.name, x_admin_token)
     session.commit()
     return {"coach": created.coach, "api_key": created.api_key}
@@ -250,17 +286,19 @@ def revoke_key(prefix: str, session: SessionDep, coach: CoachDep) -> Any:
 
 @router.post("/athletes", status_code=201, response_model=AthleteOut, tags=["athletes"])
 def create_athlete(body: AthleteIn, session: SessionDep, coach: CoachDep) -> Any:
+    """Add an athlete (``handed``: "right" or "left", if known)."""
     athlete = services.create_athlete(session, coach, body.name, body.handed)
     session.commit()
     return athlete
 
 
 @router.get("/athletes", response_model=list[AthleteOut], tags=["athletes"])
-def list_athletes(session: SessionDep, coach: CoachDep) -> Any:
-    from .models import Athlete
-    from .repository import list_owned
-
-    return list_owned(session, Athlete, coach.id)
+def list_athletes(
+    request: Request, response: Response, session: SessionDep, coach: CoachDep, page: PageDep
+) -> Any:
+    """The coach's athletes, oldest first."""
+    rows, total = repo.list_owned(session, Athlete, coach.id, limit=page.limit, offset=page.offset)
+    return page.answer(request, response, rows, total)
 
 
 @router.delete("/athletes/{athlete_id}", status_code=204, tags=["athletes"])
@@ -274,13 +312,31 @@ def delete_athlete(
 
 @router.post("/sessions", status_code=201, response_model=SessionOut, tags=["sessions"])
 def create_session(body: SessionIn, session: SessionDep, coach: CoachDep) -> Any:
+    """Open a practice session for one of the coach's athletes; trials uploaded with its id
+    make up its report."""
     practice = services.create_session(session, coach, body.athlete_id, body.name)
     session.commit()
     return practice
 
 
+@router.get("/sessions", response_model=list[SessionOut], tags=["sessions"])
+def list_practice_sessions(
+    request: Request, response: Response, session: SessionDep, coach: CoachDep, page: PageDep,
+    athlete_id: uuid.UUID | None = None, since: datetime | None = None,
+    until: datetime | None = None,
+) -> Any:  # fmt: skip
+    """The coach's practice sessions, oldest first; of one athlete, created in ``[since,
+    until)``."""
+    rows, total = repo.list_owned(
+        session, PracticeSession, coach.id, limit=page.limit, offset=page.offset,
+        athlete_id=athlete_id, since=since, until=until,
+    )  # fmt: skip
+    return page.answer(request, response, rows, total)
+
+
 @router.get("/sessions/{session_id}", response_model=SessionOut, tags=["sessions"])
 def get_practice_session(session_id: uuid.UUID, session: SessionDep, coach: CoachDep) -> Any:
+    """One practice session."""
     return services.get_owned(session, PracticeSession, coach, session_id, "session")
 
 
@@ -327,6 +383,8 @@ def create_reference(
         "Propose exactly this many key frames, chosen to cover the poses: fewer to label, "
         "less accurate between them. Default: the thesis's threshold rule (up to 40)."))] = None,
 ) -> Any:  # fmt: skip
+    """Upload a reference trial (and, optionally, a plate of the empty scene). 202 with a job
+    that proposes its key frames; the reference is then ``labelling``."""
     state = request.app.state
     reference, job = services.create_reference(
         session, state.storage, state.settings, coach, name=name, motion=motion,
@@ -340,16 +398,24 @@ def create_reference(
 
 
 @router.get("/references", response_model=list[ReferenceOut], tags=["references"])
-def list_references(request: Request, session: SessionDep, coach: CoachDep) -> Any:
-    from .repository import list_owned
-
-    return [reference_out(request, r) for r in list_owned(session, Reference, coach.id)]
+def list_references(
+    request: Request, response: Response, session: SessionDep, coach: CoachDep, page: PageDep,
+    status: ReferenceStatus | None = None,
+    motion: str | None = None,
+) -> Any:  # fmt: skip
+    """The coach's references, oldest first; filtered by status and motion."""
+    rows, total = repo.list_owned(
+        session, Reference, coach.id, limit=page.limit, offset=page.offset, status=status,
+        motion=motion,
+    )  # fmt: skip
+    return page.answer(request, response, [reference_out(request, r) for r in rows], total)
 
 
 @router.get("/references/{reference_id}", response_model=ReferenceOut, tags=["references"])
 def get_reference(
     reference_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
 ) -> Any:
+    """One reference: status, key frames (labelled or not, with thumbnails), labels, events."""
     return reference_out(
         request, services.get_owned(session, Reference, coach, reference_id, "reference")
     )
@@ -370,6 +436,7 @@ def delete_reference(
 def keyframe_thumbnail(
     reference_id: uuid.UUID, frame: int, request: Request, session: SessionDep, coach: CoachDep
 ) -> Any:
+    """The picture of one key frame, as the labelling page shows it (PNG)."""
     reference = services.get_owned(session, Reference, coach, reference_id, "reference")
     if frame not in (reference.keyframes or []):
         raise NotFound(
@@ -389,6 +456,9 @@ def put_labels(
     reference_id: uuid.UUID, body: LabelsIn, request: Request, response: Response,
     session: SessionDep, coach: CoachDep,
 ) -> Any:  # fmt: skip
+    """Save joints for some or all key frames (full-resolution pixels, y down; null for a
+    hidden joint). Once every key frame is labelled, 202 with the job that tracks the
+    reference; before, the labels are kept and the reference stays ``labelling``."""
     reference, job = services.set_labels(session, coach, reference_id, body.model_dump())
     _commit_and_enqueue(request, session, job)
     return {"reference": reference_out(request, reference), "job": job_out(request, job)}
@@ -457,6 +527,8 @@ def create_trial(
         "with the header Idempotent-Replayed: true; a key reused for another upload is a 422."
     ))] = None,
 ) -> Any:  # fmt: skip
+    """Upload a trial of one athlete against a ready reference (optionally in a practice
+    session). 202 with the job that analyses it; ``GET /v1/trials/{id}`` has the results."""
     state = request.app.state
     trial, job, created = services.create_trial(
         session, state.storage, state.settings, coach, athlete_id=athlete_id,
@@ -470,8 +542,29 @@ def create_trial(
     return {"trial": trial, "job": job_out(request, job)}
 
 
+@router.get("/trials", response_model=list[TrialSummaryOut], tags=["trials"])
+def list_trials(
+    request: Request, response: Response, session: SessionDep, coach: CoachDep, page: PageDep,
+    athlete_id: uuid.UUID | None = None, session_id: uuid.UUID | None = None,
+    reference_id: uuid.UUID | None = None,
+    status: TrialStatus | None = None,
+    since: datetime | None = None, until: datetime | None = None,
+) -> Any:  # fmt: skip
+    """The coach's trials, oldest first, without their results (``GET /v1/trials/{id}`` has
+    them); filtered by athlete, session, reference, status and creation time ``[since,
+    until)``."""
+    rows, total = repo.list_owned(
+        session, Trial, coach.id, limit=page.limit, offset=page.offset, athlete_id=athlete_id,
+        session_id=session_id, reference_id=reference_id, status=status, since=since,
+        until=until,
+    )  # fmt: skip
+    return page.answer(request, response, rows, total)
+
+
 @router.get("/trials/{trial_id}", response_model=TrialOut, tags=["trials"], name="get_trial")
 def get_trial(trial_id: uuid.UUID, session: SessionDep, coach: CoachDep) -> Any:
+    """One trial with its results: tracking, events, tempo, metrics, pace, similarity,
+    warnings, and the plots and videos written."""
     return services.get_owned(session, Trial, coach, trial_id, "trial")
 
 
@@ -533,6 +626,7 @@ def reanalyse_trial(
     trial_id: uuid.UUID, body: ReanalyseIn, request: Request, response: Response,
     session: SessionDep, coach: CoachDep,
 ) -> Any:  # fmt: skip
+    """Analyse a trial again against another ready reference."""
     job = services.reanalyse(session, coach, trial_id, body.reference_id)
     _commit_and_enqueue(request, session, job)
     trial = services.get_owned(session, Trial, coach, trial_id, "trial")
@@ -551,8 +645,25 @@ def similar_to_trial(
     )
 
 
+@router.get("/jobs", response_model=list[JobOut], tags=["jobs"])
+def list_jobs(
+    request: Request, response: Response, session: SessionDep, coach: CoachDep, page: PageDep,
+    state: JobState | None = None,
+    kind: JobKind | None = None,
+    target_id: uuid.UUID | None = None,
+) -> Any:  # fmt: skip
+    """The coach's jobs, oldest first; filtered by state, kind and the trial or reference
+    they work on."""
+    rows, total = repo.list_owned(
+        session, Job, coach.id, limit=page.limit, offset=page.offset, state=state, kind=kind,
+        target_id=target_id,
+    )  # fmt: skip
+    return page.answer(request, response, [job_out(request, j) for j in rows], total)
+
+
 @router.get("/jobs/{job_id}", response_model=JobOut, tags=["jobs"], name="get_job")
 def get_job(job_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep) -> Any:
+    """A job's state, attempts, progress (frames done of total) and error."""
     return job_out(request, services.get_owned(session, Job, coach, job_id, "job"))
 
 
@@ -569,6 +680,9 @@ def retry_job(job_id: uuid.UUID, request: Request, session: SessionDep, coach: C
 def create_comparison(
     body: ComparisonIn, request: Request, session: SessionDep, coach: CoachDep
 ) -> Any:
+    """Dissimilarity matrices (eq. 6.1 and the order-type distance), MDS coordinates and the
+    rank inconsistency between the two measures, over trials and references (up to 50 each,
+    no repeats), by the backswing top (``pose: "top"``) or the whole motion."""
     return services.compare(
         session, request.app.state.storage, coach, body.trial_ids, body.reference_ids, body.pose
     )

@@ -62,6 +62,14 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
     app.include_router(router)
     app.include_router(pages)
 
+    @app.get("/", tags=["health"])
+    def root() -> dict[str, str]:
+        """Where to start: the API's documents and its health checks."""
+        return {
+            "name": "Virtual Coach", "version": app.version, "docs": "/docs", "redoc": "/redoc",
+            "openapi": "/openapi.json", "health": "/health", "ready": "/ready", "api": "/v1",
+        }  # fmt: skip
+
     @app.get("/health", tags=["health"])
     def health() -> dict[str, str]:
         """Liveness: the process answers. Readiness is ``/ready``."""

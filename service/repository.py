@@ -34,9 +34,25 @@ def owned(session: Session, model: type[Any], coach_id: uuid.UUID, row_id: uuid.
     return session.scalars(statement).first()
 
 
-def list_owned(session: Session, model: type[Any], coach_id: uuid.UUID) -> Sequence[Any]:
-    statement = select(model).where(model.coach_id == coach_id).order_by(model.created_at)
-    return session.scalars(statement).all()
+def list_owned(
+    session: Session, model: type[Any], coach_id: uuid.UUID, *, limit: int | None = None,
+    offset: int = 0, **filters: Any,
+) -> tuple[Sequence[Any], int]:  # fmt: skip
+    """A page of the coach's rows of ``model``, oldest first, and how many match in all.
+    ``filters``: column equal to a value (None skips it), ``since``/``until`` bound
+    ``created_at``."""
+    conditions = [model.coach_id == coach_id]
+    since, until = filters.pop("since", None), filters.pop("until", None)
+    if since is not None:
+        conditions.append(model.created_at >= since)
+    if until is not None:
+        conditions.append(model.created_at < until)
+    conditions += [getattr(model, k) == v for k, v in filters.items() if v is not None]
+    total = int(session.scalar(select(func.count()).select_from(model).where(*conditions)) or 0)
+    statement = select(model).where(*conditions).order_by(model.created_at, model.id)
+    if limit is not None:
+        statement = statement.limit(limit).offset(offset)
+    return session.scalars(statement).all(), total
 
 
 def trial_by_idempotency_key(session: Session, coach_id: uuid.UUID, key: str) -> Trial | None:

@@ -23,6 +23,12 @@ def _printable(value: str) -> str:
 Name = Annotated[str, Field(min_length=1, max_length=200), AfterValidator(_printable)]
 
 
+ReferenceStatus = Literal["processing", "labelling", "tracking", "ready", "failed"]
+TrialStatus = Literal["queued", "processing", "done", "failed"]
+JobState = Literal["queued", "running", "done", "failed"]
+JobKind = Literal["propose_keyframes", "track_reference", "analyse_trial"]
+
+
 class Problem(BaseModel):
     type: str = Field(examples=["/problems/invalid"])
     title: str = Field(examples=["Invalid input"])
@@ -166,16 +172,21 @@ class ReferenceAccepted(Accepted):
     reference: ReferenceOut
 
 
-class TrialOut(BaseModel):
+class TrialSummaryOut(BaseModel):
+    """A trial in a list: its results are read one trial at a time."""
+
     model_config = ConfigDict(from_attributes=True)
     id: uuid.UUID
     athlete_id: uuid.UUID
     session_id: uuid.UUID | None
     reference_id: uuid.UUID
     status: str
-    results: dict[str, Any] | None
     error: str | None
     created_at: datetime
+
+
+class TrialOut(TrialSummaryOut):
+    results: dict[str, Any] | None
 
 
 class TrialAccepted(Accepted):

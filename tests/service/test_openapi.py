@@ -1,0 +1,58 @@
+"""What the OpenAPI document tells a client: every operation described, the API key's two
+schemes declared and required wherever a coach's key is, lists paged."""
+
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+
+from .test_api import athlete_and_session
+
+#: Operations anyone may call: registration (guarded by the admin token when set), health,
+#: the pages (which ask for the key themselves) and the root.
+OPEN = {("post", "/v1/coaches"), ("get", "/"), ("get", "/health"), ("get", "/ready")}
+
+
+def test_every_operation_is_described_and_secured(client: TestClient):
+    document = client.get("/openapi.json").json()
+    schemes = document["components"]["securitySchemes"]
+    assert {s["type"] for s in schemes.values()} == {"http", "apiKey"}
+    operations = [
+        (method, path, operation)
+        for path, methods in document["paths"].items()
+        for method, operation in methods.items()
+    ]
+    assert len(operations) > 35
+    undescribed = [(m, p) for m, p, o in operations if not o.get("description")]
+    assert undescribed == []
+    unsecured = [
+        (m, p)
+        for m, p, o in operations
+        if (m, p) not in OPEN and not p.startswith("/pages/") and not o.get("security")
+    ]
+    assert unsecured == []
+
+
+def test_root_links_the_documents(client: TestClient):
+    root = client.get("/").json()
+    assert root["docs"] == "/docs" and root["openapi"] == "/openapi.json"
+    assert client.get(root["openapi"]).status_code == 200
+
+
+def test_lists_are_paged_and_filtered(client: TestClient, coach_headers):
+    for _ in range(5):
+        athlete_and_session(client, coach_headers)
+    page = client.get("/v1/athletes?limit=2&offset=1", headers=coach_headers)
+    assert page.status_code == 200
+    assert len(page.json()) == 2 and page.headers["x-total-count"] == "5"
+    assert 'rel="next"' in page.headers["link"] and "offset=3" in page.headers["link"]
+    everyone = client.get("/v1/athletes", headers=coach_headers).json()
+    assert [a["id"] for a in page.json()] == [a["id"] for a in everyone[1:3]]
+    last = client.get("/v1/athletes?limit=2&offset=4", headers=coach_headers)
+    assert len(last.json()) == 1 and "link" not in last.headers
+    one = everyone[2]["id"]
+    sessions = client.get(f"/v1/sessions?athlete_id={one}", headers=coach_headers).json()
+    assert len(sessions) == 1 and sessions[0]["athlete_id"] == one
+    assert client.get("/v1/trials?status=done", headers=coach_headers).json() == []
+    wrong = client.get("/v1/trials?status=finished", headers=coach_headers)
+    assert wrong.status_code == 422 and wrong.json()["field"] == "status"
+    assert client.get("/v1/jobs?state=failed", headers=coach_headers).json() == []
