@@ -203,6 +203,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """Synthetic reference and trial: label key frames from the truth, track, score."""
     from .overlay import draw_skeleton
     from .reference import build_reference, save_reference, track_frames
+    from .skeleton import JOINT_NAMES
     from .synthetic import SwingParams, render_clip
     from .video import write_video
 
@@ -211,6 +212,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     ref_clip, ref_stream = render_clip("golf", noise=2.0, seed=1)
     ref_frames = list(ref_stream)
     write_video(out / "reference.mp4", iter(ref_frames), ref_clip.fps)
+    # The renderer's joints of every reference frame, as labels (the walk-through labels the
+    # service's key frames from it, as a coach would by hand).
+    truth = {
+        str(i): {n: [round(float(v), 2) for v in frame[j]] for j, n in enumerate(JOINT_NAMES)}
+        for i, frame in enumerate(ref_clip.joints)
+    }
+    (out / "reference_truth.json").write_text(json.dumps({"fps": ref_clip.fps, "joints": truth}))
     reference, _ = build_reference(ref_frames, fps=ref_clip.fps, background=ref_clip.background)
     reference.labels = {int(k): ref_clip.joints[int(k)] for k in reference.keyframes.indices}
     save_reference(reference, out / "reference")
@@ -238,7 +246,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"{len(reference.keyframes.indices)} key frames; trial tracked: PCK@0.2 {100 * pck:.1f}%, "
         f"mean error {error.mean():.1f} px"
     )
-    print(f"reference, trial, joints.json and overlay.mp4 in {out}")
+    print(f"reference.mp4 (and its true joints, reference_truth.json), trial.mp4, joints.json and "
+          f"overlay.mp4 in {out}")  # fmt: skip
     return 0
 
 

@@ -142,3 +142,15 @@ def test_a_cut_off_clip_gets_a_message_without_ffmpeg_noise(clips, tmp_path: Pat
     assert done.returncode in (0, 2)
     if done.returncode == 2:
         assert done.stderr.startswith("coach: error")
+
+
+def test_demo_writes_clips_and_the_references_true_joints(tmp_path: Path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "--tempo", "1.3"]) == 0
+    printed = capsys.readouterr().out
+    assert "PCK@0.2" in printed
+    reference, trial = probe_video(tmp_path / "reference.mp4"), probe_video(tmp_path / "trial.mp4")
+    truth = json.loads((tmp_path / "reference_truth.json").read_text())
+    assert truth["fps"] == reference.fps
+    assert len(truth["joints"]) == reference.n_frames
+    assert set(truth["joints"]["0"]) >= {"head", "left_wrist", "right_ankle"}
+    assert trial.n_frames > reference.n_frames  # a slower swing, 1.3 times as long
