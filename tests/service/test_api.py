@@ -268,6 +268,7 @@ def test_validation_errors_are_problem_documents(client: TestClient, coach_heade
     assert response.status_code == 422 and response.json()["field"] == "athlete_id"
 
 
+@pytest.mark.slow
 def test_reanalyse_against_another_reference_and_compare(
     client: TestClient, coach_headers, clips, tmp_path
 ):
@@ -314,6 +315,7 @@ def test_reanalyse_against_another_reference_and_compare(
     assert too_few.status_code == 422 and too_few.json()["field"] == "trial_ids"
 
 
+@pytest.mark.slow
 def test_session_report_json_and_html_agree(client: TestClient, coach_headers, clips, settings):
     reference = ready_reference(client, coach_headers, clips)
     athlete_id, session_id = athlete_and_session(client, coach_headers)
@@ -346,6 +348,7 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
     assert text.count("data:image/png;base64,") == 2
 
 
+@pytest.mark.slow
 def test_a_trial_whose_header_overstates_its_frames_is_analysed_with_a_warning(
     client: TestClient, coach_headers, clips, tmp_path
 ):

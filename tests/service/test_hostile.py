@@ -38,6 +38,7 @@ def test_names_with_control_characters_or_blank_are_422(client: TestClient, coac
     assert client.get("/v1/athletes", headers=coach_headers).json() == []
 
 
+@pytest.mark.slow
 def test_a_name_that_looks_like_tex_is_drawn_as_typed(client: TestClient, coach_headers, clips):
     name = r"$\frac{1}{$"
     path = clips["folder"] / "reference.mp4"

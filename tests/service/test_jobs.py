@@ -12,6 +12,7 @@ import uuid
 from datetime import timedelta
 from typing import Any
 
+import pytest
 import sqlalchemy as sa
 from fastapi.testclient import TestClient
 
@@ -65,6 +66,7 @@ def test_an_upload_whose_hand_off_fails_is_kept_and_delivered_by_the_sweep(
     assert sweep(database, working, settings) == 0  # nothing left to hand over
 
 
+@pytest.mark.slow
 def test_a_job_whose_worker_died_is_run_again_then_given_up_then_retried(
     client: TestClient, coach_headers, clips, settings
 ):

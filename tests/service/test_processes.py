@@ -23,6 +23,8 @@ from coach_core.skeleton import JOINT_NAMES
 
 from .conftest import POSTGRES_ADMIN, ROOT, alembic_config
 
+pytestmark = pytest.mark.slow
+
 
 def free_port() -> int:
     with socket.socket() as s:
@@ -161,7 +163,8 @@ def test_the_embedded_default_answers_many_clients_at_once_without_failures(tmp_
         with ThreadPoolExecutor(50) as pool:
             statuses = [s for batch in pool.map(client, range(50)) for s in batch]
         assert statuses.count(201) == 50 * 8 * 2 and statuses.count(200) == 50 * 8 * 2
-        assert len(httpx.get(f"{base}/v1/athletes", headers=headers).json()) == 400
+        listed = httpx.get(f"{base}/v1/athletes", headers=headers)
+        assert listed.headers["x-total-count"] == "400"
     finally:
         stop(process)
 
