@@ -214,11 +214,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     write_video(out / "reference.mp4", iter(ref_frames), ref_clip.fps)
     # The renderer's joints of every reference frame, as labels (the walk-through labels the
     # service's key frames from it, as a coach would by hand).
-    truth = {
+    true_joints = {
         str(i): {n: [round(float(v), 2) for v in frame[j]] for j, n in enumerate(JOINT_NAMES)}
         for i, frame in enumerate(ref_clip.joints)
     }
-    (out / "reference_truth.json").write_text(json.dumps({"fps": ref_clip.fps, "joints": truth}))
+    (out / "reference_truth.json").write_text(
+        json.dumps({"fps": ref_clip.fps, "joints": true_joints})
+    )
     reference, _ = build_reference(ref_frames, fps=ref_clip.fps, background=ref_clip.background)
     reference.labels = {int(k): ref_clip.joints[int(k)] for k in reference.keyframes.indices}
     save_reference(reference, out / "reference")

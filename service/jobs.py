@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import multiprocessing
 import threading
 import time
 import traceback
@@ -441,7 +442,11 @@ class InProcessDispatcher(Dispatcher):
         self.executor = executor or self._new_pool()
 
     def _new_pool(self) -> Executor:
-        return ProcessPoolExecutor(max_workers=self.workers)
+        # Spawned, not forked: a forked worker would inherit the API's listening socket (and
+        # hold its port after the API is gone) and its signal handlers (and ignore SIGTERM).
+        return ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+        )
 
     def _replace(self, broken: Executor) -> Executor:
         with self.lock:

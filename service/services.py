@@ -259,10 +259,7 @@ def set_labels(
     session: Session, coach: Coach, reference_id: uuid.UUID, document: dict[str, Any]
 ) -> tuple[Reference, Job]:
     reference = get_owned(session, Reference, coach, reference_id, "reference")
-    if reference.status not in ("labelling", "ready", "failed") or not reference.keyframes:
-        raise Conflict(
-            f"reference {reference_id} is {reference.status}: its key frames are not proposed yet"
-        )
+    _editable(reference)
     try:
         parse_labels(
             {"keyframes": document.get("keyframes")},
@@ -296,6 +293,10 @@ def _labelled_frames(reference: Reference) -> dict[str, Any]:
 
 
 def _editable(reference: Reference) -> None:
+    if reference.status == "tracking":
+        raise Conflict(
+            f"reference {reference.id} is being tracked with its labels; wait until it is ready"
+        )
     if reference.status not in ("labelling", "ready", "failed") or not reference.keyframes:
         raise Conflict(
             f"reference {reference.id} is {reference.status}: its key frames are not proposed yet"
@@ -377,6 +378,8 @@ def label_proposals(
     """Joints proposed for every key frame not labelled yet, from the labelled ones and from
     the coach's earlier references of the same motion filmed at the same size."""
     reference = get_owned(session, Reference, coach, reference_id, "reference")
+    if reference.status == "tracking":  # every key frame labelled: nothing left to propose
+        return {"order": [], "keyframes": {}}
     _editable(reference)
     labelled = _labelled_frames(reference)
     model = load_reference(storage.path(reference.folder_key), labels={"keyframes": labelled})

@@ -249,3 +249,28 @@ def test_a_database_that_does_not_answer_is_a_503_with_retry_after(tmp_path):
         assert ready.status_code == 503
         assert ready.json()["checks"]["database"].startswith("the database does not answer")
         assert ready.json()["checks"]["storage"] == "ok"
+
+
+def test_a_reference_being_tracked_has_nothing_left_to_propose(
+    client: TestClient, coach_headers, clips, settings
+):
+    from .test_api import label_from_truth, upload_reference
+
+    created = upload_reference(client, coach_headers, clips)
+    reference = client.get(f"/v1/references/{created['reference']['id']}", headers=coach_headers)
+    working = client.app.state.dispatcher  # type: ignore[attr-defined]
+    client.app.state.dispatcher = CeleryDispatcher(  # type: ignore[attr-defined]
+        settings.model_copy(update={"broker_url": DEAD_BROKER})
+    )
+    try:  # its tracking job waits for the broker: the reference stays "tracking"
+        label_from_truth(client, coach_headers, reference.json(), clips["reference"].joints)
+    finally:
+        client.app.state.dispatcher = working  # type: ignore[attr-defined]
+    url = f"/v1/references/{reference.json()['id']}"
+    assert client.get(url, headers=coach_headers).json()["status"] == "tracking"
+    proposals = client.get(f"{url}/proposals", headers=coach_headers)
+    assert proposals.status_code == 200
+    assert proposals.json() == {"order": [], "keyframes": {}}
+    relabel = client.put(f"{url}/labels", headers=coach_headers, json={"keyframes": {}})
+    assert relabel.status_code == 409
+    assert "being tracked" in relabel.json()["detail"]

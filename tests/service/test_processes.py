@@ -169,6 +169,26 @@ def test_the_embedded_default_answers_many_clients_at_once_without_failures(tmp_
         stop(process)
 
 
+def test_a_stopped_service_frees_its_port_and_leaves_no_worker(tmp_path: Path, swing_files):
+    process, base = serve(embedded_env(tmp_path), tmp_path)
+    try:
+        coach_with_reference(base, swing_files)  # jobs ran: the pool has its processes
+        workers = children(process.pid)
+        assert workers, "the embedded pool has no process"
+        for pid in [*workers, process.pid]:  # as `pkill -f "python -m service"` stops it
+            os.kill(pid, signal.SIGTERM)
+        process.wait(timeout=30)
+    finally:
+        stop(process)
+    deadline = time.monotonic() + 10
+    while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [p for p in workers if _alive(p)]
+    port = int(base.rsplit(":", 1)[1])
+    with socket.socket() as s:  # nothing holds the port any more
+        s.bind(("127.0.0.1", port))
+
+
 def _alive(pid: int) -> bool:
     """A process that exists and is not a zombie."""
     try:
