@@ -263,8 +263,6 @@ def _analyse(database, storage, settings, trial_id, progress):
             plots.append(path.stem)
     except CoachError as error:
         assessment, assessment_error = None, error.message
-    reference_time = alignment.reference_time if alignment is not None else None
-    videos = _write_videos(storage, video, reference_video, result, reference_time)
     results = {
         "tracking": {
             "frames": int(result.joints.shape[0]),
@@ -278,8 +276,10 @@ def _analyse(database, storage, settings, trial_id, progress):
         "warnings": list(result.warnings) + list((assessment or {}).get("warnings", [])),
         "reference_names": {k: n for k, (_, n) in others.items()},
         "plots": plots,
-        "videos": videos,
+        "videos": [],
     }
+    # Results first: what the coach reads is stored (and the trial done) before the videos are
+    # drawn and encoded, which follow and are listed once written.
     with database.session_scope() as session:
         trial = _present(repo.trial(session, trial_id), "trial", trial_id)
         trial.joints_key = joints_key
@@ -287,6 +287,11 @@ def _analyse(database, storage, settings, trial_id, progress):
         trial.status = "done"
         trial.error = None
         session_id, coach_id = trial.session_id, trial.coach_id
+    reference_time = alignment.reference_time if alignment is not None else None
+    videos = _write_videos(storage, video, reference_video, result, reference_time)
+    with database.session_scope() as session:
+        trial = _present(repo.trial(session, trial_id), "trial", trial_id)
+        trial.results = {**results, "videos": videos}
     if session_id is not None:
         _write_session_report(database, storage, settings, coach_id, session_id)
 

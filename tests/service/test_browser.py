@@ -126,8 +126,9 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
                                       files={"video": ("t.mp4", handle, "video/mp4")}, timeout=60)  # fmt: skip
             trial_ids.append(response.json()["trial"]["id"])
         for trial_id in trial_ids:
-            wait_for(lambda t=trial_id: httpx.get(f"{base}/v1/trials/{t}", headers=headers).json()["status"] == "done",
-                     180, "the trials")  # fmt: skip
+            # Results come first and the drawn videos follow: wait for those too.
+            wait_for(lambda t=trial_id: (r := httpx.get(f"{base}/v1/trials/{t}", headers=headers).json())["status"] == "done"
+                     and r["results"]["videos"], 180, "the trials and their videos")  # fmt: skip
         report = httpx.get(f"{base}/v1/sessions/{practice}/report", headers=headers).json()
         with sync_playwright() as p:
             browser = launch(p)
