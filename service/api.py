@@ -30,6 +30,7 @@ from .schemas import (
     AthleteOut,
     CoachIn,
     ComparisonIn,
+    ComparisonOut,
     JobKind,
     JobOut,
     JobState,
@@ -47,6 +48,7 @@ from .schemas import (
     ReferenceStatus,
     SessionIn,
     SessionOut,
+    SimilarReferencesOut,
     TrialAccepted,
     TrialOut,
     TrialStatus,
@@ -633,7 +635,7 @@ def reanalyse_trial(
     return {"trial": trial, "job": job_out(request, job)}
 
 
-@router.get("/trials/{trial_id}/similar", tags=["trials"])
+@router.get("/trials/{trial_id}/similar", tags=["trials"], response_model=SimilarReferencesOut)
 def similar_to_trial(
     trial_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep,
     pose: Literal["top", "motion"] = "top", limit: Annotated[int, Query(ge=1, le=100)] = 10,
@@ -676,7 +678,7 @@ def retry_job(job_id: uuid.UUID, request: Request, session: SessionDep, coach: C
     return job_out(request, job)
 
 
-@router.post("/comparisons", tags=["comparisons"])
+@router.post("/comparisons", tags=["comparisons"], response_model=ComparisonOut)
 def create_comparison(
     body: ComparisonIn, request: Request, session: SessionDep, coach: CoachDep
 ) -> Any:

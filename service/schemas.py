@@ -217,3 +217,38 @@ class ComparisonIn(BaseModel):
     trial_ids: Compared = Field(default_factory=list)
     reference_ids: Compared = Field(default_factory=list)
     pose: Literal["top", "motion"] = "top"
+
+
+class ComparisonOut(BaseModel):
+    items: list[str] = Field(
+        description='"trial:<id>" and "reference:<id>", in the order of the matrices\' rows.'
+    )
+    pose: Literal["top", "motion"]
+    dissimilarity: list[list[float]] = Field(
+        description="Eq. 6.1 between every two items: 0 for the same shape, up to 1."
+    )
+    order_type_distance: list[list[float]] = Field(
+        description="The qualitative distance (5.5): the share of point triples whose order "
+        "type differs."
+    )
+    mds: list[list[float]] = Field(description="2-D coordinates of the items (classical MDS).")
+    rank_inconsistency: float = Field(
+        description="Eq. 6.2: the share of pairs of pairs the two measures order differently."
+    )
+
+
+class SimilarReference(BaseModel):
+    reference_id: uuid.UUID
+    name: str
+    distance: float = Field(description="Eq. 6.1 between the trial and the reference.")
+
+
+class SimilarReferencesOut(BaseModel):
+    measure: Literal["procrustes"] = "procrustes"
+    pose: Literal["top", "motion"]
+    rank: int | None = Field(
+        description="Where the trial would rank among the stored references around the nearest "
+        "one (1: nearer to it than any other stored reference); null with none stored."
+    )
+    searched: int = Field(0, description="Stored references searched.")
+    references: list[SimilarReference] = Field(description="Nearest first.")

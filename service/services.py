@@ -755,14 +755,19 @@ def similar_references(
     frames = (assessment.get("events") or {}).get("frames")
     if not frames:
         raise Conflict(f"trial {trial_id} has no swing events to compare", field="trial_id")
-    reference = repo.reference(session, trial.reference_id)
-    assert reference is not None
+    reference = get_owned(session, Reference, coach, trial.reference_id, "reference")
     data = load_joints(storage, trial.joints_key)
     events = SwingEvents({k: float(v) for k, v in frames.items()}, data["fps"])
     top, motion = similarity_features(data["joints"], events)
     bank = index.bank(session, coach.id, reference.motion)
     if not bank.ids:
-        return {"measure": "procrustes", "pose": pose, "references": [], "rank": None}
+        return {
+            "measure": "procrustes",
+            "pose": pose,
+            "references": [],
+            "rank": None,
+            "searched": 0,
+        }
     matrix = bank.top if pose == "top" else bank.motion
     query = top if pose == "top" else motion
     distances = vector_dissimilarities(query, matrix)
