@@ -2,33 +2,21 @@
 
 from __future__ import annotations
 
-import functools
 import os
-from collections.abc import Callable
 from pathlib import Path
-from typing import Literal, ParamSpec, TypeVar
+from typing import Literal
 
-import matplotlib
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from .assess import Assessment
 
-P = ParamSpec("P")
-R = TypeVar("R")
 
-
-def plain_text(draw: Callable[P, R]) -> Callable[P, R]:
-    """Run ``draw`` with matplotlib's mathtext off: names are data, and a name such as
-    ``$5 lesson $`` is drawn as typed instead of being parsed as TeX (or failing)."""
-
-    @functools.wraps(draw)
-    def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
-        with matplotlib.rc_context({"text.parse_math": False}):
-            return draw(*args, **kwargs)
-
-    return wrapper
+def plain(text: str) -> str:
+    """``text`` drawn as typed: names are data, and a name such as ``$5 lesson $`` would
+    otherwise be parsed as TeX by matplotlib (or fail). Per label, so it holds across threads."""
+    return text.replace("$", r"\$")
 
 
 _COLOURS = {"address": "#4c72b0", "top": "#dd8452", "impact": "#c44e52", "finish": "#55a868"}
@@ -41,7 +29,6 @@ def _mark_events(axis: Axes, assessment: Assessment, fps: float) -> None:
                   rotation=90, va="top", fontsize=8, color=_COLOURS.get(name, "grey"))  # fmt: skip
 
 
-@plain_text
 def write_plots(
     assessment: Assessment,
     fps: float,
@@ -64,11 +51,11 @@ def write_plots(
             r, np.arange(assessment.reference_hand_height.size), assessment.reference_hand_height
         )
         axis.plot(t, ref, color="grey", lw=1.5, ls="-", alpha=0.8,
-                  label=f"reference {assessment.reference} (aligned)")  # fmt: skip
+                  label=plain(f"reference {assessment.reference} (aligned)"))  # fmt: skip
         rf = reference_fps or fps
         tr = np.arange(assessment.reference_hand_height.size) / rf
         axis.plot(tr, assessment.reference_hand_height, color="grey", lw=1, ls=":",
-                  label=f"reference {assessment.reference} (own clock)")  # fmt: skip
+                  label=plain(f"reference {assessment.reference} (own clock)"))  # fmt: skip
     _mark_events(axis, assessment, fps)
     axis.set_xlabel("trial time (s)")
     axis.set_ylabel("hands above body centre (body heights)")

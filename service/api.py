@@ -174,7 +174,7 @@ class Page:
     def __init__(
         self,
         limit: Annotated[int, Query(ge=1, le=500, description="Items per page.")] = 100,
-        offset: Annotated[int, Query(ge=0, description="Items to skip.")] = 0,
+        offset: Annotated[int, Query(ge=0, le=10**9, description="Items to skip.")] = 0,
     ) -> None:
         self.limit, self.offset = limit, offset
 
@@ -535,7 +535,7 @@ def create_trial(
     trial, job, created = services.create_trial(
         session, state.storage, state.settings, coach, athlete_id=athlete_id,
         reference_id=reference_id, session_id=session_id, video=_chunks(video),
-        video_type=video.content_type, idempotency_key=idempotency_key,
+        video_type=video.content_type, idempotency_key=(idempotency_key or "").strip() or None,
     )  # fmt: skip
     if created:
         _commit_and_enqueue(request, session, job)

@@ -15,6 +15,7 @@ from .api import PAGES, install_handlers, pages, router
 from .db import Database
 from .jobs import CeleryDispatcher, Dispatcher, InProcessDispatcher, Sweeper, hand_over
 from .middleware import BodyLimit, SecurityHeaders
+from .models import now
 from .services import FeatureIndex
 from .settings import Settings, get_settings
 from .storage import LocalStorage
@@ -37,6 +38,8 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
             with database.session_scope() as session:
                 pending = [job.id for job in repo.unfinished_jobs(session) if job.state == "queued"]
             for job_id in pending:
+                with database.session_scope() as session:
+                    repo.mark_dispatched(session, job_id, now())
                 hand_over(database, app.state.dispatcher, job_id)
         sweeper = Sweeper(database, app.state.dispatcher, settings)
         sweeper.start()

@@ -19,6 +19,7 @@ import uuid
 from collections.abc import Callable
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from datetime import datetime, timedelta
 from typing import Any, TypeVar
 
 import cv2
@@ -35,6 +36,7 @@ from coach_core.video import iter_frames
 
 from . import repository as repo
 from .db import Database
+from .models import now
 from .orphans import sweep_orphans
 from .services import FeatureIndex, write_thumbnail
 from .settings import Settings
@@ -111,7 +113,7 @@ def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
             return "failed"
         with database.session_scope() as session:
             job = repo.job(session, identifier)
-            if job is not None:
+            if job is not None and job.state == "running":  # not given up on meanwhile
                 job.state = "done"
                 if job.progress_total == 0:
                     job.progress_total = job.progress_done = 1
@@ -121,10 +123,16 @@ def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
         database.engine.dispose()
 
 
-def fail_job(database: Database, job_id: uuid.UUID, message: str, trace: str | None = None) -> None:
+def fail_job(
+    database: Database, job_id: uuid.UUID, message: str, trace: str | None = None, *,
+    stale_before: datetime | None = None,
+) -> None:  # fmt: skip
     """The job and its trial or reference end in ``failed`` with ``message``; the traceback,
-    when there is one, is kept on the job for whoever looks into it."""
+    when there is one, is kept on the job for whoever looks into it. With ``stale_before``,
+    only a job still running with no heartbeat since then (a worker may have come back)."""
     with database.session_scope() as session:
+        if stale_before is not None and not repo.give_up(session, job_id, stale_before):
+            return
         job = repo.job(session, job_id)
         if job is None:
             return
@@ -133,7 +141,7 @@ def fail_job(database: Database, job_id: uuid.UUID, message: str, trace: str | N
         job.traceback = trace
         if job.kind == "analyse_trial":
             trial = repo.trial(session, job.target_id)
-            if trial is not None:
+            if trial is not None and trial.status != "done":  # results already stored stand
                 trial.status, trial.error = "failed", message
         else:
             reference = repo.reference(session, job.target_id)
@@ -263,6 +271,7 @@ def _analyse(database, storage, settings, trial_id, progress):
             plots.append(path.stem)
     except CoachError as error:
         assessment, assessment_error = None, error.message
+    warnings = list(result.warnings) + list((assessment or {}).get("warnings", []))
     results = {
         "tracking": {
             "frames": int(result.joints.shape[0]),
@@ -273,7 +282,7 @@ def _analyse(database, storage, settings, trial_id, progress):
         "assessment_error": assessment_error,
         # What the video's decoding worked around, then what the analysis noticed (several
         # swings, frames that could not be tracked).
-        "warnings": list(result.warnings) + list((assessment or {}).get("warnings", [])),
+        "warnings": warnings,
         "reference_names": {k: n for k, (_, n) in others.items()},
         "plots": plots,
         "videos": [],
@@ -288,10 +297,15 @@ def _analyse(database, storage, settings, trial_id, progress):
         trial.error = None
         session_id, coach_id = trial.session_id, trial.coach_id
     reference_time = alignment.reference_time if alignment is not None else None
-    videos = _write_videos(storage, video, reference_video, result, reference_time)
+    try:
+        videos = _write_videos(storage, video, reference_video, result, reference_time)
+        extra: list[str] = []
+    except Exception as error:  # the results stand; the videos are a view of them
+        log.error("trial %s: videos not written", trial_id, exc_info=True)
+        videos, extra = [], [f"the videos could not be drawn ({type(error).__name__})"]
     with database.session_scope() as session:
         trial = _present(repo.trial(session, trial_id), "trial", trial_id)
-        trial.results = {**results, "videos": videos}
+        trial.results = {**results, "videos": videos, "warnings": warnings + extra}
     if session_id is not None:
         _write_session_report(database, storage, settings, coach_id, session_id)
 
@@ -444,6 +458,7 @@ class InProcessDispatcher(Dispatcher):
         self.settings_values = settings.model_dump(mode="json")
         self.workers = settings.worker_processes
         self.lock = threading.Lock()
+        self.closed = False
         self.executor = executor or self._new_pool()
 
     def _new_pool(self) -> Executor:
@@ -455,6 +470,8 @@ class InProcessDispatcher(Dispatcher):
 
     def _replace(self, broken: Executor) -> Executor:
         with self.lock:
+            if self.closed:
+                raise RuntimeError("the dispatcher is closed")
             if self.executor is broken:
                 log.warning("the embedded worker pool died; starting a new one")
                 broken.shutdown(wait=False, cancel_futures=True)
@@ -466,25 +483,34 @@ class InProcessDispatcher(Dispatcher):
         try:
             future = executor.submit(run_job, str(job_id), self.settings_values)
         except BrokenProcessPool:
-            future = self._replace(executor).submit(run_job, str(job_id), self.settings_values)
+            executor = self._replace(executor)
+            future = executor.submit(run_job, str(job_id), self.settings_values)
 
         def lost(done: Future[str]) -> None:
-            if not done.cancelled() and isinstance(done.exception(), BrokenProcessPool):
-                try:
-                    self._replace(executor).submit(run_job, str(job_id), self.settings_values)
-                except RuntimeError:  # shutting down: the next start hands it over
-                    pass
+            if done.cancelled() or not isinstance(done.exception(), BrokenProcessPool):
+                return
+            try:  # on the new pool, with its own safety net (the claim bounds the attempts)
+                self._replace(executor)
+                self.enqueue(job_id)
+            except RuntimeError:  # closed: the next start hands it over
+                pass
 
         future.add_done_callback(lost)
 
     def check(self) -> str | None:
         if getattr(self.executor, "_broken", False):
-            return "the embedded worker pool is broken"
+            try:  # a pool found broken is replaced here too, not only at the next upload
+                self._replace(self.executor)
+            except RuntimeError:
+                return "the embedded worker pool is closed"
+            return None
         return None
 
     def close(self) -> None:
         # The pool's processes would finish their job as orphans; a job cut short here is
         # handed over again after the next start (its lease runs out).
+        with self.lock:
+            self.closed = True
         processes = list((getattr(self.executor, "_processes", None) or {}).values())
         self.executor.shutdown(wait=False, cancel_futures=True)
         for process in processes:
@@ -553,11 +579,13 @@ def sweep(database: Database, dispatcher: Dispatcher, settings: Settings) -> int
             for j in due
             if j.attempts < settings.job_max_attempts and repo.take_for_dispatch(session, j)
         ]
+    stale = now() - timedelta(seconds=settings.job_lease_s)
     for job_id in spent:
         fail_job(
             database, job_id,
             f"the worker stopped during each of its {settings.job_max_attempts} attempts "
             f"(out of memory, killed or timed out); retry with POST /v1/jobs/{job_id}/retry",
+            stale_before=stale,
         )  # fmt: skip
     for job_id in chosen:
         handed += hand_over(database, dispatcher, job_id)

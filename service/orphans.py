@@ -12,13 +12,13 @@ from pathlib import Path
 from sqlalchemy import select
 
 from .db import Database
-from .models import Coach, Reference, Trial
+from .models import Coach, PracticeSession, Reference, Trial
 from .storage import LocalStorage
 
 log = logging.getLogger("virtual_coach.orphans")
 
 #: Folders under a coach whose names are the ids of rows.
-_OWNED = ("trials", "references")
+_OWNED = ("trials", "references", "sessions")
 
 
 def sweep_orphans(database: Database, storage: LocalStorage, older_than_s: float) -> list[str]:
@@ -27,9 +27,12 @@ def sweep_orphans(database: Database, storage: LocalStorage, older_than_s: float
     cutoff = time.time() - older_than_s
     removed: list[str] = []
     for part in storage.root.rglob(".*.part"):
-        if part.stat().st_mtime < cutoff:
-            part.unlink(missing_ok=True)
-            removed.append(str(part.relative_to(storage.root)))
+        try:
+            if part.stat().st_mtime < cutoff:
+                part.unlink(missing_ok=True)
+                removed.append(str(part.relative_to(storage.root)))
+        except FileNotFoundError:  # renamed into place meanwhile
+            continue
     coaches_dir = storage.root / "coaches"
     if not coaches_dir.is_dir():
         return removed
@@ -38,6 +41,7 @@ def sweep_orphans(database: Database, storage: LocalStorage, older_than_s: float
         known = {
             "trials": {str(i) for i in session.scalars(select(Trial.id))},
             "references": {str(i) for i in session.scalars(select(Reference.id))},
+            "sessions": {str(i) for i in session.scalars(select(PracticeSession.id))},
         }
     for coach_dir in coaches_dir.iterdir():
         for kind in _OWNED:
@@ -62,5 +66,9 @@ def _is_uuid(name: str) -> bool:
 
 
 def _newest(folder: Path) -> float:
-    """The latest modification time of ``folder`` or anything in it."""
-    return max([p.stat().st_mtime for p in folder.rglob("*")] + [folder.stat().st_mtime])
+    """The latest modification time of ``folder`` or anything in it (now, if it changes under
+    the sweep)."""
+    try:
+        return max([p.stat().st_mtime for p in folder.rglob("*")] + [folder.stat().st_mtime])
+    except FileNotFoundError:
+        return time.time()

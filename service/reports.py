@@ -20,7 +20,7 @@ from coach_core.backswing import pose_at
 from coach_core.errors import CoachError
 from coach_core.events import detect_golf_events
 from coach_core.pace import hand_height
-from coach_core.plots import plain_text
+from coach_core.plots import plain
 from coach_core.similarity import classical_mds, dissimilarity_matrix, pose_dissimilarity
 
 from . import repository as repo
@@ -182,7 +182,6 @@ def _png(figure: Figure) -> str:
     return base64.b64encode(buffer.getvalue()).decode()
 
 
-@plain_text
 def report_plots(report: dict[str, Any]) -> dict[str, str]:
     """Base64 PNGs: every trial's hand-height curve aligned at its top, over the reference's;
     and the MDS map of the backswing tops (figs. 7.8-7.10)."""
@@ -193,7 +192,7 @@ def report_plots(report: dict[str, Any]) -> dict[str, str]:
         axis.plot(np.arange(curve.size) / fps - top, curve, lw=1.5, label=f"trial {i}")
     for curve, fps, top, name in report["_reference_curves"]:
         t = np.arange(curve.size) / fps - top
-        axis.plot(t, curve, color="black", lw=2.5, ls="--", label=f"reference {name}")
+        axis.plot(t, curve, color="black", lw=2.5, ls="--", label=plain(f"reference {name}"))
     axis.axvline(0.0, color="grey", lw=1, ls=":")
     axis.set_xlabel("time from the top of the backswing (s)")
     axis.set_ylabel("hands above body centre (body heights)")
@@ -212,7 +211,9 @@ def report_plots(report: dict[str, Any]) -> dict[str, str]:
                 [x], [y], marker="*" if is_reference else "o", s=160 if is_reference else 50,
                 color="black" if is_reference else "#dd8452",
             )  # fmt: skip
-            axis.annotate(name, (x, y), textcoords="offset points", xytext=(5, 5), fontsize=8)
+            axis.annotate(
+                plain(name), (x, y), textcoords="offset points", xytext=(5, 5), fontsize=8
+            )
         axis.set_title("Backswing tops, multidimensional scaling (eq. 6.1)")
         axis.set_aspect("equal", adjustable="datalim")
         axis.grid(alpha=0.3)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import uuid
 from collections.abc import Sequence
-from datetime import datetime, timedelta
+from datetime import UTC, datetime, timedelta
 from typing import Any
 
 from sqlalchemy import and_, delete, func, or_, select, update
@@ -34,6 +34,13 @@ def owned(session: Session, model: type[Any], coach_id: uuid.UUID, row_id: uuid.
     return session.scalars(statement).first()
 
 
+def _utc(moment: datetime | None) -> datetime | None:
+    """``moment`` in UTC (naive ones taken as UTC), as the rows store it."""
+    if moment is None:
+        return None
+    return moment.replace(tzinfo=UTC) if moment.tzinfo is None else moment.astimezone(UTC)
+
+
 def list_owned(
     session: Session, model: type[Any], coach_id: uuid.UUID, *, limit: int | None = None,
     offset: int = 0, **filters: Any,
@@ -42,7 +49,7 @@ def list_owned(
     ``filters``: column equal to a value (None skips it), ``since``/``until`` bound
     ``created_at``."""
     conditions = [model.coach_id == coach_id]
-    since, until = filters.pop("since", None), filters.pop("until", None)
+    since, until = (_utc(filters.pop(k, None)) for k in ("since", "until"))
     if since is not None:
         conditions.append(model.created_at >= since)
     if until is not None:
@@ -58,6 +65,12 @@ def list_owned(
 def trial_by_idempotency_key(session: Session, coach_id: uuid.UUID, key: str) -> Trial | None:
     statement = select(Trial).where(Trial.coach_id == coach_id, Trial.idempotency_key == key)
     return session.scalars(statement).first()
+
+
+def active_job(session: Session, target_id: uuid.UUID) -> Job | None:
+    """A queued or running job on ``target_id``, if any."""
+    statement = select(Job).where(Job.target_id == target_id, Job.state.in_(("queued", "running")))
+    return session.scalars(statement.limit(1)).first()
 
 
 def first_job(session: Session, target_id: uuid.UUID) -> Job | None:
@@ -151,6 +164,16 @@ def claim_job(session: Session, job_id: uuid.UUID, *, lease_s: float, max_attemp
     return bool(getattr(result, "rowcount", 0))
 
 
+def give_up(session: Session, job_id: uuid.UUID, stale_before: datetime) -> bool:
+    """Mark a job failed if it is still running with no heartbeat since ``stale_before``."""
+    statement = (
+        update(Job)
+        .where(Job.id == job_id, Job.state == "running", Job.updated_at < stale_before)
+        .values(state="failed")
+    )
+    return bool(getattr(session.execute(statement), "rowcount", 0))
+
+
 def heartbeat(session: Session, job_id: uuid.UUID) -> None:
     session.execute(
         update(Job).where(Job.id == job_id, Job.state == "running").values(updated_at=now())
@@ -189,7 +212,15 @@ def due_jobs(session: Session, *, lease_s: float, redeliver_after_s: float) -> S
                     Job.dispatched_at < moment - timedelta(seconds=redeliver_after_s),
                 ),
             ),
-            and_(Job.state == "running", Job.updated_at < moment - timedelta(seconds=lease_s)),
+            and_(
+                Job.state == "running",
+                Job.updated_at < moment - timedelta(seconds=lease_s),
+                # once per lease: a job handed over again waits that long for a worker
+                or_(
+                    Job.dispatched_at.is_(None),
+                    Job.dispatched_at < moment - timedelta(seconds=lease_s),
+                ),
+            ),
         )
     )
     return session.scalars(statement.order_by(Job.created_at)).all()
@@ -222,6 +253,7 @@ def api_key_rows(session: Session, coach_id: uuid.UUID) -> Sequence[ApiKey]:
 __all__ = [
     "Athlete",
     "PracticeSession",
+    "active_job",
     "add",
     "api_key_rows",
     "athlete_rows",
@@ -232,6 +264,7 @@ __all__ = [
     "detach_trials",
     "due_jobs",
     "first_job",
+    "give_up",
     "heartbeat",
     "job",
     "list_owned",

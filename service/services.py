@@ -56,7 +56,7 @@ def create_coach(
     session: Session, settings: Settings, name: str, admin_token: str | None
 ) -> NewCoach:
     if settings.admin_token is not None and not secrets.compare_digest(
-        admin_token or "", settings.admin_token
+        (admin_token or "").encode(), settings.admin_token.encode()
     ):
         raise Forbidden("creating coaches needs the X-Admin-Token of this service")
     coach = repo.add(session, Coach(name=name))
@@ -489,7 +489,9 @@ def create_trial(
         # until that one committed): this one is its replay.
         session.rollback()
         storage.delete(folder)
-        winner = repo.trial_by_idempotency_key(session, coach.id, idempotency_key or "")
+        if not idempotency_key:
+            raise
+        winner = repo.trial_by_idempotency_key(session, coach.id, idempotency_key)
         if winner is None:
             raise
         return _replay(session, winner, digest.hexdigest(), idempotency_key)
@@ -535,8 +537,8 @@ def reanalyse(session: Session, coach: Coach, trial_id: uuid.UUID, reference_id:
         raise Conflict(
             f"reference {reference_id} is {reference.status}, not ready", field="reference_id"
         )
-    if trial.status in ("queued", "processing"):
-        raise Conflict(f"trial {trial_id} is still {trial.status}")
+    if trial.status in ("queued", "processing") or repo.active_job(session, trial.id):
+        raise Conflict(f"trial {trial_id} is still being analysed (its videos are being drawn)")
     trial.reference_id = reference.id
     trial.status = "queued"
     session.flush()

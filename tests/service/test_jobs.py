@@ -17,7 +17,7 @@ import sqlalchemy as sa
 from fastapi.testclient import TestClient
 
 from service.jobs import CeleryDispatcher, InProcessDispatcher, run_job, sweep
-from service.models import Job, now
+from service.models import Job, Trial, now
 from service.settings import Settings
 
 from .test_api import athlete_and_session, ready_reference, upload_trial
@@ -82,14 +82,22 @@ def test_a_job_whose_worker_died_is_run_again_then_given_up_then_retried(
 
     # Its heartbeat stopped a lease ago: the worker died; the job is handed over and finished.
     stale = now() - timedelta(seconds=settings.job_lease_s + 1)
-    set_job(settings, job_id, updated_at=stale)
+    set_job(settings, job_id, updated_at=stale, dispatched_at=stale)
     assert sweep(database, working, settings) == 1
     job = client.get(accepted["job"]["url"], headers=coach_headers).json()
     assert (job["state"], job["attempts"]) == ("done", 2)
+    # Handed over again just now, a stale job waits a lease for a worker: not re-sent each tick.
+    set_job(settings, job_id, state="running", updated_at=stale, dispatched_at=now())
+    assert sweep(database, working, settings) == 0
 
     # A job that killed its worker on every attempt fails with the reason, not for ever.
     set_job(settings, job_id, state="running", attempts=settings.job_max_attempts,
-            updated_at=stale)  # fmt: skip
+            updated_at=stale, dispatched_at=stale)  # fmt: skip
+    engine = sa.create_engine(settings.database_url)
+    with engine.begin() as connection:  # as during a run: the trial being analysed
+        connection.execute(sa.update(Trial).where(Trial.id == uuid.UUID(accepted["trial"]["id"]))
+                           .values(status="processing"))  # fmt: skip
+    engine.dispose()
     assert sweep(database, working, settings) == 0
     job = client.get(accepted["job"]["url"], headers=coach_headers).json()
     assert job["state"] == "failed"
@@ -120,12 +128,13 @@ def test_a_dead_embedded_pool_is_replaced(settings: Settings, tmp_path):
         for pid in list(broken._processes):  # type: ignore[attr-defined]
             os.kill(pid, signal.SIGKILL)
         deadline = time.monotonic() + 60
-        while dispatcher.check() is None and time.monotonic() < deadline:
+        while not getattr(broken, "_broken", False) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert dispatcher.check() == "the embedded worker pool is broken"
-        dispatcher.enqueue(uuid.uuid4())  # would raise BrokenProcessPool on the dead pool
-        assert dispatcher.executor is not broken
+        assert getattr(broken, "_broken", False)  # concurrent.futures gives up on the pool
+        # Readiness finds it and replaces it, without waiting for the next upload.
         assert dispatcher.check() is None
+        assert dispatcher.executor is not broken
+        dispatcher.enqueue(uuid.uuid4())
         future = dispatcher.executor.submit(run_job, str(uuid.uuid4()), dispatcher.settings_values)
         assert future.result(timeout=60) == "missing"
     finally:

@@ -56,3 +56,31 @@ def test_lists_are_paged_and_filtered(client: TestClient, coach_headers):
     wrong = client.get("/v1/trials?status=finished", headers=coach_headers)
     assert wrong.status_code == 422 and wrong.json()["field"] == "status"
     assert client.get("/v1/jobs?state=failed", headers=coach_headers).json() == []
+
+
+def test_an_offset_beyond_any_list_is_a_422_not_a_500(client: TestClient, coach_headers):
+    response = client.get("/v1/athletes?offset=100000000000000000000", headers=coach_headers)
+    assert response.status_code == 422
+    assert response.json()["field"] == "offset"
+
+
+def test_times_with_an_offset_are_compared_in_utc(client: TestClient, coach_headers):
+    from datetime import UTC, datetime, timedelta, timezone
+
+    client.post("/v1/athletes", headers=coach_headers, json={"name": "Sam"})
+    # The same instant written in UTC+05:00: the athlete made a minute ago is after it.
+    earlier = (datetime.now(UTC) - timedelta(minutes=1)).astimezone(timezone(timedelta(hours=5)))
+    later = earlier + timedelta(minutes=2)
+    created = client.post("/v1/athletes", headers=coach_headers, json={"name": "Jo"}).json()
+    since = client.get("/v1/sessions", headers=coach_headers, params={"since": earlier.isoformat()})
+    assert since.status_code == 200
+    athletes = client.get("/v1/athletes", headers=coach_headers).json()
+    assert created["id"] in [a["id"] for a in athletes]
+    practice = client.post("/v1/sessions", headers=coach_headers,
+                           json={"athlete_id": created["id"], "name": "range"}).json()  # fmt: skip
+    found = client.get("/v1/sessions", headers=coach_headers,
+                       params={"since": earlier.isoformat(), "until": later.isoformat()}).json()  # fmt: skip
+    assert [s["id"] for s in found] == [practice["id"]]
+    none = client.get("/v1/sessions", headers=coach_headers,
+                      params={"until": earlier.isoformat()}).json()  # fmt: skip
+    assert none == []
