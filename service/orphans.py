@@ -17,8 +17,8 @@ from .storage import LocalStorage
 
 log = logging.getLogger("virtual_coach.orphans")
 
-#: Folders under a coach whose names are the ids of rows.
-_OWNED = ("trials", "references", "sessions")
+#: Folders under a coach whose names are the ids of rows, and the column of those ids.
+_OWNED = {"trials": Trial.id, "references": Reference.id, "sessions": PracticeSession.id}
 
 
 def sweep_orphans(database: Database, storage: LocalStorage, older_than_s: float) -> list[str]:
@@ -39,9 +39,7 @@ def sweep_orphans(database: Database, storage: LocalStorage, older_than_s: float
     with database.session_scope() as session:
         coaches = {str(c) for c in session.scalars(select(Coach.id))}
         known = {
-            "trials": {str(i) for i in session.scalars(select(Trial.id))},
-            "references": {str(i) for i in session.scalars(select(Reference.id))},
-            "sessions": {str(i) for i in session.scalars(select(PracticeSession.id))},
+            kind: {str(i) for i in session.scalars(select(ids))} for kind, ids in _OWNED.items()
         }
     for coach_dir in coaches_dir.iterdir():
         for kind in _OWNED:

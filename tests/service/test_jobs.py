@@ -9,6 +9,8 @@ import os
 import signal
 import time
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import timedelta
 from typing import Any
 
@@ -26,21 +28,28 @@ from .test_api import athlete_and_session, ready_reference, upload_trial
 DEAD_BROKER = "redis://127.0.0.1:1/0"
 
 
-def queued_trial_with_the_broker_down(
-    client: TestClient, headers: dict[str, str], clips: dict[str, Any], settings: Settings
-) -> tuple[dict[str, Any], Any]:
-    reference = ready_reference(client, headers, clips)
-    athlete, _ = athlete_and_session(client, headers)
+@contextmanager
+def broker_down(client: TestClient, settings: Settings) -> Iterator[None]:
+    """Within: the app hands its jobs to a Celery broker that does not answer."""
     working = client.app.state.dispatcher  # type: ignore[attr-defined]
     client.app.state.dispatcher = CeleryDispatcher(  # type: ignore[attr-defined]
         settings.model_copy(update={"broker_url": DEAD_BROKER})
     )
     try:
-        response = upload_trial(client, headers, clips, athlete, reference["id"])
+        yield
     finally:
         client.app.state.dispatcher = working  # type: ignore[attr-defined]
+
+
+def queued_trial_with_the_broker_down(
+    client: TestClient, headers: dict[str, str], clips: dict[str, Any], settings: Settings
+) -> tuple[dict[str, Any], Any]:
+    reference = ready_reference(client, headers, clips)
+    athlete, _ = athlete_and_session(client, headers)
+    with broker_down(client, settings):
+        response = upload_trial(client, headers, clips, athlete, reference["id"])
     assert response.status_code == 202, response.text
-    return response.json(), working
+    return response.json(), client.app.state.dispatcher  # type: ignore[attr-defined]
 
 
 def set_job(settings: Settings, job_id: str, **values: Any) -> None:
@@ -147,14 +156,8 @@ def test_readiness_names_what_is_wrong(client: TestClient, settings):
     assert ready.json() == {
         "status": "ready", "checks": {"database": "ok", "storage": "ok", "workers": "ok"}
     }  # fmt: skip
-    working = client.app.state.dispatcher  # type: ignore[attr-defined]
-    client.app.state.dispatcher = CeleryDispatcher(  # type: ignore[attr-defined]
-        settings.model_copy(update={"broker_url": DEAD_BROKER})
-    )
-    try:
+    with broker_down(client, settings):
         down = client.get("/ready")
-    finally:
-        client.app.state.dispatcher = working  # type: ignore[attr-defined]
     assert down.status_code == 503
     assert down.headers["retry-after"] == "5"
     body = down.json()
@@ -267,14 +270,8 @@ def test_a_reference_being_tracked_has_nothing_left_to_propose(
 
     created = upload_reference(client, coach_headers, clips)
     reference = client.get(f"/v1/references/{created['reference']['id']}", headers=coach_headers)
-    working = client.app.state.dispatcher  # type: ignore[attr-defined]
-    client.app.state.dispatcher = CeleryDispatcher(  # type: ignore[attr-defined]
-        settings.model_copy(update={"broker_url": DEAD_BROKER})
-    )
-    try:  # its tracking job waits for the broker: the reference stays "tracking"
+    with broker_down(client, settings):  # its tracking job waits: the reference stays "tracking"
         label_from_truth(client, coach_headers, reference.json(), clips["reference"].joints)
-    finally:
-        client.app.state.dispatcher = working  # type: ignore[attr-defined]
     url = f"/v1/references/{reference.json()['id']}"
     assert client.get(url, headers=coach_headers).json()["status"] == "tracking"
     proposals = client.get(f"{url}/proposals", headers=coach_headers)

@@ -110,6 +110,17 @@ def upload_trial(
     return response.json()
 
 
+def long_trial_under_way(
+    base: str, headers: dict[str, str], swing_files: dict[str, Any], athlete: str, reference: str
+) -> tuple[dict[str, Any], str]:
+    """A 12 s trial uploaded and its job 20 frames in: (the upload's answer, its job's URL)."""
+    accepted = upload_trial(base, headers, swing_files["folder"] / "long.mp4", athlete, reference)
+    job_url = accepted["job"]["url"]
+    wait_for(lambda: httpx.get(job_url, headers=headers).json()["progress_done"] >= 20, 120,
+             "the job to be under way")  # fmt: skip
+    return accepted, job_url
+
+
 def embedded_env(tmp_path: Path) -> dict[str, str]:
     """The embedded default (SQLite file, local storage, in-process pool) in a folder."""
     return {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
@@ -189,26 +200,27 @@ def test_a_stopped_service_frees_its_port_and_leaves_no_worker(tmp_path: Path, s
         s.bind(("127.0.0.1", port))
 
 
+def _stat(pid: int | str) -> list[str] | None:
+    """The fields of /proc/<pid>/stat after the command name (state first), or None."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+
+
 def _alive(pid: int) -> bool:
     """A process that exists and is not a zombie."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+    fields = _stat(pid)
+    return fields is not None and fields[0] != "Z"
 
 
 def children(pid: int) -> list[int]:
     """The processes whose parent is ``pid``."""
     found = []
     for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                found.append(int(entry.name))
+        fields = _stat(entry.name) if entry.name.isdigit() else None
+        if fields is not None and int(fields[1]) == pid:
+            found.append(int(entry.name))
     return found
 
 
@@ -219,10 +231,7 @@ def test_a_killed_embedded_worker_is_replaced_and_its_job_finished(tmp_path: Pat
     try:
         headers, reference, athlete = coach_with_reference(base, swing_files)
         folder = swing_files["folder"]
-        accepted = upload_trial(base, headers, folder / "long.mp4", athlete, reference)
-        job_url = accepted["job"]["url"]
-        wait_for(lambda: httpx.get(job_url, headers=headers).json()["progress_done"] >= 20, 120,
-                 "the job to be under way")  # fmt: skip
+        accepted, job_url = long_trial_under_way(base, headers, swing_files, athlete, reference)
         workers = children(process.pid)
         assert workers, "the embedded pool has no process"
         for pid in workers:
@@ -290,11 +299,7 @@ def test_celery_worker_killed_mid_job_still_completes_the_trial_once(
     process, base = serve(env, tmp_path)
     try:
         headers, reference, athlete = coach_with_reference(base, swing_files)
-        folder = swing_files["folder"]
-        accepted = upload_trial(base, headers, folder / "long.mp4", athlete, reference)
-        job_url = accepted["job"]["url"]
-        wait_for(lambda: httpx.get(job_url, headers=headers).json()["progress_done"] >= 20, 120,
-                 "the job to be under way")  # fmt: skip
+        accepted, job_url = long_trial_under_way(base, headers, swing_files, athlete, reference)
         stop(worker, signal.SIGKILL)  # the worker dies mid-job
         assert httpx.get(job_url, headers=headers).json()["state"] == "running"
         worker = start_worker(env, tmp_path / "worker2.log")
