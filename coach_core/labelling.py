@@ -3,8 +3,12 @@
 Once some key frames of a reference are labelled, every other key frame is tracked from them as a
 trial frame would be: matched, silhouette to silhouette, to its most similar labelled key frame,
 the joints carried over by local homographies and fitted to the frame's own edges
-(:class:`coach_core.tracking.KeyFrameTracker`). Each proposed point carries the tracker's
-confidence, so the coach can be shown the doubtful ones first. Labelled key frames of an earlier
+(:class:`coach_core.tracking.KeyFrameTracker`). Where the reference keeps its clip's frames
+(:class:`coach_core.flow.FlowClip`), each point of the labelled key frame nearest in time is
+also followed there by optical flow, frame by frame, and taken where the flow's round trip
+holds: on the sample clip and a real face-on clip this halves the points a coach must move
+(``bench/labelling_effort.py``). Each proposed point carries a confidence, so the coach can be
+shown the doubtful ones first. Labelled key frames of an earlier
 reference filmed by the same camera take part too: a new reference of the same athlete starts
 pre-filled.
 """
@@ -39,13 +43,18 @@ class Proposal:
         The labelled key frame the joints came from (a frame of ``origin``).
     origin : str
         ``"this"`` for a key frame of the same reference, else the earlier reference's name
-        (``"none"`` when no labelled key frame matched: the joints are then NaN).
+        (``"none"`` when no labelled key frame matched: the joints are then NaN but where
+        carried).
+    carried : ndarray of shape (15,), bool
+        Joints followed by optical flow from the labelled key frame nearest in time, rather
+        than transferred from ``source``.
     """
 
     joints: FloatArray
     confidence: FloatArray
     source: int
     origin: str
+    carried: NDArray[np.bool_]
 
 
 def _sources(reference: Reference, scale: float) -> list[tuple[int, KeyFrame]]:
@@ -62,6 +71,7 @@ def propose_labels(
     *,
     earlier: Mapping[str, Reference] | None = None,
     shortlist: int = 3,
+    flow_error: float = 1.0,
 ) -> dict[int, Proposal]:
     """Proposals for every key frame of ``reference`` its labels leave out.
 
@@ -75,6 +85,10 @@ def propose_labels(
         mean the same place in both).
     shortlist : int
         Labelled key frames the coarse prefilter passes on to the detailed match.
+    flow_error : float
+        A point followed by optical flow is kept when its way back misses its start by at
+        most this many flow-frame pixels (:meth:`coach_core.flow.FlowClip.carry`); its
+        confidence falls from 1 to 0.5 over that miss.
 
     Raises
     ------
@@ -112,15 +126,26 @@ def propose_labels(
         neighbours = [own[j][1] for j in (at - 1, at) if 0 <= j < len(own)]
         track = tracker.track(reference.descriptors[frame], also=neighbours)
         if track.keyframe < 0:
-            out[frame] = Proposal(np.full((N_JOINTS, 2), np.nan), np.zeros(N_JOINTS), -1, "none")
-            continue
-        origin, source, _ = sources[track.keyframe]
-        out[frame] = Proposal(
-            joints=track.joints / reference.scale,
-            confidence=np.asarray(track.confidence, dtype=np.float64),
-            source=source,
-            origin=origin,
-        )
+            joints, confidence = np.full((N_JOINTS, 2), np.nan), np.zeros(N_JOINTS)
+            origin, source = "none", -1
+        else:
+            origin, source, _ = sources[track.keyframe]
+            joints = track.joints / reference.scale
+            confidence = np.asarray(track.confidence, dtype=np.float64)
+        carried = np.zeros(N_JOINTS, dtype=bool)
+        if reference.flow is not None and own:
+            nearest = min((f for f, _ in own), key=lambda f: (abs(f - frame), f))
+            points, miss = reference.flow.carry(
+                reference.labels[nearest], nearest, frame, max_error=flow_error
+            )
+            carried = np.asarray(np.isfinite(points).all(axis=1), dtype=bool)
+            joints = joints.copy()
+            joints[carried] = points[carried]
+            confidence = confidence.copy()
+            confidence[carried] = np.maximum(
+                confidence[carried], 1 - 0.5 * miss[carried] / flow_error
+            )
+        out[frame] = Proposal(joints, confidence, source, origin, carried)
     return out
 
 

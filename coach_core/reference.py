@@ -25,6 +25,7 @@ from threadpoolctl import threadpool_limits
 
 from .background import abs_diff_max, estimate_background
 from .errors import InvalidInputError, LabelError
+from .flow import FlowClip
 from .keyframes import KeyFrameSet, association_strength, propose_keyframes
 from .motion import ChangeCounter, athlete_motion, club_motion, repeated_frames
 from .shape_matching import SilhouetteDescriptor
@@ -69,6 +70,9 @@ class Reference:
         Working-resolution silhouettes of the key frames.
     labels : dict of int to ndarray of shape (15, 2)
         Labelled joints per key frame, full-resolution pixels, NaN where hidden.
+    flow : FlowClip, optional
+        The clip's frames, small and grey, that labels are carried through between key frames
+        (:mod:`coach_core.labelling`); absent from folders written before it was kept.
     """
 
     fps: float
@@ -78,6 +82,7 @@ class Reference:
     keyframes: KeyFrameSet
     descriptors: dict[int, SilhouetteDescriptor]
     labels: dict[int, FloatArray]
+    flow: FlowClip | None = None
 
     def tracker(self, **kwargs: Any) -> KeyFrameTracker:
         """A tracker over the labelled key frames (kwargs go to KeyFrameTracker)."""
@@ -171,6 +176,7 @@ def build_reference(
         keyframes=keys,
         descriptors={int(k): descriptors[int(k)] for k in keys.indices},
         labels={},
+        flow=FlowClip.of(frames, len(frames), round(width / scale)),
     )
     return reference, descriptors
 
@@ -517,7 +523,8 @@ def labels_document(labels: Mapping[int, FloatArray]) -> dict[str, Any]:
 
 
 def save_reference(reference: Reference, directory: str | os.PathLike[str]) -> Path:
-    """Write a reference to a folder: reference.json, keyframes.npz, background.png."""
+    """Write a reference to a folder: reference.json, keyframes.npz, background.png, and
+    flow.npy (the clip's frames for carrying labels) when the reference keeps them."""
     folder = Path(directory)
     folder.mkdir(parents=True, exist_ok=True)
     keys = reference.keyframes
@@ -544,9 +551,24 @@ def save_reference(reference: Reference, directory: str | os.PathLike[str]) -> P
             arrays[f"{frame}_dense_orientation"] = s.dense_orientation
     np.savez_compressed(folder / "keyframes.npz", allow_pickle=False, **arrays)
     cv2.imwrite(str(folder / "background.png"), reference.background)
+    if reference.flow is not None:
+        _save_flow(reference.flow, folder / "flow.npy")
     if reference.labels:
         (folder / "labels.json").write_text(json.dumps(labels_document(reference.labels), indent=1))
     return folder
+
+
+def _save_flow(flow: FlowClip, path: Path) -> None:
+    """Write the flow frames, unless they are read from ``path`` already. A new file replaces
+    the old whole (a reader's memory map of the old one stays valid)."""
+    frames = flow.frames
+    if isinstance(frames, np.memmap) and frames.filename is not None:
+        if path.exists() and Path(frames.filename).resolve() == path.resolve():
+            return
+    partial = path.with_name(f".{path.name}.partial")
+    with partial.open("wb") as handle:
+        np.save(handle, np.asarray(frames), allow_pickle=False)
+    os.replace(partial, path)
 
 
 def load_reference(
@@ -596,6 +618,10 @@ def load_reference(
     if labels is None and (folder / "labels.json").is_file():
         labels = _json_file(folder / "labels.json", "labels")
     parsed = parse_labels(labels, size=size, keyframes=keys.indices) if labels is not None else {}
+    flow = None
+    if (folder / "flow.npy").is_file():
+        frames = np.load(folder / "flow.npy", mmap_mode="r", allow_pickle=False)
+        flow = FlowClip(frames, frames.shape[2] / size[0])
     return Reference(
         fps=float(meta["fps"]),
         size=size,
@@ -604,6 +630,7 @@ def load_reference(
         keyframes=keys,
         descriptors=descriptors,
         labels=parsed,
+        flow=flow,
     )
 
 

@@ -145,6 +145,11 @@ class ProposedPoint(BaseModel):
     x: float
     y: float
     confidence: float = Field(ge=0, le=1, description="The tracker's trust in the point.")
+    carried: bool = Field(
+        False,
+        description="Followed by optical flow from the labelled key frame nearest in time, "
+        "rather than transferred from the source by silhouette matching.",
+    )
 
 
 class KeyFrameProposal(BaseModel):

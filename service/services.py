@@ -411,6 +411,7 @@ def label_proposals(
                         "x": round(float(proposal.joints[i][0]), 1),
                         "y": round(float(proposal.joints[i][1]), 1),
                         "confidence": round(float(proposal.confidence[i]), 3),
+                        "carried": bool(proposal.carried[i]),
                     }
                     for i, name in enumerate(JOINT_NAMES)
                 },

@@ -426,6 +426,8 @@ def test_labels_are_proposed_confirmed_and_key_frames_added_or_removed(
     # The next key frame in time, proposed from the first: most points need no correction.
     close = np.linalg.norm(points - truth[frames[1]], axis=1) < 0.1 * torso
     assert close.sum() >= 10, close
+    # The reference keeps its clip's frames: points are followed there by optical flow.
+    assert any(point["carried"] for point in second["joints"].values())
     # A key frame added anywhere, with its thumbnail; one removed with its labels.
     new = next(f for f in range(frames[0] + 1, len(truth)) if f not in frames)
     added = client.post(f"{url}/keyframes", headers=headers, json={"frame": new})
