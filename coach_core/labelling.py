@@ -7,10 +7,10 @@ the joints carried over by local homographies and fitted to the frame's own edge
 (:class:`coach_core.flow.FlowClip`), each point of the labelled key frame nearest in time is
 also followed there by optical flow, frame by frame, and taken where the flow's round trip
 holds: over the sample clip, the real clips and three synthetic swings, this cuts the points a
-coach moves by about a third (median 164 to 114, ``bench/labelling_effort.py``). Each proposed point carries a confidence, so the coach can be
-shown the doubtful ones first. Labelled key frames of an earlier
-reference filmed by the same camera take part too: a new reference of the same athlete starts
-pre-filled.
+coach moves by about a third (median 164 to 114, ``bench/labelling_effort.py``). Each proposed
+point carries a confidence, so the coach can be shown the doubtful ones first. Labelled key
+frames of an earlier reference filmed by the same camera take part too: a new reference of the
+same athlete starts pre-filled.
 """
 
 from __future__ import annotations
