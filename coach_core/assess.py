@@ -74,6 +74,8 @@ class Assessment:
     top_similarity: Comparison | None
     swings: tuple[Swing, ...] = ()
     warnings: tuple[str, ...] = ()
+    #: The same measures on the primary reference, for a coach to read beside the trial's.
+    reference_metrics: dict[str, Metric] = field(default_factory=dict)
 
     def document(self) -> dict[str, Any]:
         """A JSON-ready summary (curves as lists, rounded)."""
@@ -133,7 +135,12 @@ class Assessment:
                     "confidence": r(m.confidence, 2),
                     "event": m.event,
                     "reason": m.reason,
+                    "doubt": m.doubt,
+                    "label": m.label,
                     "description": m.description,
+                    "reference": None
+                    if m.name not in self.reference_metrics
+                    else r(self.reference_metrics[m.name].value),
                 }
                 for m in self.metrics.values()
             },
@@ -238,18 +245,25 @@ def assess(
     view = detect_view(joints, events)
     mismatch = None
     reference_hands = None
+    reference_metrics: dict[str, Metric] = {}
     if chosen is not None:
         ref = refs[chosen]
         ref_events = ref.events or (
             detect_golf_events(ref.joints, ref.fps).frames if motion == "golf" else {}
         )
         if ref_events:
-            ref_view = detect_view(ref.joints, SwingEvents(dict(ref_events), ref.fps))
+            marked = SwingEvents(dict(ref_events), ref.fps)
+            ref_view = detect_view(ref.joints, marked)
             if ref_view.view != view.view:
                 mismatch = (
                     f"trial filmed {view.view}, reference {chosen!r} {ref_view.view}: 2D "
                     "comparisons hold only from the same view"
                 )
+            if all(name in ref_events for name in ("address", "top", "impact")):
+                ref_confidence = (
+                    np.ones(ref.joints.shape[:2]) if ref.confidence is None else ref.confidence
+                )
+                reference_metrics = backswing_metrics(ref.joints, ref_confidence, marked, ref_view)
         reference_hands = hand_height(ref.joints)
     metrics = backswing_metrics(joints, confidence, events, view)
     progress = None
@@ -300,6 +314,7 @@ def assess(
         top_similarity=top_similarity,
         swings=tuple(swings),
         warnings=tuple(notes),
+        reference_metrics=reference_metrics,
     )
 
 

@@ -25,7 +25,11 @@ J = JOINT_INDEX
 
 @dataclass(frozen=True)
 class Metric:
-    """One measure: value (None when not measurable), unit, confidence in [0, 1], reason."""
+    """One measure: value (None when not measurable), unit, confidence in [0, 1], reason.
+
+    ``label`` names it in words ("Spine tilt at the top"); ``reason`` says in words why there is
+    no value, and ``doubt`` why the confidence is low (``None`` when it is not).
+    """
 
     name: str
     value: float | None
@@ -34,6 +38,35 @@ class Metric:
     event: str
     reason: str | None = None
     description: str = ""
+    label: str = ""
+    doubt: str | None = None
+
+
+#: How an event is spoken of: "at the top".
+AT_EVENT = {
+    "address": "at address",
+    "top": "at the top",
+    "impact": "at impact",
+    "finish": "in the finish",
+}
+#: Under this confidence a measure's doubt is put in words.
+DOUBTFUL = 0.5
+
+
+def shown(value: float | None, unit: str) -> str:
+    """A measure as a coach reads it: whole degrees ("148°"), body heights to a hundredth."""
+    if value is None:
+        return "-"
+    if unit == "degrees":
+        return f"{value:.0f}°"
+    return f"{value:.2f} {unit}"
+
+
+def joint_words(names: list[str]) -> str:
+    """ "the left wrist and right elbow": joint names as a coach says them."""
+    words = [n.replace("_", " ") for n in names]
+    listed = words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]
+    return "the " + listed
 
 
 def pose_at(joints: FloatArray, frame: float) -> FloatArray:
@@ -97,6 +130,7 @@ def backswing_metrics(
 
     def add(
         name: str,
+        label: str,
         event: str,
         needs: list[str],
         unit: str,
@@ -106,21 +140,34 @@ def backswing_metrics(
         why_not: str = "",
     ) -> None:
         frame = frames[event]
-        conf = _confidence_at(c, frame, needs) * min(view.view_confidence + 0.5, 1.0)
+        joint = _confidence_at(c, frame, needs)
+        seen_as = min(view.view_confidence + 0.5, 1.0)
+        conf = joint * seen_as
         weak = [n for n in needs if _confidence_at(c, frame, [n]) < min_confidence]
+        at = AT_EVENT[event]
         if not view_ok:
-            out[name] = Metric(name, None, unit, 0.0, event, why_not, description)
+            out[name] = Metric(name, None, unit, 0.0, event, why_not, description, label)
         elif weak:
-            reason = f"{', '.join(weak)} undecidable at {event}"
-            out[name] = Metric(name, None, unit, 0.0, event, reason, description)
+            were = "was" if len(weak) == 1 else "were"
+            reason = f"{joint_words(weak)} {were} hidden or unclear {at} (undecidable)"
+            out[name] = Metric(name, None, unit, 0.0, event, reason, description, label)
         else:
-            out[name] = Metric(name, float(compute(frame)), unit, conf, event, None, description)
+            doubt = None
+            if conf < DOUBTFUL:
+                if joint <= seen_as:
+                    least = min(needs, key=lambda n: _confidence_at(c, frame, [n]))
+                    doubt = f"{joint_words([least])} was hard to make out {at}"
+                else:
+                    doubt = f"the camera's view ({view.view}) is uncertain"
+            value = float(compute(frame))
+            out[name] = Metric(name, value, unit, conf, event, None, description, label, doubt)
 
     def hands(p: FloatArray) -> FloatArray:
         return np.asarray(p[[J["right_wrist"], J["left_wrist"]]].mean(axis=0))
 
     add(
         "backswing_height",
+        "Backswing height",
         "top",
         ["right_wrist", "left_wrist"],
         "body heights",
@@ -129,6 +176,7 @@ def backswing_metrics(
     )
     add(
         "lead_arm_angle",
+        "Lead arm at the top",
         "top",
         [f"{lead}_shoulder", f"{lead}_elbow", f"{lead}_wrist"],
         "degrees",
@@ -150,7 +198,8 @@ def backswing_metrics(
         else "side tilt of the spine (pelvis to neck) from vertical, towards the trail side"
     )
     for event in ("address", "top", "impact"):
-        add(f"spine_tilt_{event}", event, ["neck", "pelvis"], "degrees", tilt_text, tilt)
+        label = f"Spine tilt {AT_EVENT[event]}"
+        add(f"spine_tilt_{event}", label, event, ["neck", "pelvis"], "degrees", tilt_text, tilt)
 
     face_on = view.view == "face-on"
     not_face_on = f"sway is lateral motion, seen only face-on (view: {view.view})"
@@ -166,13 +215,14 @@ def backswing_metrics(
     for part, joint in (("head", "head"), ("hip", "pelvis")):
         for event in ("top", "impact"):
             add(
-                f"{part}_sway_{event}", event, [joint], "body heights",
+                f"{part}_sway_{event}", f"{part.capitalize()} sway {AT_EVENT[event]}", event,
+                [joint], "body heights",
                 f"{part} moved sideways since address, towards the trail side",
                 sway(joint), view_ok=face_on, why_not=not_face_on,
             )  # fmt: skip
     for role, side in (("lead", lead), ("trail", trail)):
         add(
-            f"{role}_knee_flex_address", "address",
+            f"{role}_knee_flex_address", f"{role.capitalize()} knee flex at address", "address",
             [f"{side}_hip", f"{side}_knee", f"{side}_ankle"], "degrees",
             f"{role} knee bend at address (0 = straight)", knee_flex(side),
         )  # fmt: skip

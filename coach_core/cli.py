@@ -293,6 +293,7 @@ def _frame_mask(indices: list[int], n_frames: int) -> np.ndarray:
 
 def cmd_assess(args: argparse.Namespace) -> int:
     from .assess import assess
+    from .backswing import shown
     from .plots import write_plots
 
     tracked = read_json(args.joints, "joints")
@@ -329,10 +330,14 @@ def cmd_assess(args: argparse.Namespace) -> int:
           f"({view.handed_confidence:.2f})")  # fmt: skip
     if assessment.view_mismatch:
         print(f"warning: {assessment.view_mismatch}")
+    theirs = assessment.reference_metrics
     for metric in assessment.metrics.values():
-        shown = f"{metric.value:.3f} {metric.unit}" if metric.value is not None else "-"
         extra = f" ({metric.reason})" if metric.reason else f" (confidence {metric.confidence:.2f})"
-        print(f"  {metric.name:<24} {shown}{extra}")
+        if metric.doubt:
+            extra += f": {metric.doubt}"
+        if metric.name in theirs and theirs[metric.name].value is not None:
+            extra += f"; reference {shown(theirs[metric.name].value, metric.unit)}"
+        print(f"  {metric.label or metric.name:<28} {shown(metric.value, metric.unit)}{extra}")
     if assessment.similarity:
         s = assessment.similarity
         ranking = ", ".join(f"{n} {d:.4f}" for n, d in s.ranking)

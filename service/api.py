@@ -27,6 +27,7 @@ from .models import Athlete, Coach, Job, PracticeSession, Reference, Trial, now
 from .schemas import (
     ApiKeyOut,
     AthleteIn,
+    AthleteMetricsOut,
     AthleteOut,
     CoachIn,
     ComparisonIn,
@@ -301,6 +302,19 @@ def list_athletes(
     """The coach's athletes, oldest first."""
     rows, total = repo.list_owned(session, Athlete, coach.id, limit=page.limit, offset=page.offset)
     return page.answer(request, response, rows, total)
+
+
+@router.get("/athletes/{athlete_id}", response_model=AthleteOut, tags=["athletes"])
+def get_athlete(athlete_id: uuid.UUID, session: SessionDep, coach: CoachDep) -> Any:
+    """One athlete: name, handedness and when added."""
+    return services.get_owned(session, Athlete, coach, athlete_id, "athlete")
+
+
+@router.get("/athletes/{athlete_id}/metrics", response_model=AthleteMetricsOut, tags=["athletes"])
+def athlete_metrics(athlete_id: uuid.UUID, session: SessionDep, coach: CoachDep) -> Any:
+    """The athlete's own range of each backswing measure (least, median, most) over their
+    latest 100 analysed trials: what a trial's value is read against beside the reference's."""
+    return services.athlete_metrics(session, coach, athlete_id)
 
 
 @router.delete("/athletes/{athlete_id}", status_code=204, tags=["athletes"])

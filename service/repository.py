@@ -62,6 +62,19 @@ def list_owned(
     return session.scalars(statement).all(), total
 
 
+def latest_results(
+    session: Session, coach_id: uuid.UUID, athlete_id: uuid.UUID, limit: int
+) -> list[dict[str, Any]]:
+    """Results of the athlete's latest ``limit`` analysed trials, newest first."""
+    statement = (
+        select(Trial.results)
+        .where(Trial.coach_id == coach_id, Trial.athlete_id == athlete_id, Trial.status == "done")
+        .order_by(Trial.created_at.desc(), Trial.id)
+        .limit(limit)
+    )
+    return [row for row in session.scalars(statement).all() if row]
+
+
 def trial_by_idempotency_key(session: Session, coach_id: uuid.UUID, key: str) -> Trial | None:
     statement = select(Trial).where(Trial.coach_id == coach_id, Trial.idempotency_key == key)
     return session.scalars(statement).first()

@@ -78,6 +78,21 @@ class AthleteOut(BaseModel):
     created_at: datetime
 
 
+class MetricRangeOut(BaseModel):
+    label: str = Field(description='The measure in words, e.g. "Spine tilt at the top".')
+    unit: str
+    trials: int = Field(description="Trials in which it was measured (a value, not a reason).")
+    min: float | None
+    max: float | None
+    median: float | None
+
+
+class AthleteMetricsOut(BaseModel):
+    athlete_id: uuid.UUID
+    trials: int = Field(description="Analysed trials looked at: the athlete's latest, at most 100.")
+    metrics: dict[str, MetricRangeOut] = Field(description="Per measure, by its name in results.")
+
+
 class SessionIn(BaseModel):
     athlete_id: uuid.UUID
     name: Name = Field(examples=["Tuesday range"])

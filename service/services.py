@@ -94,6 +94,36 @@ def create_athlete(session: Session, coach: Coach, name: str, handed: str | None
     return repo.add(session, Athlete(coach_id=coach.id, name=name, handed=handed))
 
 
+#: Trials an athlete's range of a measure is taken over: the latest this many.
+RANGE_TRIALS = 100
+
+
+def athlete_metrics(session: Session, coach: Coach, athlete_id: uuid.UUID) -> dict[str, Any]:
+    """The range of each measure over the athlete's latest analysed trials."""
+    get_owned(session, Athlete, coach, athlete_id, "athlete")
+    results = repo.latest_results(session, coach.id, athlete_id, RANGE_TRIALS)
+    values: dict[str, list[float]] = {}
+    about: dict[str, dict[str, Any]] = {}
+    for result in results:
+        metrics = ((result.get("assessment") or {}).get("metrics")) or {}
+        for name, metric in metrics.items():
+            about.setdefault(name, metric)
+            if isinstance(metric.get("value"), int | float):
+                values.setdefault(name, []).append(float(metric["value"]))
+    out = {}
+    for name, metric in about.items():
+        seen = values.get(name, [])
+        out[name] = {
+            "label": metric.get("label") or name.replace("_", " "),
+            "unit": metric.get("unit") or "",
+            "trials": len(seen),
+            "min": min(seen) if seen else None,
+            "max": max(seen) if seen else None,
+            "median": float(np.median(seen)) if seen else None,
+        }
+    return {"athlete_id": athlete_id, "trials": len(results), "metrics": out}
+
+
 def create_session(
     session: Session, coach: Coach, athlete_id: uuid.UUID, name: str
 ) -> PracticeSession:

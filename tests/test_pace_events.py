@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from coach_core.assess import Motion, assess
-from coach_core.backswing import pose_at
+from coach_core.backswing import joint_words, pose_at, shown
 from coach_core.errors import InvalidInputError
 from coach_core.events import detect_golf_events, detect_view, transfer_events
 from coach_core.pace import align, dtw, hand_height, keyframe_progress, phase_speeds
@@ -125,8 +125,43 @@ def test_undecidable_joints_give_a_reason_instead_of_a_number():
     confidence[:, 6] = 0.0  # the left (lead) elbow never decidable
     result = assess(Motion(clip.joints, 30.0, confidence=confidence))
     metric = result.metrics["lead_arm_angle"]
-    assert metric.value is None and "left_elbow undecidable at top" in metric.reason
+    assert metric.value is None
+    assert "the left elbow was hidden or unclear at the top" in metric.reason
     assert result.metrics["backswing_height"].value is not None
+
+
+def test_a_doubtful_measure_says_why_and_names_itself_in_words():
+    clip, _ = swing_clip()
+    confidence = np.ones(clip.joints.shape[:2])
+    confidence[:, 7] = 0.3  # the left (lead) wrist seen, but poorly
+    metrics = assess(Motion(clip.joints, 30.0, confidence=confidence)).metrics
+    arm = metrics["lead_arm_angle"]
+    assert arm.value is not None and arm.confidence < 0.5
+    assert arm.doubt == "the left wrist was hard to make out at the top"
+    assert arm.label == "Lead arm at the top"
+    assert metrics["spine_tilt_address"].label == "Spine tilt at address"
+    assert metrics["spine_tilt_address"].doubt is None  # neck and pelvis are clear
+
+
+def test_the_references_own_measures_come_with_the_trials():
+    clip, _ = swing_clip()
+    high, _ = swing_clip(top_angle=170.0)
+    result = assess(Motion(clip.joints, 30.0), {"high": Motion(high.joints, 30.0)})
+    alone = assess(Motion(high.joints, 30.0)).metrics
+    assert set(result.reference_metrics) == set(result.metrics)
+    for name, metric in result.reference_metrics.items():
+        assert metric.value == pytest.approx(alone[name].value), name
+    document = result.document()["metrics"]["backswing_height"]
+    assert document["reference"] == pytest.approx(alone["backswing_height"].value, abs=1e-3)
+    assert document["label"] == "Backswing height"
+
+
+def test_measures_are_shown_at_a_precision_a_coach_reads():
+    assert shown(147.575, "degrees") == "148°"
+    assert shown(0.4213, "body heights") == "0.42 body heights"
+    assert shown(None, "degrees") == "-"
+    assert joint_words(["left_wrist"]) == "the left wrist"
+    assert joint_words(["neck", "pelvis", "left_knee"]) == "the neck, pelvis and left knee"
 
 
 def test_view_detection_and_mismatch_flag():

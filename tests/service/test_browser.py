@@ -154,6 +154,33 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
             assert page.inner_text("#trial-status") == "done"
             first = next(t for t in report["trials"] if t["trial_id"] == trial_ids[0])
             assert f"ratio {first['tempo']['ratio']:.2f}:1" in page.inner_text("#tempo")
+            # Named for a coach: the athlete and the reference, not ids; measures in words,
+            # at a precision that means something, beside the reference's value and the
+            # athlete's own range over both trials.
+            title = page.inner_text("#title")
+            assert "Sam" in title and "model" in title and trial_ids[0] not in title
+            measured = httpx.get(f"{base}/v1/trials/{trial_ids[0]}", headers=headers).json()
+            height = measured["results"]["assessment"]["metrics"]["backswing_height"]
+            spread = httpx.get(f"{base}/v1/athletes/{athlete}/metrics", headers=headers).json()
+            row = page.locator('tr[data-metric="backswing_height"]')
+            assert row.locator("td").first.inner_text() == "Backswing height"
+            assert row.locator('td[data-field="value"]').inner_text() == (
+                f"{height['value']:.2f} body heights"
+            )
+            assert height["reference"] is not None
+            assert row.locator('td[data-field="reference"]').inner_text() == (
+                f"{height['reference']:.2f} body heights"
+            )
+            least = spread["metrics"]["backswing_height"]
+            assert least["trials"] == 2
+            assert row.locator('td[data-field="range"]').inner_text() == (
+                f"{least['min']:.2f} body heights to {least['max']:.2f} body heights (2 trials)"
+            )
+            assert row.locator('td[data-field="confidence"]').inner_text().split(":")[0] in (
+                "high", "medium", "low"
+            )
+            arm = page.locator('tr[data-metric="lead_arm_angle"] td[data-field="value"]')
+            assert arm.inner_text().endswith("°") and "." not in arm.inner_text()
             page.screenshot(path=str(ARTIFACTS / "trial_page.png"), full_page=True)
             # On a phone: the page fits its width, and every video decodes and plays.
             page.set_viewport_size({"width": 390, "height": 844})
