@@ -55,20 +55,35 @@ def side_by_side(
     reference_joints: NDArray[np.float64] | None = None,
     *,
     height: int | None = None,
+    captions: tuple[str, str] | None = ("trial", "reference"),
 ) -> Image:
     """Trial and reference frames next to each other at one height, skeletons drawn.
 
     Joints are in each frame's own pixels; both frames are scaled to ``height`` (default: the
-    trial frame's height).
+    trial frame's height). ``captions`` are written in each panel's top-left corner (ASCII).
     """
     target = height or trial_frame.shape[0]
     panels = []
-    for frame, joints in ((trial_frame, trial_joints), (reference_frame, reference_joints)):
+    pairs = ((trial_frame, trial_joints), (reference_frame, reference_joints))
+    for k, (frame, joints) in enumerate(pairs):
         scale = target / frame.shape[0]
         resized = cv2.resize(
             frame, (round(frame.shape[1] * scale), target), interpolation=cv2.INTER_AREA
         )
         if joints is not None:
             resized = draw_skeleton(resized, joints * scale)
+        if captions is not None:
+            _caption(resized, captions[k])
         panels.append(resized)
     return np.hstack(panels)
+
+
+def _caption(image: Image, text: str) -> None:
+    """``text`` in white on a dark band at the top-left of ``image``, sized to its height."""
+    size = max(image.shape[0] / 720, 0.4)
+    thickness = max(round(2 * size), 1)
+    (width, height), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, size, thickness)
+    pad = max(round(6 * size), 2)
+    cv2.rectangle(image, (0, 0), (width + 2 * pad, height + base + 2 * pad), (0, 0, 0), -1)
+    cv2.putText(image, text, (pad, pad + height), cv2.FONT_HERSHEY_SIMPLEX, size,
+                (255, 255, 255), thickness, cv2.LINE_AA)  # fmt: skip

@@ -35,11 +35,16 @@ def write_plots(
     folder: str | os.PathLike[str],
     *,
     reference_fps: float | None = None,
+    reference_name: str | None = None,
 ) -> list[Path]:
-    """Write hand_height.png and pace.png into ``folder``; returns their paths."""
+    """Write hand_height.png and pace.png into ``folder``; returns their paths.
+
+    ``reference_name`` names the primary reference in the legends (default: its key in the
+    assessment)."""
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     written = []
+    named = reference_name or assessment.reference
     t = np.arange(assessment.hand_height.size) / fps
     figure = Figure(figsize=(8, 4), dpi=110)
     axis = figure.add_subplot()
@@ -51,11 +56,11 @@ def write_plots(
             r, np.arange(assessment.reference_hand_height.size), assessment.reference_hand_height
         )
         axis.plot(t, ref, color="grey", lw=1.5, ls="-", alpha=0.8,
-                  label=plain(f"reference {assessment.reference} (aligned)"))  # fmt: skip
+                  label=plain(f"reference {named} (aligned)"))  # fmt: skip
         rf = reference_fps or fps
         tr = np.arange(assessment.reference_hand_height.size) / rf
         axis.plot(tr, assessment.reference_hand_height, color="grey", lw=1, ls=":",
-                  label=plain(f"reference {assessment.reference} (own clock)"))  # fmt: skip
+                  label=plain(f"reference {named} (own clock)"))  # fmt: skip
     _mark_events(axis, assessment, fps)
     axis.set_xlabel("trial time (s)")
     axis.set_ylabel("hands above body centre (body heights)")

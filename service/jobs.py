@@ -265,9 +265,11 @@ def _analyse(database, storage, settings, trial_id, progress):
         assessment_error = None
         folder_key = video.rsplit("/", 1)[0]
         primary_fps = references[primary].fps if primary in references else None
+        primary_name = others.get(primary, (None, None))[1]
         for path in write_plots(
-            result_of_assessment, result.fps, storage.path(folder_key), reference_fps=primary_fps
-        ):
+            result_of_assessment, result.fps, storage.path(folder_key), reference_fps=primary_fps,
+            reference_name=primary_name,
+        ):  # fmt: skip
             plots.append(path.stem)
     except CoachError as error:
         assessment, assessment_error = None, error.message
@@ -298,7 +300,10 @@ def _analyse(database, storage, settings, trial_id, progress):
         session_id, coach_id = trial.session_id, trial.coach_id
     reference_time = alignment.reference_time if alignment is not None else None
     try:
-        videos = _write_videos(storage, video, reference_video, result, reference_time)
+        primary_joints = references[primary].joints if primary in references else None
+        videos = _write_videos(
+            storage, video, reference_video, result, reference_time, primary_joints
+        )
         extra: list[str] = []
     except Exception as error:  # the results stand; the videos are a view of them
         log.error("trial %s: videos not written", trial_id, exc_info=True)
@@ -353,10 +358,11 @@ def _nearest_references(
 
 def _write_videos(
     storage: LocalStorage, video: str, reference_video: str, result: Any,
-    reference_time: np.ndarray | None,
+    reference_time: np.ndarray | None, reference_joints: np.ndarray | None = None,
 ) -> list[str]:  # fmt: skip
     """The skeleton overlay of the trial and, given the alignment, the side-by-side with the
-    reference played at the trial's pace."""
+    reference played at the trial's pace, each side with its skeleton (the reference's as
+    tracked, in its own pixels) and captioned."""
     from coach_core.overlay import draw_skeleton, side_by_side
     from coach_core.video import write_video
 
@@ -381,10 +387,14 @@ def _write_videos(
             for i, frame in enumerate(iter_frames(storage.path(video))):
                 if i >= wanted.size:
                     return
-                other = reference_frames.get(int(wanted[i]), reference_frames.get(last))
+                at = int(wanted[i]) if int(wanted[i]) in reference_frames else last
+                other = reference_frames.get(at)
                 if other is None:
                     return
-                yield side_by_side(frame, other, result.joints[i])
+                theirs = None
+                if reference_joints is not None and at < reference_joints.shape[0]:
+                    theirs = reference_joints[at]
+                yield side_by_side(frame, other, result.joints[i], theirs)
 
         if reference_frames:
             write_video(storage.path(f"{folder}/side_by_side.mp4"), pairs(), result.fps)
