@@ -30,15 +30,19 @@ class Progress:
     def __init__(self, label: str, enabled: bool = True) -> None:
         self.label = label
         self.enabled = enabled and sys.stderr.isatty()
-        self.start = time.perf_counter()
+        self.first: tuple[float, int] | None = None
 
     def __call__(self, done: int, total: int) -> None:
         if not self.enabled or total <= 0:
             return
-        share = done / total
+        share = min(done / total, 1.0)
         bar = "#" * int(30 * share)
-        rate = done / max(time.perf_counter() - self.start, 1e-9)
-        sys.stderr.write(f"\r{self.label} [{bar:<30}] {done}/{total} {rate:5.1f} frames/s")
+        if self.first is None:  # the rate is timed from the first report, after set-up
+            self.first = (time.perf_counter(), done)
+        elapsed = time.perf_counter() - self.first[0]
+        rate = (done - self.first[1]) / elapsed if elapsed > 0 else 0.0
+        left = f", {(total - done) / rate:4.0f} s left" if rate > 0 and done < total else ""
+        sys.stderr.write(f"\r{self.label} [{bar:<30}] {done}/{total} {rate:5.1f} frames/s{left}   ")
         if done >= total:
             sys.stderr.write("\n")
         sys.stderr.flush()
@@ -126,6 +130,7 @@ def cmd_keyframes(args: argparse.Namespace) -> int:
     reference = build_reference_video(
         args.video,
         background=_read_image(args.background),
+        progress=Progress("silhouettes", not args.quiet),
         max_side=args.max_side,
         max_keyframes=args.max_keyframes,
         budget=args.budget,
@@ -374,6 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     keyframes.add_argument("--gamma", type=float, help="similarity threshold (default: automatic)")
     keyframes.add_argument("--max-side", type=int, default=640, help="working resolution")
+    keyframes.add_argument("--quiet", action="store_true", help="no progress bar")
     keyframes.set_defaults(run=cmd_keyframes)
 
     propose = sub.add_parser(

@@ -153,9 +153,12 @@ def build_reference(
     scale: float = 1.0,
     background: Image | None = None,
     n_points: int = 200,
+    progress: Callable[[int, int], None] | None = None,
     **keyframe_options: Any,
 ) -> tuple[Reference, list[SilhouetteDescriptor]]:
-    """Propose key frames for a reference held in memory (``frames`` at working resolution)."""
+    """Propose key frames for a reference held in memory (``frames`` at working resolution).
+
+    ``progress(done, total)`` is called as the frames' silhouettes are cut."""
     if len(frames) < 3:
         raise InvalidInputError("a reference needs at least 3 frames", field="video")
     plate = _plate(background, frames[0].shape)
@@ -165,7 +168,13 @@ def build_reference(
             model, static = background_from_frames(list(frames[::step]))
         else:
             model, static = BackgroundModel(plate), None
-        descriptors = list(describe_frames(frames, model, static, n_points=n_points))
+        descriptors = []
+        for descriptor in describe_frames(frames, model, static, n_points=n_points):
+            descriptors.append(descriptor)
+            if progress is not None and (
+                len(descriptors) % 10 == 0 or len(descriptors) == len(frames)
+            ):
+                progress(len(descriptors), len(frames))
         keys = propose_keyframes(descriptors, **keyframe_options)
     height, width = frames[0].shape[:2]
     reference = Reference(
@@ -186,15 +195,18 @@ def build_reference_video(
     *,
     background: Image | None = None,
     max_side: int | None = 640,
+    progress: Callable[[int, int], None] | None = None,
     **keyframe_options: Any,
 ) -> Reference:
-    """Probe a reference video and propose its key frames."""
+    """Probe a reference video and propose its key frames (``progress`` as
+    :func:`build_reference`)."""
     info = probe_video(path)
     scale = working_scale(info.width, info.height, max_side)
     frames = list(iter_frames(path, max_side=max_side))
     reference, _ = build_reference(
-        frames, fps=info.fps, scale=scale, background=background, **keyframe_options
-    )
+        frames, fps=info.fps, scale=scale, background=background, progress=progress,
+        **keyframe_options,
+    )  # fmt: skip
     reference.size = (info.width, info.height)
     return reference
 
