@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coach_core.cli import result_document, write_overlay
+from coach_core.documents import joints_document as result_document
+from coach_core.pipeline import write_overlay
 from coach_core.reference import Reference, build_reference_video, save_reference, track_video
 from coach_core.skeleton import JOINT_NAMES
 from coach_core.tracking import StageTimes

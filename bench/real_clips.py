@@ -41,7 +41,8 @@ sys.path.insert(0, str(HERE))
 from mediapipe_compare import mediapipe_reference, run_mediapipe  # noqa: E402
 
 from coach_core.assess import Motion, assess  # noqa: E402
-from coach_core.cli import motion_from_document, result_document  # noqa: E402
+from coach_core.documents import joints_document as result_document  # noqa: E402
+from coach_core.documents import motion_from_document  # noqa: E402
 from coach_core.errors import CoachError  # noqa: E402
 from coach_core.motion import (  # noqa: E402
     ChangeCounter,

@@ -20,7 +20,7 @@ from .skeleton import JOINT_NAMES
 # The analysis is imported by the commands that run it, so that ``coach --help`` and a mistyped
 # command answer at once (SciPy and the rest take about a second to load).
 if TYPE_CHECKING:
-    from .assess import Motion
+    from .assess import Assessment, Motion
     from .tracking import TrackResult
 
 
@@ -65,52 +65,6 @@ def _read_image(path: str | None) -> np.ndarray | None:
     if image is None:
         raise CoachError(f"cannot read background image {path}", field="background")
     return image
-
-
-def result_document(result: TrackResult) -> dict[str, Any]:
-    """The JSON document of a tracking result."""
-
-    def rounded(values: np.ndarray) -> Any:
-        return np.round(values, 2).tolist()
-
-    return {
-        "fps": result.fps,
-        "size": list(result.size),
-        "joint_names": list(JOINT_NAMES),
-        "n_frames": int(result.joints.shape[0]),
-        "joints": rounded(result.joints),
-        "confidence": rounded(result.confidence),
-        "undecidable": result.undecidable.astype(int).tolist(),
-        "keyframe": result.keyframe.tolist(),
-        "keyframe_distance": [
-            None if not np.isfinite(d) else round(float(d), 4) for d in result.keyframe_distance
-        ],
-        "silhouette_quality": rounded(result.quality),
-        "times": None if result.times is None else np.round(result.times, 5).tolist(),
-        "warnings": list(result.warnings),
-        "camera_shift": None
-        if result.camera_shift is None
-        else np.round(result.camera_shift, 3).tolist(),
-        "repeated_frames": None
-        if result.repeated is None
-        else np.flatnonzero(result.repeated).tolist(),
-        "motion": None if result.motion is None else np.round(result.motion, 5).tolist(),
-        "club_motion": None
-        if result.club_motion is None
-        else np.round(result.club_motion, 5).tolist(),
-    }
-
-
-def write_overlay(video: str, result: TrackResult, out: str) -> int:
-    from .overlay import draw_skeleton
-    from .video import iter_frames, write_video
-
-    frames = (
-        draw_skeleton(frame, result.joints[i], result.confidence[i])
-        for i, frame in enumerate(iter_frames(video))
-        if i < result.joints.shape[0]
-    )
-    return write_video(out, frames, result.fps)
 
 
 def _write_json(path: str, document: Any, indent: int | None = None) -> None:
@@ -176,11 +130,12 @@ def cmd_propose(args: argparse.Namespace) -> int:
 
 
 def cmd_track(args: argparse.Namespace) -> int:
-    from .reference import load_reference, track_video
+    from .pipeline import track_trial, write_overlay
+    from .reference import load_reference
 
     labels = read_json(args.labels, "labels") if args.labels else None
     reference = load_reference(args.reference, labels=labels)
-    result = track_video(
+    tracked = track_trial(
         args.video,
         reference,
         background=_read_image(args.background),
@@ -189,7 +144,16 @@ def cmd_track(args: argparse.Namespace) -> int:
         # One trial, one process: decoding and silhouettes get a thread of their own.
         pipeline=(os.cpu_count() or 1) > 1,
     )
-    _write_json(args.out, result_document(result))
+    _write_json(args.out, tracked.document)
+    _print_tracking(tracked.result)
+    print(f"joints written to {args.out}")
+    if args.overlay:
+        count = write_overlay(args.video, tracked.result, args.overlay)
+        print(f"overlay of {count} frames written to {args.overlay}")
+    return 0
+
+
+def _print_tracking(result: TrackResult) -> None:
     for warning in result.warnings:
         print(f"warning: {warning}")
     measured = 1.0 - float(result.undecidable.mean())
@@ -197,15 +161,59 @@ def cmd_track(args: argparse.Namespace) -> int:
         f"tracked {result.joints.shape[0]} frames; "
         f"{100 * measured:.1f}% of joints measured, the rest filled"
     )
-    print(f"joints written to {args.out}")
-    if args.overlay:
-        count = write_overlay(args.video, result, args.overlay)
-        print(f"overlay of {count} frames written to {args.overlay}")
+
+
+def cmd_analyse(args: argparse.Namespace) -> int:
+    from .pipeline import analyse_trial, write_videos
+    from .reference import load_reference
+
+    out = Path(args.out)
+    reference = load_reference(args.reference)
+    analysis = analyse_trial(
+        args.video,
+        reference,
+        _compared(args.compare),
+        motion=args.motion,
+        primary=args.primary,
+        plots=out,
+        max_side=args.max_side,
+        progress=Progress("tracking", not args.quiet),
+        pipeline=(os.cpu_count() or 1) > 1,
+    )
+    tracked, assessed = analysis.tracked, analysis.assessed
+    _write_json(str(out / "joints.json"), tracked.document)
+    _print_tracking(tracked.result)
+    if assessed.assessment is None:
+        print(f"no assessment: {assessed.error}")
+    else:
+        _write_json(str(out / "assessment.json"), assessed.assessment.document(), indent=1)
+        _print_assessment(assessed.assessment, [])
+    written = write_videos(args.video, tracked.result, out, assessment=assessed.assessment)
+    files = ["joints.json"] + (["assessment.json"] if assessed.assessment else [])
+    files += [p.name for p in assessed.plots] + [f"{name}.mp4" for name in written]
+    print(f"{', '.join(files)} written to {out}")
     return 0
+
+
+def _compared(paths: list[str] | None) -> dict[str, Motion]:
+    """Reference joints documents by name (their file's stem), from files or folders of them;
+    a file that is not one is passed over."""
+    from .documents import read_motion
+
+    references: dict[str, Motion] = {}
+    for given in paths or []:
+        path = Path(given)
+        for file in sorted(path.glob("*.json")) if path.is_dir() else [path]:
+            try:
+                references[file.stem] = read_motion(file)
+            except CoachError:
+                continue
+    return references
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """Synthetic reference and trial: label key frames from the truth, track, score."""
+    from .documents import joints_document
     from .overlay import draw_skeleton
     from .reference import build_reference, save_reference, track_frames
     from .skeleton import JOINT_NAMES
@@ -240,7 +248,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         size=trial_clip.size,
         background=trial_clip.background,
     )
-    (out / "joints.json").write_text(json.dumps(result_document(result)))
+    (out / "joints.json").write_text(json.dumps(joints_document(result)))
     overlay = (
         draw_skeleton(f, result.joints[i], result.confidence[i]) for i, f in enumerate(trial_frames)
     )
@@ -258,48 +266,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def load_motion(path: str | Path) -> Motion:
-    """A joints document (from ``coach track``, or with an "events" object of frame marks)."""
-    return motion_from_document(read_json(path, "joints"), path)
-
-
-def motion_from_document(document: Any, path: str | Path) -> Motion:
-    """The Motion of a joints document read from ``path`` (named in errors)."""
-    from .assess import Motion
-
-    try:
-        joints = np.asarray(document["joints"], dtype=float)
-        fps = float(document["fps"])
-    except (KeyError, TypeError, ValueError) as error:
-        raise CoachError(f"{path} is not a joints document ({error})", field="joints") from None
-    confidence = document.get("confidence")
-    keyframe = document.get("keyframe")
-    times, motion, club = document.get("times"), document.get("motion"), document.get("club_motion")
-    repeated = document.get("repeated_frames")
-    return Motion(
-        joints=joints,
-        fps=fps,
-        confidence=None if confidence is None else np.asarray(confidence, dtype=float),
-        keyframe=None if keyframe is None else np.asarray(keyframe, dtype=np.intp),
-        reference_frames=document.get("reference_frames"),
-        events={k: float(v) for k, v in (document.get("events") or {}).items()},
-        times=None if times is None else np.asarray(times, dtype=float),
-        motion=None if motion is None else np.asarray(motion, dtype=float),
-        club_motion=None if club is None else np.asarray(club, dtype=float),
-        repeated=None if repeated is None else _frame_mask(repeated, joints.shape[0]),
-    )
-
-
-def _frame_mask(indices: list[int], n_frames: int) -> np.ndarray:
-    mask = np.zeros(n_frames, dtype=bool)
-    mask[[i for i in indices if 0 <= int(i) < n_frames]] = True
-    return mask
-
-
 def cmd_assess(args: argparse.Namespace) -> int:
-    from .assess import assess
-    from .backswing import shown
-    from .plots import write_plots
+    from .documents import motion_from_document
+    from .pipeline import assess_trial
 
     tracked = read_json(args.joints, "joints")
     trial = motion_from_document(tracked, args.joints)
@@ -307,20 +276,25 @@ def cmd_assess(args: argparse.Namespace) -> int:
     video_warnings = (
         [str(w) for w in tracked.get("warnings") or []] if isinstance(tracked, dict) else []
     )
-    references: dict[str, Motion] = {}
-    for folder in args.reference or []:
-        path = Path(folder)
-        files = sorted(path.glob("*.json")) if path.is_dir() else [path]
-        for file in files:
-            try:
-                references[file.stem] = load_motion(file)
-            except CoachError:
-                continue
-    assessment = assess(trial, references, motion=args.motion, primary=args.primary)
-    document = assessment.document()
-    _write_json(args.out, document, indent=1)
+    assessed = assess_trial(
+        trial, _compared(args.reference), motion=args.motion, primary=args.primary,
+        plots=args.plots,
+    )  # fmt: skip
+    if assessed.assessment is None:
+        raise CoachError(assessed.error or "no assessment", field="joints")
+    _write_json(args.out, assessed.assessment.document(), indent=1)
+    _print_assessment(assessed.assessment, video_warnings)
+    if assessed.plots:
+        print("plots: " + ", ".join(str(p) for p in assessed.plots))
+    print(f"assessment written to {args.out}")
+    return 0
+
+
+def _print_assessment(assessment: Assessment, warnings: list[str]) -> None:
+    from .backswing import shown
+
     ev = assessment.events
-    for warning in video_warnings + list(assessment.warnings):
+    for warning in warnings + list(assessment.warnings):
         print(f"warning: {warning}")
     print("events (frame, s): " + ", ".join(
         f"{n} {f:.2f} ({ev.seconds[n]:.3f})" for n, f in ev.frames.items()))  # fmt: skip
@@ -350,14 +324,6 @@ def cmd_assess(args: argparse.Namespace) -> int:
         joints = ", ".join(f"{k} {100 * v:.0f}%" for k, v in list(s.difference.joints.items())[:3])
         phases = ", ".join(f"{k} {100 * v:.0f}%" for k, v in s.difference.phases.items())
         print(f"  differs most in: {joints}; by phase: {phases}")
-    if args.plots:
-        chosen = references.get(assessment.reference or "")
-        written = write_plots(
-            assessment, trial.fps, args.plots, reference_fps=chosen.fps if chosen else None
-        )
-        print("plots: " + ", ".join(str(p) for p in written))
-    print(f"assessment written to {args.out}")
-    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -410,6 +376,22 @@ def build_parser() -> argparse.ArgumentParser:
     assess_cmd.add_argument("--out", default="assessment.json")
     assess_cmd.add_argument("--plots", help="folder for hand_height.png and pace.png")
     assess_cmd.set_defaults(run=cmd_assess)
+
+    analyse = sub.add_parser(
+        "analyse", help="track and assess a trial, with its plots and overlay, in one go"
+    )
+    analyse.add_argument("video")
+    analyse.add_argument("--reference", required=True, help="labelled reference folder")
+    analyse.add_argument(
+        "--compare", action="append",
+        help="a reference's joints JSON (from 'track'), or a folder of them, to compare with",
+    )  # fmt: skip
+    analyse.add_argument("--primary", help="compared reference to measure the pace against")
+    analyse.add_argument("--motion", choices=["golf", "other"], default="golf")
+    analyse.add_argument("--out", required=True, help="folder for everything written")
+    analyse.add_argument("--max-side", type=int, default=640, help="working resolution")
+    analyse.add_argument("--quiet", action="store_true", help="no progress bar")
+    analyse.set_defaults(run=cmd_analyse)
 
     demo = sub.add_parser("demo", help="track a synthetic swing end to end and score it")
     demo.add_argument("--out", default="out/demo")

@@ -25,12 +25,12 @@ from typing import Any, TypeVar
 import cv2
 import numpy as np
 
-from coach_core.assess import Motion, assess, similarity_features
-from coach_core.cli import result_document
+from coach_core.assess import similarity_features
+from coach_core.documents import read_motion
 from coach_core.errors import CoachError
 from coach_core.events import SwingEvents, detect_golf_events
-from coach_core.plots import write_plots
-from coach_core.reference import build_reference_video, load_reference, save_reference, track_video
+from coach_core.pipeline import assess_trial, track_trial, write_videos
+from coach_core.reference import build_reference_video, load_reference, save_reference
 from coach_core.similarity import vector_dissimilarities
 from coach_core.video import iter_frames
 
@@ -200,14 +200,13 @@ def _track_reference(database, storage, settings, reference_id, progress):
         video, folder, labels = row.video_key, row.folder_key, row.labels
         background_key, events = row.background_key, row.events
     model = load_reference(storage.path(folder), labels=labels)
-    result = track_video(
+    tracked = track_trial(
         storage.path(video), model, background=_background(storage, background_key),
-        max_side=settings.working_max_side, progress=progress,
+        max_side=settings.working_max_side, progress=progress, events=events or {},
     )  # fmt: skip
-    document = result_document(result)
-    document["events"] = events or {}
+    result = tracked.result
     joints_key = f"{folder}/joints.json"
-    storage.write_stream(joints_key, [json.dumps(document).encode()])
+    storage.write_stream(joints_key, [json.dumps(tracked.document).encode()])
     features = _features(result.joints, result.fps, events)
     with database.session_scope() as session:
         row = _present(repo.reference(session, reference_id), "reference", reference_id)
@@ -229,51 +228,26 @@ def _analyse(database, storage, settings, trial_id, progress):
         motion_kind = reference.motion
         coach_id, primary = trial.coach_id, str(reference.id)
     model = load_reference(storage.path(folder), labels=labels)
-    result = track_video(
+    tracked = track_trial(
         storage.path(video), model, max_side=settings.working_max_side, progress=progress
     )
+    result = tracked.result
     with database.session_scope() as session:
         chosen = _nearest_references(
             session, coach_id, motion_kind, primary, result.joints, result.fps,
             settings.compare_limit,
         )  # fmt: skip
         others = {str(r.id): (r.joints_key, r.name) for r in repo.references_by_id(session, chosen)}
-    document = result_document(result)
-    document["reference_frames"] = int(model.keyframes.association.size)
     joints_key = f"{video.rsplit('/', 1)[0]}/joints.json"
-    storage.write_stream(joints_key, [json.dumps(document).encode()])
-    references: dict[str, Motion] = {}
-    for ref_id, (key, _name) in others.items():
-        data = json.loads(storage.path(key).read_text())
-        references[ref_id] = Motion(
-            np.asarray(data["joints"], float), float(data["fps"]),
-            np.asarray(data["confidence"], float),
-            events={k: float(v) for k, v in (data.get("events") or {}).items()},
-        )  # fmt: skip
-    trial_motion = Motion(
-        result.joints, result.fps, result.confidence, keyframe=result.keyframe,
-        reference_frames=document["reference_frames"], times=result.times, motion=result.motion,
-        club_motion=result.club_motion, repeated=result.repeated,
+    storage.write_stream(joints_key, [json.dumps(tracked.document).encode()])
+    references = {ref_id: read_motion(storage.path(key)) for ref_id, (key, _name) in others.items()}
+    assessed = assess_trial(
+        tracked.motion(), references, motion="golf" if motion_kind == "golf" else "other",
+        primary=primary, plots=storage.path(video.rsplit("/", 1)[0]),
+        reference_names={k: name for k, (_, name) in others.items()},
     )  # fmt: skip
-    motion = "golf" if motion_kind == "golf" else "other"
-    plots: list[str] = []
-    alignment = None
-    try:
-        result_of_assessment = assess(trial_motion, references, motion=motion, primary=primary)
-        assessment = result_of_assessment.document()
-        alignment = result_of_assessment.alignment
-        assessment_error = None
-        folder_key = video.rsplit("/", 1)[0]
-        primary_fps = references[primary].fps if primary in references else None
-        primary_name = others.get(primary, (None, None))[1]
-        for path in write_plots(
-            result_of_assessment, result.fps, storage.path(folder_key), reference_fps=primary_fps,
-            reference_name=primary_name,
-        ):  # fmt: skip
-            plots.append(path.stem)
-    except CoachError as error:
-        assessment, assessment_error = None, error.message
-    warnings = list(result.warnings) + list((assessment or {}).get("warnings", []))
+    assessment = None if assessed.assessment is None else assessed.assessment.document()
+    warnings = list(result.warnings) + assessed.warnings
     results = {
         "tracking": {
             "frames": int(result.joints.shape[0]),
@@ -281,12 +255,12 @@ def _analyse(database, storage, settings, trial_id, progress):
             "measured_share": round(1.0 - float(result.undecidable.mean()), 4),
         },
         "assessment": assessment,
-        "assessment_error": assessment_error,
+        "assessment_error": assessed.error,
         # What the video's decoding worked around, then what the analysis noticed (several
         # swings, frames that could not be tracked).
         "warnings": warnings,
         "reference_names": {k: n for k, (_, n) in others.items()},
-        "plots": plots,
+        "plots": [path.stem for path in assessed.plots],
         "videos": [],
     }
     # Results first: what the coach reads is stored (and the trial done) before the videos are
@@ -298,12 +272,12 @@ def _analyse(database, storage, settings, trial_id, progress):
         trial.status = "done"
         trial.error = None
         session_id, coach_id = trial.session_id, trial.coach_id
-    reference_time = alignment.reference_time if alignment is not None else None
     try:
-        primary_joints = references[primary].joints if primary in references else None
-        videos = _write_videos(
-            storage, video, reference_video, result, reference_time, primary_joints
-        )
+        videos = write_videos(
+            storage.path(video), result, storage.path(video.rsplit("/", 1)[0]),
+            reference_video=storage.path(reference_video), assessment=assessed.assessment,
+            reference_joints=references[primary].joints if primary in references else None,
+        )  # fmt: skip
         extra: list[str] = []
     except Exception as error:  # the results stand; the videos are a view of them
         log.error("trial %s: videos not written", trial_id, exc_info=True)
@@ -354,52 +328,6 @@ def _nearest_references(
         if candidate not in chosen:
             chosen.append(candidate)
     return chosen
-
-
-def _write_videos(
-    storage: LocalStorage, video: str, reference_video: str, result: Any,
-    reference_time: np.ndarray | None, reference_joints: np.ndarray | None = None,
-) -> list[str]:  # fmt: skip
-    """The skeleton overlay of the trial and, given the alignment, the side-by-side with the
-    reference played at the trial's pace, each side with its skeleton (the reference's as
-    tracked, in its own pixels) and captioned."""
-    from coach_core.overlay import draw_skeleton, side_by_side
-    from coach_core.video import write_video
-
-    folder = video.rsplit("/", 1)[0]
-    written = []
-    frames = (
-        draw_skeleton(frame, result.joints[i], result.confidence[i])
-        for i, frame in enumerate(iter_frames(storage.path(video)))
-        if i < result.joints.shape[0]
-    )
-    write_video(storage.path(f"{folder}/overlay.mp4"), frames, result.fps)
-    written.append("overlay")
-    if reference_time is not None:
-        wanted = np.clip(np.round(reference_time).astype(int), 0, None)
-        needed = sorted(set(wanted.tolist()))
-        reference_frames = dict(
-            zip(needed, iter_frames(storage.path(reference_video), only=needed), strict=False)
-        )
-        last = max(reference_frames) if reference_frames else 0
-
-        def pairs() -> Any:
-            for i, frame in enumerate(iter_frames(storage.path(video))):
-                if i >= wanted.size:
-                    return
-                at = int(wanted[i]) if int(wanted[i]) in reference_frames else last
-                other = reference_frames.get(at)
-                if other is None:
-                    return
-                theirs = None
-                if reference_joints is not None and at < reference_joints.shape[0]:
-                    theirs = reference_joints[at]
-                yield side_by_side(frame, other, result.joints[i], theirs)
-
-        if reference_frames:
-            write_video(storage.path(f"{folder}/side_by_side.mp4"), pairs(), result.fps)
-            written.append("side_by_side")
-    return written
 
 
 def _features(

@@ -154,3 +154,42 @@ def test_demo_writes_clips_and_the_references_true_joints(tmp_path: Path, capsys
     assert len(truth["joints"]) == reference.n_frames
     assert set(truth["joints"]["0"]) >= {"head", "left_wrist", "right_ankle"}
     assert trial.n_frames > reference.n_frames  # a slower swing, 1.3 times as long
+
+
+def test_analyse_runs_the_workers_pipeline_in_one_command(clips, tmp_path: Path, capsys):
+    folder, reference, _ = clips
+    ref_dir = tmp_path / "ref"
+    assert main(["keyframes", str(folder / "reference.mp4"), "--out", str(ref_dir),
+                 "--budget", "8", "--quiet"]) == 0  # fmt: skip
+    keys = json.loads((ref_dir / "reference.json").read_text())["keyframes"]
+    names = json.loads((ref_dir / "labels.template.json").read_text())["keyframes"][str(keys[0])]
+    labels = {
+        str(k): {n: [float(v) for v in reference.joints[k][i]] for i, n in enumerate(names)}
+        for k in keys
+    }
+    (ref_dir / "labels.json").write_text(json.dumps({"keyframes": labels}))
+    model = tmp_path / "model.json"  # the reference clip tracked: what trials compare with
+    assert main(["track", str(folder / "reference.mp4"), "--reference", str(ref_dir),
+                 "--out", str(model), "--quiet"]) == 0  # fmt: skip
+    tracked = tmp_path / "trial.json"
+    assert main(["track", str(folder / "trial.mp4"), "--reference", str(ref_dir),
+                 "--out", str(tracked), "--quiet"]) == 0  # fmt: skip
+    out = tmp_path / "out"
+    assert main(["analyse", str(folder / "trial.mp4"), "--reference", str(ref_dir),
+                 "--compare", str(model), "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    for name in ("joints.json", "assessment.json", "hand_height.png", "pace.png", "overlay.mp4"):
+        assert (out / name).is_file(), name
+        assert name in printed
+    # The same tracking as 'coach track', with the key-frame count the pace curve needs.
+    once = json.loads((out / "joints.json").read_text())
+    assert once["joints"] == json.loads(tracked.read_text())["joints"]
+    assert (
+        once["reference_frames"]
+        == json.loads((ref_dir / "reference.json").read_text())["association"].__len__()
+    )
+    assessment = json.loads((out / "assessment.json").read_text())
+    assert assessment["pace"]["reference"] == "model"
+    assert assessment["pace"]["keyframe_progress"] is not None
+    assert assessment["metrics"]["backswing_height"]["reference"] is not None
+    assert probe_video(out / "overlay.mp4").n_frames == len(once["joints"])

@@ -23,7 +23,7 @@ def test_side_by_side_scales_both_draws_both_skeletons_and_captions_them():
     # Captions are written in each panel's top-left corner, and nowhere else.
     captioned = side_by_side(trial, reference, captions=("trial", "reference"))
     changed = np.abs(captioned.astype(int) - plain.astype(int)).sum(axis=2) > 0
-    rows, cols = np.nonzero(changed)
+    rows = np.nonzero(changed)[0]
     assert rows.max() < trial.shape[0] // 8
     assert changed[:, :width].any() and changed[:, width : width + width // 2].any()
     assert not changed[:, width // 2 : width].any()

@@ -177,7 +177,9 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
                 f"{least['min']:.2f} body heights to {least['max']:.2f} body heights (2 trials)"
             )
             assert row.locator('td[data-field="confidence"]').inner_text().split(":")[0] in (
-                "high", "medium", "low"
+                "high",
+                "medium",
+                "low",
             )
             arm = page.locator('tr[data-metric="lead_arm_angle"] td[data-field="value"]')
             assert arm.inner_text().endswith("°") and "." not in arm.inner_text()

@@ -1,0 +1,224 @@
+"""A trial analysed end to end: the one path the worker and the command line both take.
+
+1. :func:`track_trial`: the video tracked against its labelled reference
+   (:func:`coach_core.reference.track_video`), and its joints document
+   (:func:`coach_core.documents.joints_document`);
+2. :func:`assess_trial`: events, tempo, view, backswing measures, pace and similarity against
+   stored references (:func:`coach_core.assess.assess`), and the plots of them;
+3. :func:`write_videos`: the skeleton overlay, and the side-by-side with the reference at the
+   trial's pace. These are a view of the results and may follow once the results are stored.
+
+:func:`analyse_trial` runs 1 and 2 together; the worker runs them apart, because it picks the
+references to compare with from the tracked joints.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .assess import Assessment, Motion, assess
+from .documents import joints_document
+from .errors import CoachError
+from .reference import Reference, track_video
+from .tracking import TrackResult
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Tracked:
+    """A trial's tracking: the result and its joints document."""
+
+    result: TrackResult
+    document: dict[str, Any]
+
+    def motion(self) -> Motion:
+        """What the assessment reads of it."""
+        r = self.result
+        return Motion(
+            r.joints, r.fps, r.confidence, keyframe=r.keyframe,
+            reference_frames=self.document.get("reference_frames"), times=r.times,
+            motion=r.motion, club_motion=r.club_motion, repeated=r.repeated,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Assessed:
+    """A trial's assessment, or why there is none (a clip with no full swing, say)."""
+
+    assessment: Assessment | None
+    error: str | None
+    plots: list[Path] = field(default_factory=list)
+
+    @property
+    def warnings(self) -> list[str]:
+        return [] if self.assessment is None else list(self.assessment.warnings)
+
+
+@dataclass(frozen=True)
+class TrialAnalysis:
+    tracked: Tracked
+    assessed: Assessed
+
+    @property
+    def warnings(self) -> list[str]:
+        """What decoding worked around, then what the analysis noticed."""
+        return list(self.tracked.result.warnings) + self.assessed.warnings
+
+
+def track_trial(
+    video: str | os.PathLike[str],
+    reference: Reference,
+    *,
+    max_side: int | None = 640,
+    progress: Callable[[int, int], None] | None = None,
+    pipeline: bool = False,
+    background: NDArray[np.uint8] | None = None,
+    events: Mapping[str, float] | None = None,
+) -> Tracked:
+    """Track ``video`` against ``reference`` (a reference's own clip too, with a coach's
+    ``events`` marked on it).
+
+    ``pipeline`` decodes and cuts silhouettes in a thread of their own (one trial in one
+    process with cores to spare).
+    """
+    result = track_video(
+        video, reference, background=background, max_side=max_side, progress=progress,
+        pipeline=pipeline,
+    )  # fmt: skip
+    frames = int(reference.keyframes.association.size)
+    return Tracked(result, joints_document(result, reference_frames=frames, events=events))
+
+
+def assess_trial(
+    trial: Motion,
+    references: Mapping[str, Motion] | None = None,
+    *,
+    motion: str = "golf",
+    primary: str | None = None,
+    plots: str | os.PathLike[str] | None = None,
+    reference_names: Mapping[str, str] | None = None,
+) -> Assessed:
+    """Assess ``trial`` against ``references`` and, given a folder, plot it there.
+
+    A clip the assessment cannot read (no full swing, say) is no failure: the result says why.
+    ``reference_names`` name the references in the plots (default: their keys).
+    """
+    from .plots import write_plots
+
+    refs = dict(references or {})
+    try:
+        assessment = assess(trial, refs, motion=motion, primary=primary)
+    except CoachError as error:
+        return Assessed(None, error.message)
+    written: list[Path] = []
+    if plots is not None:
+        chosen = assessment.reference
+        written = write_plots(
+            assessment, trial.fps, plots,
+            reference_fps=refs[chosen].fps if chosen in refs else None,
+            reference_name=(reference_names or {}).get(chosen or "", chosen),
+        )  # fmt: skip
+    return Assessed(assessment, None, written)
+
+
+def analyse_trial(
+    video: str | os.PathLike[str],
+    reference: Reference,
+    references: Mapping[str, Motion] | None = None,
+    *,
+    motion: str = "golf",
+    primary: str | None = None,
+    plots: str | os.PathLike[str] | None = None,
+    reference_names: Mapping[str, str] | None = None,
+    max_side: int | None = 640,
+    progress: Callable[[int, int], None] | None = None,
+    pipeline: bool = False,
+) -> TrialAnalysis:
+    """Track and assess a trial (:func:`track_trial`, then :func:`assess_trial`)."""
+    tracked = track_trial(video, reference, max_side=max_side, progress=progress, pipeline=pipeline)
+    assessed = assess_trial(
+        tracked.motion(), references, motion=motion, primary=primary, plots=plots,
+        reference_names=reference_names,
+    )  # fmt: skip
+    return TrialAnalysis(tracked, assessed)
+
+
+def write_overlay(
+    video: str | os.PathLike[str], result: TrackResult, out: str | os.PathLike[str]
+) -> int:
+    """The trial's frames with its tracked skeleton drawn, as H.264 MP4; returns the frames."""
+    from .overlay import draw_skeleton
+    from .video import iter_frames, write_video
+
+    frames = (
+        draw_skeleton(frame, result.joints[i], result.confidence[i])
+        for i, frame in enumerate(iter_frames(video))
+        if i < result.joints.shape[0]
+    )
+    return write_video(out, frames, result.fps)
+
+
+def write_side_by_side(
+    video: str | os.PathLike[str],
+    result: TrackResult,
+    reference_video: str | os.PathLike[str],
+    reference_time: FloatArray,
+    out: str | os.PathLike[str],
+    reference_joints: FloatArray | None = None,
+) -> int:
+    """Trial and reference side by side, the reference played at the trial's pace (its frame
+    nearest ``reference_time`` for each trial frame), each with its skeleton and captioned.
+    Returns the frames written (0 when the reference clip yields none)."""
+    from .overlay import side_by_side
+    from .video import iter_frames, write_video
+
+    wanted = np.clip(np.round(reference_time).astype(int), 0, None)
+    needed = sorted(set(wanted.tolist()))
+    frames = dict(zip(needed, iter_frames(reference_video, only=needed), strict=False))
+    if not frames:
+        return 0
+    last = max(frames)
+
+    def pairs() -> Any:
+        for i, frame in enumerate(iter_frames(video)):
+            if i >= wanted.size:
+                return
+            at = int(wanted[i]) if int(wanted[i]) in frames else last
+            theirs = None
+            if reference_joints is not None and at < reference_joints.shape[0]:
+                theirs = reference_joints[at]
+            yield side_by_side(frame, frames[at], result.joints[i], theirs)
+
+    return write_video(out, pairs(), result.fps)
+
+
+def write_videos(
+    video: str | os.PathLike[str],
+    result: TrackResult,
+    folder: str | os.PathLike[str],
+    *,
+    reference_video: str | os.PathLike[str] | None = None,
+    assessment: Assessment | None = None,
+    reference_joints: FloatArray | None = None,
+) -> list[str]:
+    """``overlay.mp4`` in ``folder`` and, when the assessment aligned the trial with its
+    reference, ``side_by_side.mp4``; returns the names written."""
+    out = Path(folder)
+    write_overlay(video, result, out / "overlay.mp4")
+    written = ["overlay"]
+    alignment = None if assessment is None else assessment.alignment
+    if reference_video is not None and alignment is not None:
+        if write_side_by_side(
+            video, result, reference_video, alignment.reference_time, out / "side_by_side.mp4",
+            reference_joints,
+        ):  # fmt: skip
+            written.append("side_by_side")
+    return written
