@@ -1,10 +1,12 @@
-# docker compose -f docker/compose.yml up --build
+# COACH_ADMIN_TOKEN=<a secret> docker compose -f docker/compose.yml up --build
 # API and workers share the storage volume; PostgreSQL holds the rows, Redis carries the jobs.
 x-coach-env: &coach-env
   COACH_DATABASE_URL: postgresql+psycopg://coach:coach@postgres:5432/coach
   COACH_WORKER: celery
   COACH_BROKER_URL: redis://redis:6379/0
   COACH_STORAGE_DIR: /data/storage
+  # Registering a coach needs this as X-Admin-Token: give your own, 12 characters or more.
+  COACH_ADMIN_TOKEN: ${COACH_ADMIN_TOKEN:?set COACH_ADMIN_TOKEN to a secret of 12 characters or more}
 
 services:
   api:

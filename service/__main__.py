@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import ipaddress
+import socket
 from pathlib import Path
 
 import uvicorn
@@ -29,12 +31,35 @@ def upgrade(database_url: str) -> None:
     command.upgrade(config, "head")
 
 
+def loopback(host: str) -> bool:
+    """Whether every address ``host`` names is this machine's own (127.0.0.1, ::1, localhost)."""
+    try:
+        found = {info[4][0] for info in socket.getaddrinfo(host, None)}
+    except socket.gaierror:
+        return False
+    return bool(found) and all(ipaddress.ip_address(a.split("%")[0]).is_loopback for a in found)
+
+
+def registration_problem(host: str, admin_token: str | None, open_registration: bool) -> str | None:
+    """Why serving on ``host`` would let anyone who reaches it register a coach, if it would."""
+    if admin_token is not None or open_registration or loopback(host):
+        return None
+    return (
+        f"serving on {host} lets anyone who reaches it register a coach: set COACH_ADMIN_TOKEN "
+        "(12 characters or more; registering then needs it as X-Admin-Token), or "
+        "COACH_OPEN_REGISTRATION=true on a closed network"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m service")
     parser.add_argument("--host", default="127.0.0.1")
     parser.add_argument("--port", type=int, default=8000)
     args = parser.parse_args()
     settings = get_settings()
+    problem = registration_problem(args.host, settings.admin_token, settings.open_registration)
+    if problem is not None:
+        raise SystemExit(f"python -m service: {problem}")
     upgrade(settings.database_url)
     print(f"Virtual Coach API on http://{args.host}:{args.port} (docs at /docs); "
           f"database {settings.database_url}, storage {settings.storage_dir}, "

@@ -43,6 +43,9 @@ class Settings(BaseSettings):
     #: service can register, which suits the embedded default on one machine only. Set but too
     #: short (an empty variable) is a configuration error, not an open door.
     admin_token: str | None = Field(None, min_length=12)
+    #: Without an admin token, ``python -m service`` serves only on a loopback address, unless
+    #: this says that anyone who reaches the service may register (a closed network).
+    open_registration: bool = False
     max_upload_bytes: int = Field(200 * 1024 * 1024, ge=1)
     #: Largest JSON body (labels, comparisons): a reference's labels take a few tens of KB.
     max_body_bytes: int = Field(1024 * 1024, ge=1024)

@@ -1,0 +1,40 @@
+"""``python -m service`` will not serve open registration beyond this machine."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+from service.__main__ import loopback, registration_problem
+
+
+def test_loopback_addresses_are_told_from_others():
+    for host in ("127.0.0.1", "localhost", "::1", "127.0.0.2"):
+        assert loopback(host), host
+    for host in ("0.0.0.0", "::", "192.0.2.10", "no-such-host.invalid"):
+        assert not loopback(host), host
+
+
+def test_open_registration_is_refused_only_beyond_this_machine():
+    assert registration_problem("127.0.0.1", None, False) is None
+    assert registration_problem("0.0.0.0", "a-long-secret-token", False) is None
+    assert registration_problem("0.0.0.0", None, True) is None
+    problem = registration_problem("0.0.0.0", None, False)
+    assert problem is not None and "COACH_ADMIN_TOKEN" in problem
+
+
+def test_the_server_says_why_it_will_not_start(tmp_path):
+    environment = {
+        **{k: v for k, v in os.environ.items() if not k.startswith("COACH_")},
+        "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
+        "COACH_STORAGE_DIR": str(tmp_path / "storage"),
+    }
+    done = subprocess.run(
+        [sys.executable, "-m", "service", "--host", "0.0.0.0", "--port", "0"],
+        capture_output=True, text=True, env=environment, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 1
+    assert "lets anyone who reaches it register a coach" in done.stderr
+    assert "Traceback" not in done.stderr
+    assert not (tmp_path / "coach.db").exists()  # refused before touching anything
