@@ -34,7 +34,7 @@ def upgrade(database_url: str) -> None:
 def loopback(host: str) -> bool:
     """Whether every address ``host`` names is this machine's own (127.0.0.1, ::1, localhost)."""
     try:
-        found = {info[4][0] for info in socket.getaddrinfo(host, None)}
+        found = {str(info[4][0]) for info in socket.getaddrinfo(host, None)}
     except socket.gaierror:
         return False
     return bool(found) and all(ipaddress.ip_address(a.split("%")[0]).is_loopback for a in found)
