@@ -32,9 +32,7 @@ from .schemas import (
     CoachIn,
     ComparisonIn,
     ComparisonOut,
-    JobKind,
     JobOut,
-    JobState,
     KeyFrameIn,
     KeyFrameOut,
     LabelProposalsOut,
@@ -46,15 +44,14 @@ from .schemas import (
     ReanalyseIn,
     ReferenceAccepted,
     ReferenceOut,
-    ReferenceStatus,
     SessionIn,
     SessionOut,
     SimilarReferencesOut,
     TrialAccepted,
     TrialOut,
-    TrialStatus,
     TrialSummaryOut,
 )  # fmt: skip
+from .states import JobKind, JobState, ReferenceStatus, TrialStatus
 
 log = logging.getLogger("virtual_coach.api")
 

@@ -18,6 +18,7 @@ from .middleware import BodyLimit, SecurityHeaders
 from .models import now
 from .services import FeatureIndex
 from .settings import Settings, get_settings
+from .states import JobState
 from .storage import LocalStorage
 
 
@@ -36,7 +37,9 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
             # The embedded queue died with the previous run: its queued jobs are handed over
             # again (running ones come back when their lease runs out).
             with database.session_scope() as session:
-                pending = [job.id for job in repo.unfinished_jobs(session) if job.state == "queued"]
+                pending = [
+                    job.id for job in repo.unfinished_jobs(session) if job.state == JobState.QUEUED
+                ]
             for job_id in pending:
                 with database.session_scope() as session:
                     repo.mark_dispatched(session, job_id, now())

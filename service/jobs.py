@@ -40,6 +40,7 @@ from .models import now
 from .orphans import sweep_orphans
 from .services import FeatureIndex, write_thumbnail
 from .settings import Settings
+from .states import JobKind, JobState, ReferenceStatus, TrialStatus
 from .storage import LocalStorage
 
 log = logging.getLogger("virtual_coach.jobs")
@@ -110,15 +111,15 @@ def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
             message = error.message if isinstance(error, CoachError) else repr(error)
             log.error("job %s failed: %s", identifier, message, exc_info=True)
             fail_job(database, identifier, message, traceback.format_exc())
-            return "failed"
+            return JobState.FAILED
         with database.session_scope() as session:
             job = repo.job(session, identifier)
-            if job is not None and job.state == "running":  # not given up on meanwhile
-                job.state = "done"
+            if job is not None and job.state == JobState.RUNNING:  # not given up on meanwhile
+                job.state = JobState.DONE
                 if job.progress_total == 0:
                     job.progress_total = job.progress_done = 1
         log.info("job %s: done", identifier)
-        return "done"
+        return JobState.DONE
     finally:
         database.engine.dispose()
 
@@ -136,17 +137,18 @@ def fail_job(
         job = repo.job(session, job_id)
         if job is None:
             return
-        job.state = "failed"
+        job.state = JobState.FAILED
         job.error = message
         job.traceback = trace
-        if job.kind == "analyse_trial":
+        if job.kind == JobKind.ANALYSE_TRIAL:
             trial = repo.trial(session, job.target_id)
-            if trial is not None and trial.status != "done":  # results already stored stand
-                trial.status, trial.error = "failed", message
+            # Results already stored stand.
+            if trial is not None and trial.status != TrialStatus.DONE:
+                trial.status, trial.error = TrialStatus.FAILED, message
         else:
             reference = repo.reference(session, job.target_id)
             if reference is not None:
-                reference.status, reference.error = "failed", message
+                reference.status, reference.error = ReferenceStatus.FAILED, message
 
 
 class Gone(Exception):
@@ -191,7 +193,7 @@ def _propose(
     with database.session_scope() as session:
         row = _present(repo.reference(session, reference_id), "reference", reference_id)
         row.keyframes = sorted(wanted)
-        row.status = "labelling"
+        row.status = ReferenceStatus.LABELLING
 
 
 def _track_reference(database, storage, settings, reference_id, progress):
@@ -212,14 +214,14 @@ def _track_reference(database, storage, settings, reference_id, progress):
         row = _present(repo.reference(session, reference_id), "reference", reference_id)
         row.joints_key = joints_key
         row.top_features, row.motion_features = features
-        row.status = "ready"
+        row.status = ReferenceStatus.READY
         row.error = None
 
 
 def _analyse(database, storage, settings, trial_id, progress):
     with database.session_scope() as session:
         trial = _present(repo.trial(session, trial_id), "trial", trial_id)
-        trial.status = "processing"
+        trial.status = TrialStatus.PROCESSING
         reference = _present(
             repo.reference(session, trial.reference_id), "reference", trial.reference_id
         )
@@ -269,7 +271,7 @@ def _analyse(database, storage, settings, trial_id, progress):
         trial = _present(repo.trial(session, trial_id), "trial", trial_id)
         trial.joints_key = joints_key
         trial.results = results
-        trial.status = "done"
+        trial.status = TrialStatus.DONE
         trial.error = None
         session_id, coach_id = trial.session_id, trial.coach_id
     try:
@@ -291,9 +293,9 @@ def _analyse(database, storage, settings, trial_id, progress):
 
 #: The job kinds and what runs them.
 HANDLERS: dict[str, Handler] = {
-    "propose_keyframes": _propose,
-    "track_reference": _track_reference,
-    "analyse_trial": _analyse,
+    JobKind.PROPOSE_KEYFRAMES: _propose,
+    JobKind.TRACK_REFERENCE: _track_reference,
+    JobKind.ANALYSE_TRIAL: _analyse,
 }
 
 #: Stored reference features, per worker process, reloaded when a coach's set changes.
@@ -358,7 +360,7 @@ def _write_session_report(
 
     with database.session_scope() as session:
         trials = repo.session_trials(session, coach_id, session_id)
-        if any(t.status in ("queued", "processing") for t in trials):
+        if any(t.status in (TrialStatus.QUEUED, TrialStatus.PROCESSING) for t in trials):
             return
         coach = _present(session.get(Coach, coach_id), "coach", coach_id)
         try:

@@ -22,6 +22,7 @@ from sqlalchemy.orm import Mapped, mapped_column, relationship
 from sqlalchemy.types import TypeDecorator
 
 from .db import Base
+from .states import JobState, ReferenceStatus, TrialStatus
 
 
 def now() -> datetime:
@@ -104,7 +105,7 @@ class Reference(Timestamped, Base):
     name: Mapped[str] = mapped_column(String(200))
     motion: Mapped[str] = mapped_column(String(40), default="golf")
     #: processing -> labelling -> tracking -> ready, or failed
-    status: Mapped[str] = mapped_column(String(16), default="processing")
+    status: Mapped[str] = mapped_column(String(16), default=ReferenceStatus.PROCESSING)
     video_key: Mapped[str] = mapped_column(String(300))
     background_key: Mapped[str | None] = mapped_column(String(300))
     folder_key: Mapped[str | None] = mapped_column(String(300))
@@ -147,7 +148,7 @@ class Trial(Timestamped, Base):
     #: repeated idempotency key must come with the same request.
     request_digest: Mapped[str | None] = mapped_column(String(64))
     #: queued -> processing -> done, or failed
-    status: Mapped[str] = mapped_column(String(16), default="queued")
+    status: Mapped[str] = mapped_column(String(16), default=TrialStatus.QUEUED)
     video_key: Mapped[str] = mapped_column(String(300))
     joints_key: Mapped[str | None] = mapped_column(String(300))
     results: Mapped[dict[str, Any] | None] = mapped_column(JSON)
@@ -164,7 +165,7 @@ class Job(Timestamped, Base):
     kind: Mapped[str] = mapped_column(String(32))
     target_id: Mapped[uuid.UUID] = mapped_column(index=True)
     #: queued -> running -> done, or failed
-    state: Mapped[str] = mapped_column(String(16), default="queued", index=True)
+    state: Mapped[str] = mapped_column(String(16), default=JobState.QUEUED, index=True)
     progress_done: Mapped[int] = mapped_column(Integer, default=0)
     progress_total: Mapped[int] = mapped_column(Integer, default=0)
     attempts: Mapped[int] = mapped_column(Integer, default=0)

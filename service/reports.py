@@ -27,6 +27,7 @@ from . import repository as repo
 from .errors import Conflict
 from .models import Athlete, Coach, PracticeSession
 from .services import get_owned, load_joints
+from .states import TrialStatus
 from .storage import LocalStorage
 
 COLUMNS = (
@@ -118,7 +119,7 @@ def session_report(
     trials = list(repo.session_trials(session, coach.id, session_id))
     done = [
         t for t in trials
-        if t.status == "done" and t.joints_key and (t.results or {}).get("assessment")
+        if t.status == TrialStatus.DONE and t.joints_key and (t.results or {}).get("assessment")
     ]  # fmt: skip
     if not done:
         raise Conflict(f"session {session_id} has no analysed trial yet", field="session_id")

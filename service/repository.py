@@ -11,6 +11,7 @@ from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial, now
+from .states import JobState, ReferenceStatus, TrialStatus
 
 
 def add(session: Session, row: Any) -> Any:
@@ -68,7 +69,11 @@ def latest_results(
     """Results of the athlete's latest ``limit`` analysed trials, newest first."""
     statement = (
         select(Trial.results)
-        .where(Trial.coach_id == coach_id, Trial.athlete_id == athlete_id, Trial.status == "done")
+        .where(
+            Trial.coach_id == coach_id,
+            Trial.athlete_id == athlete_id,
+            Trial.status == TrialStatus.DONE,
+        )
         .order_by(Trial.created_at.desc(), Trial.id)
         .limit(limit)
     )
@@ -82,7 +87,9 @@ def trial_by_idempotency_key(session: Session, coach_id: uuid.UUID, key: str) ->
 
 def active_job(session: Session, target_id: uuid.UUID) -> Job | None:
     """A queued or running job on ``target_id``, if any."""
-    statement = select(Job).where(Job.target_id == target_id, Job.state.in_(("queued", "running")))
+    statement = select(Job).where(
+        Job.target_id == target_id, Job.state.in_((JobState.QUEUED, JobState.RUNNING))
+    )
     return session.scalars(statement.limit(1)).first()
 
 
@@ -127,7 +134,9 @@ def references_by_id(session: Session, ids: Sequence[uuid.UUID]) -> Sequence[Ref
     """The references of ``ids`` that are ready, in the order of ``ids``."""
     if not ids:
         return []
-    statement = select(Reference).where(Reference.id.in_(ids), Reference.status == "ready")
+    statement = select(Reference).where(
+        Reference.id.in_(ids), Reference.status == ReferenceStatus.READY
+    )
     found = {r.id: r for r in session.scalars(statement)}
     return [found[i] for i in ids if i in found]
 
@@ -138,7 +147,9 @@ def recent_reference_ids(
     statement = (
         select(Reference.id)
         .where(
-            Reference.coach_id == coach_id, Reference.motion == motion, Reference.status == "ready"
+            Reference.coach_id == coach_id,
+            Reference.motion == motion,
+            Reference.status == ReferenceStatus.READY,
         )
         .order_by(Reference.updated_at.desc())
         .limit(limit)
@@ -169,9 +180,12 @@ def claim_job(session: Session, job_id: uuid.UUID, *, lease_s: float, max_attemp
         .where(
             Job.id == job_id,
             Job.attempts < max_attempts,
-            or_(Job.state == "queued", and_(Job.state == "running", Job.updated_at < stale)),
+            or_(
+                Job.state == JobState.QUEUED,
+                and_(Job.state == JobState.RUNNING, Job.updated_at < stale),
+            ),
         )
-        .values(state="running", attempts=Job.attempts + 1, updated_at=now())
+        .values(state=JobState.RUNNING, attempts=Job.attempts + 1, updated_at=now())
     )
     result = session.execute(statement)
     return bool(getattr(result, "rowcount", 0))
@@ -181,15 +195,15 @@ def give_up(session: Session, job_id: uuid.UUID, stale_before: datetime) -> bool
     """Mark a job failed if it is still running with no heartbeat since ``stale_before``."""
     statement = (
         update(Job)
-        .where(Job.id == job_id, Job.state == "running", Job.updated_at < stale_before)
-        .values(state="failed")
+        .where(Job.id == job_id, Job.state == JobState.RUNNING, Job.updated_at < stale_before)
+        .values(state=JobState.FAILED)
     )
     return bool(getattr(session.execute(statement), "rowcount", 0))
 
 
 def heartbeat(session: Session, job_id: uuid.UUID) -> None:
     session.execute(
-        update(Job).where(Job.id == job_id, Job.state == "running").values(updated_at=now())
+        update(Job).where(Job.id == job_id, Job.state == JobState.RUNNING).values(updated_at=now())
     )
 
 
@@ -202,7 +216,9 @@ def set_progress(session: Session, job_id: uuid.UUID, done: int, total: int) -> 
 
 
 def unfinished_jobs(session: Session) -> Sequence[Job]:
-    return session.scalars(select(Job).where(Job.state.in_(("queued", "running")))).all()
+    return session.scalars(
+        select(Job).where(Job.state.in_((JobState.QUEUED, JobState.RUNNING)))
+    ).all()
 
 
 def mark_dispatched(session: Session, job_id: uuid.UUID, when: datetime | None) -> None:
@@ -219,14 +235,14 @@ def due_jobs(session: Session, *, lease_s: float, redeliver_after_s: float) -> S
     statement = select(Job).where(
         or_(
             and_(
-                Job.state == "queued",
+                Job.state == JobState.QUEUED,
                 or_(
                     Job.dispatched_at.is_(None),
                     Job.dispatched_at < moment - timedelta(seconds=redeliver_after_s),
                 ),
             ),
             and_(
-                Job.state == "running",
+                Job.state == JobState.RUNNING,
                 Job.updated_at < moment - timedelta(seconds=lease_s),
                 # once per lease: a job handed over again waits that long for a worker
                 or_(
@@ -304,7 +320,9 @@ def reference_features_version(
     from sqlalchemy import func
 
     statement = select(func.count(Reference.id), func.max(Reference.updated_at)).where(
-        Reference.coach_id == coach_id, Reference.motion == motion, Reference.status == "ready"
+        Reference.coach_id == coach_id,
+        Reference.motion == motion,
+        Reference.status == ReferenceStatus.READY,
     )
     count, latest = session.execute(statement).one()
     return int(count), latest
@@ -316,7 +334,7 @@ def reference_features(session: Session, coach_id: uuid.UUID, motion: str) -> Se
     ).where(
         Reference.coach_id == coach_id,
         Reference.motion == motion,
-        Reference.status == "ready",
+        Reference.status == ReferenceStatus.READY,
         Reference.top_features.is_not(None),
     )
     return session.execute(statement).all()

@@ -8,6 +8,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
+from .states import JobKind, JobState, ReferenceStatus, TrialStatus
+
 
 def _printable(value: str) -> str:
     """Names are text a person typed: no NUL or other control characters (tabs aside)."""
@@ -21,12 +23,6 @@ def _printable(value: str) -> str:
 
 #: A name: 1 to 200 printable characters.
 Name = Annotated[str, Field(min_length=1, max_length=200), AfterValidator(_printable)]
-
-
-ReferenceStatus = Literal["processing", "labelling", "tracking", "ready", "failed"]
-TrialStatus = Literal["queued", "processing", "done", "failed"]
-JobState = Literal["queued", "running", "done", "failed"]
-JobKind = Literal["propose_keyframes", "track_reference", "analyse_trial"]
 
 
 class Problem(BaseModel):
@@ -109,9 +105,9 @@ class SessionOut(BaseModel):
 class JobOut(BaseModel):
     model_config = ConfigDict(from_attributes=True)
     id: uuid.UUID
-    kind: str
+    kind: JobKind
     target_id: uuid.UUID
-    state: str
+    state: JobState
     progress_done: int
     progress_total: int
     attempts: int
@@ -129,7 +125,7 @@ class ReferenceOut(BaseModel):
     id: uuid.UUID
     name: str
     motion: str
-    status: str
+    status: ReferenceStatus
     fps: float | None
     width: int | None
     height: int | None
@@ -200,7 +196,7 @@ class TrialSummaryOut(BaseModel):
     athlete_id: uuid.UUID
     session_id: uuid.UUID | None
     reference_id: uuid.UUID
-    status: str
+    status: TrialStatus
     error: str | None
     created_at: datetime
 

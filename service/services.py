@@ -36,6 +36,7 @@ from . import repository as repo
 from .errors import BadVideo, Conflict, Forbidden, Invalid, NotFound, TooLarge, UnsupportedMedia
 from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial, now
 from .settings import Settings
+from .states import JobKind, JobState, ReferenceStatus, TrialStatus
 from .storage import LocalStorage, StorageError
 
 VIDEO_TYPES = ("video/", "application/octet-stream")
@@ -274,7 +275,7 @@ def create_reference(
             ),
         )  # fmt: skip
         job = repo.add(
-            session, Job(coach_id=coach.id, kind="propose_keyframes", target_id=reference.id)
+            session, Job(coach_id=coach.id, kind=JobKind.PROPOSE_KEYFRAMES, target_id=reference.id)
         )
     except BaseException:
         session.rollback()
@@ -309,12 +310,14 @@ def set_labels(
     reference.labels = {"keyframes": labelled}
     reference.events = {k: float(v) for k, v in events.items()} or None
     if missing:
-        reference.status = "labelling"
+        reference.status = ReferenceStatus.LABELLING
         session.flush()
         return reference, None  # type: ignore[return-value]
-    reference.status = "tracking"
+    reference.status = ReferenceStatus.TRACKING
     session.flush()
-    job = repo.add(session, Job(coach_id=coach.id, kind="track_reference", target_id=reference.id))
+    job = repo.add(
+        session, Job(coach_id=coach.id, kind=JobKind.TRACK_REFERENCE, target_id=reference.id)
+    )
     return reference, job
 
 
@@ -323,11 +326,15 @@ def _labelled_frames(reference: Reference) -> dict[str, Any]:
 
 
 def _editable(reference: Reference) -> None:
-    if reference.status == "tracking":
+    if reference.status == ReferenceStatus.TRACKING:
         raise Conflict(
             f"reference {reference.id} is being tracked with its labels; wait until it is ready"
         )
-    if reference.status not in ("labelling", "ready", "failed") or not reference.keyframes:
+    if (
+        reference.status
+        not in (ReferenceStatus.LABELLING, ReferenceStatus.READY, ReferenceStatus.FAILED)
+        or not reference.keyframes
+    ):
         raise Conflict(
             f"reference {reference.id} is {reference.status}: its key frames are not proposed yet"
         )
@@ -337,12 +344,14 @@ def _after_keyframes_changed(session: Session, coach: Coach, reference: Referenc
     """Labelling again while a key frame lacks labels; tracking again once all have them."""
     labelled = _labelled_frames(reference)
     if any(str(k) not in labelled for k in reference.keyframes or []):
-        reference.status = "labelling"
+        reference.status = ReferenceStatus.LABELLING
         session.flush()
         return None
-    reference.status = "tracking"
+    reference.status = ReferenceStatus.TRACKING
     session.flush()
-    return repo.add(session, Job(coach_id=coach.id, kind="track_reference", target_id=reference.id))
+    return repo.add(
+        session, Job(coach_id=coach.id, kind=JobKind.TRACK_REFERENCE, target_id=reference.id)
+    )
 
 
 def add_keyframe(
@@ -408,7 +417,9 @@ def label_proposals(
     """Joints proposed for every key frame not labelled yet, from the labelled ones and from
     the coach's earlier references of the same motion filmed at the same size."""
     reference = get_owned(session, Reference, coach, reference_id, "reference")
-    if reference.status == "tracking":  # every key frame labelled: nothing left to propose
+    if (
+        reference.status == ReferenceStatus.TRACKING
+    ):  # every key frame labelled: nothing left to propose
         return {"order": [], "keyframes": {}}
     _editable(reference)
     labelled = _labelled_frames(reference)
@@ -514,7 +525,9 @@ def create_trial(
                 request_digest=digest.hexdigest(), video_key=f"{folder}/video.mp4",
             ),
         )  # fmt: skip
-        job = repo.add(session, Job(coach_id=coach.id, kind="analyse_trial", target_id=trial.id))
+        job = repo.add(
+            session, Job(coach_id=coach.id, kind=JobKind.ANALYSE_TRIAL, target_id=trial.id)
+        )
     except IntegrityError:
         # Another request with the same key stored its trial first (the database held this one
         # until that one committed): this one is its replay.
@@ -543,7 +556,7 @@ def _check_trial_targets(
         if practice.athlete_id != athlete_id:
             raise Invalid("the session belongs to another athlete", field="session_id")
     reference = get_owned(session, Reference, coach, reference_id, "reference")
-    if reference.status != "ready":
+    if reference.status != ReferenceStatus.READY:
         raise Conflict(
             f"reference {reference_id} is {reference.status}, not ready", field="reference_id"
         )
@@ -564,36 +577,42 @@ def _replay(
 def reanalyse(session: Session, coach: Coach, trial_id: uuid.UUID, reference_id: uuid.UUID) -> Job:
     trial = get_owned(session, Trial, coach, trial_id, "trial")
     reference = get_owned(session, Reference, coach, reference_id, "reference")
-    if reference.status != "ready":
+    if reference.status != ReferenceStatus.READY:
         raise Conflict(
             f"reference {reference_id} is {reference.status}, not ready", field="reference_id"
         )
-    if trial.status in ("queued", "processing") or repo.active_job(session, trial.id):
+    if trial.status in (TrialStatus.QUEUED, TrialStatus.PROCESSING) or repo.active_job(
+        session, trial.id
+    ):
         raise Conflict(f"trial {trial_id} is still being analysed (its videos are being drawn)")
     trial.reference_id = reference.id
-    trial.status = "queued"
+    trial.status = TrialStatus.QUEUED
     session.flush()
-    return repo.add(session, Job(coach_id=coach.id, kind="analyse_trial", target_id=trial.id))
+    return repo.add(session, Job(coach_id=coach.id, kind=JobKind.ANALYSE_TRIAL, target_id=trial.id))
 
 
 def retry_job(session: Session, coach: Coach, job_id: uuid.UUID) -> Job:
     """A new job doing what a failed one did, its trial or reference back in the state before
     it; the failed job stays as it was, for the record."""
     job = get_owned(session, Job, coach, job_id, "job")
-    if job.state != "failed":
+    if job.state != JobState.FAILED:
         raise Conflict(f"job {job_id} is {job.state}; only a failed job can be retried")
-    if job.kind == "analyse_trial":
+    if job.kind == JobKind.ANALYSE_TRIAL:
         trial = get_owned(session, Trial, coach, job.target_id, "trial")
-        if trial.status != "failed":
+        if trial.status != TrialStatus.FAILED:
             raise Conflict(f"trial {trial.id} is {trial.status}: a later job has taken it over")
-        trial.status, trial.error = "queued", None
+        trial.status, trial.error = TrialStatus.QUEUED, None
     else:
         reference = get_owned(session, Reference, coach, job.target_id, "reference")
-        if reference.status != "failed":
+        if reference.status != ReferenceStatus.FAILED:
             raise Conflict(
                 f"reference {reference.id} is {reference.status}: a later job has taken it over"
             )
-        reference.status = "processing" if job.kind == "propose_keyframes" else "tracking"
+        reference.status = (
+            ReferenceStatus.PROCESSING
+            if job.kind == JobKind.PROPOSE_KEYFRAMES
+            else ReferenceStatus.TRACKING
+        )
         reference.error = None
     session.flush()
     return repo.add(session, Job(coach_id=coach.id, kind=job.kind, target_id=job.target_id))
@@ -683,12 +702,12 @@ def compare(
     items: list[tuple[str, dict[str, Any]]] = []
     for trial_id in trial_ids:
         trial = get_owned(session, Trial, coach, trial_id, "trial")
-        if trial.status != "done" or not trial.joints_key:
+        if trial.status != TrialStatus.DONE or not trial.joints_key:
             raise Conflict(f"trial {trial_id} has no results yet", field="trial_ids")
         items.append((f"trial:{trial_id}", load_joints(storage, trial.joints_key)))
     for reference_id in reference_ids:
         reference = get_owned(session, Reference, coach, reference_id, "reference")
-        if reference.status != "ready" or not reference.joints_key:
+        if reference.status != ReferenceStatus.READY or not reference.joints_key:
             raise Conflict(f"reference {reference_id} is not ready", field="reference_ids")
         items.append((f"reference:{reference_id}", load_joints(storage, reference.joints_key)))
     if len(items) < 3:
@@ -782,7 +801,7 @@ def similar_references(
     from coach_core.events import SwingEvents
 
     trial = get_owned(session, Trial, coach, trial_id, "trial")
-    if trial.status != "done" or not trial.joints_key or not trial.results:
+    if trial.status != TrialStatus.DONE or not trial.joints_key or not trial.results:
         raise Conflict(f"trial {trial_id} has no results yet", field="trial_id")
     assessment = trial.results.get("assessment") or {}
     frames = (assessment.get("events") or {}).get("frames")
