@@ -149,7 +149,7 @@ def backswing_metrics(
             out[name] = Metric(name, None, unit, 0.0, event, why_not, description, label)
         elif weak:
             were = "was" if len(weak) == 1 else "were"
-            reason = f"{joint_words(weak)} {were} hidden or unclear {at} (undecidable)"
+            reason = f"{joint_words(weak)} {were} hidden or unclear {at}"
             out[name] = Metric(name, None, unit, 0.0, event, reason, description, label)
         else:
             doubt = None

@@ -212,10 +212,10 @@ def _compared(paths: list[str] | None) -> dict[str, Motion]:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Synthetic reference and trial: label key frames from the truth, track, score."""
-    from .documents import joints_document
-    from .overlay import draw_skeleton
-    from .reference import build_reference, save_reference, track_frames
+    """Synthetic reference and trial written as videos; the reference's key frames proposed
+    and labelled from the truth, the trial tracked, scored against its truth."""
+    from .pipeline import track_trial, write_overlay
+    from .reference import build_reference_video, save_reference
     from .skeleton import JOINT_NAMES
     from .synthetic import SwingParams, render_clip
     from .video import write_video
@@ -234,25 +234,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
     (out / "reference_truth.json").write_text(
         json.dumps({"fps": ref_clip.fps, "joints": true_joints})
     )
-    reference, _ = build_reference(ref_frames, fps=ref_clip.fps, background=ref_clip.background)
+    # The reference and the trial go the way a user's clips do: from their video files, each
+    # with its background estimated from the clip itself.
+    reference = build_reference_video(out / "reference.mp4")
     reference.labels = {int(k): ref_clip.joints[int(k)] for k in reference.keyframes.indices}
     save_reference(reference, out / "reference")
     swing = SwingParams(backswing_s=0.75 * args.tempo, downswing_s=0.25 * args.tempo)
     trial_clip, trial_stream = render_clip("golf", swing=swing, noise=2.0, shake_px=0.5, seed=2)
-    trial_frames = list(trial_stream)
-    write_video(out / "trial.mp4", iter(trial_frames), trial_clip.fps)
-    result = track_frames(
-        reference,
-        trial_frames,
-        fps=trial_clip.fps,
-        size=trial_clip.size,
-        background=trial_clip.background,
-    )
-    (out / "joints.json").write_text(json.dumps(joints_document(result)))
-    overlay = (
-        draw_skeleton(f, result.joints[i], result.confidence[i]) for i, f in enumerate(trial_frames)
-    )
-    write_video(out / "overlay.mp4", overlay, trial_clip.fps)
+    write_video(out / "trial.mp4", trial_stream, trial_clip.fps)
+    tracked = track_trial(out / "trial.mp4", reference)
+    result = tracked.result
+    (out / "joints.json").write_text(json.dumps(tracked.document))
+    write_overlay(out / "trial.mp4", result, out / "overlay.mp4")
     truth = trial_clip.joints
     torso = np.linalg.norm(truth[:, 1] - truth[:, 8], axis=1)
     error = np.linalg.norm(result.joints - truth, axis=2)

@@ -385,6 +385,23 @@ def session_report_html(
     return HTMLResponse(reports.render_html(report, trial_url))
 
 
+@router.get(
+    "/sessions/{session_id}/report.pdf", tags=["sessions"], response_class=Response,
+    responses={200: {"content": {"application/pdf": {}}, "description": "The report as PDF."}},
+)  # fmt: skip
+def session_report_pdf(
+    session_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
+) -> Response:
+    """The same report as a PDF to print or send (A4: the trials' table, consistency and
+    likeness to the reference, then the pace curves and the map of backswing tops)."""
+    report = reports.session_report(session, request.app.state.storage, coach, session_id)
+    name = f"session-{session_id}.pdf"
+    return Response(
+        reports.render_pdf(report), media_type="application/pdf",
+        headers={"Content-Disposition": f'inline; filename="{name}"'},
+    )  # fmt: skip
+
+
 @router.post("/references", status_code=202, response_model=ReferenceAccepted, tags=["references"])
 def create_reference(
     request: Request, response: Response, session: SessionDep, coach: CoachDep,

@@ -183,10 +183,10 @@ def _png(figure: Figure) -> str:
     return base64.b64encode(buffer.getvalue()).decode()
 
 
-def report_plots(report: dict[str, Any]) -> dict[str, str]:
-    """Base64 PNGs: every trial's hand-height curve aligned at its top, over the reference's;
-    and the MDS map of the backswing tops (figs. 7.8-7.10)."""
-    plots = {}
+def report_figures(report: dict[str, Any]) -> dict[str, Figure]:
+    """Every trial's hand-height curve aligned at its top, over the reference's; and the MDS
+    map of the backswing tops (figs. 7.8-7.10), when there are three poses or more."""
+    figures = {}
     figure = Figure(figsize=(8, 4), dpi=100)
     axis = figure.add_subplot()
     for i, (curve, fps, top) in enumerate(report["_curves"], 1):
@@ -201,7 +201,7 @@ def report_plots(report: dict[str, Any]) -> dict[str, str]:
     axis.legend(fontsize=8)
     axis.grid(alpha=0.3)
     figure.tight_layout()
-    plots["pace"] = _png(figure)
+    figures["pace"] = figure
     mds = report["mds_backswing_tops"]
     if mds:
         figure = Figure(figsize=(5, 5), dpi=100)
@@ -219,8 +219,86 @@ def report_plots(report: dict[str, Any]) -> dict[str, str]:
         axis.set_aspect("equal", adjustable="datalim")
         axis.grid(alpha=0.3)
         figure.tight_layout()
-        plots["mds"] = _png(figure)
-    return plots
+        figures["mds"] = figure
+    return figures
+
+
+def report_plots(report: dict[str, Any]) -> dict[str, str]:
+    """The figures of :func:`report_figures` as base64 PNGs."""
+    return {name: _png(figure) for name, figure in report_figures(report).items()}
+
+
+def render_pdf(report: dict[str, Any]) -> bytes:
+    """The report as a PDF (A4): the trials' table, consistency and likeness to the reference
+    on the first page, then the pace curves and the map of backswing tops."""
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    buffer = io.BytesIO()
+    s = report["session"]
+    with PdfPages(
+        buffer, metadata={"Title": f"Session report: {s['athlete']}: {s['name']}"}
+    ) as pdf:
+        page = Figure(figsize=(8.27, 11.69))
+        page.text(0.07, 0.95, plain(f"{s['athlete']}: {s['name']}"), fontsize=16, weight="bold")
+        page.text(0.07, 0.925, _count(report), fontsize=10)
+        table = page.add_axes((0.07, 0.55, 0.86, 0.34))
+        table.axis("off")
+        rows = [
+            [f"trial {i}"] + [_number(_cells(row)[key], digits) for key, _, digits in COLUMNS]
+            for i, row in enumerate(report["trials"], 1)
+        ]
+        drawn = table.table(
+            cellText=rows[:24], colLabels=["trial"] + [label for _, label, _ in COLUMNS],
+            loc="upper center", cellLoc="right",
+        )  # fmt: skip
+        drawn.auto_set_font_size(False)
+        drawn.set_fontsize(7)
+        drawn.scale(1.0, 1.3)
+        consistency = report["consistency"]
+        lines = [
+            "Consistency",
+            f"Tempo ratio: {_spread_text(consistency['tempo_ratio'], 2)}.",
+            f"Backswing height: {_spread_text(consistency['backswing_height'], 3)}.",
+            "",
+            "Against the reference",
+            f"Most like the reference: {_which(report, report['most_like_reference'])}.",
+            f"Least like the reference: {_which(report, report['least_like_reference'])}.",
+        ]
+        if len(rows) > 24:
+            lines.insert(0, f"(the table shows the first 24 of {len(rows)} trials)")
+        for k, line in enumerate(lines):
+            bold = line in ("Consistency", "Against the reference")
+            page.text(0.07, 0.5 - 0.025 * k, plain(line), fontsize=12 if bold else 9,
+                      weight="bold" if bold else "normal", wrap=True)  # fmt: skip
+        pdf.savefig(page)
+        for figure in report_figures(report).values():
+            pdf.savefig(figure)
+    return buffer.getvalue()
+
+
+def _count(report: dict[str, Any]) -> str:
+    pending = len(report["pending"])
+    return f"{len(report['trials'])} analysed trials" + (
+        f", {pending} still processing" if pending else ""
+    )
+
+
+def _spread_text(d: dict[str, Any], digits: int) -> str:
+    return (
+        f"mean {_number(d['mean'], digits)}, standard deviation {_number(d['std'], digits)}, "
+        f"range {_number(d['min'], digits)} to {_number(d['max'], digits)}"
+    )
+
+
+def _which(report: dict[str, Any], entry: dict[str, Any] | None) -> str:
+    """Which trial, how far and where it differs most (plain text)."""
+    if not entry:
+        return "-"
+    order = [r["trial_id"] for r in report["trials"]]
+    joints = list((entry["differs_most_in"]["joints"] or {}).items())[:3]
+    where = ", ".join(f"{k.replace('_', ' ')} {100 * v:.0f}%" for k, v in joints)
+    index = 1 + order.index(entry["trial_id"])
+    return f"trial {index} (distance {entry['distance']:.5f}); differs most in {where}"
 
 
 def _number(value: Any, digits: int) -> str:
@@ -243,7 +321,6 @@ def _cells(row: dict[str, Any]) -> dict[str, Any]:
 def render_html(report: dict[str, Any], trial_url: str) -> str:
     """A self-contained HTML page of the report (plots embedded as data URLs)."""
     e = html.escape
-    order = [r["trial_id"] for r in report["trials"]]
     rows = []
     for i, row in enumerate(report["trials"], 1):
         link = e(trial_url.format(trial_id=row["trial_id"]))
@@ -256,23 +333,12 @@ def render_html(report: dict[str, Any], trial_url: str) -> str:
         rows.append(f'<tr data-trial="{row["trial_id"]}">{head}{cells}</tr>')
 
     def spread(d: dict[str, Any], digits: int) -> str:
-        return (
-            f"mean {_number(d['mean'], digits)}, standard deviation {_number(d['std'], digits)}, "
-            f"range {_number(d['min'], digits)} to {_number(d['max'], digits)}"
-        )
+        return e(_spread_text(d, digits))
 
     def which(entry: dict[str, Any] | None) -> str:
-        if not entry:
-            return "-"
-        joints = list((entry["differs_most_in"]["joints"] or {}).items())[:3]
-        where = ", ".join(f"{e(k)} {100 * v:.0f}%" for k, v in joints)
-        index = 1 + order.index(entry["trial_id"])
-        return f"trial {index} (distance {entry['distance']:.5f}); differs most in {where}"
+        return e(_which(report, entry))
 
-    pending = len(report["pending"])
-    count = f"{len(report['trials'])} analysed trials" + (
-        f", {pending} still processing" if pending else ""
-    )
+    count = _count(report)
     images = "".join(
         f'<figure><img alt="{name}" src="data:image/png;base64,{data}"></figure>'
         for name, data in report_plots(report).items()

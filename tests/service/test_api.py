@@ -346,6 +346,27 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
         assert f'data-trial="{trial["trial_id"]}"' in text
         assert f'<td data-field="tempo_ratio">{trial["tempo"]["ratio"]:.2f}</td>' in text
     assert text.count("data:image/png;base64,") == 2
+    # And as a PDF: the table page, the pace curves, the map of tops; its pages rendered to
+    # pictures (test-artifacts/session_report_page_N.png) that are not blank.
+    import pypdfium2
+
+    pdf = client.get(f"/v1/sessions/{session_id}/report.pdf", headers=coach_headers)
+    assert pdf.status_code == 200 and pdf.headers["content-type"] == "application/pdf"
+    document = pypdfium2.PdfDocument(pdf.content)
+    assert len(document) == 3
+    words = document[0].get_textpage().get_text_range()
+    assert "Sam: range" in words and "2 analysed trials" in words
+    for trial in body["trials"]:
+        assert f"{trial['tempo']['ratio']:.2f}" in words
+    spread = body["consistency"]["tempo_ratio"]["std"]
+    assert f"standard deviation {spread:.2f}" in words
+    artifacts = Path(__file__).resolve().parents[2] / "test-artifacts"
+    artifacts.mkdir(exist_ok=True)
+    for k in range(len(document)):
+        picture = document[k].render(scale=1.5).to_pil().convert("L")
+        picture.save(artifacts / f"session_report_page_{k + 1}.png")
+        ink = np.asarray(picture) < 128
+        assert 0.005 < ink.mean() < 0.5, k
 
 
 @pytest.mark.slow
