@@ -232,6 +232,7 @@ def render_pdf(report: dict[str, Any]) -> bytes:
     """The report as a PDF (A4): the trials' table, consistency and likeness to the reference
     on the first page, then the pace curves and the map of backswing tops."""
     from matplotlib.backends.backend_pdf import PdfPages
+    from matplotlib.transforms import Bbox
 
     buffer = io.BytesIO()
     s = report["session"]
@@ -241,19 +242,22 @@ def render_pdf(report: dict[str, Any]) -> bytes:
         page = Figure(figsize=(8.27, 11.69))
         page.text(0.07, 0.95, plain(f"{s['athlete']}: {s['name']}"), fontsize=16, weight="bold")
         page.text(0.07, 0.925, _count(report), fontsize=10)
-        table = page.add_axes((0.07, 0.55, 0.86, 0.34))
-        table.axis("off")
         rows = [
             [f"trial {i}"] + [_number(_cells(row)[key], digits) for key, _, digits in COLUMNS]
             for i, row in enumerate(report["trials"], 1)
-        ]
-        drawn = table.table(
-            cellText=rows[:24], colLabels=["trial"] + [label for _, label, _ in COLUMNS],
-            loc="upper center", cellLoc="right",
-        )  # fmt: skip
+        ][:24]
+        # One line a row, two for the headings: the text goes on below the table.
+        height = 0.022 * (len(rows) + 2)
+        table = page.add_axes((0.07, 0.9 - height, 0.86, height))
+        table.axis("off")
+        headings = ["trial"] + [_two_lines(label) for _, label, _ in COLUMNS]
+        drawn = table.table(cellText=rows, colLabels=headings, loc="upper center",
+                            cellLoc="right", bbox=Bbox.from_bounds(0, 0, 1, 1))  # fmt: skip
         drawn.auto_set_font_size(False)
         drawn.set_fontsize(7)
-        drawn.scale(1.0, 1.3)
+        for (row, _), cell in drawn.get_celld().items():
+            cell.set_height(2 / (len(rows) + 2) if row == 0 else 1 / (len(rows) + 2))
+        top = 0.9 - height - 0.05
         consistency = report["consistency"]
         lines = [
             "Consistency",
@@ -264,16 +268,25 @@ def render_pdf(report: dict[str, Any]) -> bytes:
             f"Most like the reference: {_which(report, report['most_like_reference'])}.",
             f"Least like the reference: {_which(report, report['least_like_reference'])}.",
         ]
-        if len(rows) > 24:
-            lines.insert(0, f"(the table shows the first 24 of {len(rows)} trials)")
+        if len(report["trials"]) > len(rows):
+            lines.insert(0, f"(the table shows the first {len(rows)} of {len(report['trials'])})")
         for k, line in enumerate(lines):
             bold = line in ("Consistency", "Against the reference")
-            page.text(0.07, 0.5 - 0.025 * k, plain(line), fontsize=12 if bold else 9,
+            page.text(0.07, top - 0.025 * k, plain(line), fontsize=12 if bold else 9,
                       weight="bold" if bold else "normal", wrap=True)  # fmt: skip
         pdf.savefig(page)
         for figure in report_figures(report).values():
             pdf.savefig(figure)
     return buffer.getvalue()
+
+
+def _two_lines(label: str) -> str:
+    """A column heading broken in two near its middle, at a space."""
+    spaces = [i for i, c in enumerate(label) if c == " "]
+    if not spaces:
+        return label
+    cut = min(spaces, key=lambda i: abs(i - len(label) / 2))
+    return label[:cut] + "\n" + label[cut + 1 :]
 
 
 def _count(report: dict[str, Any]) -> str:
