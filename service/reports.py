@@ -206,18 +206,33 @@ def report_figures(report: dict[str, Any]) -> dict[str, Figure]:
     if mds:
         figure = Figure(figsize=(5, 5), dpi=100)
         axis = figure.add_subplot()
-        for (x, y), name in zip(np.asarray(mds["coordinates"]), mds["items"], strict=True):
-            is_reference = name.startswith("reference")
+        points = np.asarray(mds["coordinates"], dtype=float)
+        span = float(np.ptp(points, axis=0).max()) if points.size else 0.0
+        # Poses that land on one spot share one label ("trial 1, trial 2").
+        groups: list[tuple[np.ndarray, list[str]]] = []
+        for point, name in zip(points, mds["items"], strict=True):
+            for place, names in groups:
+                if np.linalg.norm(place - point) <= 0.02 * span:
+                    names.append(name)
+                    break
+            else:
+                groups.append((point, [name]))
+        for (x, y), names in groups:
+            is_reference = any(n.startswith("reference") for n in names)
             axis.scatter(
                 [x], [y], marker="*" if is_reference else "o", s=160 if is_reference else 50,
                 color="black" if is_reference else "#dd8452",
             )  # fmt: skip
             axis.annotate(
-                plain(name), (x, y), textcoords="offset points", xytext=(5, 5), fontsize=8
-            )
-        axis.set_title("Backswing tops, multidimensional scaling (eq. 6.1)")
+                plain(", ".join(names)), (x, y), textcoords="offset points", xytext=(5, 5),
+                fontsize=8,
+            )  # fmt: skip
+        axis.set_title("Backswing tops: the closer, the more alike (eq. 6.1)")
+        # The map keeps only the poses' distances to each other: its axes carry no unit.
+        axis.set_xticks([])
+        axis.set_yticks([])
         axis.set_aspect("equal", adjustable="datalim")
-        axis.grid(alpha=0.3)
+        axis.margins(0.25)
         figure.tight_layout()
         figures["mds"] = figure
     return figures
