@@ -13,6 +13,7 @@ import os
 import queue
 import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
@@ -169,12 +170,19 @@ def build_reference(
         else:
             model, static = BackgroundModel(plate), None
         descriptors = []
-        for descriptor in describe_frames(frames, model, static, n_points=n_points):
-            descriptors.append(descriptor)
-            if progress is not None and (
-                len(descriptors) % 10 == 0 or len(descriptors) == len(frames)
-            ):
-                progress(len(descriptors), len(frames))
+
+        # Each frame's silhouette is its own: cut on every core (OpenCV's kernels let go of
+        # the interpreter), in order.
+        def describe(frame: Image) -> SilhouetteDescriptor:
+            return next(describe_frames([frame], model, static, n_points=n_points))
+
+        with ThreadPoolExecutor(max(min(os.cpu_count() or 1, 4), 1)) as pool:
+            for descriptor in pool.map(describe, frames):
+                descriptors.append(descriptor)
+                if progress is not None and (
+                    len(descriptors) % 10 == 0 or len(descriptors) == len(frames)
+                ):
+                    progress(len(descriptors), len(frames))
         keys = propose_keyframes(descriptors, **keyframe_options)
     height, width = frames[0].shape[:2]
     reference = Reference(
