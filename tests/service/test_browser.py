@@ -174,7 +174,7 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
             least = spread["metrics"]["backswing_height"]
             assert least["trials"] == 2
             assert row.locator('td[data-field="range"]').inner_text() == (
-                f"{least['min']:.2f}–{least['max']:.2f} body heights (2 trials)"
+                f"{least['min']:.2f}\u2013{least['max']:.2f} body heights (2 trials)"
             )
             assert row.locator('td[data-field="confidence"]').inner_text().split(":")[0] in (
                 "high",
