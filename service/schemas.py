@@ -188,6 +188,121 @@ class ReferenceAccepted(Accepted):
     reference: ReferenceOut
 
 
+class _Document(BaseModel):
+    """Part of a stored results document: the fields below are typed, and a field a later
+    version adds is kept."""
+
+    model_config = ConfigDict(extra="allow")
+
+
+class SwingOut(_Document):
+    start: int
+    end: int
+    top: int
+    impact: int
+    top_s: float | None = None
+    impact_s: float | None = None
+    analysed: bool = Field(False, description="The swing the events, tempo and measures are of.")
+
+
+class EventsOut(_Document):
+    method: str = Field(description="How the events were found (hands, hands and picture, ...).")
+    frames: dict[str, float | None] = Field(
+        description="address, top, impact, finish: sub-frame indices of the clip."
+    )
+    seconds: dict[str, float | None] = Field(description="The same, in seconds from the start.")
+    top_pause_s: float | None = Field(None, description="How long the hands rest at the top.")
+
+
+class TempoOut(_Document):
+    backswing_s: float | None
+    downswing_s: float | None
+    ratio: float | None = Field(description="Backswing over downswing time (3:1 is classic).")
+
+
+class ViewOut(_Document):
+    view: str = Field(description='"face-on", "down-the-line" or "other".')
+    view_confidence: float | None = None
+    handed: str = Field(description='"right" or "left".')
+    handed_confidence: float | None = None
+    mismatch: str | None = Field(None, description="When trial and reference views differ.")
+
+
+class MeasureOut(_Document):
+    value: float | None = Field(description="None when it cannot be measured: see reason.")
+    unit: str
+    confidence: float | None = None
+    event: str = Field(description="The event it is measured at.")
+    reason: str | None = Field(None, description="Why there is no value, in words.")
+    doubt: str | None = Field(None, description="Why the confidence is low, in words.")
+    label: str = Field("", description='The measure in words, e.g. "Lead arm at the top".')
+    description: str = ""
+    reference: float | None = Field(None, description="The same measure on the reference.")
+
+
+class PaceOut(_Document):
+    reference: str | None = Field(description="The reference the pace is measured against.")
+    hand_height: list[float | None] = Field(
+        description="Per frame, the hands above the body's centre, in body heights."
+    )
+    keyframe_progress: list[float | None] | None = Field(
+        None, description="Per frame, where in the reference its matched key frame lies (0-1)."
+    )
+    reference_time: list[float | None] | None = Field(
+        None, description="Per frame, the reference frame aligned with it (DTW)."
+    )
+    phase_speed: dict[str, float | None] = Field(
+        default_factory=dict, description="Per phase, the trial's pace against the reference's."
+    )
+
+
+class RankedOut(_Document):
+    reference: str
+    distance: float | None
+
+
+class SimilarityOut(_Document):
+    measure: str
+    ranking: list[RankedOut] = Field(description="References, nearest first.")
+    rank: int = Field(
+        description="1 when the trial is nearer its nearest reference than any other."
+    )
+    joints: dict[str, float | None] = Field(description="Joints that differed most, share of it.")
+    phases: dict[str, float | None] = Field(description="Share of the difference by phase.")
+
+
+class AssessmentOut(_Document):
+    swings: list[SwingOut] = Field(default_factory=list)
+    warnings: list[str] = Field(default_factory=list)
+    events: EventsOut
+    tempo: TempoOut
+    view: ViewOut
+    metrics: dict[str, MeasureOut]
+    pace: PaceOut
+    similarity: SimilarityOut | None = None
+    top_similarity: SimilarityOut | None = None
+
+
+class TrackingOut(_Document):
+    frames: int
+    fps: float
+    measured_share: float = Field(description="Share of joints measured; the rest were filled.")
+
+
+class TrialResultsOut(_Document):
+    tracking: TrackingOut | None = None
+    assessment: AssessmentOut | None = None
+    assessment_error: str | None = Field(
+        None, description="Why there is no assessment (a clip without a full swing, say)."
+    )
+    warnings: list[str] = Field(default_factory=list)
+    reference_names: dict[str, str] = Field(
+        default_factory=dict, description="The references compared with, by id."
+    )
+    plots: list[str] = Field(default_factory=list, description="Under /v1/trials/{id}/plots/.")
+    videos: list[str] = Field(default_factory=list, description="Under /v1/trials/{id}/videos/.")
+
+
 class TrialSummaryOut(BaseModel):
     """A trial in a list: its results are read one trial at a time."""
 
@@ -202,7 +317,7 @@ class TrialSummaryOut(BaseModel):
 
 
 class TrialOut(TrialSummaryOut):
-    results: dict[str, Any] | None
+    results: TrialResultsOut | None
 
 
 class TrialAccepted(Accepted):

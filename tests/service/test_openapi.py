@@ -84,3 +84,24 @@ def test_times_with_an_offset_are_compared_in_utc(client: TestClient, coach_head
     none = client.get("/v1/sessions", headers=coach_headers,
                       params={"until": earlier.isoformat()}).json()  # fmt: skip
     assert none == []
+
+
+def test_a_trials_results_are_typed_down_to_each_measure(client: TestClient):
+    schemas = client.get("/openapi.json").json()["components"]["schemas"]
+
+    def ref(schema: dict) -> str:
+        """The component a property refers to, through Optional's anyOf."""
+        options = schema.get("anyOf", [schema])
+        return next(o["$ref"].rsplit("/", 1)[1] for o in options if "$ref" in o)
+
+    trial = schemas["TrialOut"]["properties"]
+    assert ref(trial["results"]) == "TrialResultsOut"
+    assert ref(trial["status"]) == "TrialStatus"
+    results = schemas["TrialResultsOut"]["properties"]
+    assert ref(results["assessment"]) == "AssessmentOut"
+    assessment = schemas["AssessmentOut"]["properties"]
+    assert ref(assessment["metrics"]["additionalProperties"]) == "MeasureOut"
+    assert {"events", "tempo", "view", "pace", "similarity"} <= set(assessment)
+    measure = schemas["MeasureOut"]["properties"]
+    assert {"value", "unit", "confidence", "reason", "doubt", "label", "reference"} <= set(measure)
+    assert schemas["TempoOut"]["properties"]["ratio"]["description"]
