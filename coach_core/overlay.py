@@ -73,12 +73,12 @@ def side_by_side(
         if joints is not None:
             resized = draw_skeleton(resized, joints * scale)
         if captions is not None:
-            _caption(resized, captions[k])
+            caption(resized, captions[k])
         panels.append(resized)
     return np.hstack(panels)
 
 
-def _caption(image: Image, text: str) -> None:
+def caption(image: Image, text: str) -> None:
     """``text`` in white on a dark band at the top-left of ``image``, sized to its height."""
     size = max(image.shape[0] / 720, 0.4)
     thickness = max(round(2 * size), 1)

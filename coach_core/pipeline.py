@@ -200,6 +200,63 @@ def write_side_by_side(
     return write_video(out, pairs(), result.fps)
 
 
+#: The events a still is drawn at, in the order shown.
+STILL_EVENTS = ("address", "top", "impact")
+
+
+def write_stills(
+    video: str | os.PathLike[str],
+    result: TrackResult,
+    events: Mapping[str, float],
+    out: str | os.PathLike[str],
+    *,
+    reference_video: str | os.PathLike[str] | None = None,
+    reference_joints: FloatArray | None = None,
+    reference_events: Mapping[str, float] | None = None,
+    height: int = 360,
+) -> bool:
+    """One picture of the trial at address, top and impact (skeleton drawn, captioned), above
+    the reference at its own address, top and impact when those are given. Returns whether
+    it was written (False when the clip yields none of the event frames)."""
+    import cv2
+
+    from .overlay import caption, draw_skeleton
+    from .video import iter_frames
+
+    def row(
+        path: str | os.PathLike[str], marks: Mapping[str, float], joints: FloatArray | None,
+        who: str,
+    ) -> NDArray[np.uint8] | None:  # fmt: skip
+        wanted = {name: round(float(marks[name])) for name in STILL_EVENTS if name in marks}
+        if len(wanted) < len(STILL_EVENTS):
+            return None
+        needed = sorted(set(wanted.values()))
+        frames = dict(zip(needed, iter_frames(path, only=needed), strict=False))
+        panels = []
+        for name, frame in wanted.items():
+            image = frames.get(frame)
+            if image is None:
+                return None
+            if joints is not None and frame < joints.shape[0]:
+                image = draw_skeleton(image, joints[frame])
+            scale = height / image.shape[0]
+            image = cv2.resize(image, (max(round(image.shape[1] * scale), 1), height),
+                               interpolation=cv2.INTER_AREA)  # fmt: skip
+            caption(image, f"{who}: {name}")
+            panels.append(image)
+        return np.hstack(panels)
+
+    rows = [row(video, events, result.joints, "trial")]
+    if reference_video is not None and reference_events:
+        rows.append(row(reference_video, reference_events, reference_joints, "reference"))
+    drawn = [r for r in rows if r is not None]
+    if not drawn or rows[0] is None:
+        return False
+    width = max(r.shape[1] for r in drawn)
+    padded = [np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0))) for r in drawn]
+    return bool(cv2.imwrite(str(out), np.vstack(padded)))
+
+
 def write_videos(
     video: str | os.PathLike[str],
     result: TrackResult,

@@ -25,11 +25,11 @@ from typing import Any, TypeVar
 import cv2
 import numpy as np
 
-from coach_core.assess import similarity_features
+from coach_core.assess import Motion, similarity_features
 from coach_core.documents import read_motion
 from coach_core.errors import CoachError
 from coach_core.events import SwingEvents, detect_golf_events
-from coach_core.pipeline import assess_trial, track_trial, write_videos
+from coach_core.pipeline import assess_trial, track_trial, write_stills, write_videos
 from coach_core.reference import build_reference_video, load_reference, save_reference
 from coach_core.similarity import vector_dissimilarities
 from coach_core.video import iter_frames
@@ -274,19 +274,34 @@ def _analyse(database, storage, settings, trial_id, progress):
         trial.status = TrialStatus.DONE
         trial.error = None
         session_id, coach_id = trial.session_id, trial.coach_id
+    pictures = [path.stem for path in assessed.plots]
     try:
+        primary_motion = references.get(primary)
         videos = write_videos(
             storage.path(video), result, storage.path(video.rsplit("/", 1)[0]),
             reference_video=storage.path(reference_video), assessment=assessed.assessment,
-            reference_joints=references[primary].joints if primary in references else None,
+            reference_joints=None if primary_motion is None else primary_motion.joints,
         )  # fmt: skip
+        if assessed.assessment is not None and write_stills(
+            storage.path(video), result, assessed.assessment.events.frames,
+            storage.path(f"{video.rsplit('/', 1)[0]}/stills.png"),
+            reference_video=storage.path(reference_video),
+            reference_joints=None if primary_motion is None else primary_motion.joints,
+            reference_events=_marks(primary_motion),
+        ):  # fmt: skip
+            pictures.append("stills")
         extra: list[str] = []
     except Exception as error:  # the results stand; the videos are a view of them
         log.error("trial %s: videos not written", trial_id, exc_info=True)
         videos, extra = [], [f"the videos could not be drawn ({type(error).__name__})"]
     with database.session_scope() as session:
         trial = _present(repo.trial(session, trial_id), "trial", trial_id)
-        trial.results = {**results, "videos": videos, "warnings": warnings + extra}
+        trial.results = {
+            **results,
+            "videos": videos,
+            "plots": pictures,
+            "warnings": warnings + extra,
+        }
     if session_id is not None:
         _write_session_report(database, storage, settings, coach_id, session_id)
 
@@ -330,6 +345,18 @@ def _nearest_references(
         if candidate not in chosen:
             chosen.append(candidate)
     return chosen
+
+
+def _marks(reference: Motion | None) -> dict[str, float] | None:
+    """A reference's events: the coach's marks, else found on its tracked joints."""
+    if reference is None:
+        return None
+    if reference.events:
+        return dict(reference.events)
+    try:
+        return dict(detect_golf_events(reference.joints, reference.fps).frames)
+    except CoachError:
+        return None
 
 
 def _features(

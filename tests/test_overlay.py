@@ -27,3 +27,38 @@ def test_side_by_side_scales_both_draws_both_skeletons_and_captions_them():
     assert rows.max() < trial.shape[0] // 8
     assert changed[:, :width].any() and changed[:, width : width + width // 2].any()
     assert not changed[:, width // 2 : width].any()
+
+
+def test_stills_show_the_trial_above_the_reference_at_each_event(tmp_path):
+    import cv2
+
+    from coach_core.events import detect_golf_events
+    from coach_core.pipeline import write_stills
+    from coach_core.synthetic import write_clip
+    from coach_core.tracking import TrackResult
+
+    trial = write_clip(tmp_path / "trial.mp4", motion="golf", seed=3)
+    reference = write_clip(tmp_path / "reference.mp4", motion="golf", seed=4)
+    n = trial.joints.shape[0]
+    result = TrackResult(
+        joints=trial.joints, confidence=np.ones((n, 15)), undecidable=np.zeros((n, 15), bool),
+        keyframe=np.zeros(n, np.intp), keyframe_distance=np.zeros(n), quality=np.ones(n),
+        fps=trial.fps, size=trial.size,
+    )  # fmt: skip
+    events = detect_golf_events(trial.joints, trial.fps).frames
+    marks = detect_golf_events(reference.joints, reference.fps).frames
+    out = tmp_path / "stills.png"
+    assert write_stills(
+        tmp_path / "trial.mp4", result, events, out, reference_video=tmp_path / "reference.mp4",
+        reference_joints=reference.joints, reference_events=marks, height=200,
+    )  # fmt: skip
+    picture = cv2.imread(str(out))
+    width = round(trial.size[0] * 200 / trial.size[1])
+    assert picture.shape == (400, 3 * width, 3)  # two rows of three
+    # Each still is the event's frame: the trial's top differs from its address.
+    address, top = picture[:200, :width], picture[:200, width : 2 * width]
+    assert np.abs(address.astype(int) - top.astype(int)).mean() > 2
+    # Without the reference's events, the trial alone; with no events, nothing.
+    assert write_stills(tmp_path / "trial.mp4", result, events, out, height=200)
+    assert cv2.imread(str(out)).shape[0] == 200
+    assert not write_stills(tmp_path / "trial.mp4", result, {"top": 10.0}, out)

@@ -181,6 +181,13 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
                 "medium",
                 "low",
             )
+            # Stills of trial and reference at address, top and impact, drawn in.
+            assert "stills" in measured["results"]["plots"]
+            stills = page.locator('img[alt="stills"]')
+            stills.scroll_into_view_if_needed()
+            page.wait_for_function("i => i.complete && i.naturalWidth > 0",
+                                   arg=stills.element_handle(), timeout=30_000)  # fmt: skip
+            assert stills.evaluate("i => i.naturalHeight > i.naturalWidth / 4")  # two rows
             arm = page.locator('tr[data-metric="lead_arm_angle"] td[data-field="value"]')
             assert arm.inner_text().endswith("°") and "." not in arm.inner_text()
             page.screenshot(path=str(ARTIFACTS / "trial_page.png"), full_page=True)
