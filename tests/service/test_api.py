@@ -101,7 +101,8 @@ def test_reference_and_trial_workflow_end_to_end(
     assert results["assessment"]["similarity"]["ranking"][0]["reference"] == reference["id"]
     joints = client.get(f"/v1/trials/{trial['id']}/joints", headers=coach_headers).json()
     assert np.asarray(joints["joints"]).shape == clips["trial"].joints.shape
-    assert sorted(results["plots"]) == ["hand_height", "pace"]
+    # The plots, and the stills of trial and reference at address, top and impact.
+    assert sorted(results["plots"]) == ["hand_height", "pace", "stills"]
     for name in results["plots"]:
         image = client.get(f"/v1/trials/{trial['id']}/plots/{name}.png", headers=coach_headers)
         assert image.status_code == 200 and image.content[:4] == b"\x89PNG"

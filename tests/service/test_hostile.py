@@ -53,10 +53,13 @@ def test_a_name_that_looks_like_tex_is_drawn_as_typed(client: TestClient, coach_
     accepted = upload_trial(client, coach_headers, clips, athlete, reference.json()["id"], practice)
     trial = client.get(f"/v1/trials/{accepted.json()['trial']['id']}", headers=coach_headers).json()
     assert trial["status"] == "done", trial["error"]
-    assert set(trial["results"]["plots"]) == {"hand_height", "pace"}
+    # Its plots' legends name the reference as typed.
+    assert set(trial["results"]["plots"]) == {"hand_height", "pace", "stills"}
     report = client.get(f"/v1/sessions/{practice}/report.html", headers=coach_headers)
     assert report.status_code == 200
     assert report.text.count("data:image/png;base64,") >= 1  # its legend names the reference
+    pdf = client.get(f"/v1/sessions/{practice}/report.pdf", headers=coach_headers)
+    assert pdf.status_code == 200 and pdf.content.startswith(b"%PDF")
 
 
 def test_comparisons_are_bounded_and_without_repeats(client: TestClient, coach_headers):
