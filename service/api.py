@@ -366,10 +366,13 @@ def session_report(
     session_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
 ) -> Any:
     """The session's report as JSON: per trial events, tempo and metrics; consistency; the
-    trials most and least like the reference; the MDS map of backswing tops."""
-    return reports.public(
-        reports.session_report(session, request.app.state.storage, coach, session_id)
-    )
+    trials most and least like the reference; the MDS map of backswing tops. The one the
+    worker wrote once the session's last trial was analysed, while it is current."""
+    storage = request.app.state.storage
+    written = reports.stored_report(session, storage, coach, session_id, "report.json")
+    if written is not None:
+        return FileResponse(written, media_type="application/json")
+    return reports.public(reports.session_report(session, storage, coach, session_id))
 
 
 @router.get("/sessions/{session_id}/report.html", tags=["sessions"], response_class=HTMLResponse)
@@ -393,13 +396,15 @@ def session_report_pdf(
     session_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
 ) -> Response:
     """The same report as a PDF to print or send (A4: the trials' table, consistency and
-    likeness to the reference, then the pace curves and the map of backswing tops)."""
-    report = reports.session_report(session, request.app.state.storage, coach, session_id)
-    name = f"session-{session_id}.pdf"
-    return Response(
-        reports.render_pdf(report), media_type="application/pdf",
-        headers={"Content-Disposition": f'inline; filename="{name}"'},
-    )  # fmt: skip
+    likeness to the reference, then the pace curves and the map of backswing tops). The one
+    the worker wrote, while it is current."""
+    storage = request.app.state.storage
+    disposition = {"Content-Disposition": f'inline; filename="session-{session_id}.pdf"'}
+    written = reports.stored_report(session, storage, coach, session_id, "report.pdf")
+    if written is not None:
+        return FileResponse(written, media_type="application/pdf", headers=disposition)
+    report = reports.session_report(session, storage, coach, session_id)
+    return Response(reports.render_pdf(report), media_type="application/pdf", headers=disposition)
 
 
 @router.post("/references", status_code=202, response_model=ReferenceAccepted, tags=["references"])

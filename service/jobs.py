@@ -41,7 +41,7 @@ from .orphans import sweep_orphans
 from .services import FeatureIndex, write_thumbnail
 from .settings import Settings
 from .states import JobKind, JobState, ReferenceStatus, TrialStatus
-from .storage import LocalStorage
+from .storage import LocalStorage, owned_folder
 
 log = logging.getLogger("virtual_coach.jobs")
 
@@ -303,7 +303,7 @@ def _analyse(database, storage, settings, trial_id, progress):
             "warnings": warnings + extra,
         }
     if session_id is not None:
-        _write_session_report(database, storage, settings, coach_id, session_id)
+        _write_session_report(database, storage, coach_id, session_id)
 
 
 #: The job kinds and what runs them.
@@ -377,13 +377,12 @@ def _features(
 
 
 def _write_session_report(
-    database: Database, storage: LocalStorage, settings: Settings, coach_id: uuid.UUID,
-    session_id: uuid.UUID,
-) -> None:  # fmt: skip
+    database: Database, storage: LocalStorage, coach_id: uuid.UUID, session_id: uuid.UUID
+) -> None:
     """Once a session's last pending trial is analysed, its report is written to storage
-    (sessions/<id>/report.json and report.html) for whoever reads it next."""
+    (sessions/<id>/report.json and report.pdf), which the API serves while it is current."""
     from .models import Coach
-    from .reports import public, render_html, session_report
+    from .reports import public, render_pdf, session_report
 
     with database.session_scope() as session:
         trials = repo.session_trials(session, coach_id, session_id)
@@ -394,10 +393,10 @@ def _write_session_report(
             report = session_report(session, storage, coach, session_id)
         except Exception:  # a report is a convenience; the trial's own results stand
             return
-    folder = f"coaches/{coach_id}/sessions/{session_id}"
+    folder = owned_folder(coach_id, "sessions", session_id)
+    # The PDF first: a report.json beside it says both are written.
+    storage.write_stream(f"{folder}/report.pdf", [render_pdf(report)])
     storage.write_stream(f"{folder}/report.json", [json.dumps(public(report)).encode()])
-    trial_url = settings.public_url.rstrip("/") + "/pages/trials/{trial_id}"
-    storage.write_stream(f"{folder}/report.html", [render_html(report, trial_url).encode()])
 
 
 class Dispatcher:

@@ -1,4 +1,4 @@
-"""Per-session reports: the same figures as JSON and as a self-contained HTML page.
+"""Per-session reports: the same figures as JSON, as a self-contained HTML page and as PDF.
 
 No FastAPI here; the API renders what these functions return.
 """
@@ -8,7 +8,9 @@ from __future__ import annotations
 import base64
 import html
 import io
+import json
 import uuid
+from pathlib import Path
 from string import Template
 from typing import Any
 
@@ -28,7 +30,7 @@ from .errors import Conflict
 from .models import Athlete, Coach, PracticeSession
 from .services import get_owned, load_joints
 from .states import TrialStatus
-from .storage import LocalStorage
+from .storage import LocalStorage, owned_folder
 
 COLUMNS = (
     ("backswing_s", "backswing (s)", 2),
@@ -172,6 +174,32 @@ def session_report(
     }
 
 
+def stored_report(
+    session: Session, storage: LocalStorage, coach: Coach, session_id: uuid.UUID, name: str
+) -> Path | None:
+    """The report file ``name`` (report.json or report.pdf) the worker wrote once the
+    session's last trial was analysed, while it is current: no trial of the session pending,
+    and the same trials analysed as it holds. None otherwise (a trial added, reanalysed or
+    removed since): the report is then computed afresh."""
+    get_owned(session, PracticeSession, coach, session_id, "session")
+    trials = list(repo.session_trials(session, coach.id, session_id))
+    if any(t.status in (TrialStatus.QUEUED, TrialStatus.PROCESSING) for t in trials):
+        return None
+    folder = owned_folder(coach.id, "sessions", session_id)
+    summary, wanted = storage.path(f"{folder}/report.json"), storage.path(f"{folder}/{name}")
+    if not (summary.is_file() and wanted.is_file()):
+        return None
+    try:
+        held = {row["trial_id"] for row in json.loads(summary.read_text())["trials"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    analysed = {
+        str(t.id) for t in trials
+        if t.status == TrialStatus.DONE and t.joints_key and (t.results or {}).get("assessment")
+    }  # fmt: skip
+    return wanted if held == analysed else None
+
+
 def public(report: dict[str, Any]) -> dict[str, Any]:
     """The JSON document (without the plotting data)."""
     return {k: v for k, v in report.items() if not k.startswith("_")}
@@ -305,8 +333,8 @@ def _two_lines(label: str) -> str:
 
 
 def _count(report: dict[str, Any]) -> str:
-    pending = len(report["pending"])
-    return f"{len(report['trials'])} analysed trials" + (
+    pending, done = len(report["pending"]), len(report["trials"])
+    return f"{done} analysed trial{'' if done == 1 else 's'}" + (
         f", {pending} still processing" if pending else ""
     )
 

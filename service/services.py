@@ -37,7 +37,7 @@ from .errors import BadVideo, Conflict, Forbidden, Invalid, NotFound, TooLarge, 
 from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial, now
 from .settings import Settings
 from .states import JobKind, JobState, ReferenceStatus, TrialStatus
-from .storage import LocalStorage, StorageError
+from .storage import LocalStorage, StorageError, owned_folder
 
 VIDEO_TYPES = ("video/", "application/octet-stream")
 IMAGE_TYPES = ("image/png", "image/jpeg", "application/octet-stream")
@@ -622,7 +622,7 @@ def retry_job(session: Session, coach: Coach, job_id: uuid.UUID) -> Job:
 
 
 def _folder(coach_id: uuid.UUID, kind: str, row_id: uuid.UUID) -> str:
-    return f"coaches/{coach_id}/{kind}/{row_id}"
+    return owned_folder(coach_id, kind, row_id)
 
 
 def delete_trial(session: Session, coach: Coach, trial_id: uuid.UUID) -> list[str]:

@@ -60,3 +60,9 @@ class LocalStorage:
 
     def files(self) -> list[str]:
         return sorted(str(p.relative_to(self.root)) for p in self.root.rglob("*") if p.is_file())
+
+
+def owned_folder(coach_id: object, kind: str, row_id: object) -> str:
+    """The storage key of a coach's row's folder: ``coaches/<coach>/<kind>/<id>`` (kind:
+    trials, references or sessions)."""
+    return f"coaches/{coach_id}/{kind}/{row_id}"

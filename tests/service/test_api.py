@@ -340,6 +340,13 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
     import json as json_module
 
     assert json_module.loads(stored[0].read_text())["trials"] == body["trials"]
+    # That stored report is what is served while it is current.
+    marked = json_module.loads(stored[0].read_text())
+    marked["session"]["name"] = "as written by the worker"
+    stored[0].write_text(json_module.dumps(marked))
+    served = client.get(f"/v1/sessions/{session_id}/report", headers=coach_headers).json()
+    assert served["session"]["name"] == "as written by the worker"
+    assert (stored[0].parent / "report.pdf").read_bytes().startswith(b"%PDF")
     page = client.get(f"/v1/sessions/{session_id}/report.html", headers=coach_headers)
     assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
     text = page.text
@@ -368,6 +375,15 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
         picture.save(artifacts / f"session_report_page_{k + 1}.png")
         ink = np.asarray(picture) < 128
         assert 0.005 < ink.mean() < 0.5, k
+    # A trial removed since: the stored report no longer holds, and is computed afresh.
+    gone = body["trials"][0]["trial_id"]
+    assert client.delete(f"/v1/trials/{gone}", headers=coach_headers).status_code == 204
+    fresh = client.get(f"/v1/sessions/{session_id}/report", headers=coach_headers).json()
+    assert fresh["session"]["name"] == "range"
+    assert [t["trial_id"] for t in fresh["trials"]] == [body["trials"][1]["trial_id"]]
+    again = client.get(f"/v1/sessions/{session_id}/report.pdf", headers=coach_headers)
+    words = pypdfium2.PdfDocument(again.content)[0].get_textpage().get_text_range()
+    assert "1 analysed trial" in words and "1 analysed trials" not in words
 
 
 @pytest.mark.slow
