@@ -7,6 +7,7 @@ and an in-process worker pool. Production sets ``COACH_DATABASE_URL`` (PostgreSQ
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 from pathlib import Path
 from typing import Literal
@@ -15,13 +16,19 @@ from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
+def default_worker_processes() -> int:
+    """The embedded pool's processes: one a core, but one core left to the API, at most 4 (a
+    trial's own decoding and silhouettes take a second thread)."""
+    return max(1, min(4, (os.cpu_count() or 1) - 1))
+
+
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="COACH_", extra="ignore")
 
     database_url: str = "sqlite:///./coach-data/coach.db"
     storage_dir: Path = Path("./coach-data/storage")
     worker: Literal["inprocess", "celery"] = "inprocess"
-    worker_processes: int = Field(1, ge=1, le=64)
+    worker_processes: int = Field(default_factory=default_worker_processes, ge=1, le=64)
     broker_url: str = "redis://127.0.0.1:6379/0"
     queue: str = "virtual-coach"
     #: Seconds before the broker hands an unacknowledged job (its worker died) to another.

@@ -38,3 +38,18 @@ def test_the_server_says_why_it_will_not_start(tmp_path):
     assert "lets anyone who reaches it register a coach" in done.stderr
     assert "Traceback" not in done.stderr
     assert not (tmp_path / "coach.db").exists()  # refused before touching anything
+
+
+def test_the_embedded_pool_follows_the_cores(monkeypatch):
+    from service import settings as module
+
+    for cores, expected in ((1, 1), (2, 1), (3, 2), (8, 4), (64, 4)):
+        monkeypatch.setattr(module.os, "cpu_count", lambda c=cores: c)
+        assert module.default_worker_processes() == expected, cores
+    monkeypatch.setattr(module.os, "cpu_count", lambda: None)
+    assert module.default_worker_processes() == 1
+    monkeypatch.delenv("COACH_WORKER_PROCESSES", raising=False)
+    monkeypatch.setattr(module.os, "cpu_count", lambda: 8)
+    assert module.Settings().worker_processes == 4
+    monkeypatch.setenv("COACH_WORKER_PROCESSES", "2")
+    assert module.Settings().worker_processes == 2
