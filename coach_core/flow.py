@@ -89,33 +89,59 @@ class FlowClip:
         error : ndarray of shape (n,)
             The round trip's miss, flow pixels (infinite where lost).
         """
+        return self.carry_many(points, start, [end], max_error=max_error)[end]
+
+    def carry_many(
+        self, points: FloatArray, start: int, ends: list[int], *, max_error: float = 1.0
+    ) -> dict[int, tuple[FloatArray, FloatArray]]:
+        """:meth:`carry` to each of ``ends`` at once: the same results, with the way out
+        followed once per direction (each point's flow is its own, so stopping at a nearer
+        end changes nothing), and only the ways back apart."""
         given = np.asarray(points, dtype=np.float64)
         n = given.shape[0]
-        positions = np.full((n, 2), np.nan)
-        error = np.full(n, np.inf)
         seen = np.isfinite(given).all(axis=1)
-        if not (0 <= start < len(self) and 0 <= end < len(self)) or not seen.any():
-            return positions, error
-        origin = (given[seen] * self.scale).astype(np.float32)
-        there, ok = self._follow(origin, start, end)
-        back, ok_back = self._follow(there, end, start)
-        miss = np.linalg.norm(back - origin, axis=1).astype(np.float64)
-        good = ok & ok_back & (miss <= max_error)
         rows = np.flatnonzero(seen)
-        error[rows[ok & ok_back]] = miss[ok & ok_back]
-        positions[rows[good]] = there[good] / self.scale
-        return positions, error
+        inside = [e for e in ends if 0 <= e < len(self)]
+        out = {e: (np.full((n, 2), np.nan), np.full(n, np.inf)) for e in ends}
+        if not (0 <= start < len(self)) or not seen.any() or not inside:
+            return out
+        origin = (given[seen] * self.scale).astype(np.float32)
+        for side in ([e for e in inside if e >= start], [e for e in inside if e < start]):
+            if not side:
+                continue
+            for end, (there, ok) in self._follow_to(origin, start, side).items():
+                back, ok_back = self._follow(there, end, start)
+                miss = np.linalg.norm(back - origin, axis=1).astype(np.float64)
+                good = ok & ok_back & (miss <= max_error)
+                positions, error = out[end]
+                error[rows[ok & ok_back]] = miss[ok & ok_back]
+                positions[rows[good]] = there[good] / self.scale
+        return out
 
     def _follow(
         self, points: NDArray[np.float32], start: int, end: int
     ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
-        step = 1 if end >= start else -1
+        return self._follow_to(points, start, [end])[end]
+
+    def _follow_to(
+        self, points: NDArray[np.float32], start: int, ends: list[int]
+    ) -> dict[int, tuple[NDArray[np.float32], NDArray[np.bool_]]]:
+        """Where ``points`` at ``start`` are at each of ``ends`` (all on one side of it), and
+        whether each was followed all the way."""
+        step = 1 if max(ends) >= start else -1
+        last = max(ends) if step == 1 else min(ends)
         current = points.reshape(-1, 1, 2)
         ok = np.ones(points.shape[0], dtype=bool)
-        for k in range(start, end, step):
+        found = {}
+        wanted = set(ends)
+        if start in wanted:
+            found[start] = (current.reshape(-1, 2).copy(), ok.copy())
+        for k in range(start, last, step):
             current, status, _ = cv2.calcOpticalFlowPyrLK(
                 np.asarray(self.frames[k]), np.asarray(self.frames[k + step]), current, None,
                 winSize=_WINDOW, maxLevel=_LEVELS, criteria=_CRITERIA,
             )  # fmt: skip
             ok &= status.ravel() == 1
-        return current.reshape(-1, 2), ok
+            if k + step in wanted:
+                found[k + step] = (current.reshape(-1, 2).copy(), ok.copy())
+        return found

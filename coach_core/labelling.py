@@ -118,10 +118,21 @@ def propose_labels(
     # shortlist misses it (a top that the address outscores, arms up against arms down).
     own = sorted((frame, i) for i, (origin, frame, _) in enumerate(sources) if origin == "this")
     times = np.asarray([frame for frame, _ in own], dtype=np.intp)
+    wanted = [
+        int(k) for k in reference.keyframes.indices
+        if int(k) not in reference.labels and int(k) in reference.descriptors
+    ]  # fmt: skip
+    nearest = {f: min((s for s, _ in own), key=lambda s: (abs(s - f), s)) for f in wanted if own}
+    # Points carried from each labelled key frame to those it is the nearest to, all at once.
+    flows: dict[int, tuple[FloatArray, FloatArray]] = {}
+    if reference.flow is not None:
+        for source in sorted(set(nearest.values())):
+            ends = [f for f in wanted if nearest[f] == source]
+            flows.update(reference.flow.carry_many(
+                reference.labels[source], source, ends, max_error=flow_error
+            ))  # fmt: skip
     out: dict[int, Proposal] = {}
-    for frame in (int(k) for k in reference.keyframes.indices):
-        if frame in reference.labels or frame not in reference.descriptors:
-            continue
+    for frame in wanted:
         at = int(np.searchsorted(times, frame))
         neighbours = [own[j][1] for j in (at - 1, at) if 0 <= j < len(own)]
         track = tracker.track(reference.descriptors[frame], also=neighbours)
@@ -133,11 +144,8 @@ def propose_labels(
             joints = track.joints / reference.scale
             confidence = np.asarray(track.confidence, dtype=np.float64)
         carried = np.zeros(N_JOINTS, dtype=bool)
-        if reference.flow is not None and own:
-            nearest = min((f for f, _ in own), key=lambda f: (abs(f - frame), f))
-            points, miss = reference.flow.carry(
-                reference.labels[nearest], nearest, frame, max_error=flow_error
-            )
+        if frame in flows:
+            points, miss = flows[frame]
             carried = np.asarray(np.isfinite(points).all(axis=1), dtype=bool)
             joints = joints.copy()
             joints[carried] = points[carried]

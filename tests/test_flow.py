@@ -60,6 +60,24 @@ def test_a_point_that_cannot_be_followed_is_dropped_not_guessed():
     assert np.isnan(clip.carry(points, 0, 9)[0]).all()
 
 
+def test_carrying_to_many_frames_at_once_is_carrying_to_each_alone():
+    frames = _panning(14, (1.2, 0.4))
+    for k in range(9, 14):  # the left half changes late: some points are lost on the way
+        other = _texture(360, 480, seed=k + 20).astype(np.uint8)
+        frames[k][:, :240] = cv2.cvtColor(other, cv2.COLOR_GRAY2BGR)[:, :240]
+    clip = FlowClip.of(frames, len(frames), full_width=480)
+    points = np.array([[100.0, 180.0], [360.0, 100.0], [300.0, 250.0], [np.nan, np.nan]])
+    ends = [0, 2, 5, 11, 13, 6, 20]
+    together = clip.carry_many(points, 6, ends)
+    assert set(together) == set(ends)
+    for end in ends:
+        alone = clip.carry_many(points, 6, [end])[end]
+        np.testing.assert_array_equal(together[end][0], alone[0])
+        np.testing.assert_array_equal(together[end][1], alone[1])
+    assert np.isnan(together[13][0][0]).all() and np.isfinite(together[13][0][1]).all()
+    assert np.isnan(together[20][0]).all()  # outside the clip
+
+
 def test_a_long_clip_gets_smaller_frames_within_the_pixel_bound():
     frame = np.zeros((360, 640, 3), np.uint8)
     n = 2 * MAX_PIXELS // (SIDE * SIDE * 9 // 16)  # twice what fits at the full flow side
