@@ -11,6 +11,9 @@ a proposed point that lies within 0.1 torso lengths of the truth and places it o
 the truth has hidden costs a click unless the proposal hides it too. Each confirmed frame
 re-propagates to the rest. Counted: the points placed or moved.
 
+``--compare-flow`` plays the coach a second time on each reference with its labels propagated
+by silhouette matching alone (no optical flow), and prints both with their ratio.
+
 Truth is the renderer's joints on synthetic swings, and MediaPipe's landmarks (visibility 0.3 and
 up; cached by ``bench/real_clips.py``) on the sample clip and on ``../shared/data/real/``.
 
@@ -143,7 +146,9 @@ def track_pck(reference: Reference, trials: list[tuple[Any, list[np.ndarray]]]) 
     return out
 
 
-def synthetic(budgets: list[int], budget: int | None) -> list[int]:
+def synthetic(
+    budgets: list[int], budget: int | None, compare_flow: bool, without: list[int]
+) -> list[int]:
     clicks = []
     trials = []
     for _, tempo, seed in TRIALS:
@@ -164,10 +169,15 @@ def synthetic(budgets: list[int], budget: int | None) -> list[int]:
         )
         coached, session = play_coach(reference, clip.joints)
         clicks.append(session.clicks)
+        if compare_flow:
+            _, plain = play_coach(dataclasses.replace(reference, flow=None), clip.joints)
+            without.append(plain.clicks)
         exact = dataclasses.replace(
             reference, labels={int(k): clip.joints[int(k)] for k in reference.keyframes.indices}
         )
         ours, theirs = track_pck(coached, trials), track_pck(exact, trials)
+        if compare_flow:
+            print(f"{name:<20} without flow: {without[-1]} clicks")
         print(
             f"{name:<20} {session.frames:>4} {session.clicks:>7} {session.points:>5}   "
             f"{' '.join(f'{v:5.1f}' for v in ours)} | {' '.join(f'{v:5.1f}' for v in theirs)}"
@@ -189,7 +199,9 @@ def synthetic(budgets: list[int], budget: int | None) -> list[int]:
     return clicks
 
 
-def real(clips: list[Path], out_root: Path, budget: int | None) -> list[int]:
+def real(
+    clips: list[Path], out_root: Path, budget: int | None, compare_flow: bool, without: list[int]
+) -> list[int]:
     print("\n== real clips (truth: MediaPipe's landmarks, visibility >= 0.3) ==")
     print(f"{'clip':<34} {'key':>4} {'clicks':>7} {'of':>5} {'propose':>8} {'per 10 s':>9}")
     clicks = []
@@ -207,9 +219,14 @@ def real(clips: list[Path], out_root: Path, budget: int | None) -> list[int]:
         padded[:n] = truth[:n]
         _, session = play_coach(reference, padded)
         clicks.append(session.clicks)
+        alone = ""
+        if compare_flow:
+            _, plain = play_coach(dataclasses.replace(reference, flow=None), padded)
+            without.append(plain.clicks)
+            alone = f"   without flow {plain.clicks} ({session.clicks / plain.clicks:.2f}x)"
         print(
             f"{video.name:<34} {session.frames:>4} {session.clicks:>7} {session.points:>5} "
-            f"{seconds:7.1f}s {10 * seconds / duration:8.1f}s",
+            f"{seconds:7.1f}s {10 * seconds / duration:8.1f}s{alone}",
             flush=True,
         )
     return clicks
@@ -264,6 +281,10 @@ def main() -> None:
     parser.add_argument(
         "--real-curve", action="store_true", help="accuracy per budget on the real clips only"
     )
+    parser.add_argument(
+        "--compare-flow", action="store_true",
+        help="also play the coach with labels propagated without optical flow, side by side",
+    )  # fmt: skip
     parser.add_argument("--out", default=str(HERE / "out" / "real"))
     args = parser.parse_args()
     data = Path(args.data)
@@ -276,13 +297,21 @@ def main() -> None:
     if args.real_curve:
         real_curve(videos, Path(args.out), args.budgets)
         return
-    clicks = synthetic(args.budgets, args.budget)
+    without: list[int] = []
+    clicks = synthetic(args.budgets, args.budget, args.compare_flow, without)
     if not args.no_real:
-        clicks += real(videos, Path(args.out), args.budget)
+        clicks += real(videos, Path(args.out), args.budget, args.compare_flow, without)
     print(
         f"\nclicks to a ready reference: median {statistics.median(clicks):.0f} over "
         f"{len(clicks)} references (target at most 60), worst {max(clicks)}"
     )
+    if without:
+        ratios = [c / w for c, w in zip(clicks, without, strict=True)]
+        print(
+            f"without optical flow, same references, same run: median "
+            f"{statistics.median(without):.0f}, worst {max(without)}; with flow / without: "
+            f"median {statistics.median(ratios):.2f}x"
+        )
 
 
 if __name__ == "__main__":

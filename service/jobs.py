@@ -40,7 +40,7 @@ from .models import now
 from .orphans import sweep_orphans
 from .services import FeatureIndex, write_thumbnail
 from .settings import Settings
-from .states import JobKind, JobState, ReferenceStatus, TrialStatus
+from .states import PENDING, JobKind, JobState, ReferenceStatus, TrialStatus
 from .storage import LocalStorage, owned_folder
 
 log = logging.getLogger("virtual_coach.jobs")
@@ -386,7 +386,7 @@ def _write_session_report(
 
     with database.session_scope() as session:
         trials = repo.session_trials(session, coach_id, session_id)
-        if any(t.status in (TrialStatus.QUEUED, TrialStatus.PROCESSING) for t in trials):
+        if any(t.status in PENDING for t in trials):
             return
         coach = _present(session.get(Coach, coach_id), "coach", coach_id)
         try:

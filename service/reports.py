@@ -29,7 +29,7 @@ from . import repository as repo
 from .errors import Conflict
 from .models import Athlete, Coach, PracticeSession
 from .services import get_owned, load_joints
-from .states import TrialStatus
+from .states import PENDING, TrialStatus
 from .storage import LocalStorage, owned_folder
 
 COLUMNS = (
@@ -119,10 +119,7 @@ def session_report(
     practice = get_owned(session, PracticeSession, coach, session_id, "session")
     athlete = get_owned(session, Athlete, coach, practice.athlete_id, "athlete")
     trials = list(repo.session_trials(session, coach.id, session_id))
-    done = [
-        t for t in trials
-        if t.status == TrialStatus.DONE and t.joints_key and (t.results or {}).get("assessment")
-    ]  # fmt: skip
+    done = analysed(trials)
     if not done:
         raise Conflict(f"session {session_id} has no analysed trial yet", field="session_id")
     rows = [_trial_row(t) for t in done]
@@ -174,6 +171,14 @@ def session_report(
     }
 
 
+def analysed(trials: list[Any]) -> list[Any]:
+    """The trials a report is made of: analysed, with their joints and an assessment."""
+    return [
+        t for t in trials
+        if t.status == TrialStatus.DONE and t.joints_key and (t.results or {}).get("assessment")
+    ]  # fmt: skip
+
+
 def stored_report(
     session: Session, storage: LocalStorage, coach: Coach, session_id: uuid.UUID, name: str
 ) -> Path | None:
@@ -183,7 +188,7 @@ def stored_report(
     removed since): the report is then computed afresh."""
     get_owned(session, PracticeSession, coach, session_id, "session")
     trials = list(repo.session_trials(session, coach.id, session_id))
-    if any(t.status in (TrialStatus.QUEUED, TrialStatus.PROCESSING) for t in trials):
+    if any(t.status in PENDING for t in trials):
         return None
     folder = owned_folder(coach.id, "sessions", session_id)
     summary, wanted = storage.path(f"{folder}/report.json"), storage.path(f"{folder}/{name}")
@@ -193,11 +198,7 @@ def stored_report(
         held = {row["trial_id"] for row in json.loads(summary.read_text())["trials"]}
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    analysed = {
-        str(t.id) for t in trials
-        if t.status == TrialStatus.DONE and t.joints_key and (t.results or {}).get("assessment")
-    }  # fmt: skip
-    return wanted if held == analysed else None
+    return wanted if held == {str(t.id) for t in analysed(trials)} else None
 
 
 def public(report: dict[str, Any]) -> dict[str, Any]:

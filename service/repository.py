@@ -11,7 +11,7 @@ from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial, now
-from .states import JobState, ReferenceStatus, TrialStatus
+from .states import UNFINISHED, JobState, ReferenceStatus, TrialStatus
 
 
 def add(session: Session, row: Any) -> Any:
@@ -87,9 +87,7 @@ def trial_by_idempotency_key(session: Session, coach_id: uuid.UUID, key: str) ->
 
 def active_job(session: Session, target_id: uuid.UUID) -> Job | None:
     """A queued or running job on ``target_id``, if any."""
-    statement = select(Job).where(
-        Job.target_id == target_id, Job.state.in_((JobState.QUEUED, JobState.RUNNING))
-    )
+    statement = select(Job).where(Job.target_id == target_id, Job.state.in_(UNFINISHED))
     return session.scalars(statement.limit(1)).first()
 
 
@@ -216,9 +214,7 @@ def set_progress(session: Session, job_id: uuid.UUID, done: int, total: int) -> 
 
 
 def unfinished_jobs(session: Session) -> Sequence[Job]:
-    return session.scalars(
-        select(Job).where(Job.state.in_((JobState.QUEUED, JobState.RUNNING)))
-    ).all()
+    return session.scalars(select(Job).where(Job.state.in_(UNFINISHED))).all()
 
 
 def mark_dispatched(session: Session, job_id: uuid.UUID, when: datetime | None) -> None:

@@ -36,7 +36,7 @@ from . import repository as repo
 from .errors import BadVideo, Conflict, Forbidden, Invalid, NotFound, TooLarge, UnsupportedMedia
 from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial, now
 from .settings import Settings
-from .states import JobKind, JobState, ReferenceStatus, TrialStatus
+from .states import PENDING, JobKind, JobState, ReferenceStatus, TrialStatus
 from .storage import LocalStorage, StorageError, owned_folder
 
 VIDEO_TYPES = ("video/", "application/octet-stream")
@@ -581,9 +581,7 @@ def reanalyse(session: Session, coach: Coach, trial_id: uuid.UUID, reference_id:
         raise Conflict(
             f"reference {reference_id} is {reference.status}, not ready", field="reference_id"
         )
-    if trial.status in (TrialStatus.QUEUED, TrialStatus.PROCESSING) or repo.active_job(
-        session, trial.id
-    ):
+    if trial.status in PENDING or repo.active_job(session, trial.id):
         raise Conflict(f"trial {trial_id} is still being analysed (its videos are being drawn)")
     trial.reference_id = reference.id
     trial.status = TrialStatus.QUEUED

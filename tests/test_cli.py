@@ -74,6 +74,10 @@ def test_bad_input_exits_2_with_a_message(clips, tmp_path: Path, capsys):
     assert main(["track", str(folder / "trial.mp4"), "--reference", str(tmp_path),
                  "--out", str(tmp_path / "j.json")]) == 2  # fmt: skip
     assert "not a reference folder" in capsys.readouterr().err
+    assert main(["analyse", str(folder / "trial.mp4"), "--reference", str(tmp_path),
+                 "--out", str(tmp_path / "out")]) == 2  # fmt: skip
+    assert "not a reference folder" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # nothing written for a refused run
     garbage = tmp_path / "labels.json"
     garbage.write_text("{not json")
     assert main(["assess", str(garbage)]) == 2

@@ -320,7 +320,9 @@ def test_reanalyse_against_another_reference_and_compare(
 def test_session_report_json_and_html_agree(client: TestClient, coach_headers, clips, settings):
     reference = ready_reference(client, coach_headers, clips)
     athlete_id, session_id = athlete_and_session(client, coach_headers)
-    assert client.get(f"/v1/sessions/{session_id}/report", headers=coach_headers).status_code == 409
+    for kind in ("report", "report.pdf"):  # nothing analysed yet: said, not an empty report
+        early = client.get(f"/v1/sessions/{session_id}/{kind}", headers=coach_headers)
+        assert early.status_code == 409 and early.json()["field"] == "session_id", kind
     for key in ("a", "b"):
         response = upload_trial(
             client, coach_headers, clips, athlete_id, reference["id"], session_id, key=key
