@@ -276,7 +276,6 @@ def refine_pose(
 
 def edge_support(
     joints: FloatArray,
-    key_joints: FloatArray,
     binding: LimbBinding,
     frame_points: FloatArray,
     scale: float,

@@ -101,9 +101,10 @@ def shift_image(image: Image, dx: float, dy: float) -> Image:
     if dx == 0.0 and dy == 0.0:
         return image
     matrix = np.array([[1, 0, dx], [0, 1, dy]], dtype=np.float32)
-    return cv2.warpAffine(
+    shifted: Image = cv2.warpAffine(
         image, matrix, (image.shape[1], image.shape[0]), borderMode=cv2.BORDER_REPLICATE
     )
+    return shifted
 
 
 def estimate_background(
@@ -259,7 +260,8 @@ def _of_the_scene(stack: NDArray[np.uint8], threshold: float, share: float) -> N
     median = np.median(stack, axis=0).astype(np.uint8)
     foreign = (abs_diff_max(stack, median) > threshold).mean(axis=(1, 2)) > share
     if foreign.any() and (~foreign).sum() >= max(3, foreign.sum()):
-        return stack[~foreign]
+        scene: NDArray[np.uint8] = stack[~foreign]
+        return scene
     return stack
 
 

@@ -61,7 +61,7 @@ def read_json(path: str | Path, what: str) -> Any:
 def _read_image(path: str | None) -> np.ndarray | None:
     if path is None:
         return None
-    image = cv2.imread(path, cv2.IMREAD_COLOR)
+    image: np.ndarray | None = cv2.imread(path, cv2.IMREAD_COLOR)
     if image is None:
         raise CoachError(f"cannot read background image {path}", field="background")
     return image

@@ -61,7 +61,8 @@ def fit_homography(
     h = np.linalg.inv(tq) @ h @ tp
     if abs(h[2, 2]) > 1e-12:
         h = h / h[2, 2]
-    return h
+    homography: FloatArray = h
+    return homography
 
 
 def fit_affine(src: FloatArray, dst: FloatArray, weights: FloatArray | None = None) -> FloatArray:
@@ -82,7 +83,8 @@ def apply_homography(h: FloatArray, points: FloatArray) -> FloatArray:
     with np.errstate(divide="ignore", invalid="ignore"):
         mapped = homogeneous[:, :2] / z
     mapped[np.abs(z[:, 0]) < 1e-12] = np.nan
-    return mapped
+    out: FloatArray = mapped
+    return out
 
 
 MODELS = ("none", "translation", "affine", "homography")
@@ -147,7 +149,8 @@ def _batched_homographies(p: FloatArray, q: FloatArray, w: FloatArray) -> FloatA
     h = np.linalg.inv(tq) @ h @ tp
     corner = h[:, 2:3, 2:3]
     usable = np.abs(corner) > 1e-12
-    return np.where(usable, h / np.where(usable, corner, 1.0), h)
+    homographies: FloatArray = np.where(usable, h / np.where(usable, corner, 1.0), h)
+    return homographies
 
 
 def _batched_affines(p: FloatArray, q: FloatArray, w: FloatArray) -> FloatArray:
@@ -167,7 +170,8 @@ def _map(h: FloatArray, points: FloatArray) -> FloatArray:
     homogeneous = np.hstack([points, np.ones((len(points), 1))]) @ h.transpose(0, 2, 1)
     z = homogeneous[..., 2:3]
     safe = np.where(np.abs(z) < 1e-12, np.nan, z)
-    return homogeneous[..., :2] / safe
+    mapped: FloatArray = homogeneous[..., :2] / safe
+    return mapped
 
 
 def transfer_joints(

@@ -126,7 +126,8 @@ def pose_features(joints: FloatArray) -> FloatArray:
     """
     j = check_joints(joints)
     centre = j[:, _TORSO].mean(axis=1, keepdims=True)
-    return ((j - centre) / body_height(j)).reshape(j.shape[0], -1)
+    relative: FloatArray = ((j - centre) / body_height(j)).reshape(j.shape[0], -1)
+    return relative
 
 
 def dtw(cost: FloatArray, *, band: float | None = None) -> tuple[IntArray, float]:

@@ -50,7 +50,8 @@ def _one_blas_thread() -> AbstractContextManager[object]:
     on the sample clip this alone makes tracking about a tenth faster on two cores, and lets a
     second pipeline thread pay (``bench/mediapipe_compare.py``).
     """
-    return threadpool_limits(limits=1, user_api="blas")
+    limits: AbstractContextManager[object] = threadpool_limits(limits=1, user_api="blas")
+    return limits
 
 
 @dataclass

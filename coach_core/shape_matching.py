@@ -153,11 +153,12 @@ def point_costs(
     )
     position = np.sqrt(np.maximum(squared, 0.0))
     parallel = a.doubled_angle @ b.doubled_angle.T
-    return (
+    costs: FloatArray = (
         weights.shape * shape
         + weights.position * position
         + (0.5 * weights.orientation) * (1.0 - parallel)
     )
+    return costs
 
 
 def greedy_match(costs: FloatArray, threshold: float) -> tuple[IntArray, IntArray]:

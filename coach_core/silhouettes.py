@@ -98,7 +98,8 @@ def colour_canny(image: Image, low: float, high: float) -> NDArray[np.uint8]:
     edges = cv2.Canny(image[..., 0], low, high)
     edges |= cv2.Canny(image[..., 1], low, high)
     edges |= cv2.Canny(image[..., 2], low, high)
-    return edges
+    union: NDArray[np.uint8] = edges
+    return union
 
 
 def _grid_sample(xs: NDArray[np.intp], ys: NDArray[np.intp], n_points: int) -> NDArray[np.intp]:

@@ -234,7 +234,7 @@ class KeyFrameTracker:
             scale,
             iterations=self.fit_iterations[1],
         )
-        return pose, edge_support(pose, key.joints, binding, frame_points, scale)
+        return pose, edge_support(pose, binding, frame_points, scale)
 
 
 @dataclass(frozen=True)
@@ -300,7 +300,8 @@ def _relative_match(distances: FloatArray, factor: float) -> FloatArray:
         return np.ones((distances.size, 1))
     typical = max(float(np.median(finite)), 1e-9)
     ratio = np.where(np.isfinite(distances), distances / (factor * typical), np.inf)
-    return np.exp(-0.5 * ratio**2)[:, None]
+    weights: FloatArray = np.exp(-0.5 * ratio**2)[:, None]
+    return weights
 
 
 def _supported(support: FloatArray, low: float) -> FloatArray:

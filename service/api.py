@@ -10,7 +10,18 @@ from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, Response, UploadFile
+from fastapi import (
+    APIRouter,
+    Depends,
+    FastAPI,
+    File,
+    Form,
+    Header,
+    Query,
+    Request,
+    Response,
+    UploadFile,
+)
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
@@ -74,7 +85,7 @@ def _unavailable(detail: str) -> JSONResponse:
     return response
 
 
-def install_handlers(app: Any) -> None:
+def install_handlers(app: FastAPI) -> None:
     """Every error the service answers is a problem document (RFC 9457)."""
 
     @app.exception_handler(ServiceError)
@@ -409,7 +420,7 @@ def session_report_pdf(
 
 @router.post("/references", status_code=202, response_model=ReferenceAccepted, tags=["references"])
 def create_reference(
-    request: Request, response: Response, session: SessionDep, coach: CoachDep,
+    request: Request, session: SessionDep, coach: CoachDep,
     video: Annotated[UploadFile, File(description="the reference trial, MP4/MOV/AVI/MKV")],
     name: Annotated[Name, Form()],
     motion: Annotated[str, Form(max_length=40)] = "golf",
@@ -488,8 +499,8 @@ def keyframe_thumbnail(
     tags=["references"],
 )
 def put_labels(
-    reference_id: uuid.UUID, body: LabelsIn, request: Request, response: Response,
-    session: SessionDep, coach: CoachDep,
+    reference_id: uuid.UUID, body: LabelsIn, request: Request, session: SessionDep,
+    coach: CoachDep,
 ) -> Any:  # fmt: skip
     """Save joints for some or all key frames (full-resolution pixels, y down; null for a
     hidden joint). Once every key frame is labelled, 202 with the job that tracks the
@@ -526,9 +537,7 @@ def add_keyframe(
 ) -> Any:  # fmt: skip
     """Make any frame of the reference's video a key frame, to be labelled."""
     state = request.app.state
-    reference = services.add_keyframe(
-        session, state.storage, state.settings, coach, reference_id, body.frame
-    )
+    reference = services.add_keyframe(session, state.storage, coach, reference_id, body.frame)
     session.commit()
     return reference_out(request, reference)
 
@@ -658,8 +667,8 @@ def _trial_file(
     "/trials/{trial_id}/reanalyse", status_code=202, response_model=TrialAccepted, tags=["trials"]
 )
 def reanalyse_trial(
-    trial_id: uuid.UUID, body: ReanalyseIn, request: Request, response: Response,
-    session: SessionDep, coach: CoachDep,
+    trial_id: uuid.UUID, body: ReanalyseIn, request: Request, session: SessionDep,
+    coach: CoachDep,
 ) -> Any:  # fmt: skip
     """Analyse a trial again against another ready reference."""
     job = services.reanalyse(session, coach, trial_id, body.reference_id)
@@ -728,18 +737,18 @@ pages = APIRouter(prefix="/pages", tags=["pages"])
 
 
 @pages.get("/references/{reference_id}/label", response_class=HTMLResponse)
-def labelling_page(reference_id: uuid.UUID) -> Any:
+def labelling_page(reference_id: uuid.UUID) -> Any:  # noqa: ARG001 (validates the path)
     """The key-frame labelling page (asks for the coach's API key, then uses the API)."""
     return HTMLResponse((PAGES / "label.html").read_text())
 
 
 @pages.get("/trials/{trial_id}", response_class=HTMLResponse)
-def trial_page(trial_id: uuid.UUID) -> Any:
+def trial_page(trial_id: uuid.UUID) -> Any:  # noqa: ARG001 (validates the path)
     """A trial's page: events, tempo, metrics, the overlay and side-by-side videos, plots."""
     return HTMLResponse((PAGES / "view.html").read_text())
 
 
 @pages.get("/sessions/{session_id}/report", response_class=HTMLResponse)
-def report_page(session_id: uuid.UUID) -> Any:
+def report_page(session_id: uuid.UUID) -> Any:  # noqa: ARG001 (validates the path)
     """A session's report in the browser (the page fetches report.html with the coach's key)."""
     return HTMLResponse((PAGES / "view.html").read_text())

@@ -196,11 +196,16 @@ def _propose(
         row.status = ReferenceStatus.LABELLING
 
 
-def _track_reference(database, storage, settings, reference_id, progress):
+def _track_reference(
+    database: Database, storage: LocalStorage, settings: Settings, reference_id: uuid.UUID,
+    progress: Progress,
+) -> None:  # fmt: skip
     with database.session_scope() as session:
         row = _present(repo.reference(session, reference_id), "reference", reference_id)
         video, folder, labels = row.video_key, row.folder_key, row.labels
         background_key, events = row.background_key, row.events
+    if folder is None:
+        raise Gone(f"reference {reference_id} has no model folder")
     model = load_reference(storage.path(folder), labels=labels)
     tracked = track_trial(
         storage.path(video), model, background=_background(storage, background_key),
@@ -218,7 +223,10 @@ def _track_reference(database, storage, settings, reference_id, progress):
         row.error = None
 
 
-def _analyse(database, storage, settings, trial_id, progress):
+def _analyse(
+    database: Database, storage: LocalStorage, settings: Settings, trial_id: uuid.UUID,
+    progress: Progress,
+) -> None:  # fmt: skip
     with database.session_scope() as session:
         trial = _present(repo.trial(session, trial_id), "trial", trial_id)
         trial.status = TrialStatus.PROCESSING
@@ -229,6 +237,8 @@ def _analyse(database, storage, settings, trial_id, progress):
         reference_video = reference.video_key
         motion_kind = reference.motion
         coach_id, primary = trial.coach_id, str(reference.id)
+    if folder is None:
+        raise Gone(f"reference {reference.id} has no model folder")
     model = load_reference(storage.path(folder), labels=labels)
     tracked = track_trial(
         storage.path(video), model, max_side=settings.working_max_side, progress=progress
@@ -239,7 +249,11 @@ def _analyse(database, storage, settings, trial_id, progress):
             session, coach_id, motion_kind, primary, result.joints, result.fps,
             settings.compare_limit,
         )  # fmt: skip
-        others = {str(r.id): (r.joints_key, r.name) for r in repo.references_by_id(session, chosen)}
+        others = {
+            str(r.id): (r.joints_key, r.name)
+            for r in repo.references_by_id(session, chosen)
+            if r.joints_key is not None
+        }
     joints_key = f"{video.rsplit('/', 1)[0]}/joints.json"
     storage.write_stream(joints_key, [json.dumps(tracked.document).encode()])
     references = {ref_id: read_motion(storage.path(key)) for ref_id, (key, _name) in others.items()}

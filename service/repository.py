@@ -5,7 +5,7 @@ from __future__ import annotations
 import uuid
 from collections.abc import Sequence
 from datetime import UTC, datetime, timedelta
-from typing import Any
+from typing import Any, TypeVar
 
 from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.orm import Session
@@ -13,8 +13,12 @@ from sqlalchemy.orm import Session
 from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial, now
 from .states import UNFINISHED, JobState, ReferenceStatus, TrialStatus
 
+RowT = TypeVar("RowT")
+# The rows a coach owns, each with its ``id`` and ``coach_id``.
+OwnedT = TypeVar("OwnedT", Athlete, PracticeSession, Reference, Trial, Job)
 
-def add(session: Session, row: Any) -> Any:
+
+def add(session: Session, row: RowT) -> RowT:
     session.add(row)
     session.flush()
     return row
@@ -29,7 +33,9 @@ def coach_by_key_digest(session: Session, digest: str) -> Coach | None:
     return session.scalars(statement).first()
 
 
-def owned(session: Session, model: type[Any], coach_id: uuid.UUID, row_id: uuid.UUID) -> Any:
+def owned(
+    session: Session, model: type[OwnedT], coach_id: uuid.UUID, row_id: uuid.UUID
+) -> OwnedT | None:
     """The row of ``model`` with ``row_id`` if it belongs to ``coach_id``, else None."""
     statement = select(model).where(model.id == row_id, model.coach_id == coach_id)
     return session.scalars(statement).first()

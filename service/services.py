@@ -83,8 +83,8 @@ def authenticate(session: Session, key: str | None) -> Coach:
 
 
 def get_owned(
-    session: Session, model: type[Any], coach: Coach, row_id: uuid.UUID, what: str
-) -> Any:
+    session: Session, model: type[repo.OwnedT], coach: Coach, row_id: uuid.UUID, what: str
+) -> repo.OwnedT:
     row = repo.owned(session, model, coach.id, row_id)
     if row is None:
         raise NotFound(f"no {what} {row_id}", field=f"{what}_id")
@@ -290,23 +290,23 @@ def set_labels(
     session: Session, coach: Coach, reference_id: uuid.UUID, document: dict[str, Any]
 ) -> tuple[Reference, Job]:
     reference = get_owned(session, Reference, coach, reference_id, "reference")
-    _editable(reference)
+    proposed = _editable(reference)
     try:
         parse_labels(
             {"keyframes": document.get("keyframes")},
-            size=(reference.width, reference.height),
-            keyframes=reference.keyframes,
+            size=proposed.size,
+            keyframes=proposed.keyframes,
         )
     except LabelError as error:
         raise Invalid(error.message, field=error.field) from None
     events = document.get("events") or {}
     for name, frame in events.items():
-        if not isinstance(frame, int | float) or not 0 <= frame <= (reference.n_frames or 0) - 1:
+        if not isinstance(frame, int | float) or not 0 <= frame <= proposed.n_frames - 1:
             raise Invalid(
                 f"event {name!r} must be a frame number in the clip", field=f"events.{name}"
             )
     labelled = document.get("keyframes") or {}
-    missing = [k for k in reference.keyframes if str(k) not in labelled]
+    missing = [k for k in proposed.keyframes if str(k) not in labelled]
     reference.labels = {"keyframes": labelled}
     reference.events = {k: float(v) for k, v in events.items()} or None
     if missing:
@@ -325,7 +325,17 @@ def _labelled_frames(reference: Reference) -> dict[str, Any]:
     return dict(((reference.labels or {}).get("keyframes") or {}).items())
 
 
-def _editable(reference: Reference) -> None:
+@dataclass(frozen=True)
+class _Proposed:
+    """What a reference whose key frames are proposed has: its folder, size and key frames."""
+
+    folder_key: str
+    size: tuple[int, int]
+    n_frames: int
+    keyframes: list[int]
+
+
+def _editable(reference: Reference) -> _Proposed:
     if reference.status == ReferenceStatus.TRACKING:
         raise Conflict(
             f"reference {reference.id} is being tracked with its labels; wait until it is ready"
@@ -334,10 +344,20 @@ def _editable(reference: Reference) -> None:
         reference.status
         not in (ReferenceStatus.LABELLING, ReferenceStatus.READY, ReferenceStatus.FAILED)
         or not reference.keyframes
+        or reference.folder_key is None
+        or reference.width is None
+        or reference.height is None
+        or reference.n_frames is None
     ):
         raise Conflict(
             f"reference {reference.id} is {reference.status}: its key frames are not proposed yet"
         )
+    return _Proposed(
+        reference.folder_key,
+        (reference.width, reference.height),
+        reference.n_frames,
+        list(reference.keyframes),
+    )
 
 
 def _after_keyframes_changed(session: Session, coach: Coach, reference: Reference) -> Job | None:
@@ -357,30 +377,29 @@ def _after_keyframes_changed(session: Session, coach: Coach, reference: Referenc
 def add_keyframe(
     session: Session,
     storage: LocalStorage,
-    settings: Settings,
     coach: Coach,
     reference_id: uuid.UUID,
     frame: int,
 ) -> Reference:
     """Make ``frame`` of the reference's video a key frame, to be labelled."""
     reference = get_owned(session, Reference, coach, reference_id, "reference")
-    _editable(reference)
-    if frame in (reference.keyframes or []):
+    proposed = _editable(reference)
+    if frame in proposed.keyframes:
         return reference
-    last = (reference.n_frames or 0) - 1
+    last = proposed.n_frames - 1
     if not 0 <= frame <= last:
         raise Invalid(f"frame {frame} is not in the clip (frames 0 to {last})", field="frame")
     image = next(iter_frames(storage.path(reference.video_key), only=[frame]), None)
     if image is None:
         raise Invalid(f"frame {frame} does not decode", field="frame")
-    folder = storage.path(reference.folder_key)
+    folder = storage.path(proposed.folder_key)
     try:
         model = add_keyframe_to(load_reference(folder, labels={"keyframes": {}}), frame, image)
     except CoachError as error:
         raise Invalid(error.message, field=error.field) from None
     save_reference(model, folder)
     write_thumbnail(folder, frame, image)
-    reference.keyframes = sorted({*(reference.keyframes or []), frame})
+    reference.keyframes = sorted({*proposed.keyframes, frame})
     _after_keyframes_changed(session, coach, reference)
     return reference
 
@@ -390,18 +409,18 @@ def remove_keyframe(
 ) -> tuple[Reference, Job | None]:
     """Drop key frame ``frame`` and its labels; track again when every other one is labelled."""
     reference = get_owned(session, Reference, coach, reference_id, "reference")
-    _editable(reference)
-    if frame not in (reference.keyframes or []):
+    proposed = _editable(reference)
+    if frame not in proposed.keyframes:
         raise NotFound(
             f"frame {frame} is not a key frame of reference {reference_id}", field="frame"
         )
-    folder = storage.path(reference.folder_key)
+    folder = storage.path(proposed.folder_key)
     try:
         model = remove_keyframe_from(load_reference(folder, labels={"keyframes": {}}), frame)
     except CoachError as error:
         raise Invalid(error.message, field=error.field) from None
     save_reference(model, folder)
-    reference.keyframes = [k for k in reference.keyframes or [] if k != frame]
+    reference.keyframes = [k for k in proposed.keyframes if k != frame]
     labelled = _labelled_frames(reference)
     labelled.pop(str(frame), None)
     reference.labels = {"keyframes": labelled}
@@ -421,19 +440,17 @@ def label_proposals(
         reference.status == ReferenceStatus.TRACKING
     ):  # every key frame labelled: nothing left to propose
         return {"order": [], "keyframes": {}}
-    _editable(reference)
+    proposed = _editable(reference)
     labelled = _labelled_frames(reference)
-    model = load_reference(storage.path(reference.folder_key), labels={"keyframes": labelled})
+    model = load_reference(storage.path(proposed.folder_key), labels={"keyframes": labelled})
     earlier: dict[str, Any] = {}
-    for other in repo.labelled_references(
-        session, coach.id, reference.motion, (reference.width or 0, reference.height or 0)
-    ):
+    for other in repo.labelled_references(session, coach.id, reference.motion, proposed.size):
         has_labels = bool((other.labels or {}).get("keyframes"))
         if other.id != reference.id and has_labels and other.folder_key and len(earlier) < 3:
             earlier[str(other.id)] = load_reference(
                 storage.path(other.folder_key), labels=other.labels
             )
-    pending = [k for k in reference.keyframes or [] if str(k) not in labelled]
+    pending = [k for k in proposed.keyframes if str(k) not in labelled]
     try:
         proposals = propose_labels(model, earlier=earlier)
     except LabelError:  # nothing labelled yet, or only frames with every joint hidden

@@ -90,11 +90,11 @@ def test_edge_support_is_full_for_the_right_pose_and_drops_for_a_limb_out_of_pla
     points, orientation = outline(key, 8.0)
     binding = bind_points(key, points, orientation, 400.0)
     frame_points, _ = outline(key, 8.0, per_limb=23)
-    assert edge_support(key, key, binding, frame_points, 400.0) > 0.95
+    assert edge_support(key, binding, frame_points, 400.0) > 0.95
     wrong = turn_forearms(key, 40.0)
     forearm_share = 2 / len(LIMBS)  # two forearms out of the limbs, as many points each
-    dropped = edge_support(key, key, binding, frame_points, 400.0) - edge_support(
-        wrong, key, binding, frame_points, 400.0
+    dropped = edge_support(key, binding, frame_points, 400.0) - edge_support(
+        wrong, binding, frame_points, 400.0
     )
     assert dropped > 0.5 * forearm_share
-    assert edge_support(key, key, binding, frame_points[:0], 400.0) == 0.0
+    assert edge_support(key, binding, frame_points[:0], 400.0) == 0.0

@@ -87,7 +87,8 @@ def test_a_frame_with_only_a_speck_has_no_silhouette(trial_clip: Rendered):
     frame[100:105, 100:105] += 50
     speck = np.clip(frame, 0, 255).astype(np.uint8)
     silhouette = extract_silhouette(speck, model, stabilise=False)
-    assert silhouette.points.shape == (0, 2) and silhouette.quality == 0.0
+    assert silhouette.points.shape == (0, 2)
+    assert silhouette.quality == 0.0
 
 
 def test_silhouette_rejects_a_frame_of_another_size(trial_clip: Rendered):

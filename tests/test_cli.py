@@ -118,7 +118,7 @@ def test_propose_fills_the_unlabelled_key_frames(clips, tmp_path: Path, capsys):
     assert "label at least one key frame" in capsys.readouterr().err
 
 
-def test_a_cut_off_clip_gets_a_message_without_ffmpeg_noise(clips, tmp_path: Path):
+def test_a_cut_off_clip_gets_a_message_without_ffmpeg_noise(tmp_path: Path):
     import subprocess
     import sys
 
@@ -142,7 +142,8 @@ def test_a_cut_off_clip_gets_a_message_without_ffmpeg_noise(clips, tmp_path: Pat
     # Either the decodable part is proposed, or a message says why not: never a traceback, and
     # none of FFmpeg's own complaints about the damaged stream.
     assert "Traceback" not in done.stderr
-    assert "@ 0x" not in done.stderr and "@ 0x" not in done.stdout, done.stderr
+    assert "@ 0x" not in done.stderr, done.stderr
+    assert "@ 0x" not in done.stdout, done.stdout
     assert done.returncode in (0, 2)
     if done.returncode == 2:
         assert done.stderr.startswith("coach: error")

@@ -18,11 +18,16 @@ def test_a_joints_document_is_read_with_its_per_frame_arrays(tmp_path):
     path = tmp_path / "joints.json"
     path.write_text(json.dumps(document))
     motion = read_motion(path)
-    assert motion.joints.shape == (5, 15, 2) and motion.fps == 30.0
-    assert motion.confidence is not None and motion.confidence.shape == (5, 15)
-    assert motion.keyframe is not None and motion.keyframe.dtype == np.intp
-    assert motion.repeated is not None and motion.repeated.tolist() == [0, 0, 1, 0, 0]
-    assert motion.events == {"top": 2.0} and motion.reference_frames == 4
+    assert motion.joints.shape == (5, 15, 2)
+    assert motion.fps == 30.0
+    assert motion.confidence is not None
+    assert motion.confidence.shape == (5, 15)
+    assert motion.keyframe is not None
+    assert motion.keyframe.dtype == np.intp
+    assert motion.repeated is not None
+    assert motion.repeated.tolist() == [0, 0, 1, 0, 0]
+    assert motion.events == {"top": 2.0}
+    assert motion.reference_frames == 4
 
 
 @pytest.mark.parametrize(
@@ -39,7 +44,8 @@ def test_a_document_that_is_not_one_is_named_with_what_is_wrong(change, message)
     document = {**_document(), **change}
     with pytest.raises(CoachError, match=message) as caught:
         motion_from_document(document, "swing.json")
-    assert "swing.json" in caught.value.message and caught.value.field == "joints"
+    assert "swing.json" in caught.value.message
+    assert caught.value.field == "joints"
 
 
 def test_a_missing_or_broken_file_is_said(tmp_path):

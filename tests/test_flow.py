@@ -53,9 +53,11 @@ def test_a_point_that_cannot_be_followed_is_dropped_not_guessed():
     clip = FlowClip.of(frames, len(frames), full_width=480)
     points = np.array([[100.0, 180.0], [360.0, 180.0], [np.nan, np.nan]])
     carried, error = clip.carry(points, 0, 5)
-    assert np.isnan(carried[0]).all() and error[0] > 1.0
+    assert np.isnan(carried[0]).all()
+    assert error[0] > 1.0
     np.testing.assert_allclose(carried[1], [365.0, 180.0], atol=0.5)
-    assert np.isnan(carried[2]).all() and np.isinf(error[2])
+    assert np.isnan(carried[2]).all()
+    assert np.isinf(error[2])
     # Outside the clip: nothing carried.
     assert np.isnan(clip.carry(points, 0, 9)[0]).all()
 
@@ -74,7 +76,8 @@ def test_carrying_to_many_frames_at_once_is_carrying_to_each_alone():
         alone = clip.carry_many(points, 6, [end])[end]
         np.testing.assert_array_equal(together[end][0], alone[0])
         np.testing.assert_array_equal(together[end][1], alone[1])
-    assert np.isnan(together[13][0][0]).all() and np.isfinite(together[13][0][1]).all()
+    assert np.isnan(together[13][0][0]).all()
+    assert np.isfinite(together[13][0][1]).all()
     assert np.isnan(together[20][0]).all()  # outside the clip
 
 
@@ -83,7 +86,8 @@ def test_a_long_clip_gets_smaller_frames_within_the_pixel_bound():
     n = 2 * MAX_PIXELS // (SIDE * SIDE * 9 // 16)  # twice what fits at the full flow side
     clip = FlowClip.of([frame] * 3, n, full_width=1280)
     height, width = clip.frames.shape[1:]
-    assert width < SIDE and n * width * height <= MAX_PIXELS
+    assert width < SIDE
+    assert n * width * height <= MAX_PIXELS
     assert clip.scale == pytest.approx(width / 1280)
     short = FlowClip.of([frame] * 3, 3, full_width=1280)
     assert short.frames.shape[2] == SIDE
@@ -97,7 +101,8 @@ def test_the_clip_is_kept_with_the_reference_and_read_back_lazily(
         fps=reference_clip.clip.fps,
         background=reference_clip.clip.background,
     )
-    assert reference.flow is not None and len(reference.flow) == len(reference_clip.frames)
+    assert reference.flow is not None
+    assert len(reference.flow) == len(reference_clip.frames)
     save_reference(reference, tmp_path)
     loaded = load_reference(tmp_path)
     assert loaded.flow is not None

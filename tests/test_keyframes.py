@@ -122,7 +122,8 @@ def test_an_automatic_gamma_widens_rather_than_stop_short_of_the_clips_end(propo
     _, descriptors = proposal
     free = propose_keyframes(descriptors)
     capped = propose_keyframes(descriptors, max_keyframes=5)
-    assert free.indices.size > 5 and capped.indices.size <= 5
+    assert free.indices.size > 5
+    assert capped.indices.size <= 5
     assert capped.gamma > free.gamma
     # Every frame is still represented, the end of the swing included.
     assert (capped.association >= 0).all()

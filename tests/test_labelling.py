@@ -27,7 +27,8 @@ def test_a_key_frame_is_proposed_from_its_labelled_neighbours(reference, referen
     proposals = propose_labels(labelled)
     assert set(proposals) == {keys[-1]}
     proposal = proposals[keys[-1]]
-    assert proposal.origin == "this" and proposal.source in keys[:-1]
+    assert proposal.origin == "this"
+    assert proposal.source in keys[:-1]
     torso = np.linalg.norm(truth[keys[-1], 1] - truth[keys[-1], 8])
     error = np.linalg.norm(proposal.joints - truth[keys[-1]], axis=1)
     assert np.median(error) < 0.2 * torso
@@ -42,7 +43,8 @@ def test_the_same_camera_earlier_gives_back_its_labels(reference, reference_clip
     proposals = propose_labels(dataclasses.replace(reference, labels={}), earlier={"old": earlier})
     assert set(proposals) == set(keys)
     for frame, proposal in proposals.items():
-        assert proposal.origin == "old" and proposal.source == frame
+        assert proposal.origin == "old"
+        assert proposal.source == frame
         np.testing.assert_allclose(proposal.joints, truth[frame], atol=1.0)
 
 

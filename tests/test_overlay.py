@@ -15,7 +15,8 @@ def test_side_by_side_scales_both_draws_both_skeletons_and_captions_them():
     width = trial.shape[1]
     # The reference's skeleton lands on the reference panel where the trial's does on its own.
     drawn = np.abs(both.astype(int) - plain.astype(int)).sum(axis=2) > 0
-    assert drawn[:, :width].any() and drawn[:, width:].any()
+    assert drawn[:, :width].any()
+    assert drawn[:, width:].any()
     left, right = np.argwhere(drawn[:, :width]), np.argwhere(drawn[:, width:])
     np.testing.assert_allclose(left.mean(axis=0), right.mean(axis=0), atol=3.0)
     expected = draw_skeleton(trial, joints)
@@ -25,7 +26,8 @@ def test_side_by_side_scales_both_draws_both_skeletons_and_captions_them():
     changed = np.abs(captioned.astype(int) - plain.astype(int)).sum(axis=2) > 0
     rows = np.nonzero(changed)[0]
     assert rows.max() < trial.shape[0] // 8
-    assert changed[:, :width].any() and changed[:, width : width + width // 2].any()
+    assert changed[:, :width].any()
+    assert changed[:, width : width + width // 2].any()
     assert not changed[:, width // 2 : width].any()
 
 

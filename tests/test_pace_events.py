@@ -26,8 +26,10 @@ def test_dtw_on_a_hand_computed_case():
     # Every path is monotone and joins the corners.
     rng = np.random.default_rng(0)
     path, total = dtw(rng.random((6, 9)))
-    assert path[0].tolist() == [0, 0] and path[-1].tolist() == [5, 8]
-    assert np.all(np.diff(path, axis=0) >= 0) and np.all(np.diff(path, axis=0).sum(axis=1) >= 1)
+    assert path[0].tolist() == [0, 0]
+    assert path[-1].tolist() == [5, 8]
+    assert np.all(np.diff(path, axis=0) >= 0)
+    assert np.all(np.diff(path, axis=0).sum(axis=1) >= 1)
 
 
 def test_dtw_total_matches_brute_force_on_small_matrices():
@@ -93,7 +95,8 @@ def test_a_left_handed_swing_gives_the_same_tempo_and_metrics():
     lefty = mirror_joints(clip.joints, width)
     right = assess(Motion(clip.joints, clip.fps))
     left = assess(Motion(lefty, clip.fps))
-    assert right.view.handed == "right" and left.view.handed == "left"
+    assert right.view.handed == "right"
+    assert left.view.handed == "left"
     assert left.events.tempo.ratio == pytest.approx(right.events.tempo.ratio, rel=1e-9)
     for name, metric in right.metrics.items():
         assert metric.value is not None
@@ -136,7 +139,8 @@ def test_a_doubtful_measure_says_why_and_names_itself_in_words():
     confidence[:, 7] = 0.3  # the left (lead) wrist seen, but poorly
     metrics = assess(Motion(clip.joints, 30.0, confidence=confidence)).metrics
     arm = metrics["lead_arm_angle"]
-    assert arm.value is not None and arm.confidence < 0.5
+    assert arm.value is not None
+    assert arm.confidence < 0.5
     assert arm.doubt == "the left wrist was hard to make out at the top"
     assert arm.label == "Lead arm at the top"
     assert metrics["spine_tilt_address"].label == "Spine tilt at address"
@@ -174,7 +178,8 @@ def test_view_detection_and_mismatch_flag():
     dtl[..., 0] = centre + 0.15 * (dtl[..., 0] - centre)
     assert detect_view(dtl, events).view == "down-the-line"
     result = assess(Motion(clip.joints, 30.0), {"dtl": Motion(dtl, 30.0)})
-    assert result.view_mismatch is not None and "same view" in result.view_mismatch
+    assert result.view_mismatch is not None
+    assert "same view" in result.view_mismatch
 
 
 def test_events_transfer_through_the_alignment():
@@ -255,7 +260,8 @@ def test_a_rest_at_the_top_puts_the_top_where_the_downswing_starts():
     # The rest at the top is not the rest the takeaway starts from.
     assert events.frames["address"] == pytest.approx(clip.events["address"] * 30.0, abs=1.0)
     start, end = events.top_pause
-    assert start == pytest.approx(top, abs=1.5) and end == pytest.approx(top + hold, abs=1.5)
+    assert start == pytest.approx(top, abs=1.5)
+    assert end == pytest.approx(top + hold, abs=1.5)
     assert events.frames["top"] == end
     assert events.top_pause_s == pytest.approx(hold / 30.0, abs=2.5 / 30.0)
     assert events.frames["impact"] == pytest.approx(clip.events["impact"] * 30.0 + hold, abs=1.0)

@@ -135,7 +135,8 @@ def test_refine_fills_undecidable_and_rejects_a_jump():
     noisy[20, 6] = np.nan  # undecidable
     confidence[20, 6] = 0.0
     refined, filled = refine_trajectories(noisy, confidence, scale=300.0, smooth_window=1)
-    assert filled[12, 4] and filled[20, 6]
+    assert filled[12, 4]
+    assert filled[20, 6]
     assert filled.sum() == 2
     assert np.linalg.norm(refined[12, 4] - joints[12, 4]) < 3.0
     assert np.linalg.norm(refined[20, 6] - joints[20, 6]) < 3.0

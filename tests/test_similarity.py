@@ -156,7 +156,8 @@ def test_bank_dissimilarities_agree_with_the_pairwise_measure():
     fast = bank_dissimilarities(query, bank)
     slow = [pose_dissimilarity(query, s) for s in shapes]
     np.testing.assert_allclose(fast, slow, atol=1e-12)
-    assert fast[0] == pytest.approx(0.0, abs=1e-12) and fast[-1] == pytest.approx(0.0, abs=1e-12)
+    assert fast[0] == pytest.approx(0.0, abs=1e-12)
+    assert fast[-1] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_motion_signature_removes_tempo():

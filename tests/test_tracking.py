@@ -142,5 +142,6 @@ def test_a_match_far_worse_than_the_trials_typical_one_loses_trust():
 
     trust = _relative_match(np.array([0.3, 0.25, 0.3, 0.35, 1.2, np.inf]), 2.0)[:, 0]
     assert trust[:4] == pytest.approx(np.exp(-0.5 * (np.array([0.3, 0.25, 0.3, 0.35]) / 0.6) ** 2))
-    assert trust[4] == pytest.approx(np.exp(-2.0)) and trust[5] == 0.0
+    assert trust[4] == pytest.approx(np.exp(-2.0))
+    assert trust[5] == 0.0
     assert _relative_match(np.array([np.inf, np.inf]), 2.0)[:, 0] == pytest.approx([1.0, 1.0])

@@ -139,7 +139,9 @@ def test_frame_times_without_usable_timestamps_fall_back_to_the_frame_rate():
 
     times, variable, warning = frame_times(np.array([0.0, 33.0, 33.0, 99.0]), 30.0)
     assert np.allclose(times, np.arange(4) / 30.0)
-    assert not variable and warning is not None and "do not increase" in warning
+    assert not variable
+    assert warning is not None
+    assert "do not increase" in warning
 
 
 def test_a_4k_clip_is_scaled_to_the_working_size_as_it_is_decoded(tmp_path: Path):
@@ -158,4 +160,5 @@ def test_a_4k_clip_is_scaled_to_the_working_size_as_it_is_decoded(tmp_path: Path
     info = probe_video(path, max_pixels=Settings().max_video_pixels)
     assert (info.width, info.height) == (3840, 2160)
     frames = list(iter_frames(path, max_side=640))
-    assert len(frames) == 3 and all(f.shape == (360, 640, 3) for f in frames)
+    assert len(frames) == 3
+    assert all(f.shape == (360, 640, 3) for f in frames)

@@ -78,18 +78,18 @@ def upload_trial(
         )  # fmt: skip
 
 
-def test_reference_and_trial_workflow_end_to_end(
-    client: TestClient, coach_headers, clips, tmp_path
-):
+def test_reference_and_trial_workflow_end_to_end(client: TestClient, coach_headers, clips):
     reference = ready_reference(client, coach_headers, clips)
     thumb = client.get(reference["keyframes"][0]["thumbnail_url"], headers=coach_headers)
-    assert thumb.status_code == 200 and thumb.headers["content-type"] == "image/png"
+    assert thumb.status_code == 200
+    assert thumb.headers["content-type"] == "image/png"
     athlete_id, session_id = athlete_and_session(client, coach_headers)
     response = upload_trial(client, coach_headers, clips, athlete_id, reference["id"], session_id)
     assert response.status_code == 202, response.text
     accepted = response.json()
     job = client.get(accepted["job"]["url"], headers=coach_headers).json()
-    assert job["state"] == "done" and job["progress_done"] == job["progress_total"] > 0
+    assert job["state"] == "done"
+    assert job["progress_done"] == job["progress_total"] > 0
     trial = client.get(f"/v1/trials/{accepted['trial']['id']}", headers=coach_headers).json()
     assert trial["status"] == "done", trial
     results = trial["results"]
@@ -105,7 +105,8 @@ def test_reference_and_trial_workflow_end_to_end(
     assert sorted(results["plots"]) == ["hand_height", "pace", "stills"]
     for name in results["plots"]:
         image = client.get(f"/v1/trials/{trial['id']}/plots/{name}.png", headers=coach_headers)
-        assert image.status_code == 200 and image.content[:4] == b"\x89PNG"
+        assert image.status_code == 200
+        assert image.content[:4] == b"\x89PNG"
     assert (
         client.get(f"/v1/trials/{trial['id']}/plots/other.png", headers=coach_headers).status_code
         == 404
@@ -116,7 +117,8 @@ def test_reference_and_trial_workflow_end_to_end(
         )
         assert similar.status_code == 200, similar.text
         body = similar.json()
-        assert body["searched"] == 1 and body["rank"] == 1
+        assert body["searched"] == 1
+        assert body["rank"] == 1
         assert body["references"][0]["reference_id"] == reference["id"]
         assert 0.0 <= body["references"][0]["distance"] < 0.05
 
@@ -185,18 +187,20 @@ def test_another_coach_sees_404_for_foreign_ids(client: TestClient, coach_header
     )
     assert response.status_code == 404
     body = response.json()
-    assert body["status"] == 404 and body["field"] == "reference_id"
+    assert body["status"] == 404
+    assert body["field"] == "reference_id"
     assert response.headers["content-type"].startswith("application/problem+json")
 
 
 def test_missing_or_wrong_key_is_401(client: TestClient):
     assert client.get("/v1/athletes").status_code == 401
     response = client.get("/v1/athletes", headers={"Authorization": "Bearer vc_nope"})
-    assert response.status_code == 401 and response.json()["title"] == "Missing or unknown API key"
+    assert response.status_code == 401
+    assert response.json()["title"] == "Missing or unknown API key"
 
 
 def test_bad_uploads_get_problems_and_leave_nothing(
-    client: TestClient, coach_headers, clips, settings, tmp_path
+    client: TestClient, coach_headers, clips, settings
 ):
     storage = settings.storage_dir
     before = sorted(p for p in storage.rglob("*") if p.is_file())
@@ -216,7 +220,8 @@ def test_bad_uploads_get_problems_and_leave_nothing(
             files={"video": ("clip.mp4", content, kind)},
         )  # fmt: skip
         assert response.status_code == status, response.text
-        assert response.json()["type"] == problem and response.json()["field"] == "video"
+        assert response.json()["type"] == problem
+        assert response.json()["field"] == "video"
     assert sorted(p for p in storage.rglob("*") if p.is_file()) == before
     assert client.get("/v1/references", headers=coach_headers).json() == []
 
@@ -266,7 +271,8 @@ def test_validation_errors_are_problem_documents(client: TestClient, coach_heade
     response = client.post(
         "/v1/sessions", headers=coach_headers, json={"athlete_id": "not-a-uuid", "name": "x"}
     )
-    assert response.status_code == 422 and response.json()["field"] == "athlete_id"
+    assert response.status_code == 422
+    assert response.json()["field"] == "athlete_id"
 
 
 @pytest.mark.slow
@@ -298,7 +304,8 @@ def test_reanalyse_against_another_reference_and_compare(
     )
     assert again.status_code == 202, again.text
     done = client.get(f"/v1/trials/{trial['id']}", headers=coach_headers).json()
-    assert done["status"] == "done" and done["reference_id"] == second["id"]
+    assert done["status"] == "done"
+    assert done["reference_id"] == second["id"]
     assert done["results"]["assessment"]["pace"]["reference"] == second["id"]
 
     comparison = client.post("/v1/comparisons", headers=coach_headers, json={
@@ -307,13 +314,16 @@ def test_reanalyse_against_another_reference_and_compare(
     assert comparison.status_code == 200, comparison.text
     body = comparison.json()
     matrix = np.asarray(body["dissimilarity"])
-    assert matrix.shape == (3, 3) and np.allclose(matrix, matrix.T) and np.all(np.diag(matrix) == 0)
+    assert matrix.shape == (3, 3)
+    assert np.allclose(matrix, matrix.T)
+    assert np.all(np.diag(matrix) == 0)
     assert np.asarray(body["mds"]).shape == (3, 2)
     assert 0.0 <= body["rank_inconsistency"] <= 1.0
     too_few = client.post(
         "/v1/comparisons", headers=coach_headers, json={"trial_ids": [trial["id"]]}
     )
-    assert too_few.status_code == 422 and too_few.json()["field"] == "trial_ids"
+    assert too_few.status_code == 422
+    assert too_few.json()["field"] == "trial_ids"
 
 
 @pytest.mark.slow
@@ -322,7 +332,8 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
     athlete_id, session_id = athlete_and_session(client, coach_headers)
     for kind in ("report", "report.pdf"):  # nothing analysed yet: said, not an empty report
         early = client.get(f"/v1/sessions/{session_id}/{kind}", headers=coach_headers)
-        assert early.status_code == 409 and early.json()["field"] == "session_id", kind
+        assert early.status_code == 409, kind
+        assert early.json()["field"] == "session_id", kind
     for key in ("a", "b"):
         response = upload_trial(
             client, coach_headers, clips, athlete_id, reference["id"], session_id, key=key
@@ -331,7 +342,8 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
     report = client.get(f"/v1/sessions/{session_id}/report", headers=coach_headers)
     assert report.status_code == 200, report.text
     body = report.json()
-    assert len(body["trials"]) == 2 and body["pending"] == []
+    assert len(body["trials"]) == 2
+    assert body["pending"] == []
     ratios = [t["tempo"]["ratio"] for t in body["trials"]]
     assert body["consistency"]["tempo_ratio"]["mean"] == pytest.approx(np.mean(ratios))
     assert body["most_like_reference"]["trial_id"] in {t["trial_id"] for t in body["trials"]}
@@ -350,7 +362,8 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
     assert served["session"]["name"] == "as written by the worker"
     assert (stored[0].parent / "report.pdf").read_bytes().startswith(b"%PDF")
     page = client.get(f"/v1/sessions/{session_id}/report.html", headers=coach_headers)
-    assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+    assert page.status_code == 200
+    assert page.headers["content-type"].startswith("text/html")
     text = page.text
     for trial in body["trials"]:
         assert f'data-trial="{trial["trial_id"]}"' in text
@@ -361,11 +374,13 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
     import pypdfium2
 
     pdf = client.get(f"/v1/sessions/{session_id}/report.pdf", headers=coach_headers)
-    assert pdf.status_code == 200 and pdf.headers["content-type"] == "application/pdf"
+    assert pdf.status_code == 200
+    assert pdf.headers["content-type"] == "application/pdf"
     document = pypdfium2.PdfDocument(pdf.content)
     assert len(document) == 3
     words = document[0].get_textpage().get_text_range()
-    assert "Sam: range" in words and "2 analysed trials" in words
+    assert "Sam: range" in words
+    assert "2 analysed trials" in words
     for trial in body["trials"]:
         assert f"{trial['tempo']['ratio']:.2f}" in words
     spread = body["consistency"]["tempo_ratio"]["std"]
@@ -385,7 +400,8 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
     assert [t["trial_id"] for t in fresh["trials"]] == [body["trials"][1]["trial_id"]]
     again = client.get(f"/v1/sessions/{session_id}/report.pdf", headers=coach_headers)
     words = pypdfium2.PdfDocument(again.content)[0].get_textpage().get_text_range()
-    assert "1 analysed trial" in words and "1 analysed trials" not in words
+    assert "1 analysed trial" in words
+    assert "1 analysed trials" not in words
 
 
 @pytest.mark.slow
@@ -438,7 +454,8 @@ def test_labels_are_proposed_confirmed_and_key_frames_added_or_removed(
             files={"video": ("reference.mp4", handle, "video/mp4")},
         ).json()  # fmt: skip
     quick = client.get(f"/v1/references/{quick['reference']['id']}", headers=headers).json()
-    assert quick["keyframe_budget"] == 6 and len(quick["keyframes"]) == 6
+    assert quick["keyframe_budget"] == 6
+    assert len(quick["keyframes"]) == 6
     created = upload_reference(client, headers, clips)
     url = f"/v1/references/{created['reference']['id']}"
     reference = client.get(url, headers=headers).json()
@@ -449,7 +466,7 @@ def test_labels_are_proposed_confirmed_and_key_frames_added_or_removed(
     nothing = client.get(f"{url}/proposals", headers=headers).json()
     assert nothing == {"order": frames, "keyframes": {}}
     # A frame labelled with every joint hidden gives nothing to propose from: still no proposal.
-    hidden = {"keyframes": {str(frames[0]): {n: None for n in JOINT_NAMES}}}
+    hidden = {"keyframes": {str(frames[0]): dict.fromkeys(JOINT_NAMES)}}
     client.put(f"{url}/labels", headers=headers, json=hidden)
     response = client.get(f"{url}/proposals", headers=headers)
     assert response.status_code == 200, response.text
@@ -460,7 +477,8 @@ def test_labels_are_proposed_confirmed_and_key_frames_added_or_removed(
     assert sorted(int(f) for f in proposals["keyframes"]) == frames[1:]
     assert proposals["order"][0] == frames[1]
     second = proposals["keyframes"][str(frames[1])]
-    assert second["origin"] == "this" and second["source"] == frames[0]
+    assert second["origin"] == "this"
+    assert second["source"] == frames[0]
     points = np.array([[second["joints"][n]["x"], second["joints"][n]["y"]] for n in JOINT_NAMES])
     torso = np.linalg.norm(truth[frames[1], 1] - truth[frames[1], 8])
     # The next key frame in time, proposed from the first: most points need no correction.
@@ -483,14 +501,17 @@ def test_labels_are_proposed_confirmed_and_key_frames_added_or_removed(
     assert after["status"] == "labelling"
     # Bad requests name the field; nothing stored is lost.
     outside = client.post(f"{url}/keyframes", headers=headers, json={"frame": 10_000})
-    assert outside.status_code == 422 and outside.json()["field"] == "frame"
+    assert outside.status_code == 422
+    assert outside.json()["field"] == "frame"
     assert "not in the clip" in outside.json()["detail"]
     missing = client.delete(f"{url}/keyframes/{frames[0]}", headers=headers)
-    assert missing.status_code == 404 and missing.json()["field"] == "frame"
+    assert missing.status_code == 404
+    assert missing.json()["field"] == "frame"
     with path.open("rb") as handle:
         zero = client.post(
             "/v1/references", headers=headers, data={"name": "none", "keyframes": "0"},
             files={"video": ("reference.mp4", handle, "video/mp4")},
         )  # fmt: skip
-    assert zero.status_code == 422 and "keyframes" in zero.json()["field"]
+    assert zero.status_code == 422
+    assert "keyframes" in zero.json()["field"]
     assert len(client.get(url, headers=headers).json()["keyframes"]) == len(frames)  # +1 -1

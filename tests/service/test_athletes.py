@@ -30,7 +30,8 @@ def test_an_athletes_range_covers_their_analysed_trials_only(
     athlete = client.post("/v1/athletes", headers=coach_headers, json={"name": "Sam"}).json()
     other = client.post("/v1/athletes", headers=coach_headers, json={"name": "Kim"}).json()
     read = client.get(f"/v1/athletes/{athlete['id']}", headers=coach_headers)
-    assert read.status_code == 200 and read.json() == athlete
+    assert read.status_code == 200
+    assert read.json() == athlete
     empty = client.get(f"/v1/athletes/{athlete['id']}/metrics", headers=coach_headers).json()
     assert empty == {"athlete_id": athlete["id"], "trials": 0, "metrics": {}}
     database = Database(settings.database_url)

@@ -158,7 +158,9 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
             # at a precision that means something, beside the reference's value and the
             # athlete's own range over both trials.
             title = page.inner_text("#title")
-            assert "Sam" in title and "model" in title and trial_ids[0] not in title
+            assert "Sam" in title
+            assert "model" in title
+            assert trial_ids[0] not in title
             measured = httpx.get(f"{base}/v1/trials/{trial_ids[0]}", headers=headers).json()
             height = measured["results"]["assessment"]["metrics"]["backswing_height"]
             spread = httpx.get(f"{base}/v1/athletes/{athlete}/metrics", headers=headers).json()
@@ -189,7 +191,8 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
                                    arg=stills.element_handle(), timeout=30_000)  # fmt: skip
             assert stills.evaluate("i => i.naturalHeight > i.naturalWidth / 4")  # two rows
             arm = page.locator('tr[data-metric="lead_arm_angle"] td[data-field="value"]')
-            assert arm.inner_text().endswith("°") and "." not in arm.inner_text()
+            assert arm.inner_text().endswith("°")
+            assert "." not in arm.inner_text()
             page.screenshot(path=str(ARTIFACTS / "trial_page.png"), full_page=True)
             # On a phone: the page fits its width, and every video decodes and plays.
             page.set_viewport_size({"width": 390, "height": 844})
@@ -206,7 +209,8 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
                     arg=video.element_handle(), timeout=30_000,
                 )  # fmt: skip
                 width = video.evaluate("v => v.videoWidth")
-                assert width > 0 and video.bounding_box()["width"] <= 390
+                assert width > 0
+                assert video.bounding_box()["width"] <= 390
             page.screenshot(path=str(ARTIFACTS / "trial_page_phone.png"), full_page=True)
             browser.close()
     finally:
@@ -282,9 +286,9 @@ def test_a_coach_labels_a_reference_by_touch_on_a_tablet(tmp_path: Path, swing_f
             assert page.evaluate("document.documentElement.scrollWidth") <= 768
             for selector in ("#canvas", "#joints", "#confirm"):
                 box = page.locator(selector).bounding_box()
-                assert box is not None and box["y"] >= 0 and box["y"] + box["height"] <= 1024, (
-                    selector
-                )
+                assert box is not None, selector
+                assert box["y"] >= 0, selector
+                assert box["y"] + box["height"] <= 1024, selector
             first = int(page.inner_text("#frame-number"))
             for j, name in enumerate(JOINT_NAMES):
                 assert name.replace("_", " ") in page.inner_text("#prompt")

@@ -59,7 +59,8 @@ def test_a_name_that_looks_like_tex_is_drawn_as_typed(client: TestClient, coach_
     assert report.status_code == 200
     assert report.text.count("data:image/png;base64,") >= 1  # its legend names the reference
     pdf = client.get(f"/v1/sessions/{practice}/report.pdf", headers=coach_headers)
-    assert pdf.status_code == 200 and pdf.content.startswith(b"%PDF")
+    assert pdf.status_code == 200
+    assert pdf.content.startswith(b"%PDF")
 
 
 def test_comparisons_are_bounded_and_without_repeats(client: TestClient, coach_headers):
@@ -153,7 +154,8 @@ def test_a_clip_with_more_frames_than_the_limit_is_refused(settings, clips):
 def test_pages_carry_a_content_security_policy(client: TestClient):
     page = client.get(f"/pages/trials/{'0' * 8}-0000-4000-8000-{'0' * 12}")
     policy = page.headers["content-security-policy"]
-    assert "script-src 'sha256-" in policy and "'unsafe-inline'" not in policy.split(";")[1]
+    assert "script-src 'sha256-" in policy
+    assert "'unsafe-inline'" not in policy.split(";")[1]
     assert "frame-ancestors 'none'" in policy
     assert page.headers["x-frame-options"] == "DENY"
     assert page.headers["x-content-type-options"] == "nosniff"
@@ -191,7 +193,8 @@ def test_an_athlete_is_erased_with_every_file_and_keys_rotate(
     fresh = {"Authorization": f"Bearer {new.json()['api_key']}"}
     old_prefix = coach_headers["Authorization"].split()[1][:10]
     revoked = client.delete(f"/v1/keys/{old_prefix}", headers=fresh)
-    assert revoked.status_code == 200 and revoked.json()["revoked_at"] is not None
+    assert revoked.status_code == 200
+    assert revoked.json()["revoked_at"] is not None
     assert client.get("/v1/athletes", headers=coach_headers).status_code == 401
     assert client.get("/v1/athletes", headers=fresh).status_code == 200
     listed = client.get("/v1/keys", headers=fresh).json()

@@ -112,7 +112,8 @@ def test_a_job_whose_worker_died_is_run_again_then_given_up_then_retried(
     assert job["state"] == "failed"
     assert f"each of its {settings.job_max_attempts} attempts" in job["error"]
     trial = client.get(trial_url, headers=coach_headers).json()
-    assert trial["status"] == "failed" and trial["error"] == job["error"]
+    assert trial["status"] == "failed"
+    assert trial["error"] == job["error"]
 
     retried = client.post(f"/v1/jobs/{job_id}/retry", headers=coach_headers)
     assert retried.status_code == 202, retried.text
@@ -127,7 +128,7 @@ def test_a_job_whose_worker_died_is_run_again_then_given_up_then_retried(
     )
 
 
-def test_a_dead_embedded_pool_is_replaced(settings: Settings, tmp_path):
+def test_a_dead_embedded_pool_is_replaced(settings: Settings):
     dispatcher = InProcessDispatcher(settings)
     try:
         # A job that does not exist, run to its end: the pool has an idle process.
@@ -211,9 +212,7 @@ def test_the_transaction_commits_before_the_response_is_sent(settings: Settings)
         assert order == ["commit", "response 201"]
 
 
-def test_files_no_row_refers_to_are_swept_once_old(
-    client: TestClient, coach_headers, clips, settings
-):
+def test_files_no_row_refers_to_are_swept_once_old(client: TestClient, coach_headers, clips):
     from service.orphans import sweep_orphans
 
     reference = ready_reference(client, coach_headers, clips)
@@ -236,7 +235,8 @@ def test_files_no_row_refers_to_are_swept_once_old(
         os.utime(path, (old, old))
     removed = sweep_orphans(database, storage, older_than_s=3600)
     assert sorted(removed) == sorted(str(p.relative_to(storage.root)) for p in (orphan, part))
-    assert not orphan.exists() and not part.exists()
+    assert not orphan.exists()
+    assert not part.exists()
     assert sorted(p for p in storage.root.rglob("*") if p.is_file()) == kept
     reference_now = client.get(f"/v1/references/{reference['id']}", headers=coach_headers).json()
     assert reference_now["status"] == "ready"

@@ -21,7 +21,8 @@ def test_open_registration_is_refused_only_beyond_this_machine():
     assert registration_problem("0.0.0.0", "a-long-secret-token", False) is None
     assert registration_problem("0.0.0.0", None, True) is None
     problem = registration_problem("0.0.0.0", None, False)
-    assert problem is not None and "COACH_ADMIN_TOKEN" in problem
+    assert problem is not None
+    assert "COACH_ADMIN_TOKEN" in problem
 
 
 def test_the_server_says_why_it_will_not_start(tmp_path):

@@ -34,7 +34,8 @@ def test_every_operation_is_described_and_secured(client: TestClient):
 
 def test_root_links_the_documents(client: TestClient):
     root = client.get("/").json()
-    assert root["docs"] == "/docs" and root["openapi"] == "/openapi.json"
+    assert root["docs"] == "/docs"
+    assert root["openapi"] == "/openapi.json"
     assert client.get(root["openapi"]).status_code == 200
 
 
@@ -43,18 +44,23 @@ def test_lists_are_paged_and_filtered(client: TestClient, coach_headers):
         athlete_and_session(client, coach_headers)
     page = client.get("/v1/athletes?limit=2&offset=1", headers=coach_headers)
     assert page.status_code == 200
-    assert len(page.json()) == 2 and page.headers["x-total-count"] == "5"
-    assert 'rel="next"' in page.headers["link"] and "offset=3" in page.headers["link"]
+    assert len(page.json()) == 2
+    assert page.headers["x-total-count"] == "5"
+    assert 'rel="next"' in page.headers["link"]
+    assert "offset=3" in page.headers["link"]
     everyone = client.get("/v1/athletes", headers=coach_headers).json()
     assert [a["id"] for a in page.json()] == [a["id"] for a in everyone[1:3]]
     last = client.get("/v1/athletes?limit=2&offset=4", headers=coach_headers)
-    assert len(last.json()) == 1 and "link" not in last.headers
+    assert len(last.json()) == 1
+    assert "link" not in last.headers
     one = everyone[2]["id"]
     sessions = client.get(f"/v1/sessions?athlete_id={one}", headers=coach_headers).json()
-    assert len(sessions) == 1 and sessions[0]["athlete_id"] == one
+    assert len(sessions) == 1
+    assert sessions[0]["athlete_id"] == one
     assert client.get("/v1/trials?status=done", headers=coach_headers).json() == []
     wrong = client.get("/v1/trials?status=finished", headers=coach_headers)
-    assert wrong.status_code == 422 and wrong.json()["field"] == "status"
+    assert wrong.status_code == 422
+    assert wrong.json()["field"] == "status"
     assert client.get("/v1/jobs?state=failed", headers=coach_headers).json() == []
 
 

@@ -173,7 +173,8 @@ def test_the_embedded_default_answers_many_clients_at_once_without_failures(tmp_
 
         with ThreadPoolExecutor(50) as pool:
             statuses = [s for batch in pool.map(client, range(50)) for s in batch]
-        assert statuses.count(201) == 50 * 8 * 2 and statuses.count(200) == 50 * 8 * 2
+        assert statuses.count(201) == 50 * 8 * 2
+        assert statuses.count(200) == 50 * 8 * 2
         listed = httpx.get(f"{base}/v1/athletes", headers=headers)
         assert listed.headers["x-total-count"] == "400"
     finally:
@@ -246,7 +247,8 @@ def test_a_killed_embedded_worker_is_replaced_and_its_job_finished(tmp_path: Pat
         trial = httpx.get(f"{base}/v1/trials/{accepted['trial']['id']}", headers=headers).json()
         assert trial["results"]["tracking"]["frames"] == swing_files["long"].joints.shape[0]
         replacements = children(process.pid)
-        assert replacements and not set(replacements) & set(workers)
+        assert replacements
+        assert not set(replacements) & set(workers)
     finally:
         stop(process)
     # A stopped service leaves no pool process behind (orphaned to init, still running).

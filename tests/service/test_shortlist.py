@@ -58,5 +58,6 @@ def test_the_nearest_references_by_stored_features_are_chosen(settings: Settings
     assert set(everything) == {*ids.values(), bare_id}
     assert pending_id not in everything
     # A trial with no swing to measure still gets references, the most recent ones.
-    assert no_swing[0] == ids[120.0] and set(no_swing) == {*ids.values(), bare_id}
+    assert no_swing[0] == ids[120.0]
+    assert set(no_swing) == {*ids.values(), bare_id}
     assert all(isinstance(i, uuid.UUID) for i in chosen)
