@@ -6,6 +6,8 @@ thesis's plain cubic spline, because a golf downswing is fast enough at 30 fps f
 to overshoot. Limb lengths are then bounded: a 2D projection can shorten a limb but never make it
 longer than the limb is, and the left and right limbs of a pair are the same length; a limb
 longer than that bound pulls its outer joint back along the limb (2.6, "last joint in a chain").
+A joint hidden for long whose counterpart of the other side moved with it wherever both were
+seen (the two hands on a grip, a racket or a bar) keeps its place beside that counterpart.
 """
 
 from __future__ import annotations
@@ -111,7 +113,9 @@ def _unwrap_across_gaps(angle: FloatArray, t: FloatArray) -> FloatArray:
     return out
 
 
-def fill_gaps_kinematic(joints: FloatArray, max_turning_gap: int = 6) -> FloatArray:
+def fill_gaps_kinematic(
+    joints: FloatArray, max_turning_gap: int = 6, *, steady: float = 0.05
+) -> FloatArray:
     """Fill NaN joints along the skeleton's chains: limbs turn, they do not cut corners.
 
     The pelvis is filled in position (:func:`fill_gaps`). Every other missing joint is its
@@ -124,7 +128,8 @@ def fill_gaps_kinematic(joints: FloatArray, max_turning_gap: int = 6) -> FloatAr
     continues the angular speed before it (an arm that has turned 2.5 rad in a gap is not taken
     to have turned back 3.8). Joints of a limb never seen whole, and gaps longer than
     ``max_turning_gap`` frames (a limb hidden for a while, whose turn in between is anybody's
-    guess), fall back to :func:`fill_gaps`.
+    guess), fall back to :func:`fill_gaps`, unless the joint moves with its counterpart
+    (:func:`_beside_counterpart`, within ``steady`` body heights).
     """
     x = np.array(joints, dtype=np.float64)
     if x.ndim != 3 or x.shape[1:] != (N_JOINTS, 2):
@@ -168,7 +173,43 @@ def fill_gaps_kinematic(joints: FloatArray, max_turning_gap: int = 6) -> FloatAr
         if child in _CARRIES_TURN:
             limb = out[:, child] - out[:, parent]
             heading[child] = np.arctan2(limb[:, 1], limb[:, 0])
+    _beside_counterpart(x, out, max_turning_gap, steady)
     return _place_never_seen(out)
+
+
+def _beside_counterpart(x: FloatArray, out: FloatArray, max_gap: int, steady: float) -> None:
+    """Long gaps of a joint filled beside its counterpart of the other side, in place.
+
+    Holding a hidden joint where it was last seen (:func:`fill_gaps`) leaves it behind while
+    the body moves: a lead wrist hidden behind the trail hand at address, filmed down the line,
+    stays where the backswing first showed it, most of a forearm from the hands. Where the two
+    wrists (or any pair) kept one offset wherever both were measured, its median deviation under
+    ``steady`` body heights, the hidden joint is put at its counterpart plus that offset,
+    interpolated in time between the gap's ends (held beyond them). The counterpart must be
+    measured on most of the gap (four frames in five).
+    """
+    known = np.all(np.isfinite(x), axis=2)
+    framed = known.sum(axis=1) >= 2
+    if not framed.any():
+        return
+    y = np.where(known[framed], x[framed, :, 1], np.nan)
+    scale = float(np.median(np.nanmax(y, axis=1) - np.nanmin(y, axis=1)))
+    t = np.arange(x.shape[0])
+    for joint, partner in _COUNTERPART.items():
+        long = ~known[:, joint] & (_run_lengths(~known[:, joint]) > max_gap)
+        both = known[:, joint] & known[:, partner]
+        if not long.any() or both.sum() < 3 or scale <= 0:
+            continue
+        offset = x[both, joint] - x[both, partner]
+        deviation = np.linalg.norm(offset - np.median(offset, axis=0), axis=1)
+        if float(np.median(deviation)) > steady * scale:
+            continue
+        gaps = np.flatnonzero(long)
+        for gap in np.split(gaps, np.flatnonzero(np.diff(gaps) > 1) + 1):
+            if known[gap, partner].mean() < 0.8:
+                continue
+            between = np.column_stack([np.interp(gap, t[both], offset[:, c]) for c in (0, 1)])
+            out[gap, joint] = out[gap, partner] + between
 
 
 def _place_never_seen(joints: FloatArray) -> FloatArray:

@@ -157,3 +157,42 @@ def test_outliers_are_single_jumps_not_a_fast_downswing():
         joints[frame, joint] += size * scale * np.array([0.6, 0.8])
     found = temporal_outliers(joints, scale)
     assert {tuple(int(v) for v in ij) for ij in np.argwhere(found)} == set(jumps)
+
+
+def two_hands_on_a_grip(n: int) -> np.ndarray:
+    """The right arm swinging, the left wrist a steady hand's width beside the right wrist."""
+    joints = swinging_arm(n, 0.08)
+    joints[:, JOINT_INDEX["left_wrist"]] = joints[:, JOINT_INDEX["right_wrist"]] + [12.0, -5.0]
+    return joints
+
+
+def test_a_hand_hidden_for_long_stays_beside_the_hand_it_moved_with():
+    truth = two_hands_on_a_grip(60)
+    holed = truth.copy()
+    left = JOINT_INDEX["left_wrist"]
+    holed[:30, left] = np.nan  # hidden behind the trail hand from the start
+    holed[40:52, left] = np.nan  # and again, for longer than a turn is interpolated
+    filled = fill_gaps_kinematic(holed)
+    np.testing.assert_allclose(filled[:, left], truth[:, left], atol=1e-6)
+    # Held where it was first seen, it would be left behind by the swinging arm.
+    held = fill_gaps(holed)
+    assert np.hypot(*(held[:30, left] - truth[:30, left]).T).max() > 50.0
+
+
+def test_a_hidden_joint_that_moved_apart_from_its_counterpart_is_held_as_before():
+    truth = swinging_arm(60, 0.08)  # the left wrist still while the right one swings
+    holed = truth.copy()
+    left = JOINT_INDEX["left_wrist"]
+    holed[:30, left] = np.nan
+    filled = fill_gaps_kinematic(holed)
+    np.testing.assert_allclose(filled[:30, left], truth[30, left][None].repeat(30, 0))
+
+
+def test_frames_with_nothing_measured_leave_the_counterpart_fill_quiet():
+    truth = two_hands_on_a_grip(40)
+    holed = truth.copy()
+    holed[:5] = np.nan  # the clip opens on frames where no joint was found
+    holed[5:25, JOINT_INDEX["left_wrist"]] = np.nan
+    filled = fill_gaps_kinematic(holed)  # warnings are errors in the tests
+    left = JOINT_INDEX["left_wrist"]
+    np.testing.assert_allclose(filled[5:, left], truth[5:, left], atol=1e-6)
