@@ -27,6 +27,7 @@ from .similarity import (
     Comparison,
     compare_to_references,
     explain_difference,
+    likeness,
     motion_signature,
     shape_vector,
 )
@@ -88,7 +89,10 @@ class Assessment:
                 return None
             return {
                 "measure": c.measure,
-                "ranking": [{"reference": n, "distance": r(d, 6)} for n, d in c.ranking],
+                "ranking": [
+                    {"reference": n, "distance": r(d, 6), "likeness": r(likeness(d, c.measure), 1)}
+                    for n, d in c.ranking
+                ],
                 "rank": c.rank,
                 "joints": {k: r(v) for k, v in list(c.difference.joints.items())[:5]},
                 "phases": {k: r(v) for k, v in c.difference.phases.items()},

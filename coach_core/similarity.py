@@ -70,6 +70,19 @@ def pose_dissimilarity(a: FloatArray, b: FloatArray) -> float:
     return float((residual**2).sum() / len(pa))
 
 
+def likeness(distance: float, measure: str = "procrustes") -> float:
+    """A distance on a scale a coach can read: 100 for the same shape, 0 at the farthest.
+
+    Eq. 6.1 is the mean squared residual of two shapes of unit RMS size (at most 1): its root
+    is the joints' typical miss as a share of the pose's size, and the likeness is 100 less
+    that share in percent (85: the joints lie 15% of the pose's size from the reference's, root
+    mean square). The order-type distance is a share already (of point triples in another
+    order): 100 (1 - d).
+    """
+    d = min(max(float(distance), 0.0), 1.0)
+    return 100.0 * (1.0 - (np.sqrt(d) if measure == "procrustes" else d))
+
+
 def motion_dissimilarity(
     a: FloatArray, b: FloatArray, *, aligned: bool = False
 ) -> tuple[float, NDArray[np.intp]]:

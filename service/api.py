@@ -10,6 +10,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import anyio.from_thread
 from fastapi import (
     APIRouter,
     Depends,
@@ -28,11 +29,12 @@ from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBea
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from . import reports, services
+from . import reports, services, uploads
 from . import repository as repo
-from .errors import NotFound, ServiceError
+from .errors import Invalid, NotFound, ServiceError, UnsupportedMedia
 from .jobs import hand_over
 from .models import Athlete, Coach, Job, PracticeSession, Reference, Trial, now
 from .schemas import (
@@ -61,6 +63,8 @@ from .schemas import (
     TrialAccepted,
     TrialOut,
     TrialSummaryOut,
+    UploadIn,
+    UploadOut,
 )  # fmt: skip
 from .states import JobKind, JobState, ReferenceStatus, TrialStatus
 
@@ -248,6 +252,36 @@ def _chunks(upload: UploadFile, size: int = 1 << 20) -> Iterator[bytes]:
         yield chunk
 
 
+VIDEO_FILE = "the {}, MP4/MOV/AVI/MKV (or name a resumable upload as upload_id)"
+REFERENCE_FILE = VIDEO_FILE.format("reference trial")
+UPLOAD_ID = (
+    "A complete resumable upload (POST /v1/uploads) to use as the video, in place of the file; "
+    "it is used up."
+)
+
+
+def _video_source(
+    request: Request, coach: Coach, video: UploadFile | None, upload_id: uuid.UUID | None
+) -> tuple[Iterator[bytes], str | None]:
+    """The video's bytes and type: the file sent, or a complete resumable upload."""
+    if upload_id is not None and video is None:
+        state = request.app.state
+        return uploads.completed_bytes(state.storage, state.settings, coach, upload_id)
+    if video is None or upload_id is not None:
+        raise Invalid(
+            "send the video either as a file (video) or as a complete resumable upload "
+            "(upload_id): one of the two",
+            field="video",
+        )
+    return _chunks(video), video.content_type
+
+
+def _used_up(request: Request, coach: Coach, upload_id: uuid.UUID | None) -> None:
+    """A resumable upload, once a trial or reference holds its copy, is gone."""
+    if upload_id is not None:
+        request.app.state.storage.delete(uploads.folder(coach.id, upload_id))
+
+
 router = APIRouter(prefix="/v1", responses=PROBLEMS)
 
 
@@ -421,8 +455,9 @@ def session_report_pdf(
 @router.post("/references", status_code=202, response_model=ReferenceAccepted, tags=["references"])
 def create_reference(
     request: Request, session: SessionDep, coach: CoachDep,
-    video: Annotated[UploadFile, File(description="the reference trial, MP4/MOV/AVI/MKV")],
     name: Annotated[Name, Form()],
+    video: Annotated[UploadFile | None, File(description=REFERENCE_FILE)] = None,
+    upload_id: Annotated[uuid.UUID | None, Form(description=UPLOAD_ID)] = None,
     motion: Annotated[str, Form(max_length=40)] = "golf",
     background: Annotated[UploadFile | None, File(description="empty-scene plate")] = None,
     keyframes: Annotated[int | None, Form(ge=1, le=40, description=(
@@ -432,14 +467,16 @@ def create_reference(
     """Upload a reference trial (and, optionally, a plate of the empty scene). 202 with a job
     that proposes its key frames; the reference is then ``labelling``."""
     state = request.app.state
+    chunks, video_type = _video_source(request, coach, video, upload_id)
     reference, job = services.create_reference(
         session, state.storage, state.settings, coach, name=name, motion=motion,
-        video=_chunks(video), video_type=video.content_type,
+        video=chunks, video_type=video_type,
         background=_chunks(background) if background is not None else None,
         background_type=background.content_type if background is not None else None,
         keyframe_budget=keyframes,
     )  # fmt: skip
     _commit_and_enqueue(request, session, job)
+    _used_up(request, coach, upload_id)
     return {"reference": reference_out(request, reference), "job": job_out(request, job)}
 
 
@@ -559,13 +596,112 @@ def remove_keyframe(
     return {"reference": reference_out(request, reference), "job": job_out(request, job)}
 
 
+def upload_out(request: Request, upload: uploads.Upload, response: Response) -> UploadOut:
+    response.headers["Upload-Offset"] = str(upload.offset)
+    response.headers["Upload-Length"] = str(upload.length)
+    return UploadOut(
+        id=upload.id, length=upload.length, offset=upload.offset, complete=upload.complete,
+        content_type=upload.content_type, created_at=upload.created_at,
+        expires_at=upload.expires_at, url=str(request.url_for("get_upload", upload_id=upload.id)),
+    )  # fmt: skip
+
+
+@router.post("/uploads", status_code=201, response_model=UploadOut, tags=["uploads"])
+def create_upload(body: UploadIn, request: Request, response: Response, coach: CoachDep) -> Any:
+    """Start a resumable upload of a video of ``length`` bytes, for a phone on a poor network.
+
+    Send it in pieces with ``PATCH`` (any size up to the rest), each at the offset the upload
+    holds; after a lost connection ``GET`` (or ``HEAD``) tells that offset, and the bytes that
+    arrived before the loss are kept. A complete upload is named as ``upload_id`` in
+    ``POST /v1/trials`` or ``POST /v1/references`` in place of the file, and is used up there;
+    unused, it is removed after a day (``COACH_UPLOAD_EXPIRY_S``)."""
+    state = request.app.state
+    upload = uploads.create_upload(
+        state.storage, state.settings, coach, body.length, body.content_type
+    )
+    out = upload_out(request, upload, response)
+    response.headers["Location"] = out.url
+    return out
+
+
+@router.get("/uploads/{upload_id}", response_model=UploadOut, tags=["uploads"])
+def get_upload(upload_id: uuid.UUID, request: Request, response: Response, coach: CoachDep) -> Any:
+    """How far a resumable upload has come: its ``offset`` (also the ``Upload-Offset``
+    header) is where the next piece starts."""
+    state = request.app.state
+    upload = uploads.get_upload(state.storage, state.settings, coach, upload_id)
+    return upload_out(request, upload, response)
+
+
+@router.head("/uploads/{upload_id}", status_code=200, tags=["uploads"])
+def head_upload(
+    upload_id: uuid.UUID, request: Request, response: Response, coach: CoachDep
+) -> Response:
+    """The offset of a resumable upload alone, in ``Upload-Offset`` (and ``Upload-Length``),
+    as a tus client asks for it."""
+    state = request.app.state
+    upload = uploads.get_upload(state.storage, state.settings, coach, upload_id)
+    upload_out(request, upload, response)
+    return Response(status_code=200, headers=dict(response.headers))
+
+
+@router.patch(
+    "/uploads/{upload_id}", response_model=UploadOut, tags=["uploads"],
+    openapi_extra={"requestBody": {"required": True, "content": {
+        "application/offset+octet-stream": {"schema": {"type": "string", "format": "binary"}}
+    }}},
+)  # fmt: skip
+async def append_upload(
+    upload_id: uuid.UUID, request: Request, response: Response, coach: CoachDep,
+    upload_offset: Annotated[int, Header(alias="Upload-Offset", ge=0, description=(
+        "Where this piece starts: the offset the upload holds (409 otherwise)."))],
+) -> Any:  # fmt: skip
+    """Append a piece of a resumable upload: the body's bytes (``Content-Type:
+    application/offset+octet-stream``) at ``Upload-Offset``. Answers with the new offset; a
+    piece that would pass the declared length is refused whole (422)."""
+    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if kind != "application/offset+octet-stream":
+        raise UnsupportedMedia(
+            f"a piece has content type {kind or 'none'!r}; send it as "
+            "application/offset+octet-stream",
+            field="content-type",
+        )
+    state = request.app.state
+    stream = request.stream().__aiter__()
+
+    async def following() -> bytes | None:
+        try:
+            return await stream.__anext__()
+        except StopAsyncIteration:
+            return None
+
+    def pieces() -> Iterator[bytes]:
+        # The body as it arrives, read from the worker thread that writes it.
+        while (piece := anyio.from_thread.run(following)) is not None:
+            yield piece
+
+    upload = await run_in_threadpool(
+        uploads.append, state.storage, state.settings, coach, upload_id, upload_offset, pieces()
+    )
+    return upload_out(request, upload, response)
+
+
+@router.delete("/uploads/{upload_id}", status_code=204, tags=["uploads"])
+def delete_upload(upload_id: uuid.UUID, request: Request, coach: CoachDep) -> Response:
+    """Abandon a resumable upload: its bytes are removed."""
+    state = request.app.state
+    uploads.delete_upload(state.storage, state.settings, coach, upload_id)
+    return Response(status_code=204)
+
+
 @router.post("/trials", status_code=202, response_model=TrialAccepted, tags=["trials"])
 def create_trial(
     request: Request, response: Response, session: SessionDep, coach: CoachDep,
-    video: Annotated[UploadFile, File(description="the trial, MP4/MOV/AVI/MKV")],
     athlete_id: Annotated[uuid.UUID, Form()],
     reference_id: Annotated[uuid.UUID, Form()],
     session_id: Annotated[uuid.UUID | None, Form()] = None,
+    video: Annotated[UploadFile | None, File(description=VIDEO_FILE.format("trial"))] = None,
+    upload_id: Annotated[uuid.UUID | None, Form(description=UPLOAD_ID)] = None,
     idempotency_key: Annotated[str | None, Header(max_length=200, description=(
         "Send the same key again (after a lost response) to get the first trial and job back, "
         "with the header Idempotent-Replayed: true; a key reused for another upload is a 422."
@@ -574,15 +710,17 @@ def create_trial(
     """Upload a trial of one athlete against a ready reference (optionally in a practice
     session). 202 with the job that analyses it; ``GET /v1/trials/{id}`` has the results."""
     state = request.app.state
+    chunks, video_type = _video_source(request, coach, video, upload_id)
     trial, job, created = services.create_trial(
         session, state.storage, state.settings, coach, athlete_id=athlete_id,
-        reference_id=reference_id, session_id=session_id, video=_chunks(video),
-        video_type=video.content_type, idempotency_key=(idempotency_key or "").strip() or None,
+        reference_id=reference_id, session_id=session_id, video=chunks,
+        video_type=video_type, idempotency_key=(idempotency_key or "").strip() or None,
     )  # fmt: skip
     if created:
         _commit_and_enqueue(request, session, job)
     else:  # a replay: the first response again, marked as such
         response.headers["Idempotent-Replayed"] = "true"
+    _used_up(request, coach, upload_id)
     return {"trial": trial, "job": job_out(request, job)}
 
 

@@ -589,7 +589,7 @@ class Sweeper:
                     last_orphan_sweep = time.monotonic()
                     sweep_orphans(
                         self.database, LocalStorage(self.settings.storage_dir),
-                        self.settings.orphan_sweep_s,
+                        self.settings.orphan_sweep_s, self.settings.upload_expiry_s,
                     )  # fmt: skip
             except Exception:  # the database may be down for a while; try at the next tick
                 log.warning("job sweep failed", exc_info=True)

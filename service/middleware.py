@@ -32,7 +32,9 @@ class BodyLimit:
             await self.app(scope, receive, send)
             return
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
-        multipart = headers.get("content-type", "").startswith("multipart/")
+        kind = headers.get("content-type", "")
+        # A form with a file, or a piece of a resumable upload (``PATCH /v1/uploads/{id}``).
+        multipart = kind.startswith(("multipart/", "application/offset+octet-stream"))
         limit = self.upload + FORM_SLACK if multipart else self.small
         what = "upload" if multipart else "request body"
         declared = headers.get("content-length", "")

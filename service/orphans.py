@@ -21,11 +21,23 @@ log = logging.getLogger("virtual_coach.orphans")
 _OWNED = {"trials": Trial.id, "references": Reference.id, "sessions": PracticeSession.id}
 
 
-def sweep_orphans(database: Database, storage: LocalStorage, older_than_s: float) -> list[str]:
-    """Delete what no row refers to and nothing has touched for ``older_than_s``; returns the
-    storage keys deleted."""
+def sweep_orphans(
+    database: Database,
+    storage: LocalStorage,
+    older_than_s: float,
+    upload_expiry_s: float | None = None,
+) -> list[str]:
+    """Delete what no row refers to and nothing has touched for ``older_than_s``, and resumable
+    uploads not written to for ``upload_expiry_s``; returns the storage keys deleted."""
     cutoff = time.time() - older_than_s
     removed: list[str] = []
+    if upload_expiry_s is not None:
+        stale = time.time() - upload_expiry_s
+        for upload in storage.root.glob("coaches/*/uploads/*"):
+            if _newest(upload) < stale:
+                key = str(upload.relative_to(storage.root))
+                storage.delete(key)
+                removed.append(key)
     for part in storage.root.rglob(".*.part"):
         try:
             if part.stat().st_mtime < cutoff:

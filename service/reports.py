@@ -23,7 +23,12 @@ from coach_core.errors import CoachError
 from coach_core.events import detect_golf_events
 from coach_core.pace import hand_height
 from coach_core.plots import plain
-from coach_core.similarity import classical_mds, dissimilarity_matrix, pose_dissimilarity
+from coach_core.similarity import (
+    classical_mds,
+    dissimilarity_matrix,
+    likeness,
+    pose_dissimilarity,
+)
 
 from . import repository as repo
 from .errors import Conflict
@@ -39,7 +44,12 @@ COLUMNS = (
     ("backswing_height", "backswing height", 3),
     ("lead_arm_angle", "lead arm (deg)", 1),
     ("spine_tilt_top", "spine tilt at top (deg)", 1),
-    ("distance", "distance to reference", 5),
+    ("likeness", "likeness to reference (0-100)", 0),
+)
+
+LIKENESS_SCALE = (
+    "Likeness is out of 100: 100 is the reference's own motion; 85 means the joints lay 15% of "
+    "the pose's size from the reference's, once size, place and turn are set aside."
 )
 
 PAGE = Template("""<!doctype html>
@@ -59,6 +69,7 @@ $rows
 <p id="tempo-spread">Tempo ratio: $tempo_spread.</p>
 <p id="height-spread">Backswing height: $height_spread.</p>
 <h2>Against the reference</h2>
+<p id="scale">$scale</p>
 <p id="most">Most like the reference: $most.</p>
 <p id="least">Least like the reference: $least.</p>
 $images
@@ -83,6 +94,7 @@ def _trial_row(trial: Any) -> dict[str, Any]:
     ranking = similarity.get("ranking") or []
     own = str(trial.reference_id)
     distance = next((r["distance"] for r in ranking if r["reference"] == own), None)
+    measure = similarity.get("measure", "procrustes")
     metrics = {
         name: {key: value[key] for key in ("value", "confidence", "unit", "reason")}
         for name, value in a["metrics"].items()
@@ -95,6 +107,9 @@ def _trial_row(trial: Any) -> dict[str, Any]:
         "tempo": a["tempo"],
         "metrics": metrics,
         "distance_to_reference": distance,
+        "likeness_to_reference": None
+        if distance is None
+        else round(likeness(distance, measure), 1),
         "differs_most_in": {"joints": similarity.get("joints"), "phases": similarity.get("phases")},
         "view": a["view"],
     }
@@ -108,6 +123,7 @@ def _extreme(rows: list[dict[str, Any]], pick: Any) -> dict[str, Any] | None:
     return {
         "trial_id": row["trial_id"],
         "distance": row["distance_to_reference"],
+        "likeness": row["likeness_to_reference"],
         "differs_most_in": row["differs_most_in"],
     }
 
@@ -309,6 +325,7 @@ def render_pdf(report: dict[str, Any]) -> bytes:
             f"Backswing height: {_spread_text(consistency['backswing_height'], 3)}.",
             "",
             "Against the reference",
+            LIKENESS_SCALE,
             f"Most like the reference: {_which(report, report['most_like_reference'])}.",
             f"Least like the reference: {_which(report, report['least_like_reference'])}.",
         ]
@@ -354,8 +371,9 @@ def _which(report: dict[str, Any], entry: dict[str, Any] | None) -> str:
     order = [r["trial_id"] for r in report["trials"]]
     joints = list((entry["differs_most_in"]["joints"] or {}).items())[:3]
     where = ", ".join(f"{k.replace('_', ' ')} {100 * v:.0f}%" for k, v in joints)
+    where = f"{where} of the difference" if where else "no joint in particular"
     index = 1 + order.index(entry["trial_id"])
-    return f"trial {index} (distance {entry['distance']:.5f}); differs most in {where}"
+    return f"trial {index} (likeness {entry['likeness']:.0f} of 100); differs most in {where}"
 
 
 def _number(value: Any, digits: int) -> str:
@@ -371,7 +389,7 @@ def _cells(row: dict[str, Any]) -> dict[str, Any]:
         "backswing_height": m["backswing_height"]["value"],
         "lead_arm_angle": m["lead_arm_angle"]["value"],
         "spine_tilt_top": m["spine_tilt_top"]["value"],
-        "distance": row["distance_to_reference"],
+        "likeness": row["likeness_to_reference"],
     }
 
 
@@ -409,6 +427,7 @@ def render_html(report: dict[str, Any], trial_url: str) -> str:
         rows="\n".join(rows),
         tempo_spread=spread(consistency["tempo_ratio"], 2),
         height_spread=spread(consistency["backswing_height"], 3),
+        scale=e(LIKENESS_SCALE),
         most=which(report["most_like_reference"]),
         least=which(report["least_like_reference"]),
         images=images,

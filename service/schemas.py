@@ -256,9 +256,16 @@ class PaceOut(_Document):
     )
 
 
+_LIKENESS = (
+    "The distance on a 0-100 scale: 100 for the same shape; 85 when the joints lie 15% of the "
+    "pose's size from the reference's (root mean square, after eq. 6.1's best similarity fit)."
+)
+
+
 class RankedOut(_Document):
     reference: str
     distance: float | None
+    likeness: float | None = Field(None, description=_LIKENESS)
 
 
 class SimilarityOut(_Document):
@@ -372,6 +379,7 @@ class SimilarReference(BaseModel):
     reference_id: uuid.UUID
     name: str
     distance: float = Field(description="Eq. 6.1 between the trial and the reference.")
+    likeness: float = Field(description=_LIKENESS)
 
 
 class SimilarReferencesOut(BaseModel):
@@ -383,3 +391,21 @@ class SimilarReferencesOut(BaseModel):
     )
     searched: int = Field(0, description="Stored references searched.")
     references: list[SimilarReference] = Field(description="Nearest first.")
+
+
+class UploadIn(BaseModel):
+    length: int = Field(ge=1, description="The whole video's size in bytes.")
+    content_type: str = Field(
+        "video/mp4", max_length=100, description="The video's type: video/mp4, video/quicktime..."
+    )
+
+
+class UploadOut(BaseModel):
+    id: uuid.UUID
+    length: int
+    offset: int = Field(description="Bytes received so far: send the next piece from here.")
+    complete: bool
+    content_type: str
+    created_at: datetime
+    expires_at: datetime = Field(description="Unused until then, the upload is removed.")
+    url: str

@@ -24,6 +24,7 @@ from coach_core.reference import remove_keyframe as remove_keyframe_from
 from coach_core.similarity import (
     classical_mds,
     dissimilarity_matrix,
+    likeness,
     order_type_distance,
     pose_dissimilarity,
     rank_inconsistency,
@@ -853,6 +854,7 @@ def similar_references(
                 "reference_id": bank.ids[i],
                 "name": bank.names[i],
                 "distance": round(float(distances[i]), 6),
+                "likeness": round(likeness(float(distances[i])), 1),
             }
             for i in order
         ],

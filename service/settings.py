@@ -54,6 +54,9 @@ class Settings(BaseSettings):
     #: this says that anyone who reaches the service may register (a closed network).
     open_registration: bool = False
     max_upload_bytes: int = Field(200 * 1024 * 1024, ge=1)
+    #: A resumable upload (``/v1/uploads``) not used by a trial or reference within this long is
+    #: removed (by the orphan sweep) and answers 404.
+    upload_expiry_s: float = Field(24 * 3600.0, gt=0)
     #: Largest JSON body (labels, comparisons): a reference's labels take a few tens of KB.
     max_body_bytes: int = Field(1024 * 1024, ge=1024)
     max_video_seconds: float = Field(120.0, gt=0)

@@ -7,6 +7,7 @@ from coach_core.similarity import (
     classical_mds,
     compare_to_references,
     dissimilarity_matrix,
+    likeness,
     motion_dissimilarity,
     order_type,
     order_type_distance,
@@ -175,3 +176,18 @@ def test_motion_signature_removes_tempo():
     assert same < 0.2 * other
     with pytest.raises(InvalidInputError, match="ascending"):
         motion_signature(_swing(160.0), [10.0, 5.0, 20.0, 30.0])
+
+
+def test_likeness_reads_the_distance_on_a_scale_of_a_hundred():
+    rng = np.random.default_rng(3)
+    pose = rng.normal(size=(15, 2))
+    moved = 2.5 * pose @ rotation(0.7).T + [40.0, -3.0]
+    assert likeness(pose_dissimilarity(pose, moved)) == pytest.approx(100.0)
+    # The root of eq. 6.1 is the joints' RMS miss as a share of the pose's size.
+    assert likeness(0.15**2) == pytest.approx(85.0)
+    assert likeness(1.0) == pytest.approx(0.0)
+    assert likeness(0.3, "order-type") == pytest.approx(70.0)
+    # Farther is less alike.
+    nearer = pose + 0.05 * rng.normal(size=pose.shape)
+    farther = pose + 0.3 * rng.normal(size=pose.shape)
+    assert likeness(pose_dissimilarity(pose, nearer)) > likeness(pose_dissimilarity(pose, farther))

@@ -347,6 +347,12 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
     ratios = [t["tempo"]["ratio"] for t in body["trials"]]
     assert body["consistency"]["tempo_ratio"]["mean"] == pytest.approx(np.mean(ratios))
     assert body["most_like_reference"]["trial_id"] in {t["trial_id"] for t in body["trials"]}
+    for trial in body["trials"]:  # the distance on the coach's 0-100 scale
+        assert trial["likeness_to_reference"] == pytest.approx(
+            100 * (1 - np.sqrt(trial["distance_to_reference"])), abs=0.05
+        )
+    most, least = body["most_like_reference"], body["least_like_reference"]
+    assert most["likeness"] >= least["likeness"]
     assert len(body["mds_backswing_tops"]["coordinates"]) == 3  # two trials and the reference
     # Written by itself once the session's last trial was analysed.
     stored = list(settings.storage_dir.glob(f"coaches/*/sessions/{session_id}/report.json"))
@@ -369,6 +375,8 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
         assert f'data-trial="{trial["trial_id"]}"' in text
         assert f'<td data-field="tempo_ratio">{trial["tempo"]["ratio"]:.2f}</td>' in text
     assert text.count("data:image/png;base64,") == 2
+    assert f"(likeness {most['likeness']:.0f} of 100)" in text
+    assert "Likeness is out of 100" in text
     # And as a PDF: the table page, the pace curves, the map of tops; its pages rendered to
     # pictures (test-artifacts/session_report_page_N.png) that are not blank.
     import pypdfium2

@@ -183,6 +183,10 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
                 "medium",
                 "low",
             )
+            # The likeness to the reference on the 0-100 scale, as the API gives it.
+            ranked = measured["results"]["assessment"]["similarity"]["ranking"]
+            own = next(r for r in ranked if r["reference"] == measured["reference_id"])
+            assert f"likeness {round(own['likeness'])} of 100" in page.inner_text("#likeness")
             # Stills of trial and reference at address, top and impact, drawn in.
             assert "stills" in measured["results"]["plots"]
             stills = page.locator('img[alt="stills"]')

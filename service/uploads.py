@@ -1,0 +1,176 @@
+"""Resumable uploads: a video sent in pieces, for a phone on a poor network.
+
+In the manner of the tus protocol's core (tus.io, 1.0): the client declares the length and
+gets an upload; it sends pieces, each at the offset the server holds (``Upload-Offset``); after a
+lost connection it asks for that offset and goes on from it. The bytes that arrived before a
+connection dropped are kept. A complete upload is then named (``upload_id``) where a trial or a
+reference would take its video file, and is used up by it.
+
+An upload lives in its coach's folder (``coaches/<coach>/uploads/<id>/``): ``upload.json`` (its
+length, content type and creation time) and ``data``, the bytes received so far, whose size is
+the offset. Uploads older than ``Settings.upload_expiry_s`` are removed by the orphan sweep.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import uuid
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+from .errors import Conflict, Invalid, NotFound, TooLarge
+from .models import Coach
+from .services import VIDEO_TYPES, _check_type
+from .settings import Settings
+from .storage import LocalStorage
+
+
+@dataclass(frozen=True)
+class Upload:
+    """An upload and how far it has come."""
+
+    id: uuid.UUID
+    length: int
+    offset: int
+    content_type: str
+    created_at: datetime
+    expires_at: datetime
+
+    @property
+    def complete(self) -> bool:
+        return self.offset == self.length
+
+
+def folder(coach_id: uuid.UUID, upload_id: uuid.UUID) -> str:
+    """The storage key of an upload's folder."""
+    return f"coaches/{coach_id}/uploads/{upload_id}"
+
+
+def create_upload(
+    storage: LocalStorage, settings: Settings, coach: Coach, length: int, content_type: str
+) -> Upload:
+    """A new, empty upload of ``length`` bytes of a video of ``content_type``."""
+    if length > settings.max_upload_bytes:
+        raise TooLarge(
+            f"length {length} is over the limit of {settings.max_upload_bytes} bytes",
+            field="length",
+        )
+    _check_type(content_type, VIDEO_TYPES, "content_type")
+    upload_id = uuid.uuid4()
+    created = datetime.now(UTC)
+    key = folder(coach.id, upload_id)
+    meta = {"length": length, "content_type": content_type, "created_at": created.isoformat()}
+    storage.write_stream(f"{key}/upload.json", [json.dumps(meta).encode()])
+    storage.path(f"{key}/data").touch()
+    return _upload(upload_id, meta, 0, settings)
+
+
+def get_upload(
+    storage: LocalStorage, settings: Settings, coach: Coach, upload_id: uuid.UUID
+) -> Upload:
+    """The coach's upload ``upload_id``; 404 if there is none (or it has expired)."""
+    base = storage.path(folder(coach.id, upload_id))
+    try:
+        meta = json.loads((base / "upload.json").read_text())
+        offset = (base / "data").stat().st_size
+    except (FileNotFoundError, ValueError):
+        raise NotFound(f"no upload {upload_id}", field="upload_id") from None
+    upload = _upload(upload_id, meta, offset, settings)
+    if upload.expires_at <= datetime.now(UTC):
+        storage.delete(folder(coach.id, upload_id))
+        raise NotFound(f"upload {upload_id} has expired; start a new one", field="upload_id")
+    return upload
+
+
+def append(
+    storage: LocalStorage,
+    settings: Settings,
+    coach: Coach,
+    upload_id: uuid.UUID,
+    offset: int,
+    chunks: Iterable[bytes],
+) -> Upload:
+    """Write the piece ``chunks`` at ``offset``, which must be the offset the server holds.
+
+    One piece at a time per upload (another one arriving meanwhile is a 409). What arrives
+    before the connection drops stays written; a piece that would pass the declared length is
+    refused whole.
+    """
+    upload = get_upload(storage, settings, coach, upload_id)
+    data = storage.path(f"{folder(coach.id, upload_id)}/data")
+    with data.open("ab") as handle:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise Conflict(
+                f"a piece of upload {upload_id} is being received; ask its offset and go on "
+                "from there once it ends",
+                field="Upload-Offset",
+            ) from None
+        size = os.fstat(handle.fileno()).st_size
+        if offset != size:
+            raise Conflict(
+                f"Upload-Offset is {offset} but upload {upload_id} holds {size} bytes: send "
+                f"from offset {size}",
+                field="Upload-Offset",
+            )
+        try:
+            for chunk in chunks:
+                if size + len(chunk) > upload.length:
+                    raise Invalid(
+                        f"the piece goes past the upload's length of {upload.length} bytes",
+                        field="Upload-Offset",
+                    )
+                handle.write(chunk)
+                size += len(chunk)
+        except Invalid:
+            handle.truncate(offset)
+            raise
+        finally:
+            handle.flush()
+            os.fsync(handle.fileno())
+    return Upload(**{**upload.__dict__, "offset": size})
+
+
+def delete_upload(
+    storage: LocalStorage, settings: Settings, coach: Coach, upload_id: uuid.UUID
+) -> None:
+    get_upload(storage, settings, coach, upload_id)
+    storage.delete(folder(coach.id, upload_id))
+
+
+def completed_bytes(
+    storage: LocalStorage, settings: Settings, coach: Coach, upload_id: uuid.UUID
+) -> tuple[Iterator[bytes], str]:
+    """The bytes of a complete upload, read in pieces, and its content type; 409 while it is
+    incomplete."""
+    upload = get_upload(storage, settings, coach, upload_id)
+    if not upload.complete:
+        raise Conflict(
+            f"upload {upload_id} holds {upload.offset} of its {upload.length} bytes; send the "
+            "rest first",
+            field="upload_id",
+        )
+    return _read(storage.path(f"{folder(coach.id, upload_id)}/data")), upload.content_type
+
+
+def _read(path: Path, size: int = 1 << 20) -> Iterator[bytes]:
+    with path.open("rb") as handle:
+        while chunk := handle.read(size):
+            yield chunk
+
+
+def _upload(upload_id: uuid.UUID, meta: dict[str, object], offset: int, s: Settings) -> Upload:
+    created = datetime.fromisoformat(str(meta["created_at"]))
+    return Upload(
+        id=upload_id,
+        length=int(str(meta["length"])),
+        offset=offset,
+        content_type=str(meta["content_type"]),
+        created_at=created,
+        expires_at=created + timedelta(seconds=s.upload_expiry_s),
+    )
