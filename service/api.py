@@ -59,6 +59,7 @@ from .schemas import (
     ReferenceOut,
     SessionIn,
     SessionOut,
+    SessionReportOut,
     SimilarReferencesOut,
     TrialAccepted,
     TrialOut,
@@ -406,7 +407,7 @@ def delete_practice_session(
     return _erase(request, session, services.delete_session(session, coach, session_id))
 
 
-@router.get("/sessions/{session_id}/report", tags=["sessions"])
+@router.get("/sessions/{session_id}/report", tags=["sessions"], response_model=SessionReportOut)
 def session_report(
     session_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
 ) -> Any:
@@ -633,7 +634,10 @@ def get_upload(upload_id: uuid.UUID, request: Request, response: Response, coach
     return upload_out(request, upload, response)
 
 
-@router.head("/uploads/{upload_id}", status_code=200, tags=["uploads"])
+@router.head(
+    "/uploads/{upload_id}", status_code=200, tags=["uploads"], response_class=Response,
+    responses={200: {"description": "No body: the offset is in the headers.", "content": None}},
+)  # fmt: skip
 def head_upload(
     upload_id: uuid.UUID, request: Request, response: Response, coach: CoachDep
 ) -> Response:

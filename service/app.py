@@ -16,6 +16,7 @@ from .db import Database
 from .jobs import CeleryDispatcher, Dispatcher, InProcessDispatcher, Sweeper, hand_over
 from .middleware import BodyLimit, SecurityHeaders
 from .models import now
+from .schemas import ReadyOut
 from .services import FeatureIndex
 from .settings import Settings, get_settings
 from .states import JobState
@@ -81,7 +82,10 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
         """Liveness: the process answers. Readiness is ``/ready``."""
         return {"status": "ok"}
 
-    @app.get("/ready", tags=["health"], responses={503: {"description": "not ready"}})
+    @app.get(
+        "/ready", tags=["health"], response_model=ReadyOut,
+        responses={503: {"description": "not ready", "model": ReadyOut}},
+    )  # fmt: skip
     def ready() -> JSONResponse:
         """Readiness: the database answers, storage is writable, and jobs can be handed to
         workers that are alive. 503 with what is wrong otherwise."""

@@ -33,6 +33,7 @@ from coach_core.similarity import (
 from . import repository as repo
 from .errors import Conflict
 from .models import Athlete, Coach, PracticeSession
+from .schemas import SessionReportOut
 from .services import get_owned, load_joints
 from .states import PENDING, TrialStatus
 from .storage import LocalStorage, owned_folder
@@ -218,8 +219,10 @@ def stored_report(
 
 
 def public(report: dict[str, Any]) -> dict[str, Any]:
-    """The JSON document (without the plotting data)."""
-    return {k: v for k, v in report.items() if not k.startswith("_")}
+    """The JSON document (without the plotting data), as its schema writes it: the report the
+    worker stores and the one computed for a request read the same."""
+    document = {k: v for k, v in report.items() if not k.startswith("_")}
+    return SessionReportOut.model_validate(document).model_dump(mode="json")
 
 
 def _png(figure: Figure) -> str:

@@ -409,3 +409,83 @@ class UploadOut(BaseModel):
     created_at: datetime
     expires_at: datetime = Field(description="Unused until then, the upload is removed.")
     url: str
+
+
+class SpreadOut(_Document):
+    mean: float | None
+    std: float | None
+    min: float | None
+    max: float | None
+
+
+class ReportSessionOut(_Document):
+    id: uuid.UUID
+    name: str
+    athlete: str = Field(description="The athlete's name.")
+
+
+class ReportMeasureOut(_Document):
+    value: float | None = Field(description="None when it cannot be measured: see reason.")
+    confidence: float | None = None
+    unit: str | None = None
+    reason: str | None = None
+
+
+class DiffersOut(_Document):
+    joints: dict[str, float | None] | None = Field(
+        None, description="Joints that differed most from the reference, share of the difference."
+    )
+    phases: dict[str, float | None] | None = Field(
+        None, description="The same by phase of the swing."
+    )
+
+
+class ReportTrialOut(_Document):
+    trial_id: uuid.UUID
+    created_at: datetime
+    reference_id: uuid.UUID
+    events_s: dict[str, float] = Field(description="Each event's time in the clip, seconds.")
+    tempo: TempoOut
+    metrics: dict[str, ReportMeasureOut]
+    distance_to_reference: float | None = Field(description="Eq. 6.1, whole motion.")
+    likeness_to_reference: float | None = Field(None, description=_LIKENESS)
+    differs_most_in: DiffersOut
+    view: ViewOut
+
+
+class ExtremeOut(_Document):
+    trial_id: uuid.UUID
+    distance: float
+    likeness: float | None = Field(None, description=_LIKENESS)
+    differs_most_in: DiffersOut
+
+
+class ConsistencyOut(_Document):
+    tempo_ratio: SpreadOut
+    backswing_height: SpreadOut
+
+
+class MapOut(_Document):
+    items: list[str] = Field(description='"trial N" and "reference <name>", in row order.')
+    coordinates: list[list[float]] = Field(
+        description="2-D classical MDS of the poses' distances (no unit: only distances count)."
+    )
+
+
+class SessionReportOut(_Document):
+    session: ReportSessionOut
+    trials: list[ReportTrialOut] = Field(description="The analysed trials, oldest first.")
+    pending: list[uuid.UUID] = Field(description="Trials of the session not analysed yet.")
+    consistency: ConsistencyOut
+    most_like_reference: ExtremeOut | None
+    least_like_reference: ExtremeOut | None
+    mds_backswing_tops: MapOut | None = Field(
+        description="The backswing tops of the trials and references mapped (3 or more)."
+    )
+
+
+class ReadyOut(BaseModel):
+    status: Literal["ready", "not ready"]
+    checks: dict[str, str] = Field(
+        description='Per check (database, storage, workers): "ok", or what is wrong.'
+    )

@@ -30,6 +30,19 @@ def test_every_operation_is_described_and_secured(client: TestClient):
         if (m, p) not in OPEN and not p.startswith("/pages/") and not o.get("security")
     ]
     assert unsecured == []
+    # Every answer with a body says what is in it: no bare object (FastAPI's `{}` for an
+    # untyped route), so a client generated from the document knows each field.
+    bare = [
+        (m, p, code)
+        for m, p, o in operations
+        for code, answer in o["responses"].items()
+        if code.startswith("2")
+        for kind, content in (answer.get("content") or {}).items()
+        if kind == "application/json"
+        and not {"$ref", "items", "properties", "additionalProperties", "anyOf"}
+        & set(content.get("schema", {}))
+    ]
+    assert bare == []
 
 
 def test_root_links_the_documents(client: TestClient):
