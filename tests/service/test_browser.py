@@ -203,6 +203,14 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
             page.reload()
             page.wait_for_selector("body[data-ready=true]", timeout=30_000)
             assert page.evaluate("document.documentElement.scrollWidth") <= 390
+            # Every measure whole on the screen, confidence included: nothing to scroll sideways.
+            table = page.locator("#metrics")
+            assert table.evaluate("t => t.parentElement.scrollWidth <= t.parentElement.clientWidth")
+            for cell in page.locator('#metrics td[data-field="confidence"]').all():
+                box = cell.bounding_box()
+                assert box is not None
+                assert box["x"] >= 0
+                assert box["x"] + box["width"] <= 390
             videos = page.locator("video")
             assert videos.count() >= 1
             for k in range(videos.count()):
