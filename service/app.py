@@ -11,11 +11,12 @@ from fastapi.responses import JSONResponse
 from sqlalchemy import text
 
 from . import repository as repo
-from .api import PAGES, install_handlers, pages, router
+from .api import install_handlers, pages, router
 from .db import Database
 from .jobs import CeleryDispatcher, Dispatcher, InProcessDispatcher, Sweeper, hand_over
 from .middleware import BodyLimit, SecurityHeaders
 from .models import now
+from .routes.pages import PAGES
 from .schemas import ReadyOut
 from .services import FeatureIndex
 from .settings import Settings, get_settings
