@@ -16,6 +16,7 @@ import numpy as np
 
 from .errors import CoachError, InvalidInputError
 from .skeleton import JOINT_NAMES
+from .video import WORKING_SIZE
 
 # The analysis is imported by the commands that run it, so that ``coach --help`` and a mistyped
 # command answer at once (SciPy and the rest take about a second to load).
@@ -337,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
         "cost in accuracy (bench/labelling_effort.py)",
     )
     keyframes.add_argument("--gamma", type=float, help="similarity threshold (default: automatic)")
-    keyframes.add_argument("--max-side", type=int, default=640, help="working resolution")
+    keyframes.add_argument("--max-side", type=int, default=WORKING_SIZE, help="working resolution")
     keyframes.add_argument("--quiet", action="store_true", help="no progress bar")
     keyframes.set_defaults(run=cmd_keyframes)
 
@@ -355,7 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("--background", help="background plate image (optional)")
     track.add_argument("--out", required=True, help="joints JSON to write")
     track.add_argument("--overlay", help="write the trial with joints drawn to this MP4")
-    track.add_argument("--max-side", type=int, default=640, help="working resolution")
+    track.add_argument("--max-side", type=int, default=WORKING_SIZE, help="working resolution")
     track.add_argument("--quiet", action="store_true", help="no progress bar")
     track.set_defaults(run=cmd_track)
 
@@ -382,7 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
     analyse.add_argument("--primary", help="compared reference to measure the pace against")
     analyse.add_argument("--motion", choices=["golf", "other"], default="golf")
     analyse.add_argument("--out", required=True, help="folder for everything written")
-    analyse.add_argument("--max-side", type=int, default=640, help="working resolution")
+    analyse.add_argument("--max-side", type=int, default=WORKING_SIZE, help="working resolution")
     analyse.add_argument("--quiet", action="store_true", help="no progress bar")
     analyse.set_defaults(run=cmd_analyse)
 

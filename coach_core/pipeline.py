@@ -28,6 +28,7 @@ from .documents import joints_document
 from .errors import CoachError
 from .reference import Reference, track_video
 from .tracking import TrackResult
+from .video import WORKING_SIZE
 
 FloatArray = NDArray[np.float64]
 
@@ -77,7 +78,7 @@ def track_trial(
     video: str | os.PathLike[str],
     reference: Reference,
     *,
-    max_side: int | None = 640,
+    max_side: int | None = WORKING_SIZE,
     progress: Callable[[int, int], None] | None = None,
     pipeline: bool = False,
     background: NDArray[np.uint8] | None = None,
@@ -138,7 +139,7 @@ def analyse_trial(
     primary: str | None = None,
     plots: str | os.PathLike[str] | None = None,
     reference_names: Mapping[str, str] | None = None,
-    max_side: int | None = 640,
+    max_side: int | None = WORKING_SIZE,
     progress: Callable[[int, int], None] | None = None,
     pipeline: bool = False,
 ) -> TrialAnalysis:

@@ -33,7 +33,7 @@ from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
 from .skeleton import JOINT_INDEX, JOINT_NAMES, N_JOINTS
 from .tracking import KeyFrame, KeyFrameTracker, StageTimes, TrackResult, track_descriptors
-from .video import iter_frames, probe_video, working_scale
+from .video import WORKING_SIZE, iter_frames, probe_video, working_scale
 
 FloatArray = NDArray[np.float64]
 Image = NDArray[np.uint8]
@@ -203,7 +203,7 @@ def build_reference_video(
     path: str | os.PathLike[str],
     *,
     background: Image | None = None,
-    max_side: int | None = 640,
+    max_side: int | None = WORKING_SIZE,
     progress: Callable[[int, int], None] | None = None,
     **keyframe_options: Any,
 ) -> Reference:
@@ -342,7 +342,7 @@ def track_video(
     reference: Reference,
     *,
     background: Image | None = None,
-    max_side: int | None = 640,
+    max_side: int | None = WORKING_SIZE,
     max_duration_s: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     timings: StageTimes | None = None,

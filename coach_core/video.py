@@ -137,6 +137,12 @@ def _open(path: Path) -> cv2.VideoCapture:
     return capture
 
 
+#: The working size: frames are decoded with their longer side scaled down to it (never up). The
+#: engine's tuning (edge thresholds, point counts, tolerances in pixels) is set at this size;
+#: the CLI, the pipeline and the service's setting default to it.
+WORKING_SIZE = 640
+
+
 def working_scale(width: int, height: int, max_side: int | None) -> float:
     """Scale factor that brings a ``width`` x ``height`` frame's longer side to ``max_side``.
 

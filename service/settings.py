@@ -15,6 +15,8 @@ from typing import Literal
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from coach_core.video import WORKING_SIZE
+
 
 def default_worker_processes() -> int:
     """The embedded pool's processes: one a core, but one core left to the API, at most 4 (a
@@ -66,7 +68,7 @@ class Settings(BaseSettings):
     #: Most frames a clip may hold (60 s at 120 fps): the work grows with them, whatever the
     #: duration says (a 100 s clip at 1000 fps would hold 100,000).
     max_video_frames: int = Field(7200, ge=1)
-    working_max_side: int = Field(640, ge=64)
+    working_max_side: int = Field(WORKING_SIZE, ge=64)
     #: References a trial is compared with in full (aligned, explained): the trial's reference and
     #: the nearest others by their stored features.
     compare_limit: int = Field(20, ge=1, le=1000)
