@@ -488,13 +488,15 @@ def write_thumbnail(folder: Any, frame: int, image: Any) -> None:
 class _Digest:
     """Chunks passed through while their SHA-256 is taken, over what else the request asks."""
 
-    def __init__(self, chunks: Iterable[bytes], *parts: object) -> None:
+    def __init__(self, chunks: Iterable[bytes], *parts: object, of_bytes: bool = True) -> None:
         self.chunks = chunks
+        self.of_bytes = of_bytes
         self.hash = hashlib.sha256("|".join(str(p) for p in parts).encode())
 
     def __iter__(self) -> Iterator[bytes]:
         for chunk in self.chunks:
-            self.hash.update(chunk)
+            if self.of_bytes:
+                self.hash.update(chunk)
             yield chunk
 
     def hexdigest(self) -> str:
@@ -510,24 +512,33 @@ def create_trial(
     athlete_id: uuid.UUID,
     reference_id: uuid.UUID,
     session_id: uuid.UUID | None,
-    video: Iterable[bytes],
+    video: Iterable[bytes] | None,
     video_type: str | None,
     idempotency_key: str | None,
+    upload_id: uuid.UUID | None = None,
 ) -> tuple[Trial, Job | None, bool]:
     """Store a trial and its job; returns (trial, job, created).
 
     An idempotency key is bound to its request (athlete, reference, session and the video's
-    bytes): the same key with the same request returns the first trial and its job, created
-    False, however many arrive at once; with another request it is a 422.
+    bytes, or the resumable upload named): the same key with the same request returns the
+    first trial and its job, created False, however many arrive at once; with another request
+    it is a 422. ``video`` is None for an upload that a first request with the key used up.
     """
     trial_id = uuid.uuid4()
     folder = f"coaches/{coach.id}/trials/{trial_id}"
-    digest = _Digest(video, athlete_id, reference_id, session_id)
+    parts: tuple[object, ...] = (athlete_id, reference_id, session_id)
+    if upload_id is not None:
+        parts = (*parts, f"upload {upload_id}")
+    digest = _Digest(video or (), *parts, of_bytes=upload_id is None)
     existing = (
         repo.trial_by_idempotency_key(session, coach.id, idempotency_key)
         if idempotency_key
         else None
     )
+    if existing is not None and upload_id is not None:
+        return _replay(session, existing, digest.hexdigest(), idempotency_key)
+    if video is None:
+        raise NotFound(f"no upload {upload_id}", field="upload_id")
     try:
         if existing is None:
             _check_trial_targets(session, coach, athlete_id, reference_id, session_id)

@@ -5,26 +5,13 @@ from __future__ import annotations
 import uuid
 from typing import Any
 
-from fastapi import (
-    APIRouter,
-    Request,
-    Response,
-)
+from fastapi import APIRouter, Request, Response
 
 from .. import repository as repo
 from .. import services
 from ..models import Athlete
-from ..schemas import (
-    AthleteIn,
-    AthleteMetricsOut,
-    AthleteOut,
-)  # fmt: skip
-from .deps import (
-    CoachDep,
-    PageDep,
-    SessionDep,
-    erase,
-)  # fmt: skip
+from ..schemas import AthleteIn, AthleteMetricsOut, AthleteOut
+from .deps import CoachDep, PageDep, SessionDep, erase
 
 router = APIRouter()
 

@@ -4,23 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import (
-    APIRouter,
-    Header,
-    Request,
-)
+from fastapi import APIRouter, Header, Request
 
 from .. import services
-from ..schemas import (
-    ApiKeyOut,
-    CoachIn,
-    NewApiKeyOut,
-    NewCoachOut,
-)  # fmt: skip
-from .deps import (
-    CoachDep,
-    SessionDep,
-)  # fmt: skip
+from ..schemas import ApiKeyOut, CoachIn, NewApiKeyOut, NewCoachOut
+from .deps import CoachDep, SessionDep
 
 router = APIRouter()
 

@@ -4,20 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import (
-    APIRouter,
-    Request,
-)
+from fastapi import APIRouter, Request
 
 from .. import services
-from ..schemas import (
-    ComparisonIn,
-    ComparisonOut,
-)  # fmt: skip
-from .deps import (
-    CoachDep,
-    SessionDep,
-)  # fmt: skip
+from ..schemas import ComparisonIn, ComparisonOut
+from .deps import CoachDep, SessionDep
 
 router = APIRouter()
 

@@ -7,13 +7,7 @@ import uuid
 from collections.abc import Iterator
 from typing import Annotated, Any
 
-from fastapi import (
-    Depends,
-    Query,
-    Request,
-    Response,
-    UploadFile,
-)
+from fastapi import Depends, Query, Request, Response, UploadFile
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
@@ -21,11 +15,7 @@ from .. import services, uploads
 from ..errors import Invalid
 from ..jobs import hand_over
 from ..models import Coach, Job, Reference, now
-from ..schemas import (
-    JobOut,
-    KeyFrameOut,
-    ReferenceOut,
-)  # fmt: skip
+from ..schemas import JobOut, KeyFrameOut, ReferenceOut
 
 
 def get_session(request: Request) -> Iterator[Session]:

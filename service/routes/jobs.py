@@ -5,26 +5,14 @@ from __future__ import annotations
 import uuid
 from typing import Any
 
-from fastapi import (
-    APIRouter,
-    Request,
-    Response,
-)
+from fastapi import APIRouter, Request, Response
 
 from .. import repository as repo
 from .. import services
 from ..models import Job
-from ..schemas import (
-    JobOut,
-)  # fmt: skip
+from ..schemas import JobOut
 from ..states import JobKind, JobState
-from .deps import (
-    CoachDep,
-    PageDep,
-    SessionDep,
-    commit_and_enqueue,
-    job_out,
-)  # fmt: skip
+from .deps import CoachDep, PageDep, SessionDep, commit_and_enqueue, job_out
 
 router = APIRouter()
 

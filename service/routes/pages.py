@@ -6,9 +6,7 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from fastapi import (
-    APIRouter,
-)
+from fastapi import APIRouter
 from fastapi.responses import HTMLResponse
 
 PAGES = Path(__file__).resolve().parent.parent / "pages"

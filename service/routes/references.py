@@ -6,28 +6,14 @@ from __future__ import annotations
 import uuid
 from typing import Annotated, Any
 
-from fastapi import (
-    APIRouter,
-    File,
-    Form,
-    Request,
-    Response,
-    UploadFile,
-)
+from fastapi import APIRouter, File, Form, Request, Response, UploadFile
 from fastapi.responses import FileResponse
 
 from .. import repository as repo
 from .. import services
 from ..errors import NotFound
 from ..models import Reference
-from ..schemas import (
-    KeyFrameIn,
-    LabelProposalsOut,
-    LabelsIn,
-    Name,
-    ReferenceAccepted,
-    ReferenceOut,
-)  # fmt: skip
+from ..schemas import KeyFrameIn, LabelProposalsOut, LabelsIn, Name, ReferenceAccepted, ReferenceOut
 from ..states import ReferenceStatus
 from .deps import (
     REFERENCE_FILE,
@@ -42,7 +28,7 @@ from .deps import (
     reference_out,
     used_up,
     video_source,
-)  # fmt: skip
+)
 
 router = APIRouter()
 

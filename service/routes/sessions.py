@@ -6,27 +6,14 @@ import uuid
 from datetime import datetime
 from typing import Any
 
-from fastapi import (
-    APIRouter,
-    Request,
-    Response,
-)
+from fastapi import APIRouter, Request, Response
 from fastapi.responses import FileResponse, HTMLResponse
 
 from .. import reports, services
 from .. import repository as repo
 from ..models import PracticeSession
-from ..schemas import (
-    SessionIn,
-    SessionOut,
-    SessionReportOut,
-)  # fmt: skip
-from .deps import (
-    CoachDep,
-    PageDep,
-    SessionDep,
-    erase,
-)  # fmt: skip
+from ..schemas import SessionIn, SessionOut, SessionReportOut
+from .deps import CoachDep, PageDep, SessionDep, erase
 
 router = APIRouter()
 

@@ -4,19 +4,11 @@ stored references, erased."""
 from __future__ import annotations
 
 import uuid
+from collections.abc import Iterator
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from fastapi import (
-    APIRouter,
-    File,
-    Form,
-    Header,
-    Query,
-    Request,
-    Response,
-    UploadFile,
-)
+from fastapi import APIRouter, File, Form, Header, Query, Request, Response, UploadFile
 from fastapi.responses import FileResponse
 from sqlalchemy.orm import Session
 
@@ -24,13 +16,7 @@ from .. import repository as repo
 from .. import services
 from ..errors import NotFound
 from ..models import Coach, Trial
-from ..schemas import (
-    ReanalyseIn,
-    SimilarReferencesOut,
-    TrialAccepted,
-    TrialOut,
-    TrialSummaryOut,
-)  # fmt: skip
+from ..schemas import ReanalyseIn, SimilarReferencesOut, TrialAccepted, TrialOut, TrialSummaryOut
 from ..states import TrialStatus
 from .deps import (
     UPLOAD_ID,
@@ -43,7 +29,7 @@ from .deps import (
     job_out,
     used_up,
     video_source,
-)  # fmt: skip
+)
 
 router = APIRouter()
 
@@ -64,11 +50,19 @@ def create_trial(
     """Upload a trial of one athlete against a ready reference (optionally in a practice
     session). 202 with the job that analyses it; ``GET /v1/trials/{id}`` has the results."""
     state = request.app.state
-    chunks, video_type = video_source(request, coach, video, upload_id)
+    key = (idempotency_key or "").strip() or None
+    chunks: Iterator[bytes] | None
+    try:
+        chunks, video_type = video_source(request, coach, video, upload_id)
+    except NotFound:
+        if key is None or upload_id is None:
+            raise
+        # Perhaps used up by a first request with this key, whose answer was lost: its replay.
+        chunks, video_type = None, None
     trial, job, created = services.create_trial(
         session, state.storage, state.settings, coach, athlete_id=athlete_id,
         reference_id=reference_id, session_id=session_id, video=chunks,
-        video_type=video_type, idempotency_key=(idempotency_key or "").strip() or None,
+        video_type=video_type, idempotency_key=key, upload_id=upload_id,
     )  # fmt: skip
     if created:
         commit_and_enqueue(request, session, job)

@@ -7,23 +7,13 @@ from collections.abc import Iterator
 from typing import Annotated, Any
 
 import anyio.from_thread
-from fastapi import (
-    APIRouter,
-    Header,
-    Request,
-    Response,
-)
+from fastapi import APIRouter, Header, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from .. import uploads
 from ..errors import UnsupportedMedia
-from ..schemas import (
-    UploadIn,
-    UploadOut,
-)  # fmt: skip
-from .deps import (
-    CoachDep,
-)  # fmt: skip
+from ..schemas import UploadIn, UploadOut
+from .deps import CoachDep
 
 router = APIRouter()
 

@@ -72,13 +72,26 @@ def test_a_trial_uploaded_in_pieces_and_resumed_is_analysed(
     assert send(client, coach_headers, url, first, video[first:middle]).status_code == 200
     done = send(client, coach_headers, url, middle, video[middle:])
     assert done.json()["complete"] is True
-    trial = client.post(
-        "/v1/trials", headers=coach_headers,
-        data={"athlete_id": athlete_id, "reference_id": reference["id"],
-              "session_id": session_id, "upload_id": upload["id"]},
-    )  # fmt: skip
+    form = {"athlete_id": athlete_id, "reference_id": reference["id"],
+            "session_id": session_id, "upload_id": upload["id"]}  # fmt: skip
+    keyed = {**coach_headers, "Idempotency-Key": "swing-7"}
+    trial = client.post("/v1/trials", headers=keyed, data=form)
     assert trial.status_code == 202, trial.text
     trial_id = trial.json()["trial"]["id"]
+    # The answer was lost: the same request again, though the upload is used up by now, gives
+    # the first trial back; the key with another upload is refused.
+    replay = client.post("/v1/trials", headers=keyed, data=form)
+    assert replay.status_code == 202, replay.text  # the first answer again
+    assert replay.headers["Idempotent-Replayed"] == "true"
+    assert replay.json()["trial"]["id"] == trial_id
+    assert replay.json()["job"]["id"] == trial.json()["job"]["id"]
+    other = client.post("/v1/trials", headers=keyed, data={**form, "upload_id": athlete_id})
+    assert other.status_code == 422
+    assert other.json()["field"] == "Idempotency-Key"
+    # Without a key, a used-up upload is simply gone.
+    gone = client.post("/v1/trials", headers=coach_headers, data=form)
+    assert gone.status_code == 404
+    assert gone.json()["field"] == "upload_id"
     stored = list(settings.storage_dir.glob(f"coaches/*/trials/{trial_id}/video.mp4"))
     assert [p.read_bytes() == video for p in stored] == [True]
     result = client.get(f"/v1/trials/{trial_id}", headers=coach_headers).json()
