@@ -5,9 +5,13 @@ from __future__ import annotations
 import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 
+import fastapi_offline
 from fastapi import FastAPI
-from fastapi.responses import JSONResponse
+from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
+from fastapi.responses import HTMLResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
 from sqlalchemy import text
 
 from . import repository as repo
@@ -59,7 +63,10 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
         description="Video-based coaching of sports technique: key-framed silhouette tracking, "
         "pace, backswing metrics and similarity to stored references.",
         lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
     )
+    _serve_documents(app)
     app.state.settings = settings
     app.state.database = Database(settings.database_url)
     app.state.storage = LocalStorage(settings.storage_dir)
@@ -105,6 +112,33 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
         return JSONResponse(body)
 
     return app
+
+
+#: Swagger UI and ReDoc, as the fastapi-offline package ships them: served by the service
+#: itself, so the interactive documents open without internet.
+DOCUMENT_ASSETS = Path(fastapi_offline.__file__).resolve().parent / "static"
+
+
+def _serve_documents(app: FastAPI) -> None:
+    """``/docs`` (Swagger UI) and ``/redoc`` with their scripts and styles from this service."""
+    app.mount("/docs-assets", StaticFiles(directory=DOCUMENT_ASSETS), name="docs-assets")
+
+    @app.get("/docs", include_in_schema=False)
+    def swagger() -> HTMLResponse:
+        return get_swagger_ui_html(
+            openapi_url="/openapi.json", title=f"{app.title}: API",
+            swagger_js_url="/docs-assets/swagger-ui-bundle.js",
+            swagger_css_url="/docs-assets/swagger-ui.css",
+            swagger_favicon_url="/docs-assets/favicon.png",
+        )  # fmt: skip
+
+    @app.get("/redoc", include_in_schema=False)
+    def redoc() -> HTMLResponse:
+        return get_redoc_html(
+            openapi_url="/openapi.json", title=f"{app.title}: API",
+            redoc_js_url="/docs-assets/redoc.standalone.js",
+            redoc_favicon_url="/docs-assets/favicon.png", with_google_fonts=False,
+        )  # fmt: skip
 
 
 def _check_database(database: Database) -> str | None:

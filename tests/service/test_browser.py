@@ -381,3 +381,39 @@ def test_a_coach_labels_a_reference_by_touch_on_a_tablet(tmp_path: Path, swing_f
         assert np.abs(first_points - truth[first]).max() <= 1.5
     finally:
         stop(process)
+
+
+def test_the_api_documents_open_without_internet(tmp_path: Path):
+    """Swagger UI and ReDoc come from the service itself: with every request to another host
+    refused, both draw the API's operations."""
+    from playwright.sync_api import sync_playwright
+
+    process, base = serve(embedded_env(tmp_path), tmp_path)
+    elsewhere: list[tuple[str, str]] = []
+
+    def local_only(route: Any) -> None:
+        if route.request.url.startswith(base):
+            route.continue_()
+        else:
+            elsewhere.append((route.request.resource_type, route.request.url))
+            route.abort()
+
+    try:
+        with sync_playwright() as playwright:
+            browser = launch(playwright)
+            page = browser.new_page(viewport={"width": 1200, "height": 900})
+            page.route("**/*", local_only)
+            page.goto(f"{base}/docs")
+            page.wait_for_selector(".opblock", timeout=30_000)
+            assert page.locator(".opblock").count() > 35  # every operation, drawn
+            assert page.locator("button.authorize").count() == 1  # the bearer scheme
+            page.screenshot(path=str(ARTIFACTS / "api_docs.png"))
+            page.goto(f"{base}/redoc")
+            page.wait_for_selector("text=Start a resumable upload", timeout=30_000)
+            page.screenshot(path=str(ARTIFACTS / "api_redoc.png"))
+            browser.close()
+    finally:
+        stop(process)
+    # Nothing the pages run on came from elsewhere (ReDoc's bundle asks a CDN for its small
+    # "by Redocly" logo, which goes without).
+    assert [url for kind, url in elsewhere if kind != "image"] == []
