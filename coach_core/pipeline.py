@@ -112,8 +112,6 @@ def assess_trial(
     A clip the assessment cannot read (no full swing, say) is no failure: the result says why.
     ``reference_names`` name the references in the plots (default: their keys).
     """
-    from .plots import write_plots
-
     refs = dict(references or {})
     try:
         assessment = assess(trial, refs, motion=motion, primary=primary)
@@ -121,13 +119,28 @@ def assess_trial(
         return Assessed(None, error.message)
     written: list[Path] = []
     if plots is not None:
-        chosen = assessment.reference
-        written = write_plots(
-            assessment, trial.fps, plots,
-            reference_fps=refs[chosen].fps if chosen in refs else None,
-            reference_name=(reference_names or {}).get(chosen or "", chosen),
-        )  # fmt: skip
+        written = plot_trial(assessment, trial, refs, plots, reference_names)
     return Assessed(assessment, None, written)
+
+
+def plot_trial(
+    assessment: Assessment,
+    trial: Motion,
+    references: Mapping[str, Motion],
+    folder: str | os.PathLike[str],
+    reference_names: Mapping[str, str] | None = None,
+) -> list[Path]:
+    """The assessment's plots (hand height, pace) as PNG files in ``folder``; returns them.
+    Apart from :func:`assess_trial` for a caller that stores the results before drawing."""
+    from .plots import write_plots
+
+    chosen = assessment.reference
+    primary = references.get(chosen) if chosen is not None else None
+    return write_plots(
+        assessment, trial.fps, folder,
+        reference_fps=None if primary is None else primary.fps,
+        reference_name=(reference_names or {}).get(chosen or "", chosen),
+    )  # fmt: skip
 
 
 def analyse_trial(

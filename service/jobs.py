@@ -29,7 +29,7 @@ from coach_core.assess import Motion, similarity_features
 from coach_core.documents import read_motion
 from coach_core.errors import CoachError
 from coach_core.events import SwingEvents, detect_golf_events
-from coach_core.pipeline import assess_trial, track_trial, write_stills, write_videos
+from coach_core.pipeline import assess_trial, plot_trial, track_trial, write_stills, write_videos
 from coach_core.reference import build_reference_video, load_reference, save_reference
 from coach_core.similarity import vector_dissimilarities
 from coach_core.video import iter_frames
@@ -257,10 +257,11 @@ def _analyse(
     joints_key = f"{video.rsplit('/', 1)[0]}/joints.json"
     storage.write_stream(joints_key, [json.dumps(tracked.document).encode()])
     references = {ref_id: read_motion(storage.path(key)) for ref_id, (key, _name) in others.items()}
+    trial_motion = tracked.motion()
+    names = {k: name for k, (_, name) in others.items()}
     assessed = assess_trial(
-        tracked.motion(), references, motion="golf" if motion_kind == "golf" else "other",
-        primary=primary, plots=storage.path(video.rsplit("/", 1)[0]),
-        reference_names={k: name for k, (_, name) in others.items()},
+        trial_motion, references, motion="golf" if motion_kind == "golf" else "other",
+        primary=primary,
     )  # fmt: skip
     assessment = None if assessed.assessment is None else assessed.assessment.document()
     warnings = list(result.warnings) + assessed.warnings
@@ -276,11 +277,11 @@ def _analyse(
         # swings, frames that could not be tracked).
         "warnings": warnings,
         "reference_names": {k: n for k, (_, n) in others.items()},
-        "plots": [path.stem for path in assessed.plots],
+        "plots": [],
         "videos": [],
     }
-    # Results first: what the coach reads is stored (and the trial done) before the videos are
-    # drawn and encoded, which follow and are listed once written.
+    # Results first: what the coach reads is stored (and the trial done) before the plots and
+    # videos are drawn (and encoded), which follow and are listed once written.
     with database.session_scope() as session:
         trial = _present(repo.trial(session, trial_id), "trial", trial_id)
         trial.joints_key = joints_key
@@ -288,8 +289,14 @@ def _analyse(
         trial.status = TrialStatus.DONE
         trial.error = None
         session_id, coach_id = trial.session_id, trial.coach_id
-    pictures = [path.stem for path in assessed.plots]
+    pictures: list[str] = []
     try:
+        if assessed.assessment is not None:
+            plotted = plot_trial(
+                assessed.assessment, trial_motion, references,
+                storage.path(video.rsplit("/", 1)[0]), names,
+            )  # fmt: skip
+            pictures = [path.stem for path in plotted]
         primary_motion = references.get(primary)
         videos = write_videos(
             storage.path(video), result, storage.path(video.rsplit("/", 1)[0]),
@@ -306,8 +313,8 @@ def _analyse(
             pictures.append("stills")
         extra: list[str] = []
     except Exception as error:  # the results stand; the videos are a view of them
-        log.error("trial %s: videos not written", trial_id, exc_info=True)
-        videos, extra = [], [f"the videos could not be drawn ({type(error).__name__})"]
+        log.error("trial %s: plots or videos not written", trial_id, exc_info=True)
+        videos, extra = [], [f"the plots or videos could not be drawn ({type(error).__name__})"]
     with database.session_scope() as session:
         trial = _present(repo.trial(session, trial_id), "trial", trial_id)
         trial.results = {
