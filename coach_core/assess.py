@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .backswing import Metric, backswing_metrics, pose_at
+from .body import check_joints
 from .errors import InvalidInputError, NoSwingError
 from .events import (
     Swing,
@@ -22,7 +23,7 @@ from .events import (
     main_swing,
     transfer_events,
 )
-from .pace import Alignment, align, check_joints, hand_height, keyframe_progress, phase_speeds
+from .pace import Alignment, align, hand_height, keyframe_progress, phase_speeds
 from .similarity import (
     Comparison,
     compare_to_references,

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .body import body_height, check_joints
 from .events import SwingEvents, ViewEstimate
-from .pace import body_height, check_joints
 from .skeleton import JOINT_INDEX
 
 FloatArray = NDArray[np.float64]

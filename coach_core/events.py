@@ -25,15 +25,15 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import median_filter
 
+from .body import TORSO, WRISTS, body_height, check_joints
 from .errors import InvalidInputError, NoSwingError
 from .motion import repeated_frames
-from .pace import _TORSO, Alignment, body_height, check_joints, hand_height, smooth
+from .pace import Alignment, hand_height, smooth
 from .skeleton import JOINT_INDEX
 
 FloatArray = NDArray[np.float64]
 
 EVENT_NAMES = ("address", "top", "impact", "finish")
-_WRISTS = [JOINT_INDEX["right_wrist"], JOINT_INDEX["left_wrist"]]
 J = JOINT_INDEX
 
 
@@ -228,7 +228,7 @@ def _along_path(joints: FloatArray, scale: float, index: int, reach: int = 3) ->
     motion. The direction is the one from the neighbouring frames' mean position to the hands
     at ``index``.
     """
-    relative = (joints[:, _WRISTS].mean(axis=1) - joints[:, _TORSO].mean(axis=1)) / scale
+    relative = (joints[:, WRISTS].mean(axis=1) - joints[:, TORSO].mean(axis=1)) / scale
     window = relative[max(index - reach, 0) : index + reach + 1]
     direction = relative[index] - window.mean(axis=0)
     norm = float(np.hypot(*direction))
@@ -375,7 +375,7 @@ def detect_golf_events(
                 fps,
                 top_pause=None if pause is None else (back(pause[0]), back(pause[1])),
             )
-    hands = j[:, _WRISTS].mean(axis=1)
+    hands = j[:, WRISTS].mean(axis=1)
     scale = body_height(j)
     raw_height = hand_height(j, centre="torso", window=1)
     height = smooth(raw_height, 5)
@@ -462,7 +462,7 @@ def detect_golf_events(
     rests = _rest_starts(still[:takeaway_by], span)
     # The onsets are timed on the hands relative to the torso, which a shaking camera moves
     # with them.
-    held = hands - j[:, _TORSO].mean(axis=1)
+    held = hands - j[:, TORSO].mean(axis=1)
     if rests.size:
         first = _start_of_last_run(rests)
         start = np.median(held[first : int(rests[-1]) + span], axis=0)
@@ -679,7 +679,7 @@ def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
     # down-the-line view too, where the shoulders and feet already show apart.
     hands_ahead = (
         float(
-            np.median(np.abs(j[before][:, _WRISTS].mean(axis=1)[:, 0] - j[before, J["pelvis"], 0]))
+            np.median(np.abs(j[before][:, WRISTS].mean(axis=1)[:, 0] - j[before, J["pelvis"], 0]))
         )
         / scale
     )
@@ -703,8 +703,8 @@ def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
         handed = "right" if lean > 0 else "left"
         handed_conf = float(min(abs(lean) / 0.1, 1.0))
     else:
-        hands_at = j[at, _WRISTS].mean(axis=0)
-        hands_top = j[top, _WRISTS].mean(axis=0)
+        hands_at = j[at, WRISTS].mean(axis=0)
+        hands_top = j[top, WRISTS].mean(axis=0)
         sideways = (hands_top[0] - hands_at[0]) / scale
         handed = "right" if sideways < 0 else "left"
         handed_conf = float(min(abs(sideways) / 0.1, 1.0))

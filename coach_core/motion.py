@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .background import shift_image
-from .pace import body_height
+from .body import body_height
 from .skeleton import JOINT_INDEX
 
 FloatArray = NDArray[np.float64]

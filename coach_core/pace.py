@@ -18,42 +18,11 @@ from numpy.typing import NDArray
 from scipy.interpolate import PchipInterpolator
 from scipy.signal import savgol_filter
 
+from .body import TORSO, WRISTS, body_height, check_joints
 from .errors import InvalidInputError
-from .skeleton import JOINT_INDEX, N_JOINTS
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
-
-_HEAD = JOINT_INDEX["head"]
-_WRISTS = [JOINT_INDEX["right_wrist"], JOINT_INDEX["left_wrist"]]
-_ANKLES = [JOINT_INDEX["right_ankle"], JOINT_INDEX["left_ankle"]]
-_TORSO = [
-    JOINT_INDEX[n]
-    for n in ("neck", "pelvis", "right_shoulder", "left_shoulder", "right_hip", "left_hip")
-]
-
-
-def check_joints(joints: FloatArray, name: str = "joints", min_frames: int = 1) -> FloatArray:
-    """Validate a joint sequence of shape (n_frames, 15, 2) and return it as float64."""
-    array = np.asarray(joints, dtype=np.float64)
-    if array.ndim != 3 or array.shape[1:] != (N_JOINTS, 2):
-        raise InvalidInputError(
-            f"{name} must have shape (n_frames, {N_JOINTS}, 2), got {array.shape}", field=name
-        )
-    if array.shape[0] < min_frames:
-        raise InvalidInputError(
-            f"{name} needs at least {min_frames} frames, got {array.shape[0]}", field=name
-        )
-    if not np.all(np.isfinite(array)):
-        raise InvalidInputError(f"{name} contains NaN or infinite values", field=name)
-    return array
-
-
-def body_height(joints: FloatArray) -> float:
-    """Robust standing height in pixels: the median over frames of head-to-ankles distance."""
-    j = check_joints(joints)
-    ankles = j[:, _ANKLES].mean(axis=1)
-    return float(np.median(np.linalg.norm(j[:, _HEAD] - ankles, axis=1)))
 
 
 def smooth(signal: FloatArray, window: int = 5) -> FloatArray:
@@ -85,8 +54,8 @@ def hand_height(joints: FloatArray, *, centre: str = "all", window: int = 5) -> 
     j = check_joints(joints)
     if centre not in ("all", "torso"):
         raise InvalidInputError(f"centre must be 'all' or 'torso', got {centre!r}", field="centre")
-    middle = j.mean(axis=1) if centre == "all" else j[:, _TORSO].mean(axis=1)
-    hands = j[:, _WRISTS].mean(axis=1)
+    middle = j.mean(axis=1) if centre == "all" else j[:, TORSO].mean(axis=1)
+    hands = j[:, WRISTS].mean(axis=1)
     height = (middle[:, 1] - hands[:, 1]) / body_height(j)
     return smooth(height, window)
 
@@ -125,7 +94,7 @@ def pose_features(joints: FloatArray) -> FloatArray:
     Each frame's joints relative to the torso centre, in units of the clip's body height.
     """
     j = check_joints(joints)
-    centre = j[:, _TORSO].mean(axis=1, keepdims=True)
+    centre = j[:, TORSO].mean(axis=1, keepdims=True)
     relative: FloatArray = ((j - centre) / body_height(j)).reshape(j.shape[0], -1)
     return relative
 

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .body import check_joints
 from .errors import InvalidInputError
-from .pace import align, check_joints
+from .pace import align
 from .skeleton import JOINT_NAMES
 
 FloatArray = NDArray[np.float64]
