@@ -1,12 +1,16 @@
 """From a trial's upload to its results, on the embedded default, on loopback.
 
-    .venv/bin/python bench/latency.py [--repeats 5] [--max-side 640]
+    .venv/bin/python bench/latency.py [--repeats 5] [--max-side 640] [--against DIR]
 
 Starts the service (SQLite, local storage, in-process pool) in a temporary folder, makes a
 labelled synthetic reference, then uploads a 10 s 30 fps synthetic trial ``--repeats`` times,
 one after the other, and prints the median (and range) of the seconds from the end of the
 upload to: its results (the trial ``done``: events, tempo, metrics, pace, similarity), and to
-its drawn videos (the job ``done``).
+its drawn plots and videos (the job ``done``).
+
+``--against DIR`` serves a second checkout of the project (a baseline, for example
+``git worktree add /tmp/base <commit>``) beside this one, trial by trial alternately, and
+prints the ratio of the medians.
 """
 
 from __future__ import annotations
@@ -14,10 +18,12 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 
@@ -25,57 +31,110 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 from coach_core.synthetic import write_clip  # noqa: E402
-from tests.service.test_processes import make_reference, serve, stop  # noqa: E402
+from tests.service.test_processes import free_port, make_reference, stop, wait_for  # noqa: E402
+
+
+def serve_from(tree: Path, work: Path, max_side: int) -> tuple[subprocess.Popen[bytes], str]:
+    """The service of checkout ``tree`` on the embedded default, its data in ``work``."""
+    port = free_port()
+    env = {**os.environ, "PYTHONPATH": str(tree),
+           "COACH_DATABASE_URL": f"sqlite:///{work / 'coach.db'}",
+           "COACH_STORAGE_DIR": str(work / "storage"),
+           "COACH_WORKING_MAX_SIDE": str(max_side)}  # fmt: skip
+    with (work / "api.log").open("wb") as log:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "service", "--port", str(port)], cwd=tree, env=env,
+            stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+        )  # fmt: skip
+    base = f"http://127.0.0.1:{port}"
+
+    def healthy() -> bool:
+        try:
+            return httpx.get(f"{base}/health", timeout=1.0).status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    wait_for(healthy, 60, f"the service of {tree}")
+    return process, base
+
+
+def prepared(base: str, clips: Path, truth: Any) -> tuple[dict[str, str], str, str]:
+    """A coach's headers, a ready reference labelled from truth, and an athlete."""
+    key = httpx.post(f"{base}/v1/coaches", json={"name": "latency"}).json()["api_key"]
+    headers = {"Authorization": f"Bearer {key}"}
+    reference_id = make_reference(base, headers, clips / "reference.mp4", truth)
+    athlete = httpx.post(f"{base}/v1/athletes", headers=headers, json={"name": "Sam"})
+    return headers, reference_id, athlete.json()["id"]
+
+
+def time_trial(
+    base: str, headers: dict[str, str], trial: Path, reference_id: str, athlete: str
+) -> tuple[float, float]:
+    """Seconds from the end of one trial's upload to its results, and to its job's end."""
+    with trial.open("rb") as handle:
+        accepted = httpx.post(
+            f"{base}/v1/trials", headers=headers, timeout=120,
+            data={"athlete_id": athlete, "reference_id": reference_id},
+            files={"video": ("trial.mp4", handle, "video/mp4")},
+        ).json()  # fmt: skip
+    uploaded = time.perf_counter()
+    trial_url = f"{base}/v1/trials/{accepted['trial']['id']}"
+    results_at = None
+    while True:
+        if results_at is None:
+            if httpx.get(trial_url, headers=headers).json()["status"] in ("done", "failed"):
+                results_at = time.perf_counter()
+        job = httpx.get(accepted["job"]["url"], headers=headers).json()
+        if job["state"] in ("done", "failed"):
+            videos_at = time.perf_counter()
+            return (results_at or videos_at) - uploaded, videos_at - uploaded
+        time.sleep(0.05)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--max-side", type=int, default=640)
+    parser.add_argument("--against", type=Path, help="a baseline checkout, served beside this one")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="coach-latency-"))
     reference = write_clip(work / "reference.mp4", motion="golf", width=360, height=480, seed=1)
     write_clip(work / "trial.mp4", motion="golf", width=360, height=480, seed=2, duration_s=10.0,
                loop=True)  # fmt: skip
-    env = {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{work / 'coach.db'}",
-           "COACH_STORAGE_DIR": str(work / "storage"),
-           "COACH_WORKING_MAX_SIDE": str(args.max_side)}  # fmt: skip
-    process, base = serve(env, work)
-    to_results, to_videos = [], []
+    trees = {"this tree": HERE.parent}
+    if args.against is not None:
+        trees["baseline"] = args.against.resolve()
+    servers: dict[str, tuple[subprocess.Popen[bytes], str]] = {}
+    times: dict[str, list[tuple[float, float]]] = {name: [] for name in trees}
     try:
-        key = httpx.post(f"{base}/v1/coaches", json={"name": "latency"}).json()["api_key"]
-        headers = {"Authorization": f"Bearer {key}"}
-        reference_id = make_reference(base, headers, work / "reference.mp4", reference.joints)
-        athlete = httpx.post(f"{base}/v1/athletes", headers=headers, json={"name": "Sam"})
+        for name, tree in trees.items():
+            folder = work / name.replace(" ", "-")
+            folder.mkdir()
+            servers[name] = serve_from(tree, folder, args.max_side)
+        ready = {
+            name: prepared(base, work, reference.joints) for name, (_, base) in servers.items()
+        }
         for _ in range(args.repeats):
-            with (work / "trial.mp4").open("rb") as handle:
-                accepted = httpx.post(
-                    f"{base}/v1/trials", headers=headers, timeout=120,
-                    data={"athlete_id": athlete.json()["id"], "reference_id": reference_id},
-                    files={"video": ("trial.mp4", handle, "video/mp4")},
-                ).json()  # fmt: skip
-            uploaded = time.perf_counter()
-            trial_url = f"{base}/v1/trials/{accepted['trial']['id']}"
-            results_at = None
-            while True:
-                if results_at is None:
-                    trial = httpx.get(trial_url, headers=headers).json()
-                    if trial["status"] in ("done", "failed"):
-                        results_at = time.perf_counter()
-                job = httpx.get(accepted["job"]["url"], headers=headers).json()
-                if job["state"] in ("done", "failed"):
-                    videos_at = time.perf_counter()
-                    results_at = results_at or videos_at
-                    break
-                time.sleep(0.05)
-            to_results.append(results_at - uploaded)
-            to_videos.append(videos_at - uploaded)
+            for name, (_, base) in servers.items():
+                headers, reference_id, athlete = ready[name]
+                times[name].append(
+                    time_trial(base, headers, work / "trial.mp4", reference_id, athlete)
+                )
     finally:
-        stop(process)
-    for name, values in (("results", to_results), ("videos", to_videos)):
-        print(f"upload to {name:<7}: median {statistics.median(values):.2f} s "
-              f"(range {min(values):.2f}-{max(values):.2f}, {len(values)} trials of 10 s, "
-              f"working size {args.max_side} px)")  # fmt: skip
+        for process, _ in servers.values():
+            stop(process)
+    medians: dict[tuple[str, str], float] = {}
+    for name, values in times.items():
+        for k, what in enumerate(("results", "videos")):
+            seconds = [v[k] for v in values]
+            medians[(name, what)] = statistics.median(seconds)
+            print(f"{name:<9} upload to {what:<7}: median {medians[(name, what)]:.2f} s "
+                  f"(range {min(seconds):.2f}-{max(seconds):.2f}, {len(seconds)} trials of 10 s, "
+                  f"working size {args.max_side} px)")  # fmt: skip
+    if args.against is not None:
+        for what in ("results", "videos"):
+            ratio = medians[("this tree", what)] / medians[("baseline", what)]
+            print(f"this tree / baseline, upload to {what}: {ratio:.2f}x")
 
 
 if __name__ == "__main__":

@@ -136,7 +136,7 @@ def create_session(
 # --- uploads ---------------------------------------------------------------------------------
 
 
-def _check_type(content_type: str | None, allowed: tuple[str, ...], field: str) -> None:
+def check_type(content_type: str | None, allowed: tuple[str, ...], field: str) -> None:
     kind = (content_type or "").split(";")[0].strip().lower()
     if not any(kind.startswith(a) for a in allowed):
         raise UnsupportedMedia(
@@ -188,7 +188,7 @@ def store_video(
     content_type: str | None,
 ) -> VideoInfo:
     """Stream an upload to ``key`` and check it is a usable video; nothing is left on failure."""
-    _check_type(content_type, VIDEO_TYPES, "video")
+    check_type(content_type, VIDEO_TYPES, "video")
     try:
         storage.write_stream(key, chunks, limit=settings.max_upload_bytes)
     except StorageError:
@@ -224,7 +224,7 @@ def store_image(
     it is decoded (a small file can decode to gigabytes)."""
     import cv2
 
-    _check_type(content_type, IMAGE_TYPES, "background")
+    check_type(content_type, IMAGE_TYPES, "background")
     storage.write_stream(key, chunks, limit=50 * 1024 * 1024)
     size = image_size(storage.path(key))
     if size is None:

@@ -13,6 +13,7 @@ the offset. Uploads older than ``Settings.upload_expiry_s`` are removed by the o
 
 from __future__ import annotations
 
+import dataclasses
 import fcntl
 import json
 import os
@@ -24,7 +25,7 @@ from pathlib import Path
 
 from .errors import Conflict, Invalid, NotFound, TooLarge
 from .models import Coach
-from .services import VIDEO_TYPES, _check_type
+from .services import VIDEO_TYPES, check_type
 from .settings import Settings
 from .storage import LocalStorage
 
@@ -59,7 +60,7 @@ def create_upload(
             f"length {length} is over the limit of {settings.max_upload_bytes} bytes",
             field="length",
         )
-    _check_type(content_type, VIDEO_TYPES, "content_type")
+    check_type(content_type, VIDEO_TYPES, "content_type")
     upload_id = uuid.uuid4()
     created = datetime.now(UTC)
     key = folder(coach.id, upload_id)
@@ -133,7 +134,7 @@ def append(
         finally:
             handle.flush()
             os.fsync(handle.fileno())
-    return Upload(**{**upload.__dict__, "offset": size})
+    return dataclasses.replace(upload, offset=size)
 
 
 def delete_upload(

@@ -18,9 +18,13 @@ from .deps import CoachDep
 router = APIRouter()
 
 
+def offset_headers(upload: uploads.Upload) -> dict[str, str]:
+    """Where the upload stands, as a tus client reads it."""
+    return {"Upload-Offset": str(upload.offset), "Upload-Length": str(upload.length)}
+
+
 def upload_out(request: Request, upload: uploads.Upload, response: Response) -> UploadOut:
-    response.headers["Upload-Offset"] = str(upload.offset)
-    response.headers["Upload-Length"] = str(upload.length)
+    response.headers.update(offset_headers(upload))
     return UploadOut(
         id=upload.id, length=upload.length, offset=upload.offset, complete=upload.complete,
         content_type=upload.content_type, created_at=upload.created_at,
@@ -59,15 +63,12 @@ def get_upload(upload_id: uuid.UUID, request: Request, response: Response, coach
     "/uploads/{upload_id}", status_code=200, tags=["uploads"], response_class=Response,
     responses={200: {"description": "No body: the offset is in the headers.", "content": None}},
 )  # fmt: skip
-def head_upload(
-    upload_id: uuid.UUID, request: Request, response: Response, coach: CoachDep
-) -> Response:
+def head_upload(upload_id: uuid.UUID, request: Request, coach: CoachDep) -> Response:
     """The offset of a resumable upload alone, in ``Upload-Offset`` (and ``Upload-Length``),
     as a tus client asks for it."""
     state = request.app.state
     upload = uploads.get_upload(state.storage, state.settings, coach, upload_id)
-    upload_out(request, upload, response)
-    return Response(status_code=200, headers=dict(response.headers))
+    return Response(status_code=200, headers=offset_headers(upload))
 
 
 @router.patch(
