@@ -14,6 +14,7 @@ from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 from sqlalchemy import text
 
+from . import examples
 from . import repository as repo
 from .api import install_handlers, pages, router
 from .db import Database
@@ -76,6 +77,7 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
     app.add_middleware(SecurityHeaders, pages=PAGES)
     app.include_router(router)
     app.include_router(pages)
+    examples.install(app)
 
     @app.get("/", tags=["health"])
     def root() -> dict[str, str]:

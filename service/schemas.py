@@ -310,6 +310,42 @@ class TrialResultsOut(_Document):
     videos: list[str] = Field(default_factory=list, description="Under /v1/trials/{id}/videos/.")
 
 
+class JointsOut(_Document):
+    """The tracked joints of a trial, per frame (``coach track`` writes the same document)."""
+
+    fps: float
+    size: list[int] = Field(description="Width and height of the video, pixels.")
+    joint_names: list[str] = Field(description="The order of the joints in each frame.")
+    n_frames: int
+    joints: list[list[list[float | None]]] = Field(
+        description="Per frame, per joint, [x, y] in full-resolution pixels."
+    )
+    confidence: list[list[float | None]] = Field(description="Per frame and joint, 0 to 1.")
+    undecidable: list[list[int]] = Field(
+        description="Per frame and joint, 1 where the silhouette could not tell the point "
+        "(thesis 2.5) and it was filled from the frames around it."
+    )
+    keyframe: list[int] = Field(description="Per frame, the reference key frame it matched.")
+    keyframe_distance: list[float | None] = Field(description="Per frame, the match's distance.")
+    silhouette_quality: list[float | None] = Field(description="Per frame, 0 to 1.")
+    times: list[float] | None = Field(
+        description="Per frame, seconds from the stream's timestamps; null at a constant rate."
+    )
+    warnings: list[str]
+    camera_shift: list[list[float]] | None = Field(
+        description="Per frame, the camera's drift [dx, dy] that was undone, pixels."
+    )
+    repeated_frames: list[int] | None = Field(
+        description="Frames that repeat the one before (slowed playback, rate conversion)."
+    )
+    motion: list[float] | None = Field(
+        description="Per frame, the share of changed pixels around the athlete."
+    )
+    club_motion: list[float] | None = Field(
+        description="Per frame, the same outside the body's box, where the club is at the top."
+    )
+
+
 class TrialSummaryOut(BaseModel):
     """A trial in a list: its results are read one trial at a time."""
 

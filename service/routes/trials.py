@@ -16,7 +16,14 @@ from .. import repository as repo
 from .. import services
 from ..errors import NotFound
 from ..models import Coach, Trial
-from ..schemas import ReanalyseIn, SimilarReferencesOut, TrialAccepted, TrialOut, TrialSummaryOut
+from ..schemas import (
+    JointsOut,
+    ReanalyseIn,
+    SimilarReferencesOut,
+    TrialAccepted,
+    TrialOut,
+    TrialSummaryOut,
+)
 from ..states import TrialStatus
 from .deps import (
     UPLOAD_ID,
@@ -106,7 +113,10 @@ def delete_trial(
     return erase(request, session, services.delete_trial(session, coach, trial_id))
 
 
-@router.get("/trials/{trial_id}/joints", tags=["trials"], response_class=FileResponse)
+@router.get(
+    "/trials/{trial_id}/joints", tags=["trials"], response_class=FileResponse,
+    responses={200: {"model": JointsOut, "content": {"application/json": {}}}},
+)  # fmt: skip
 def trial_joints(
     trial_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
 ) -> Any:

@@ -3,7 +3,14 @@ schemes declared and required wherever a coach's key is, lists paged."""
 
 from __future__ import annotations
 
+from typing import Any
+
+import pytest
 from fastapi.testclient import TestClient
+from pydantic import TypeAdapter, ValidationError
+
+from service import examples, schemas
+from service.schemas import TrialOut
 
 from .test_api import athlete_and_session
 
@@ -124,3 +131,58 @@ def test_a_trials_results_are_typed_down_to_each_measure(client: TestClient):
     measure = schemas["MeasureOut"]["properties"]
     assert {"value", "unit", "confidence", "reason", "doubt", "label", "reference"} <= set(measure)
     assert schemas["TempoOut"]["properties"]["ratio"]["description"]
+
+
+def test_every_operation_with_a_json_body_shows_an_example(client: TestClient):
+    """Each JSON request and each successful JSON answer carries an example (captured from a
+    real run by ``python -m service.examples``)."""
+    document = client.get("/openapi.json").json()
+    missing = []
+    for path, methods in document["paths"].items():
+        for method, operation in methods.items():
+            request = operation.get("requestBody", {}).get("content", {})
+            if "application/json" in request and "example" not in request["application/json"]:
+                missing.append((method, path, "request"))
+            for code, answer in operation["responses"].items():
+                media = (answer.get("content") or {}).get("application/json")
+                if code.startswith("2") and media is not None and "example" not in media:
+                    missing.append((method, path, code))
+    assert missing == []
+
+
+def _model(schema: dict[str, Any]) -> Any:
+    """The type a schema of the document stands for: a model of ``service.schemas`` by its
+    name, a list of one, or a map of strings."""
+    if "$ref" in schema:
+        return getattr(schemas, schema["$ref"].rsplit("/", 1)[-1])
+    if schema.get("type") == "array":
+        return list[_model(schema["items"])]  # type: ignore[misc]
+    if schema.get("additionalProperties") == {"type": "string"}:
+        return dict[str, str]
+    raise AssertionError(f"no model for {schema}")
+
+
+def test_the_examples_are_valid_requests_and_answers(client: TestClient):
+    """An example that no longer fits its schema fails here: capture them anew."""
+    document = client.get("/openapi.json").json()
+    checked = 0
+    for methods in document["paths"].values():
+        for operation in methods.values():
+            bodies = [operation.get("requestBody", {}).get("content", {})]
+            bodies += [answer.get("content") or {} for answer in operation["responses"].values()]
+            for content in bodies:
+                media = content.get("application/json", {})
+                if "example" in media:
+                    TypeAdapter(_model(media["schema"])).validate_python(media["example"])
+                    checked += 1
+    assert checked >= 40
+
+
+def test_a_changed_answer_fails_its_example():
+    """The check above can fail: an answer without a required field is refused."""
+    stored = examples.load_examples()
+    trial = dict(stored["GET /v1/trials/{trial_id}"]["responses"]["200"])
+    del trial["status"]
+    with pytest.raises(ValidationError):
+        TypeAdapter(TrialOut).validate_python(trial)
+    TypeAdapter(TrialOut).validate_python(stored["GET /v1/trials/{trial_id}"]["responses"]["200"])
