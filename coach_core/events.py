@@ -519,7 +519,7 @@ def club_events(
     fps: float,
     *,
     club: FloatArray | None = None,
-    top_agree: float = 0.1,
+    top_agree: tuple[float, float] = (0.05, 0.15),
     finish_agree: float = 0.5,
     agree: float = 0.3,
     clean: float = 0.03,
@@ -551,10 +551,16 @@ def club_events(
     Each is taken by a margin measured in the downswing's length (about 8 frames at 30 fps,
     so the margins hold at any frame rate and playback speed):
     the top when the picture's low is clear (under three quarters of the backswing's level)
-    and more than ``top_agree`` away from the hands' turn, on either side (the top is where
-    the club reverses, which the picture sees and the hands only suggest: the club lags the
-    hands, and tracked hands can turn late where the torso moves at the transition; within
-    the band the hands' sub-frame turn is the finer clock); the address when it comes more
+    and away from the hands' turn, on either side, by more than the upper ``top_agree``; by
+    less than the lower, the hands' turn is kept, and in between the top moves from the one
+    to the other in proportion (the top is where the club reverses, which the picture sees
+    and the hands only suggest: the club lags the hands, and tracked hands can turn late
+    where the torso moves at the transition; near the hands' own turn their sub-frame time
+    is the finer clock). The blend keeps the top continuous in the evidence: a hard switch
+    jumps by the whole disagreement when a frame's change tips it, which the same swing
+    slowed down or encoded again can do (a 2x slowed copy read a tempo 10.6% off its
+    original with a switch at 0.1 downswings, 3.1% with this blend, in
+    ``bench/real_clips.py``); the address when it comes more
     than ``agree`` before the hands' onset (the club head leaves first); the finish when it
     comes more than ``finish_agree`` before the hands settle (the held pose is reached before
     the hands come to
@@ -586,9 +592,12 @@ def club_events(
             level = lowest + 0.05 * (club_backswing - lowest)
             turn = _plateau_middle(turning, low_index, level)
             # Near the hands' own sub-frame turn the picture is the coarser clock (its change
-            # is counted per frame): it is taken where the two disagree by more than that.
-            if abs(turn - top) > top_agree * downswing:
-                out["top"] = turn
+            # is counted per frame): it is taken where the two disagree by more than that,
+            # and in part where they disagree by a little less.
+            keep, take = top_agree
+            gap = abs(turn - top) / downswing
+            weight = float(np.clip((gap - keep) / max(take - keep, 1e-9), 0.0, 1.0))
+            out["top"] = top + weight * (turn - top)
     # Address.
     start = round(address)
     earliest = max(start - round(fps), 0)

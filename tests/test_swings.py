@@ -133,8 +133,8 @@ def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
     club = motion.copy()
     club[46], club[47] = 0.01, 0.003
     assert club_events(motion, frames, 30.0, club=club)["top"] == pytest.approx(46.61, abs=0.01)
-    # A picture that agrees with the hands within a tenth of the downswing at the top, within
-    # a frame at address and two at the finish, leaves their sub-frame timing.
+    # A picture that agrees with the hands within a twentieth of the downswing at the top,
+    # within a frame at address and two at the finish, leaves their sub-frame timing.
     agreeing = {"address": 19.8, "top": 46.2, "impact": 52.0, "finish": 79.0}
     assert club_events(motion, agreeing, 30.0) == agreeing
     # Hands that turn two frames after the club reversed (tracked hands late at the
@@ -142,6 +142,18 @@ def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
     vertex = 46 - 0.0075 / (2 * 0.0485)
     for hands in (47.9, 44.0):
         assert club_events(motion, {**agreeing, "top": hands}, 30.0)["top"] == pytest.approx(vertex)
+    # In between, the top moves from the hands' turn towards the picture's in proportion: a
+    # tenth of a downswing apart (between a twentieth and three twentieths) is half way, and
+    # the top moves continuously as the two drift apart, with no jump.
+    hands = (vertex - 0.1 * 52.0) / 0.9  # (vertex - hands) / (impact - hands) = 0.1
+    apart = vertex - hands
+    half = club_events(motion, {**agreeing, "top": hands}, 30.0)["top"]
+    assert half == pytest.approx(hands + 0.5 * apart, abs=1e-6)
+    tops = [
+        club_events(motion, {**agreeing, "top": vertex - d}, 30.0)["top"]
+        for d in np.linspace(0.0, 1.5, 151)
+    ]
+    assert max(abs(np.diff(tops))) < 0.02
 
 
 def test_seconds_come_from_the_frames_timestamps():
