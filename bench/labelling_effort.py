@@ -48,7 +48,7 @@ from mediapipe_compare import mediapipe_labels  # noqa: E402
 from real_clips import DATA, agreement, mediapipe_joints  # noqa: E402
 
 from coach_core.errors import LabelError  # noqa: E402
-from coach_core.keyframes import associate, propose_keyframes  # noqa: E402
+from coach_core.keyframes import KeyFrameOptions, associate, propose_keyframes  # noqa: E402
 from coach_core.labelling import labelling_order, propose_labels  # noqa: E402
 from coach_core.reference import (  # noqa: E402
     Reference,
@@ -165,8 +165,9 @@ def synthetic(
         clip, stream = render_clip("golf", swing=swing, noise=2.0, seed=seed)
         frames = list(stream)
         reference, descriptors = build_reference(
-            frames, fps=clip.fps, background=clip.background, budget=budget
-        )
+            frames, fps=clip.fps, background=clip.background,
+            keyframes=KeyFrameOptions(budget=budget),
+        )  # fmt: skip
         coached, session = play_coach(reference, clip.joints)
         clicks.append(session.clicks)
         if compare_flow:
@@ -210,7 +211,7 @@ def real(
         truth = mp.copy()
         truth[visibility < 0.3] = np.nan
         start = time.perf_counter()
-        reference = build_reference_video(video, budget=budget)
+        reference = build_reference_video(video, keyframes=KeyFrameOptions(budget=budget))
         seconds = time.perf_counter() - start
         info = probe_video(video)
         duration = info.n_frames / info.fps

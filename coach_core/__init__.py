@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     )
     from .joint_transfer import apply_homography, fit_affine, fit_homography, transfer_joints
     from .keyframes import (
+        KeyFrameOptions,
         KeyFrameSet,
         associate,
         association_strength,
@@ -65,7 +66,7 @@ if TYPE_CHECKING:
     )
     from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
     from .skeleton import JOINT_INDEX, JOINT_NAMES, LIMBS, N_JOINTS, SYMMETRIC_JOINTS
-    from .tracking import KeyFrame, KeyFrameTracker, TrackResult
+    from .tracking import KeyFrame, KeyFrameTracker, TrackerOptions, TrackResult
     from .video import VideoInfo, iter_frames, probe_video
 
 # Each public name, by the module that defines it: a module is imported when one of its names is
@@ -87,6 +88,7 @@ _MODULES: dict[str, str] = {
     "fit_affine": "joint_transfer",
     "fit_homography": "joint_transfer",
     "transfer_joints": "joint_transfer",
+    "KeyFrameOptions": "keyframes",
     "KeyFrameSet": "keyframes",
     "associate": "keyframes",
     "association_strength": "keyframes",
@@ -126,6 +128,7 @@ _MODULES: dict[str, str] = {
     "SYMMETRIC_JOINTS": "skeleton",
     "KeyFrame": "tracking",
     "KeyFrameTracker": "tracking",
+    "TrackerOptions": "tracking",
     "TrackResult": "tracking",
     "VideoInfo": "video",
     "iter_frames": "video",
@@ -158,6 +161,7 @@ __all__ = [
     "EmptyVideoError",
     "InvalidInputError",
     "KeyFrame",
+    "KeyFrameOptions",
     "KeyFrameSet",
     "KeyFrameTracker",
     "LabelError",
@@ -169,6 +173,7 @@ __all__ = [
     "Silhouette",
     "SilhouetteDescriptor",
     "TrackResult",
+    "TrackerOptions",
     "VideoError",
     "VideoInfo",
     "VideoTooLargeError",

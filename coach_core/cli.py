@@ -79,6 +79,7 @@ def _write_json(path: str, document: Any, indent: int | None = None) -> None:
 
 
 def cmd_keyframes(args: argparse.Namespace) -> int:
+    from .keyframes import KeyFrameOptions
     from .reference import build_reference_video, labels_document, save_reference
     from .video import iter_frames
 
@@ -87,9 +88,9 @@ def cmd_keyframes(args: argparse.Namespace) -> int:
         background=_read_image(args.background),
         progress=Progress("silhouettes", not args.quiet),
         max_side=args.max_side,
-        max_keyframes=args.max_keyframes,
-        budget=args.budget,
-        **({"gamma": args.gamma} if args.gamma is not None else {}),
+        keyframes=KeyFrameOptions(
+            budget=args.budget, gamma=args.gamma, max_keyframes=args.max_keyframes
+        ),
     )
     folder = save_reference(reference, args.out)
     wanted = {int(k) for k in reference.keyframes.indices}

@@ -148,6 +148,34 @@ def cover_keyframes(
     return sorted(chosen)
 
 
+@dataclass(frozen=True)
+class KeyFrameOptions:
+    """How :func:`propose_keyframes` chooses key frames; the fields are its keyword
+    parameters, documented there, with the same defaults. Passed down whole by
+    :func:`coach_core.reference.build_reference` and ``build_reference_video``
+    (``keyframes=``)."""
+
+    budget: int | None = None
+    gamma: float | None = None
+    gamma_factor: float = 2.0
+    max_keyframes: int = 40
+    time_weight: float = 0.5
+    shortlist: int = 4
+    threshold: float = 0.45
+    weights: MatchWeights = MatchWeights()
+    min_quality: float = 0.2
+    alpha_offset: float = 0.0
+
+    def propose(self, descriptors: Sequence[SilhouetteDescriptor]) -> KeyFrameSet:
+        """The key frames of ``descriptors`` chosen with these options."""
+        return propose_keyframes(
+            descriptors, budget=self.budget, gamma=self.gamma, gamma_factor=self.gamma_factor,
+            max_keyframes=self.max_keyframes, time_weight=self.time_weight,
+            shortlist=self.shortlist, threshold=self.threshold, weights=self.weights,
+            min_quality=self.min_quality, alpha_offset=self.alpha_offset,
+        )  # fmt: skip
+
+
 def propose_keyframes(
     descriptors: Sequence[SilhouetteDescriptor],
     *,

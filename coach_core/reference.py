@@ -27,12 +27,19 @@ from threadpoolctl import threadpool_limits
 from .background import abs_diff_max, estimate_background
 from .errors import InvalidInputError, LabelError
 from .flow import FlowClip
-from .keyframes import KeyFrameSet, association_strength, propose_keyframes
+from .keyframes import KeyFrameOptions, KeyFrameSet, association_strength
 from .motion import ChangeCounter, athlete_motion, club_motion, repeated_frames
 from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
 from .skeleton import JOINT_INDEX, JOINT_NAMES, N_JOINTS
-from .tracking import KeyFrame, KeyFrameTracker, StageTimes, TrackResult, track_descriptors
+from .tracking import (
+    KeyFrame,
+    KeyFrameTracker,
+    StageTimes,
+    TrackerOptions,
+    TrackResult,
+    track_descriptors,
+)
 from .video import WORKING_SIZE, iter_frames, probe_video, working_scale
 
 FloatArray = NDArray[np.float64]
@@ -86,8 +93,9 @@ class Reference:
     labels: dict[int, FloatArray]
     flow: FlowClip | None = None
 
-    def tracker(self, **kwargs: Any) -> KeyFrameTracker:
-        """A tracker over the labelled key frames (kwargs go to KeyFrameTracker)."""
+    def tracker(self, options: TrackerOptions | None = None) -> KeyFrameTracker:
+        """A tracker over the labelled key frames, tuned by ``options`` (the defaults when
+        not given)."""
         missing = [int(k) for k in self.keyframes.indices if int(k) not in self.labels]
         if len(missing) == len(self.keyframes.indices):
             raise LabelError("no key frame is labelled yet", field="labels")
@@ -95,7 +103,7 @@ class Reference:
             KeyFrame(frame, self.descriptors[frame], self.labels[frame] * self.scale)
             for frame in sorted(self.labels)
         ]
-        return KeyFrameTracker(keyframes, **kwargs)
+        return (options or TrackerOptions()).tracker(keyframes)
 
 
 def background_from_frames(frames: Sequence[Image]) -> tuple[BackgroundModel, NDArray[np.bool_]]:
@@ -156,11 +164,12 @@ def build_reference(
     background: Image | None = None,
     n_points: int = 200,
     progress: Callable[[int, int], None] | None = None,
-    **keyframe_options: Any,
+    keyframes: KeyFrameOptions | None = None,
 ) -> tuple[Reference, list[SilhouetteDescriptor]]:
     """Propose key frames for a reference held in memory (``frames`` at working resolution).
 
-    ``progress(done, total)`` is called as the frames' silhouettes are cut."""
+    ``progress(done, total)`` is called as the frames' silhouettes are cut; ``keyframes``
+    chooses how the key frames are proposed (the thesis's rule by default, or a budget)."""
     if len(frames) < 3:
         raise InvalidInputError("a reference needs at least 3 frames", field="video")
     plate = _plate(background, frames[0].shape)
@@ -184,7 +193,7 @@ def build_reference(
                     len(descriptors) % 10 == 0 or len(descriptors) == len(frames)
                 ):
                     progress(len(descriptors), len(frames))
-        keys = propose_keyframes(descriptors, **keyframe_options)
+        keys = (keyframes or KeyFrameOptions()).propose(descriptors)
     height, width = frames[0].shape[:2]
     reference = Reference(
         fps=fps,
@@ -205,16 +214,16 @@ def build_reference_video(
     background: Image | None = None,
     max_side: int | None = WORKING_SIZE,
     progress: Callable[[int, int], None] | None = None,
-    **keyframe_options: Any,
+    keyframes: KeyFrameOptions | None = None,
 ) -> Reference:
-    """Probe a reference video and propose its key frames (``progress`` as
+    """Probe a reference video and propose its key frames (``progress`` and ``keyframes`` as
     :func:`build_reference`)."""
     info = probe_video(path)
     scale = working_scale(info.width, info.height, max_side)
     frames = list(iter_frames(path, max_side=max_side))
     reference, _ = build_reference(
         frames, fps=info.fps, scale=scale, background=background, progress=progress,
-        **keyframe_options,
+        keyframes=keyframes,
     )  # fmt: skip
     reference.size = (info.width, info.height)
     return reference
@@ -232,9 +241,10 @@ def track_frames(
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
     pipeline: bool = False,
-    **tracker_options: Any,
+    tracker: TrackerOptions | None = None,
 ) -> TrackResult:
-    """Track frames (working resolution ``scale``) against a labelled reference.
+    """Track frames (working resolution ``scale``) against a labelled reference, with the
+    tracker tuned by ``tracker`` (:class:`coach_core.tracking.TrackerOptions`).
 
     The trial's background comes from ``background`` (a plate), else is estimated from
     ``background_samples`` (frames spread over the trial, or a function that reads them).
@@ -246,7 +256,7 @@ def track_frames(
     """
     with _one_blas_thread():
         clock = timings if timings is not None else StageTimes()
-        tracker = reference.tracker(**tracker_options)
+        matcher = reference.tracker(tracker)
         stream = clock.timed("decode", frames)
         if background is None and background_samples is None:
             raise InvalidInputError(
@@ -274,7 +284,7 @@ def track_frames(
         if pipeline:
             descriptors = prefetch(descriptors)
         result = track_descriptors(
-            tracker,
+            matcher,
             descriptors,
             fps=fps,
             size=size,
@@ -348,9 +358,9 @@ def track_video(
     timings: StageTimes | None = None,
     background_frames: int = 24,
     pipeline: bool = False,
-    **tracker_options: Any,
+    tracker: TrackerOptions | None = None,
 ) -> TrackResult:
-    """Track a trial video, streaming its frames.
+    """Track a trial video, streaming its frames (``tracker`` as :func:`track_frames`).
 
     Without a background plate the video is read twice: ``background_frames`` frames spread
     over the clip for the background estimate, then every frame for tracking.
@@ -373,7 +383,7 @@ def track_video(
         progress=report,
         timings=timings,
         pipeline=pipeline,
-        **tracker_options,
+        tracker=tracker,
     )
     n = result.joints.shape[0]
     times = np.asarray(info.times[:n], dtype=np.float64) if info.variable_rate else None

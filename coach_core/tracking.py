@@ -89,6 +89,30 @@ class StageTimes:
 _END = object()
 
 
+@dataclass(frozen=True)
+class TrackerOptions:
+    """How a :class:`KeyFrameTracker` matches and fits; the fields are its keyword parameters,
+    documented there, with the same defaults. Passed down whole by
+    :func:`coach_core.reference.track_frames` and ``track_video`` (``tracker=``), so that a
+    bench or a test can tune one run."""
+
+    shortlist: int = 2
+    threshold: float = 0.45
+    weights: MatchWeights = MatchWeights()
+    radius: float = 0.12
+    distance_scale: float = 10.0
+    refine: bool = True
+    fit_iterations: tuple[int, int] = (3, 2)
+
+    def tracker(self, keyframes: Sequence[KeyFrame]) -> KeyFrameTracker:
+        """A tracker over ``keyframes`` with these options."""
+        return KeyFrameTracker(
+            keyframes, shortlist=self.shortlist, threshold=self.threshold,
+            weights=self.weights, radius=self.radius, distance_scale=self.distance_scale,
+            refine=self.refine, fit_iterations=self.fit_iterations,
+        )  # fmt: skip
+
+
 class KeyFrameTracker:
     """Holds the key frames and their descriptors; tracks one frame at a time.
 

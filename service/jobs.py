@@ -29,6 +29,7 @@ from coach_core.assess import Motion, similarity_features
 from coach_core.documents import read_motion
 from coach_core.errors import CoachError
 from coach_core.events import SwingEvents, detect_golf_events
+from coach_core.keyframes import KeyFrameOptions
 from coach_core.pipeline import assess_trial, plot_trial, track_trial, write_stills, write_videos
 from coach_core.reference import build_reference_video, load_reference, save_reference
 from coach_core.similarity import vector_dissimilarities
@@ -182,7 +183,7 @@ def _propose(
         raise Gone(f"reference {reference_id} has no model folder")
     model = build_reference_video(
         storage.path(video), background=_background(storage, background_key),
-        max_side=settings.working_max_side, budget=budget,
+        max_side=settings.working_max_side, keyframes=KeyFrameOptions(budget=budget),
     )  # fmt: skip
     target = storage.path(folder)
     save_reference(model, target)

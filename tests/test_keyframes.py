@@ -1,10 +1,17 @@
+import dataclasses
+import inspect
 import itertools
 
 import numpy as np
 import pytest
 
 from coach_core.errors import InvalidInputError
-from coach_core.keyframes import association_strength, cover_keyframes, propose_keyframes
+from coach_core.keyframes import (
+    KeyFrameOptions,
+    association_strength,
+    cover_keyframes,
+    propose_keyframes,
+)
 from coach_core.reference import build_reference
 
 from .conftest import Rendered
@@ -128,3 +135,11 @@ def test_an_automatic_gamma_widens_rather_than_stop_short_of_the_clips_end(propo
     # Every frame is still represented, the end of the swing included.
     assert (capped.association >= 0).all()
     assert capped.indices.max() > 0.6 * len(descriptors)
+
+
+def test_keyframe_options_are_the_proposals_own_parameters():
+    """``KeyFrameOptions`` mirrors ``propose_keyframes``'s keyword parameters, defaults
+    included, so that passing it down changes nothing but what it sets."""
+    parameters = inspect.signature(propose_keyframes).parameters
+    tuned = {name: p.default for name, p in parameters.items() if p.kind is p.KEYWORD_ONLY}
+    assert {f.name: f.default for f in dataclasses.fields(KeyFrameOptions)} == tuned

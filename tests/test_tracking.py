@@ -1,3 +1,5 @@
+import dataclasses
+import inspect
 import json
 from pathlib import Path
 
@@ -14,6 +16,7 @@ from coach_core.reference import (
     track_frames,
 )
 from coach_core.skeleton import JOINT_NAMES, N_JOINTS
+from coach_core.tracking import KeyFrameTracker, TrackerOptions
 
 from .conftest import Rendered, pck
 
@@ -145,3 +148,17 @@ def test_a_match_far_worse_than_the_trials_typical_one_loses_trust():
     assert trust[4] == pytest.approx(np.exp(-2.0))
     assert trust[5] == 0.0
     assert _relative_match(np.array([np.inf, np.inf]), 2.0)[:, 0] == pytest.approx([1.0, 1.0])
+
+
+def test_tracker_options_are_the_trackers_own_parameters_and_reach_it(
+    labelled_reference: Reference,
+):
+    """``TrackerOptions`` mirrors ``KeyFrameTracker``'s keyword parameters, defaults included,
+    and what it is given is what the tracker runs with."""
+    parameters = inspect.signature(KeyFrameTracker.__init__).parameters
+    tuned = {name: p.default for name, p in parameters.items() if p.kind is p.KEYWORD_ONLY}
+    fields = {f.name: f.default for f in dataclasses.fields(TrackerOptions)}
+    assert fields == tuned
+    tracker = labelled_reference.tracker(TrackerOptions(shortlist=1, refine=False))
+    assert (tracker.shortlist, tracker.refine) == (1, False)
+    assert labelled_reference.tracker().shortlist == TrackerOptions().shortlist
