@@ -166,7 +166,7 @@ def synthetic(
         frames = list(stream)
         reference, descriptors = build_reference(
             frames, fps=clip.fps, background=clip.background,
-            keyframes=KeyFrameOptions(budget=budget),
+            keyframe_options=KeyFrameOptions(budget=budget),
         )  # fmt: skip
         coached, session = play_coach(reference, clip.joints)
         clicks.append(session.clicks)
@@ -211,7 +211,7 @@ def real(
         truth = mp.copy()
         truth[visibility < 0.3] = np.nan
         start = time.perf_counter()
-        reference = build_reference_video(video, keyframes=KeyFrameOptions(budget=budget))
+        reference = build_reference_video(video, keyframe_options=KeyFrameOptions(budget=budget))
         seconds = time.perf_counter() - start
         info = probe_video(video)
         duration = info.n_frames / info.fps

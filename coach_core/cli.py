@@ -88,7 +88,7 @@ def cmd_keyframes(args: argparse.Namespace) -> int:
         background=_read_image(args.background),
         progress=Progress("silhouettes", not args.quiet),
         max_side=args.max_side,
-        keyframes=KeyFrameOptions(
+        keyframe_options=KeyFrameOptions(
             budget=args.budget, gamma=args.gamma, max_keyframes=args.max_keyframes
         ),
     )

@@ -557,15 +557,21 @@ def club_events(
     and the hands only suggest: the club lags the hands, and tracked hands can turn late
     where the torso moves at the transition; near the hands' own turn their sub-frame time
     is the finer clock). The blend keeps the top continuous in the evidence: a hard switch
-    jumps by the whole disagreement when a frame's change tips it, which the same swing
-    slowed down or encoded again can do (a 2x slowed copy read a tempo 10.6% off its
-    original with a switch at 0.1 downswings, 3.1% with this blend, in
-    ``bench/real_clips.py``); the address when it comes more
+    jumps by the whole disagreement when a frame's change tips it, as the same swing slowed
+    down or encoded again can (the slowed pair of ``bench/real_clips.py``); the address when
+    it comes more
     than ``agree`` before the hands' onset (the club head leaves first); the finish when it
     comes more than ``finish_agree`` before the hands settle (the held pose is reached before
     the hands come to
     rest). Elsewhere the hands' sub-frame timing is kept.
     """
+    keep, take = top_agree
+    if not 0 <= keep <= take:
+        raise InvalidInputError(
+            f"top_agree must be two shares of the downswing, the first not above the second, "
+            f"got {top_agree}",
+            field="top_agree",
+        )
     out = dict(frames)
     n = motion.size
     address, top, impact = frames["address"], frames["top"], frames["impact"]
@@ -594,7 +600,6 @@ def club_events(
             # Near the hands' own sub-frame turn the picture is the coarser clock (its change
             # is counted per frame): it is taken where the two disagree by more than that,
             # and in part where they disagree by a little less.
-            keep, take = top_agree
             gap = abs(turn - top) / downswing
             weight = float(np.clip((gap - keep) / max(take - keep, 1e-9), 0.0, 1.0))
             out["top"] = top + weight * (turn - top)

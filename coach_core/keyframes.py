@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -153,7 +154,7 @@ class KeyFrameOptions:
     """How :func:`propose_keyframes` chooses key frames; the fields are its keyword
     parameters, documented there, with the same defaults. Passed down whole by
     :func:`coach_core.reference.build_reference` and ``build_reference_video``
-    (``keyframes=``)."""
+    (``keyframe_options=``)."""
 
     budget: int | None = None
     gamma: float | None = None
@@ -168,12 +169,8 @@ class KeyFrameOptions:
 
     def propose(self, descriptors: Sequence[SilhouetteDescriptor]) -> KeyFrameSet:
         """The key frames of ``descriptors`` chosen with these options."""
-        return propose_keyframes(
-            descriptors, budget=self.budget, gamma=self.gamma, gamma_factor=self.gamma_factor,
-            max_keyframes=self.max_keyframes, time_weight=self.time_weight,
-            shortlist=self.shortlist, threshold=self.threshold, weights=self.weights,
-            min_quality=self.min_quality, alpha_offset=self.alpha_offset,
-        )  # fmt: skip
+        chosen = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        return propose_keyframes(descriptors, **chosen)
 
 
 def propose_keyframes(

@@ -164,12 +164,12 @@ def build_reference(
     background: Image | None = None,
     n_points: int = 200,
     progress: Callable[[int, int], None] | None = None,
-    keyframes: KeyFrameOptions | None = None,
+    keyframe_options: KeyFrameOptions | None = None,
 ) -> tuple[Reference, list[SilhouetteDescriptor]]:
     """Propose key frames for a reference held in memory (``frames`` at working resolution).
 
-    ``progress(done, total)`` is called as the frames' silhouettes are cut; ``keyframes``
-    chooses how the key frames are proposed (the thesis's rule by default, or a budget)."""
+    ``progress(done, total)`` is called as the frames' silhouettes are cut; ``keyframe_options``
+    choose how the key frames are proposed (the thesis's rule by default, or a budget)."""
     if len(frames) < 3:
         raise InvalidInputError("a reference needs at least 3 frames", field="video")
     plate = _plate(background, frames[0].shape)
@@ -193,7 +193,7 @@ def build_reference(
                     len(descriptors) % 10 == 0 or len(descriptors) == len(frames)
                 ):
                     progress(len(descriptors), len(frames))
-        keys = (keyframes or KeyFrameOptions()).propose(descriptors)
+        keys = (keyframe_options or KeyFrameOptions()).propose(descriptors)
     height, width = frames[0].shape[:2]
     reference = Reference(
         fps=fps,
@@ -214,16 +214,16 @@ def build_reference_video(
     background: Image | None = None,
     max_side: int | None = WORKING_SIZE,
     progress: Callable[[int, int], None] | None = None,
-    keyframes: KeyFrameOptions | None = None,
+    keyframe_options: KeyFrameOptions | None = None,
 ) -> Reference:
-    """Probe a reference video and propose its key frames (``progress`` and ``keyframes`` as
+    """Probe a reference video and propose its key frames (``progress`` and ``keyframe_options`` as
     :func:`build_reference`)."""
     info = probe_video(path)
     scale = working_scale(info.width, info.height, max_side)
     frames = list(iter_frames(path, max_side=max_side))
     reference, _ = build_reference(
         frames, fps=info.fps, scale=scale, background=background, progress=progress,
-        keyframes=keyframes,
+        keyframe_options=keyframe_options,
     )  # fmt: skip
     reference.size = (info.width, info.height)
     return reference
@@ -241,10 +241,10 @@ def track_frames(
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
     pipeline: bool = False,
-    tracker: TrackerOptions | None = None,
+    tracker_options: TrackerOptions | None = None,
 ) -> TrackResult:
     """Track frames (working resolution ``scale``) against a labelled reference, with the
-    tracker tuned by ``tracker`` (:class:`coach_core.tracking.TrackerOptions`).
+    tracker tuned by ``tracker_options`` (:class:`coach_core.tracking.TrackerOptions`).
 
     The trial's background comes from ``background`` (a plate), else is estimated from
     ``background_samples`` (frames spread over the trial, or a function that reads them).
@@ -256,7 +256,7 @@ def track_frames(
     """
     with _one_blas_thread():
         clock = timings if timings is not None else StageTimes()
-        matcher = reference.tracker(tracker)
+        tracker = reference.tracker(tracker_options)
         stream = clock.timed("decode", frames)
         if background is None and background_samples is None:
             raise InvalidInputError(
@@ -284,7 +284,7 @@ def track_frames(
         if pipeline:
             descriptors = prefetch(descriptors)
         result = track_descriptors(
-            matcher,
+            tracker,
             descriptors,
             fps=fps,
             size=size,
@@ -358,9 +358,9 @@ def track_video(
     timings: StageTimes | None = None,
     background_frames: int = 24,
     pipeline: bool = False,
-    tracker: TrackerOptions | None = None,
+    tracker_options: TrackerOptions | None = None,
 ) -> TrackResult:
-    """Track a trial video, streaming its frames (``tracker`` as :func:`track_frames`).
+    """Track a trial video, streaming its frames (``tracker_options`` as :func:`track_frames`).
 
     Without a background plate the video is read twice: ``background_frames`` frames spread
     over the clip for the background estimate, then every frame for tracking.
@@ -383,7 +383,7 @@ def track_video(
         progress=report,
         timings=timings,
         pipeline=pipeline,
-        tracker=tracker,
+        tracker_options=tracker_options,
     )
     n = result.joints.shape[0]
     times = np.asarray(info.times[:n], dtype=np.float64) if info.variable_rate else None

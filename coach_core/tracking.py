@@ -9,6 +9,7 @@ number of key frames.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -89,12 +90,17 @@ class StageTimes:
 _END = object()
 
 
+def _fields(options: Any) -> dict[str, Any]:
+    """A dataclass's fields by name, as they are (not copied, as ``dataclasses.asdict`` would)."""
+    return {f.name: getattr(options, f.name) for f in dataclasses.fields(options)}
+
+
 @dataclass(frozen=True)
 class TrackerOptions:
     """How a :class:`KeyFrameTracker` matches and fits; the fields are its keyword parameters,
     documented there, with the same defaults. Passed down whole by
-    :func:`coach_core.reference.track_frames` and ``track_video`` (``tracker=``), so that a
-    bench or a test can tune one run."""
+    :func:`coach_core.reference.track_frames` and ``track_video`` (``tracker_options=``), so
+    that a bench or a test can tune one run."""
 
     shortlist: int = 2
     threshold: float = 0.45
@@ -106,11 +112,7 @@ class TrackerOptions:
 
     def tracker(self, keyframes: Sequence[KeyFrame]) -> KeyFrameTracker:
         """A tracker over ``keyframes`` with these options."""
-        return KeyFrameTracker(
-            keyframes, shortlist=self.shortlist, threshold=self.threshold,
-            weights=self.weights, radius=self.radius, distance_scale=self.distance_scale,
-            refine=self.refine, fit_iterations=self.fit_iterations,
-        )  # fmt: skip
+        return KeyFrameTracker(keyframes, **_fields(self))
 
 
 class KeyFrameTracker:

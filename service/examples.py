@@ -2,8 +2,10 @@
 
 The examples in ``openapi_examples.json`` are what the service answered in a walk-through on a
 synthetic swing (a coach, an athlete and a session, a reference labelled from the renderer's
-truth, an upload, a trial analysed, compared and reported), with its ids replaced by fixed ones
-and long per-frame curves cut short. They are captured anew after an API change with::
+truth, an upload, a trial analysed, compared and reported), with its ids replaced by fixed ones,
+its times moved to a fixed day, its keys' secrets written over and long per-frame curves cut
+short (a frame count, such as ``n_frames``, keeps the clip's). They are captured anew after an
+API change with::
 
     .venv/bin/python -m service.examples
 
@@ -13,13 +15,19 @@ and the tests check that each example still validates against its operation's sc
 from __future__ import annotations
 
 import json
+import os
 import re
 import tempfile
 import uuid
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI
+
+from coach_core.skeleton import N_JOINTS
+
+from .services import KEY_PREFIX_LENGTH
 
 EXAMPLES_FILE = Path(__file__).with_name("openapi_examples.json")
 
@@ -28,14 +36,20 @@ EXAMPLES_FILE = Path(__file__).with_name("openapi_examples.json")
 SHORT_LIST = 6
 SHORT_FRAMES = 2
 
-#: Of a key's secret, only its prefix (``ApiKeyOut.prefix``) is kept; the rest is written over.
-KEY_PREFIX = 10
+#: Fields whose values are written over but for their first characters (a key's prefix).
+SECRET = re.compile(r"(^|_)(api_key|token|secret|password)$", re.IGNORECASE)
+
+#: The first time of the walk-through is shown as this; the others keep their distance from it.
+EPOCH = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
+
+_TIME = re.compile(r"^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(\.\d+)?(Z|[+-]\d\d:\d\d)$")
 
 _UUID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
 
 
 def load_examples() -> dict[str, dict[str, Any]]:
-    """The stored examples: ``"METHOD /path"`` to ``{"request": ..., "responses": {code: ...}}``."""
+    """The stored examples: ``"METHOD /path"`` to ``{"parameters": {name: value}, "request":
+    body, "responses": {code: body}}`` (each part where the operation has it)."""
     if not EXAMPLES_FILE.exists():
         return {}
     examples: dict[str, dict[str, Any]] = json.loads(EXAMPLES_FILE.read_text())
@@ -43,12 +57,17 @@ def load_examples() -> dict[str, dict[str, Any]]:
 
 
 def add_examples(document: dict[str, Any], examples: dict[str, dict[str, Any]]) -> None:
-    """Put each stored example into the OpenAPI ``document``, beside its media type's schema."""
+    """Put each stored example into the OpenAPI ``document``: beside each parameter, and beside
+    the schema of each JSON body."""
     for path, methods in document.get("paths", {}).items():
         for method, operation in methods.items():
             example = examples.get(f"{method.upper()} {path}")
             if example is None:
                 continue
+            for parameter in operation.get("parameters", []):
+                value = example.get("parameters", {}).get(parameter["name"].lower())
+                if value is not None:
+                    parameter["example"] = value
             body = operation.get("requestBody", {}).get("content", {})
             if "request" in example:
                 for kind, media in body.items():
@@ -66,13 +85,10 @@ def install(app: FastAPI) -> None:
     """Serve the stored examples in ``app``'s OpenAPI document."""
     build = app.openapi
     stored = load_examples()
-    done: set[int] = set()
 
     def openapi() -> dict[str, Any]:
         document = build()  # FastAPI's, kept until its routes change
-        if id(document) not in done:
-            add_examples(document, stored)
-            done.add(id(document))
+        add_examples(document, stored)  # the same values again on a kept document
         return document
 
     app.openapi = openapi  # type: ignore[method-assign]
@@ -84,8 +100,18 @@ class _Anonymiser:
 
     def __init__(self) -> None:
         self.ids: dict[str, str] = {}
+        self.start: datetime | None = None
+
+    def time(self, value: str) -> str:
+        moment = datetime.fromisoformat(value.replace("Z", "+00:00"))
+        self.start = self.start or moment
+        shown = EPOCH + timedelta(seconds=round((moment - self.start).total_seconds()))
+        return shown.isoformat().replace("+00:00", "Z")
 
     def text(self, value: str) -> str:
+        if _TIME.match(value):
+            return self.time(value)
+
         def fixed(match: re.Match[str]) -> str:
             found = match.group(0)
             if found not in self.ids:
@@ -99,28 +125,47 @@ class _Anonymiser:
         if isinstance(value, str):
             return self.text(value)
         if isinstance(value, list):
-            return [self(item) for item in (value if len(value) <= 15 else value[:SHORT_LIST])]
+            short = value if len(value) <= N_JOINTS else value[:SHORT_LIST]
+            return [self(item) for item in short]
         if isinstance(value, dict):
             items = list(value.items())
             if len(items) > SHORT_FRAMES and all(str(key).isdigit() for key, _ in items):
                 items = items[:SHORT_FRAMES]
             return {
-                self.text(str(key)): _blank(item) if key == "api_key" else self(item)
+                self.text(str(key)): _blank(item) if SECRET.search(str(key)) else self(item)
                 for key, item in items
             }
         return value
 
 
+def _parameters(route: str, url: str) -> dict[str, Any]:
+    """The path and query parameters of ``url``, a call of ``route`` (``{name}`` in place of
+    each path parameter)."""
+    path, _, query = url.partition("?")
+    pattern = re.sub(r"\\{(\w+)\\}", r"(?P<\1>[^/]+?)", re.escape(route))
+    match = re.fullmatch(pattern, path)
+    found: dict[str, Any] = dict(match.groupdict()) if match else {}
+    for pair in filter(None, query.split("&")):
+        name, _, value = pair.partition("=")
+        found[name] = int(value) if value.isdigit() else value
+    return found
+
+
+def _stamp(moment: datetime) -> str:
+    """A time as the API's filters take it (UTC, ``Z``)."""
+    return moment.astimezone(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
 def _blank(secret: Any) -> Any:
-    """A key's secret with all but its prefix written over."""
+    """A secret with all but its prefix written over."""
     if not isinstance(secret, str):
         return secret
-    return secret[:KEY_PREFIX] + "x" * (len(secret) - KEY_PREFIX)
+    return secret[:KEY_PREFIX_LENGTH] + "x" * max(len(secret) - KEY_PREFIX_LENGTH, 0)
 
 
 def capture() -> dict[str, dict[str, Any]]:
-    """Walk through the API on a synthetic swing, in process, and keep one answer of each
-    operation (and the JSON body it was sent)."""
+    """Walk through the API on a synthetic swing, in process, and keep one call of each
+    operation: its parameters, the JSON body it was sent and its JSON answer."""
     from fastapi.testclient import TestClient
 
     from coach_core.skeleton import JOINT_NAMES
@@ -129,6 +174,7 @@ def capture() -> dict[str, dict[str, Any]]:
     from .__main__ import upgrade
     from .app import create_app
     from .jobs import Dispatcher, run_job
+    from .models import now
     from .settings import Settings
 
     class Inline(Dispatcher):
@@ -146,6 +192,9 @@ def capture() -> dict[str, dict[str, Any]]:
 
     seen: dict[str, dict[str, Any]] = {}
     clean = _Anonymiser()
+    # The service's defaults, whatever this shell sets (an admin token, other limits).
+    for name in [n for n in os.environ if n.startswith("COACH_")]:
+        del os.environ[name]
 
     with tempfile.TemporaryDirectory() as folder:
         root = Path(folder)
@@ -171,6 +220,12 @@ def capture() -> dict[str, dict[str, Any]]:
                 if not keep:
                     return response.json()
                 entry = seen.setdefault(f"{method} {route}", {"responses": {}})
+                parameters = _parameters(route, url)
+                for name, value in (kwargs.get("headers") or {}).items():
+                    if name.lower() not in ("authorization", "content-type"):
+                        parameters[name.lower()] = value
+                if parameters:
+                    entry["parameters"] = clean(parameters)
                 if "json" in kwargs:
                     entry["request"] = clean(kwargs["json"])
                 kind = response.headers.get("content-type", "")
@@ -179,7 +234,9 @@ def capture() -> dict[str, dict[str, Any]]:
                     return response.json()
                 return None
 
-            coach = call("POST", "/v1/coaches", "/v1/coaches", json={"name": "Ann Coach"})
+            # (The token is checked only where the service sets one: not in this walk-through.)
+            coach = call("POST", "/v1/coaches", "/v1/coaches", json={"name": "Ann Coach"},
+                         headers={"X-Admin-Token": "the-operators-token"})  # fmt: skip
             auth = {"Authorization": f"Bearer {coach['api_key']}"}
             spare = call("POST", "/v1/keys", "/v1/keys", headers=auth)
             call("GET", "/v1/keys", "/v1/keys", headers=auth)
@@ -188,12 +245,14 @@ def capture() -> dict[str, dict[str, Any]]:
             athlete = call("POST", "/v1/athletes", "/v1/athletes", headers=auth,
                            json={"name": "Sam", "handed": "right"})  # fmt: skip
             a = athlete["id"]
-            call("GET", "/v1/athletes", "/v1/athletes", headers=auth)
+            call("GET", "/v1/athletes", "/v1/athletes?limit=20&offset=0", headers=auth)
             call("GET", "/v1/athletes/{athlete_id}", f"/v1/athletes/{a}", headers=auth)
             practice = call("POST", "/v1/sessions", "/v1/sessions", headers=auth,
                             json={"athlete_id": a, "name": "Tuesday range"})  # fmt: skip
             s = practice["id"]
-            call("GET", "/v1/sessions", "/v1/sessions", headers=auth)
+            since, until = (_stamp(now() + timedelta(hours=h)) for h in (-1, 1))
+            call("GET", "/v1/sessions", f"/v1/sessions?athlete_id={a}&since={since}"
+                 f"&until={until}&limit=20&offset=0", headers=auth)  # fmt: skip
             call("GET", "/v1/sessions/{session_id}", f"/v1/sessions/{s}", headers=auth)
             with (root / "reference.mp4").open("rb") as video:
                 created = call(
@@ -233,7 +292,8 @@ def capture() -> dict[str, dict[str, Any]]:
                 json={"keyframes": labels(frames), "events": events},
             )
             call("GET", "/v1/references/{reference_id}", path, headers=auth)
-            call("GET", "/v1/references", "/v1/references", headers=auth)
+            call("GET", "/v1/references", "/v1/references?status=ready&motion=golf&limit=20"
+                 "&offset=0", headers=auth)  # fmt: skip
             video_bytes = (root / "trial.mp4").read_bytes()
             upload = call(
                 "POST",
@@ -249,16 +309,22 @@ def capture() -> dict[str, dict[str, Any]]:
                      headers={**auth, "Upload-Offset": str(start),
                               "Content-Type": "application/offset+octet-stream"})  # fmt: skip
             call("GET", "/v1/uploads/{upload_id}", u, headers=auth)
-            accepted = call("POST", "/v1/trials", "/v1/trials", headers=auth,
+            call("HEAD", "/v1/uploads/{upload_id}", u, headers=auth)
+            accepted = call("POST", "/v1/trials", "/v1/trials",
+                            headers={**auth, "Idempotency-Key": "swing-1"},
                             data={"athlete_id": a, "reference_id": r, "session_id": s,
                                   "upload_id": upload["id"]})  # fmt: skip
             t = accepted["trial"]["id"]
             job = accepted["job"]["id"]
             call("GET", "/v1/trials/{trial_id}", f"/v1/trials/{t}", headers=auth)
-            call("GET", "/v1/trials", "/v1/trials", headers=auth)
+            call("GET", "/v1/trials", f"/v1/trials?athlete_id={a}&session_id={s}"
+                 f"&reference_id={r}&status=done&since={since}&until={until}&limit=20&offset=0",
+                 headers=auth)  # fmt: skip
             call("GET", "/v1/trials/{trial_id}/joints", f"/v1/trials/{t}/joints", headers=auth)
-            call("GET", "/v1/trials/{trial_id}/similar", f"/v1/trials/{t}/similar", headers=auth)
-            call("GET", "/v1/jobs", "/v1/jobs", headers=auth)
+            call("GET", "/v1/trials/{trial_id}/similar", f"/v1/trials/{t}/similar?pose=top&limit=5",
+                 headers=auth)  # fmt: skip
+            call("GET", "/v1/jobs", f"/v1/jobs?state=done&kind=analyse_trial&target_id={t}"
+                 "&limit=20&offset=0", headers=auth)  # fmt: skip
             call("GET", "/v1/jobs/{job_id}", f"/v1/jobs/{job}", headers=auth)
             call("POST", "/v1/trials/{trial_id}/reanalyse", f"/v1/trials/{t}/reanalyse",
                  headers=auth, json={"reference_id": r})  # fmt: skip
@@ -295,6 +361,56 @@ def capture() -> dict[str, dict[str, Any]]:
                  headers=auth)  # fmt: skip
             for route in ("/", "/health", "/ready"):
                 call("GET", route, route)
+            # The files and pages, then what erasure looks like (on rows made for it).
+            first = frames[0]
+            call("GET", "/v1/references/{reference_id}/keyframes/{frame}/thumbnail",
+                 f"{path}/keyframes/{first}/thumbnail", headers=auth)  # fmt: skip
+            results = call("GET", "/v1/trials/{trial_id}", f"/v1/trials/{t}", headers=auth,
+                           keep=False)["results"]  # fmt: skip
+            call(
+                "GET",
+                "/v1/trials/{trial_id}/videos/{name}.mp4",
+                f"/v1/trials/{t}/videos/{results['videos'][0]}.mp4",
+                headers=auth,
+            )
+            call(
+                "GET",
+                "/v1/trials/{trial_id}/plots/{name}.png",
+                f"/v1/trials/{t}/plots/{results['plots'][0]}.png",
+                headers=auth,
+            )
+            for kind in ("html", "pdf"):
+                call("GET", f"/v1/sessions/{{session_id}}/report.{kind}",
+                     f"/v1/sessions/{s}/report.{kind}", headers=auth)  # fmt: skip
+            call("GET", "/pages/references/{reference_id}/label", f"/pages/references/{r}/label")
+            call("GET", "/pages/trials/{trial_id}", f"/pages/trials/{t}")
+            call("GET", "/pages/sessions/{session_id}/report", f"/pages/sessions/{s}/report")
+            spare_upload = call(
+                "POST",
+                "/v1/uploads",
+                "/v1/uploads",
+                headers=auth,
+                keep=False,
+                json={"length": 1000, "content_type": "video/mp4"},
+            )
+            call("DELETE", "/v1/uploads/{upload_id}", f"/v1/uploads/{spare_upload['id']}",
+                 headers=auth)  # fmt: skip
+            call("DELETE", "/v1/trials/{trial_id}", f"/v1/trials/{lost['trial']['id']}",
+                 headers=auth)  # fmt: skip
+            leaving = call("POST", "/v1/athletes", "/v1/athletes", headers=auth, keep=False,
+                           json={"name": "Alex"})  # fmt: skip
+            gone = call("POST", "/v1/sessions", "/v1/sessions", headers=auth, keep=False,
+                        json={"athlete_id": leaving["id"], "name": "Cancelled"})  # fmt: skip
+            call("DELETE", "/v1/sessions/{session_id}", f"/v1/sessions/{gone['id']}",
+                 headers=auth)  # fmt: skip
+            call("DELETE", "/v1/athletes/{athlete_id}", f"/v1/athletes/{leaving['id']}",
+                 headers=auth)  # fmt: skip
+            with (root / "trial.mp4").open("rb") as video:
+                unused = call("POST", "/v1/references", "/v1/references", headers=auth,
+                              keep=False, data={"name": "unused", "motion": "golf"},
+                              files={"video": ("unused.mp4", video, "video/mp4")})  # fmt: skip
+            call("DELETE", "/v1/references/{reference_id}",
+                 f"/v1/references/{unused['reference']['id']}", headers=auth)  # fmt: skip
     return seen
 
 

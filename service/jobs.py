@@ -183,7 +183,7 @@ def _propose(
         raise Gone(f"reference {reference_id} has no model folder")
     model = build_reference_video(
         storage.path(video), background=_background(storage, background_key),
-        max_side=settings.working_max_side, keyframes=KeyFrameOptions(budget=budget),
+        max_side=settings.working_max_side, keyframe_options=KeyFrameOptions(budget=budget),
     )  # fmt: skip
     target = storage.path(folder)
     save_reference(model, target)

@@ -325,7 +325,9 @@ class JointsOut(_Document):
         description="Per frame and joint, 1 where the silhouette could not tell the point "
         "(thesis 2.5) and it was filled from the frames around it."
     )
-    keyframe: list[int] = Field(description="Per frame, the reference key frame it matched.")
+    keyframe: list[int] = Field(
+        description="Per frame, the reference key frame it matched; -1 where none matched."
+    )
     keyframe_distance: list[float | None] = Field(description="Per frame, the match's distance.")
     silhouette_quality: list[float | None] = Field(description="Per frame, 0 to 1.")
     times: list[float] | None = Field(
@@ -343,6 +345,12 @@ class JointsOut(_Document):
     )
     club_motion: list[float] | None = Field(
         description="Per frame, the same outside the body's box, where the club is at the top."
+    )
+    reference_frames: int | None = Field(
+        None, description="Frames of the reference it was tracked against."
+    )
+    events: dict[str, float] | None = Field(
+        None, description="A coach's event marks (frames), on a reference's own joints."
     )
 
 

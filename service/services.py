@@ -66,9 +66,14 @@ def create_coach(
     return NewCoach(coach, key)
 
 
+#: Characters of a key kept in the clear (as its prefix) to tell a coach's keys apart.
+KEY_PREFIX_LENGTH = 10
+
+
 def issue_key(session: Session, coach: Coach) -> str:
     key = "vc_" + secrets.token_urlsafe(32)
-    repo.add(session, ApiKey(coach_id=coach.id, prefix=key[:10], digest=digest(key)))
+    prefix = key[:KEY_PREFIX_LENGTH]
+    repo.add(session, ApiKey(coach_id=coach.id, prefix=prefix, digest=digest(key)))
     return key
 
 

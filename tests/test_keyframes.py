@@ -5,6 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
+from coach_core import keyframes
 from coach_core.errors import InvalidInputError
 from coach_core.keyframes import (
     KeyFrameOptions,
@@ -13,6 +14,7 @@ from coach_core.keyframes import (
     propose_keyframes,
 )
 from coach_core.reference import build_reference
+from coach_core.shape_matching import MatchWeights
 
 from .conftest import Rendered
 
@@ -143,3 +145,14 @@ def test_keyframe_options_are_the_proposals_own_parameters():
     parameters = inspect.signature(propose_keyframes).parameters
     tuned = {name: p.default for name, p in parameters.items() if p.kind is p.KEYWORD_ONLY}
     assert {f.name: f.default for f in dataclasses.fields(KeyFrameOptions)} == tuned
+
+
+def test_keyframe_options_forward_every_field_as_given(monkeypatch: pytest.MonkeyPatch):
+    seen: dict[str, object] = {}
+    monkeypatch.setattr(keyframes, "propose_keyframes", lambda _descriptors, **kw: seen.update(kw))
+    options = KeyFrameOptions(
+        budget=7, gamma=0.8, gamma_factor=3.0, max_keyframes=9, time_weight=0.1, shortlist=2,
+        threshold=0.3, weights=MatchWeights(position=1.0), min_quality=0.4, alpha_offset=0.5,
+    )  # fmt: skip
+    options.propose([])
+    assert seen == {f.name: getattr(options, f.name) for f in dataclasses.fields(options)}

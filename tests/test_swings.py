@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from coach_core.assess import Motion, assess
-from coach_core.errors import NoSwingError
+from coach_core.errors import InvalidInputError, NoSwingError
 from coach_core.events import SwingEvents, club_events, detect_golf_events, detect_view, find_swings
 from coach_core.motion import ChangeCounter, athlete_motion, repeated_frames
 from coach_core.postprocess import fill_gaps_kinematic
@@ -135,7 +135,7 @@ def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
     assert club_events(motion, frames, 30.0, club=club)["top"] == pytest.approx(46.61, abs=0.01)
     # A picture that agrees with the hands within a twentieth of the downswing at the top,
     # within a frame at address and two at the finish, leaves their sub-frame timing.
-    agreeing = {"address": 19.8, "top": 46.2, "impact": 52.0, "finish": 79.0}
+    agreeing = {"address": 19.8, "top": 46.1, "impact": 52.0, "finish": 79.0}
     assert club_events(motion, agreeing, 30.0) == agreeing
     # Hands that turn two frames after the club reversed (tracked hands late at the
     # transition) give way to the picture, as hands that turn too early do.
@@ -154,6 +154,8 @@ def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
         for d in np.linspace(0.0, 1.5, 151)
     ]
     assert max(abs(np.diff(tops))) < 0.02
+    with pytest.raises(InvalidInputError, match="top_agree"):
+        club_events(motion, agreeing, 30.0, top_agree=(0.2, 0.1))
 
 
 def test_seconds_come_from_the_frames_timestamps():

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from coach_core import tracking
 from coach_core.errors import InvalidInputError, LabelError
 from coach_core.reference import (
     Reference,
@@ -15,6 +16,7 @@ from coach_core.reference import (
     save_reference,
     track_frames,
 )
+from coach_core.shape_matching import MatchWeights
 from coach_core.skeleton import JOINT_NAMES, N_JOINTS
 from coach_core.tracking import KeyFrameTracker, TrackerOptions
 
@@ -162,3 +164,15 @@ def test_tracker_options_are_the_trackers_own_parameters_and_reach_it(
     tracker = labelled_reference.tracker(TrackerOptions(shortlist=1, refine=False))
     assert (tracker.shortlist, tracker.refine) == (1, False)
     assert labelled_reference.tracker().shortlist == TrackerOptions().shortlist
+
+
+def test_tracker_options_forward_every_field_as_given(monkeypatch: pytest.MonkeyPatch):
+    seen: dict[str, object] = {}
+    monkeypatch.setattr(tracking, "KeyFrameTracker", lambda _keyframes, **kw: seen.update(kw))
+    options = TrackerOptions(
+        shortlist=5, threshold=0.3, weights=MatchWeights(shape=2.0), radius=0.2,
+        distance_scale=4.0, refine=False, fit_iterations=(1, 1),
+    )  # fmt: skip
+    options.tracker([])
+    assert seen == {f.name: getattr(options, f.name) for f in dataclasses.fields(options)}
+    assert seen["weights"] is options.weights

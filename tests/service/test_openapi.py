@@ -3,6 +3,7 @@ schemes declared and required wherever a coach's key is, lists paged."""
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import pytest
@@ -11,6 +12,7 @@ from pydantic import TypeAdapter, ValidationError
 
 from service import examples, schemas
 from service.schemas import TrialOut
+from service.services import KEY_PREFIX_LENGTH
 
 from .test_api import athlete_and_session
 
@@ -133,21 +135,70 @@ def test_a_trials_results_are_typed_down_to_each_measure(client: TestClient):
     assert schemas["TempoOut"]["properties"]["ratio"]["description"]
 
 
-def test_every_operation_with_a_json_body_shows_an_example(client: TestClient):
-    """Each JSON request and each successful JSON answer carries an example (captured from a
-    real run by ``python -m service.examples``)."""
+def test_every_operation_shows_an_example(client: TestClient):
+    """Each parameter, each JSON request and each successful JSON answer carries an example
+    (captured from a real run by ``python -m service.examples``); every operation has one of
+    them at least."""
     document = client.get("/openapi.json").json()
-    missing = []
+    missing, bare = [], []
     for path, methods in document["paths"].items():
         for method, operation in methods.items():
+            shown = 0
+            for parameter in operation.get("parameters", []):
+                if "example" in parameter:
+                    shown += 1
+                else:
+                    missing.append((method, path, parameter["name"]))
             request = operation.get("requestBody", {}).get("content", {})
-            if "application/json" in request and "example" not in request["application/json"]:
-                missing.append((method, path, "request"))
-            for code, answer in operation["responses"].items():
-                media = (answer.get("content") or {}).get("application/json")
-                if code.startswith("2") and media is not None and "example" not in media:
-                    missing.append((method, path, code))
+            bodies = [("request", request.get("application/json"))] + [
+                (code, (answer.get("content") or {}).get("application/json"))
+                for code, answer in operation["responses"].items()
+                if code.startswith("2")
+            ]
+            for where, media in bodies:
+                if media is None:
+                    continue
+                if "example" in media:
+                    shown += 1
+                else:
+                    missing.append((method, path, where))
+            if shown == 0:
+                bare.append((method, path))
     assert missing == []
+    assert bare == []
+
+
+def _kind(schema: dict[str, Any], document: dict[str, Any]) -> str | None:
+    """The JSON type a schema stands for, through a reference."""
+    if "$ref" in schema:
+        return _kind(document["components"]["schemas"][schema["$ref"].rsplit("/", 1)[-1]], document)
+    return schema.get("type")
+
+
+def _undeclared(value: Any, schema: dict[str, Any], document: dict[str, Any], at: str) -> list[str]:
+    """Where ``value`` holds a field its OpenAPI ``schema`` does not declare (models keep
+    unknown fields, so a renamed field would otherwise pass)."""
+    if "$ref" in schema:
+        name = schema["$ref"].rsplit("/", 1)[-1]
+        return _undeclared(value, document["components"]["schemas"][name], document, at)
+    if "anyOf" in schema:
+        # The options of the value's own kind ("null" declares no field, and would hide one).
+        kind = {dict: "object", list: "array"}.get(type(value))
+        options = [o for o in schema["anyOf"] if kind is None or _kind(o, document) == kind]
+        fits = [_undeclared(value, option, document, at) for option in options]
+        return min(fits, key=len, default=[])
+    if isinstance(value, list) and "items" in schema:
+        return [p for item in value for p in _undeclared(item, schema["items"], document, at)]
+    if isinstance(value, dict) and "properties" in schema:
+        found = [f"{at}.{key}" for key in value if key not in schema["properties"]]
+        for key, item in value.items():
+            if key in schema["properties"]:
+                found += _undeclared(item, schema["properties"][key], document, f"{at}.{key}")
+        return found
+    if isinstance(value, dict) and isinstance(schema.get("additionalProperties"), dict):
+        inner = schema["additionalProperties"]
+        return [p for k, v in value.items() for p in _undeclared(v, inner, document, f"{at}.{k}")]
+    return []
 
 
 def _model(schema: dict[str, Any]) -> Any:
@@ -174,8 +225,18 @@ def test_the_examples_are_valid_requests_and_answers(client: TestClient):
                 media = content.get("application/json", {})
                 if "example" in media:
                     TypeAdapter(_model(media["schema"])).validate_python(media["example"])
+                    assert _undeclared(media["example"], media["schema"], document, "") == []
                     checked += 1
     assert checked >= 40
+
+
+def test_the_examples_hold_no_secret():
+    """A key in the examples shows its prefix only; the rest is written over."""
+    text = examples.EXAMPLES_FILE.read_text()
+    keys = re.findall(r'"(vc_[^"]*)"', text)
+    assert keys
+    for key in keys:
+        assert set(key[KEY_PREFIX_LENGTH:]) <= {"x"}, key
 
 
 def test_a_changed_answer_fails_its_example():
