@@ -215,18 +215,42 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
             assert videos.count() >= 1
             for k in range(videos.count()):
                 video = videos.nth(k)
-                video.evaluate("v => v.play()")
+                video.evaluate("v => { v.muted = true; v.currentTime = 0; return v.play(); }")
+                # It plays: enough data to go on, and a second of it goes by (the trial's
+                # clip lasts more than two).
+                assert video.evaluate("v => v.duration") > 2.0
                 page.wait_for_function(
-                    "v => !v.error && v.readyState >= 2 && v.currentTime > 0.1",
+                    "v => !v.error && v.readyState >= 3 && v.currentTime >= 1.0",
                     arg=video.element_handle(), timeout=30_000,
                 )  # fmt: skip
                 width = video.evaluate("v => v.videoWidth")
                 assert width > 0
                 assert video.bounding_box()["width"] <= 390
+                # What it shows is a picture, not a blank: the frame drawn on a canvas has
+                # the spread of grey levels of a scene with an athlete in it.
+                spread = video.evaluate(FRAME_SPREAD)
+                assert spread > 10, (k, spread)
             page.screenshot(path=str(ARTIFACTS / "trial_page_phone.png"), full_page=True)
             browser.close()
     finally:
         stop(process)
+
+
+#: The standard deviation of the grey levels of the frame a video shows now (0 for a blank).
+FRAME_SPREAD = """v => {
+    const c = document.createElement("canvas");
+    c.width = v.videoWidth; c.height = v.videoHeight;
+    const g = c.getContext("2d");
+    g.drawImage(v, 0, 0);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    let n = 0, sum = 0, squares = 0;
+    for (let i = 0; i < d.length; i += 4) {
+        const y = 0.299 * d[i] + 0.587 * d[i + 1] + 0.114 * d[i + 2];
+        n += 1; sum += y; squares += y * y;
+    }
+    const mean = sum / n;
+    return Math.sqrt(squares / n - mean * mean);
+}"""
 
 
 def touch_drag(page: Any, start: tuple[float, float], end: tuple[float, float]) -> None:
