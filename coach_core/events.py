@@ -293,6 +293,11 @@ def detect_golf_events(
     rest_speed: float = 0.03,
     pause_speed: float = 0.05,
     min_pause_s: float = 0.15,
+    first_share: float = 0.8,
+    rest_s: float = 0.1,
+    turn_window_s: float = 0.05,
+    impact_window_s: float = 0.035,
+    takeaway_share: float = 0.25,
 ) -> SwingEvents:
     """Address, top, impact and finish of a golf swing from the tracked joints.
 
@@ -321,6 +326,18 @@ def detect_golf_events(
     pause_speed, min_pause_s : float
         The hands rest at the top when they move slower than ``pause_speed`` times their peak
         speed for at least ``min_pause_s`` seconds; the top is then the end of that rest.
+    first_share : float
+        Without ``downswing``, the downswing timed is the first whose hands move at least this
+        share of the clip's fastest (in a clip of several swings, the first whole one rather
+        than whichever is a little faster).
+    rest_s : float
+        The hands rest when they stay under ``rest_speed`` this long (two frames at least).
+    turn_window_s, impact_window_s : float
+        Half the window of the half-parabolas fitted at the top (two frames at least) and of
+        the parabola fitted at impact (one frame at least).
+    takeaway_share : float
+        The takeaway has begun once the hands are this share of the way to the top; the rest
+        at address is looked for before it.
 
     Raises
     ------
@@ -330,6 +347,13 @@ def detect_golf_events(
     j = check_joints(joints, "joints", 8)
     if fps <= 0:
         raise InvalidInputError(f"fps must be positive, got {fps}", field="fps")
+    # Passed on whole where a part of the clip is timed on its own.
+    tuning = {
+        "slowed_share": slowed_share, "rest_speed": rest_speed, "pause_speed": pause_speed,
+        "min_pause_s": min_pause_s, "first_share": first_share, "rest_s": rest_s,
+        "turn_window_s": turn_window_s, "impact_window_s": impact_window_s,
+        "takeaway_share": takeaway_share,
+    }  # fmt: skip
     if body_height(j) <= 1e-6:
         raise NoSwingError("no swing found: no athlete was seen", field="joints")
     repeats = np.zeros(j.shape[0], dtype=bool)
@@ -360,9 +384,7 @@ def detect_golf_events(
                     int(np.searchsorted(kept, downswing[0])),
                     int(np.searchsorted(kept, downswing[1])),
                 ),
-                rest_speed=rest_speed,
-                pause_speed=pause_speed,
-                min_pause_s=min_pause_s,
+                **tuning,
             )
             index = np.arange(kept.size)
 
@@ -390,13 +412,13 @@ def detect_golf_events(
         peak = rough_top + int(np.argmax(speed[rough_top : rough_impact + 3]))
         fastest = float(speed[peak])
     else:
-        fast = np.flatnonzero(speed >= 0.8 * fastest)
+        fast = np.flatnonzero(speed >= first_share * fastest)
         runs = np.split(fast, np.flatnonzero(np.diff(fast) > 1) + 1)
         peak = int(runs[0][np.argmax(speed[runs[0]])])
     if peak < 3:
         raise NoSwingError("no swing found: the hands never move fast", field="joints")
     still = speed < rest_speed * fastest
-    span = max(round(0.1 * fps), 2)
+    span = max(round(rest_s * fps), 2)
     origin = _last_low_rest(still[: peak + 1], height[: peak + 1], span)
     if origin > 0:
         # A clip of several swings: this one, from the rest at address before it (an earlier
@@ -410,9 +432,7 @@ def detect_golf_events(
             downswing=None
             if downswing is None
             else (max(downswing[0] - origin, 0), max(downswing[1] - origin, 1)),
-            rest_speed=rest_speed,
-            pause_speed=pause_speed,
-            min_pause_s=min_pause_s,
+            **tuning,
         )
         pause = events.top_pause
         return SwingEvents(
@@ -427,8 +447,9 @@ def detect_golf_events(
     top_index = since + int(np.argmax(before[since:]))
     if top_index < 2:
         raise NoSwingError("no swing found: no backswing before the downswing", field="joints")
-    half_window = max(1, round(0.035 * fps))
-    top = turning_point(_along_path(j, scale, top_index), top_index, max(2, round(0.05 * fps)))
+    half_window = max(1, round(impact_window_s * fps))
+    turn_window = max(2, round(turn_window_s * fps))
+    top = turning_point(_along_path(j, scale, top_index), top_index, turn_window)
     # A rest at the top (common in slowed playback): the hands are highest all through it, and
     # the downswing starts as they leave it, which is where the top is put.
     # One-frame blips of tracking noise do not break a rest.
@@ -456,7 +477,8 @@ def detect_golf_events(
     # the hands are a quarter of the way to the top (a pause at the top) do not count.
     early = np.median(hands[: max(top_index // 3, 1)], axis=0)
     gone = np.linalg.norm(hands[: top_index + 1] - early, axis=1)
-    rising = np.flatnonzero(gone > 0.25 * float(np.linalg.norm(hands[top_index] - early)))
+    reach = float(np.linalg.norm(hands[top_index] - early))
+    rising = np.flatnonzero(gone > takeaway_share * reach)
     takeaway_by = int(rising[0]) if rising.size else top_index
     # A clip that starts with the hands already on their way has no rest before the takeaway.
     rests = _rest_starts(still[:takeaway_by], span)

@@ -194,3 +194,18 @@ def test_a_joint_hidden_in_every_frame_is_placed_not_left_undefined():
     assert np.isfinite(filled).all()
     assert np.allclose(filled[:, JOINT_INDEX["left_ankle"]], joints[:, JOINT_INDEX["right_ankle"]])
     assert np.allclose(filled[:, JOINT_INDEX["head"]], joints[:, JOINT_INDEX["neck"]])
+
+
+def test_the_tuning_reaches_the_swing_timed_on_its_own():
+    """A clip of two swings times the second from its own address: the same events as the
+    second swing alone, whatever the tuning, which must reach that inner timing."""
+    _, real, joints = two_swings()
+    offset = joints.shape[0] - real.joints.shape[0]
+    for tuning in ({}, {"takeaway_share": 0.5, "turn_window_s": 0.12, "impact_window_s": 0.1}):
+        both = detect_golf_events(joints, 30.0, **tuning).frames
+        alone = detect_golf_events(real.joints, 30.0, **tuning).frames
+        for name, frame in alone.items():
+            assert both[name] - offset == pytest.approx(frame, abs=1e-6), (tuning, name)
+    tuned = detect_golf_events(real.joints, 30.0, turn_window_s=0.12, impact_window_s=0.1).frames
+    default = detect_golf_events(real.joints, 30.0).frames
+    assert tuned != default  # the tuning above changes the answer
