@@ -149,6 +149,7 @@ def refine_pose(
     slide: float = 0.1,
     reverse: float = 1.0,
     min_pairs: int = 20,
+    min_agreement: float = 0.7,
 ) -> FloatArray:
     """Fit the skeleton to the frame's silhouette, starting from the transferred joints.
 
@@ -180,6 +181,9 @@ def refine_pose(
         Weight of the pairs from frame points to their nearest model points.
     min_pairs : int
         Fewer pairs than this leave the joints as they came.
+    min_agreement : float
+        Points pair only where their edges run alike: the absolute cosine of the angle between
+        their orientations at least this (0.7: within about 45 degrees).
 
     Returns
     -------
@@ -226,7 +230,7 @@ def refine_pose(
         model_angle = key_angle + turn
         safe = np.where(found, nearest, 0)
         agree = np.abs(np.cos(model_angle - frame_orientation[safe]))
-        found &= agree > 0.7
+        found &= agree > min_agreement
         if found.sum() < min_pairs:
             break
         f = np.flatnonzero(found)
@@ -245,7 +249,7 @@ def refine_pose(
             back_found = np.isfinite(back_distance)
             back_safe = np.where(back_found, back_nearest, 0)
             back_agree = np.abs(np.cos(model_angle[back_safe] - frame_orientation))
-            back_found &= back_agree > 0.7
+            back_found &= back_agree > min_agreement
             b = np.flatnonzero(back_found)
             m = back_nearest[b]
             bn = frame_normal[b]

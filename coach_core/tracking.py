@@ -109,6 +109,9 @@ class TrackerOptions:
     distance_scale: float = 10.0
     refine: bool = True
     fit_iterations: tuple[int, int] = (3, 2)
+    full_quality: float = 0.5
+    wide_radius: float = 3.0
+    wide_trust: float = 0.5
 
     def tracker(self, keyframes: Sequence[KeyFrame]) -> KeyFrameTracker:
         """A tracker over ``keyframes`` with these options."""
@@ -134,6 +137,13 @@ class KeyFrameTracker:
         Fit the transferred skeleton to the frame's own silhouette (:mod:`.articulated`).
     fit_iterations : (int, int)
         ICP rounds of that fit, from the transfer and again from the refined trajectory.
+    full_quality : float
+        Silhouette quality (:attr:`coach_core.silhouettes.Silhouette.quality`) from which a
+        frame's joints get their whole confidence; under it, in proportion.
+    wide_radius, wide_trust : float
+        A joint with no silhouette point near it (a limb that never moves can merge into the
+        estimated background) is carried with its surroundings within ``wide_radius`` times
+        ``radius``, at ``wide_trust`` times the confidence.
     """
 
     def __init__(
@@ -147,6 +157,9 @@ class KeyFrameTracker:
         distance_scale: float = 10.0,
         refine: bool = True,
         fit_iterations: tuple[int, int] = (3, 2),
+        full_quality: float = 0.5,
+        wide_radius: float = 3.0,
+        wide_trust: float = 0.5,
     ) -> None:
         usable = [k for k in keyframes if np.isfinite(k.joints).any()]
         if not usable:
@@ -172,6 +185,9 @@ class KeyFrameTracker:
         self._coarse = np.stack([k.descriptor.coarse for k in self.keyframes])
         self.refine = refine
         self.fit_iterations = fit_iterations
+        self.full_quality = full_quality
+        self.wide_radius = wide_radius
+        self.wide_trust = wide_trust
         self._by_frame = {k.frame: i for i, k in enumerate(self.keyframes)}
         self._bindings = [
             bind_points(
@@ -206,19 +222,20 @@ class KeyFrameTracker:
         key_points = key.descriptor.silhouette.points[match.rows]
         frame_points = frame.silhouette.points[match.cols]
         similarity = float(np.exp(-0.5 * (match.distance / self.distance_scale) ** 2))
-        quality = min(frame.silhouette.quality / 0.5, 1.0)
+        quality = min(frame.silhouette.quality / self.full_quality, 1.0)
         scale = key.descriptor.silhouette.scale
         moved = transfer_joints(key.joints, key_points, frame_points, scale, radius=self.radius)
         joints, confidence = moved.positions, moved.confidence
         lost = (moved.model == 0) & np.all(np.isfinite(key.joints), axis=1)
         if lost.any():
             # No silhouette near the joint (a limb that never moves can merge into the
-            # estimated background): carry it with its wider surroundings, at half the trust.
+            # estimated background): carry it with its wider surroundings, trusted less.
             wide = transfer_joints(
-                key.joints[lost], key_points, frame_points, scale, radius=3.0 * self.radius
-            )
+                key.joints[lost], key_points, frame_points, scale,
+                radius=self.wide_radius * self.radius,
+            )  # fmt: skip
             joints[lost] = wide.positions
-            confidence[lost] = 0.5 * wide.confidence
+            confidence[lost] = self.wide_trust * wide.confidence
         if self.refine:
             joints = refine_pose(
                 joints,
