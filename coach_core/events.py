@@ -688,7 +688,16 @@ class ViewEstimate:
     shoulder_width: float
 
 
-def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
+def detect_view(
+    joints: FloatArray,
+    events: SwingEvents,
+    *,
+    hands_ahead_dtl: float = 0.12,
+    narrow: float = 0.1,
+    wide_shoulders: float = 0.15,
+    wide_stance: float = 0.12,
+    ramp: float = 0.04,
+) -> ViewEstimate:
     """Which side the camera films from, and which hand leads.
 
     Face-on, both shoulders and both feet show apart at address and the hands hang in front of
@@ -697,6 +706,12 @@ def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
     the hands of a right-handed golfer go to the viewer's left in the backswing; down the line
     (camera behind the hands), a right-handed golfer faces the viewer's right, leaning the head
     towards the ball.
+
+    Measured in body heights over the address: down the line when the hands hang more than
+    ``hands_ahead_dtl`` ahead of the pelvis, or when the shoulders and the feet both lie less
+    than ``narrow`` apart; face-on when the shoulders lie more than ``wide_shoulders`` and the
+    feet more than ``wide_stance`` apart; else "other". The confidence grows from 0 at a
+    threshold to 1 ``ramp`` beyond it (a quarter more for face-on).
     """
     j = check_joints(joints)
     at = round(np.clip(events.frames["address"], 0, j.shape[0] - 1))
@@ -719,18 +734,24 @@ def detect_view(joints: FloatArray, events: SwingEvents) -> ViewEstimate:
         )
         / scale
     )
-    if hands_ahead > 0.12 or (width < 0.1 and stance < 0.1):
+    if hands_ahead > hands_ahead_dtl or (width < narrow and stance < narrow):
         view = "down-the-line"
         view_conf = float(
             max(
-                min((hands_ahead - 0.12) / 0.04, 1.0),
-                min((0.1 - width) / 0.04, (0.1 - stance) / 0.04, 1.0),
+                min((hands_ahead - hands_ahead_dtl) / ramp, 1.0),
+                min((narrow - width) / ramp, (narrow - stance) / ramp, 1.0),
             )
         )
-    elif width > 0.15 and stance > 0.12:
+    elif width > wide_shoulders and stance > wide_stance:
         view = "face-on"
+        wider = 1.25 * ramp
         view_conf = float(
-            min((width - 0.15) / 0.05, (stance - 0.12) / 0.05, (0.12 - hands_ahead) / 0.04, 1.0)
+            min(
+                (width - wide_shoulders) / wider,
+                (stance - wide_stance) / wider,
+                (hands_ahead_dtl - hands_ahead) / ramp,
+                1.0,
+            )
         )
     else:
         view, view_conf = "other", 0.5
