@@ -147,8 +147,12 @@ def _sample_video(
 
 
 def _plate(image: Image | None, shape: tuple[int, ...]) -> Image | None:
-    if image is None:
-        return None
+    """A background plate fitted to frames of ``shape`` (:func:`_fitted_plate`), if any."""
+    return None if image is None else _fitted_plate(image, shape)
+
+
+def _fitted_plate(image: Image, shape: tuple[int, ...]) -> Image:
+    """A colour background plate at the frames' size (``shape``)."""
     if image.ndim != 3 or image.shape[2] != 3:
         raise InvalidInputError("background must be a colour image", field="background")
     if image.shape[:2] != shape[:2]:
@@ -258,25 +262,22 @@ def track_frames(
         clock = timings if timings is not None else StageTimes()
         tracker = reference.tracker(tracker_options)
         stream = clock.timed("decode", frames)
-        if background is None and background_samples is None:
-            raise InvalidInputError(
-                "give a background plate or background samples", field="background"
-            )
         if background is not None:
             first = next(stream, None)
             if first is None:
                 raise InvalidInputError("the trial has no frame", field="video")
-            plate = _plate(background, first.shape)
-            assert plate is not None
-            model, static = BackgroundModel(plate), None
+            model, static = BackgroundModel(_fitted_plate(background, first.shape)), None
             stream = _chain(first, stream)
-        else:
-            assert background_samples is not None
+        elif background_samples is not None:
             with clock.measure("background"):
                 samples = (
                     background_samples() if callable(background_samples) else background_samples
                 )
                 model, static = background_from_frames(list(samples))
+        else:
+            raise InvalidInputError(
+                "give a background plate or background samples", field="background"
+            )
         changes = ChangeCounter()
         descriptors: Iterator[SilhouetteDescriptor] = describe_frames(
             stream, model, static, timings=clock, changes=changes
@@ -413,8 +414,7 @@ def add_keyframe(reference: Reference, frame: int, image: Image) -> Reference:
     height, width = reference.background.shape[:2]
     if image.shape[:2] != (height, width):
         image = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
-    plate = _plate(reference.background, image.shape)
-    assert plate is not None
+    plate = _fitted_plate(reference.background, image.shape)
     with _one_blas_thread():
         silhouette = extract_silhouette(image, BackgroundModel(plate))
     if silhouette.points.shape[0] < 8:
