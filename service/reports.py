@@ -55,15 +55,25 @@ LIKENESS_SCALE = (
 
 PAGE = Template("""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>Session report: $title</title>
+<meta name="viewport" content="width=device-width, initial-scale=1">
 <style>
 body { font-family: system-ui, sans-serif; margin: 2em; max-width: 1000px }
 table { border-collapse: collapse } td, th { border: 1px solid #ccc; padding: 4px 8px }
 td { text-align: right } img { max-width: 100% }
+/* On a phone each trial is a card of labelled lines: nothing to scroll sideways. */
+@media (max-width: 600px) {
+  body { margin: 1em }
+  #trials, #trials tbody, #trials tr, #trials th, #trials td { display: block }
+  #trials tr.head { display: none }
+  #trials tr { border: 1px solid #ccc; margin: 0 0 0.8em; padding: 0.3em 0.6em }
+  #trials th, #trials td { border: none; padding: 2px 0; text-align: left }
+  #trials td::before { content: attr(data-label) ": "; color: #555 }
+}
 </style></head>
 <body><h1>$title</h1>
 <p id="count">$count</p>
 <h2>Trials</h2>
-<table id="trials"><tr><th>trial</th>$headers</tr>
+<table id="trials"><tr class="head"><th>trial</th>$headers</tr>
 $rows
 </table>
 <h2>Consistency</h2>
@@ -404,8 +414,8 @@ def render_html(report: dict[str, Any], trial_url: str) -> str:
         link = e(trial_url.format(trial_id=row["trial_id"]))
         values = _cells(row)
         cells = "".join(
-            f'<td data-field="{key}">{_number(values[key], digits)}</td>'
-            for key, _, digits in COLUMNS
+            f'<td data-field="{key}" data-label="{e(label)}">{_number(values[key], digits)}</td>'
+            for key, label, digits in COLUMNS
         )
         head = f'<th><a href="{link}">trial {i}</a></th>'
         rows.append(f'<tr data-trial="{row["trial_id"]}">{head}{cells}</tr>')

@@ -147,6 +147,18 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
             spread = report["consistency"]["tempo_ratio"]["std"]
             assert f"standard deviation {spread:.2f}" in frame.locator("#tempo-spread").inner_text()
             page.screenshot(path=str(ARTIFACTS / "session_report.png"), full_page=True)
+            # On a phone the report scrolls only up and down: neither the page nor the report
+            # in it is wider than the screen.
+            page.set_viewport_size({"width": 390, "height": 844})
+            page.wait_for_function(
+                "() => document.querySelector('#report').getBoundingClientRect().width <= 390"
+            )
+            assert page.evaluate("document.documentElement.scrollWidth") <= 390
+            inner = page.frame_locator("#report").locator("html")
+            assert inner.evaluate("h => h.scrollWidth <= h.clientWidth + 1")
+            assert inner.evaluate("h => h.clientWidth") <= 390
+            page.screenshot(path=str(ARTIFACTS / "session_report_phone.png"), full_page=True)
+            page.set_viewport_size({"width": 1100, "height": 1400})
             # The report links each trial to its page.
             frame.locator(f'tr[data-trial="{trial_ids[0]}"] a').click()
             page.wait_for_url(f"**/pages/trials/{trial_ids[0]}", timeout=30_000)
