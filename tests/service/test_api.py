@@ -373,7 +373,8 @@ def test_session_report_json_and_html_agree(client: TestClient, coach_headers, c
     text = page.text
     for trial in body["trials"]:
         assert f'data-trial="{trial["trial_id"]}"' in text
-        assert f'<td data-field="tempo_ratio">{trial["tempo"]["ratio"]:.2f}</td>' in text
+        cell = f'<td data-field="tempo_ratio" data-label="tempo">{trial["tempo"]["ratio"]:.2f}</td>'
+        assert cell in text
     assert text.count("data:image/png;base64,") == 2
     assert f"(likeness {most['likeness']:.0f} of 100)" in text
     assert "Likeness is out of 100" in text
