@@ -547,6 +547,9 @@ def club_events(
     clean: float = 0.03,
     start_share: float = 0.04,
     settle_share: float = 0.05,
+    top_reach: float = 0.5,
+    clear_low: float = 0.75,
+    low_band: float = 0.05,
 ) -> dict[str, float]:
     """Address, top and finish moved to where the picture says the club moves, turns, stops.
 
@@ -556,8 +559,9 @@ def club_events(
     lowest at the top where the club reverses, and back at rest once the finish is held.
 
     - top: the lowest ``club`` (the change outside the body's box, where the club is at the
-      top; ``motion`` without it) within half a downswing of the hands' turn (the middle of a
-      run of equally low frames, or a parabola's vertex);
+      top; ``motion`` without it) within ``top_reach`` of a downswing of the hands' turn, on
+      either side: the middle of the run of frames within ``low_band`` of the way from that
+      low to the backswing's level, or a parabola's vertex at a single low frame;
     - address: the first frame of the last climb from the rest level (the rest's lowest decile
       plus ``start_share`` of the way to the backswing's median), less half a frame (the
       onset lies between it and the frame before), looked for within a second before the
@@ -572,7 +576,7 @@ def club_events(
 
     Each is taken by a margin measured in the downswing's length (about 8 frames at 30 fps,
     so the margins hold at any frame rate and playback speed):
-    the top when the picture's low is clear (under three quarters of the backswing's level)
+    the top when the picture's low is clear (under ``clear_low`` times the backswing's level)
     and away from the hands' turn, on either side, by more than the upper ``top_agree``; by
     less than the lower, the hands' turn is kept, and in between the top moves from the one
     to the other in proportion (the top is where the club reverses, which the picture sees
@@ -603,8 +607,8 @@ def club_events(
     calm = median_filter(motion, size=3, mode="nearest")
     # Top.
     # Within half a downswing of the hands' turn, on either side.
-    lo = int(np.floor(top - max(1.0, 0.5 * downswing)))
-    hi = int(np.ceil(top + 0.5 * downswing))
+    lo = int(np.floor(top - max(1.0, top_reach * downswing)))
+    hi = int(np.ceil(top + top_reach * downswing))
     lo, hi = max(lo, 0), min(hi, n - 1)
     turning = motion if club is None else club
     backswing = float(np.median(motion[int(address) : int(top) + 1]))
@@ -612,12 +616,12 @@ def club_events(
     if hi - lo >= 2 and club_backswing > 0:
         low_index = lo + int(np.argmin(turning[lo : hi + 1]))
         lowest = float(turning[low_index])
-        if lowest < 0.75 * club_backswing:
+        if lowest < clear_low * club_backswing:
             # ``motion[k]`` is the change from frame k - 1 to k, centred half a frame before k;
             # but the hands and club arrive at the top slowly and leave fast, which puts the
             # least change on the slow side, about as much earlier: the two cancel (within 0.6
             # frames on synthetic swings whose club turns with the hands).
-            level = lowest + 0.05 * (club_backswing - lowest)
+            level = lowest + low_band * (club_backswing - lowest)
             turn = _plateau_middle(turning, low_index, level)
             # Near the hands' own sub-frame turn the picture is the coarser clock (its change
             # is counted per frame): it is taken where the two disagree by more than that,
@@ -800,6 +804,9 @@ def find_swings(
     relative_rise: float = 0.5,
     faster: float = 0.5,
     relative_speed: float = 0.3,
+    min_drop: float = 0.5,
+    rest_band: float = 0.1,
+    follow_rise: float = 0.3,
 ) -> list[Swing]:
     """Every full swing in a clip, in order: waggles, half swings and the relaxing after a
     finish are not swings.
@@ -807,10 +814,12 @@ def find_swings(
     A full swing lifts the hands from low to high and brings them back down faster than they
     went up: a peak of the hands' height (relative to the torso, in body heights) that rises at
     least ``min_rise`` above the low point before it, and at least ``relative_rise`` times the
-    clip's largest such rise, from which the hands come down at least half as far, at least
-    ``faster`` times as fast on average as they rose (a 3:1 tempo comes down three times as
-    fast; the default leaves room for a top that tracking smears), and rise again into a
-    follow-through. Its downswing is at least ``relative_speed`` times as fast on average as
+    clip's largest such rise, from which the hands come down at least ``min_drop`` times as
+    far, at least ``faster`` times as fast on average as they rose (a 3:1 tempo comes down
+    three times as fast; the default leaves room for a top that tracking smears), and rise
+    again into a follow-through (by ``follow_rise`` of the rise, within three downswings). The
+    rise is timed from the last frame within ``rest_band`` of it above the low point (a rest at
+    address is flat). Its downswing is at least ``relative_speed`` times as fast on average as
     the clip's fastest (a slow-motion replay at up to about 3x is still listed; the hands
     lowered from a finish at the clip's end are not a swing). The finish also lifts the hands,
     but they come down from it slowly, if at all, and stay down.
@@ -842,10 +851,10 @@ def find_swings(
         rise = float(height[top] - height[low])
         impact = _trough(height, top, 1)
         drop = float(height[top] - height[impact])
-        if rise < min_rise or drop < 0.5 * rise or impact <= top:
+        if rise < min_rise or drop < min_drop * rise or impact <= top:
             continue
         # Where the rise starts: the last frame near the low point (a rest at address is flat).
-        near_low = np.flatnonzero(height[low : top + 1] <= height[low] + 0.1 * rise)
+        near_low = np.flatnonzero(height[low : top + 1] <= height[low] + rest_band * rise)
         start = low + int(near_low[-1])
         up = rise / max(top - start, 1)
         down = drop / (impact - top)
@@ -854,7 +863,8 @@ def find_swings(
         # And a follow-through lifts the hands again (unless the clip ends first); the hands
         # lowered after a finish stay low.
         after = height[impact : impact + 3 * (impact - top) + 2]
-        if impact + 3 * (impact - top) + 2 < n and after.max() - height[impact] < 0.3 * rise:
+        within = impact + 3 * (impact - top) + 2 < n
+        if within and after.max() - height[impact] < follow_rise * rise:
             continue
         # Jitter on a slow rise makes several peaks before one downswing: the highest counts.
         if impact not in by_impact or by_impact[impact][2] < rise:
