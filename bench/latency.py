@@ -31,31 +31,16 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 from coach_core.synthetic import write_clip  # noqa: E402
-from tests.service.test_processes import free_port, make_reference, stop, wait_for  # noqa: E402
+from tests.service.test_processes import make_reference, serve, stop  # noqa: E402
 
 
 def serve_from(tree: Path, work: Path, max_side: int) -> tuple[subprocess.Popen[bytes], str]:
     """The service of checkout ``tree`` on the embedded default, its data in ``work``."""
-    port = free_port()
     env = {**os.environ, "PYTHONPATH": str(tree),
            "COACH_DATABASE_URL": f"sqlite:///{work / 'coach.db'}",
            "COACH_STORAGE_DIR": str(work / "storage"),
            "COACH_WORKING_MAX_SIDE": str(max_side)}  # fmt: skip
-    with (work / "api.log").open("wb") as log:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "service", "--port", str(port)], cwd=tree, env=env,
-            stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-        )  # fmt: skip
-    base = f"http://127.0.0.1:{port}"
-
-    def healthy() -> bool:
-        try:
-            return httpx.get(f"{base}/health", timeout=1.0).status_code == 200
-        except httpx.HTTPError:
-            return False
-
-    wait_for(healthy, 60, f"the service of {tree}")
-    return process, base
+    return serve(env, work, tree)
 
 
 def prepared(base: str, clips: Path, truth: Any) -> tuple[dict[str, str], str, str]:

@@ -166,6 +166,19 @@ def _blank(secret: Any) -> Any:
 def capture() -> dict[str, dict[str, Any]]:
     """Walk through the API on a synthetic swing, in process, and keep one call of each
     operation: its parameters, the JSON body it was sent and its JSON answer."""
+    seen: dict[str, dict[str, Any]] = {}
+    clean = _Anonymiser()
+    # The service's defaults, whatever this shell sets (an admin token, other limits); the
+    # settings are given back afterwards.
+    shell = {n: os.environ.pop(n) for n in [n for n in os.environ if n.startswith("COACH_")]}
+    try:
+        return _walk(seen, clean)
+    finally:
+        os.environ.update(shell)
+
+
+def _walk(seen: dict[str, dict[str, Any]], clean: _Anonymiser) -> dict[str, dict[str, Any]]:
+    """The walk-through of :func:`capture`, filling ``seen``."""
     from fastapi.testclient import TestClient
 
     from coach_core.skeleton import JOINT_NAMES
@@ -189,12 +202,6 @@ def capture() -> dict[str, dict[str, Any]]:
                 run_job(str(job_id), self.values)
             else:
                 self.held.append(job_id)
-
-    seen: dict[str, dict[str, Any]] = {}
-    clean = _Anonymiser()
-    # The service's defaults, whatever this shell sets (an admin token, other limits).
-    for name in [n for n in os.environ if n.startswith("COACH_")]:
-        del os.environ[name]
 
     with tempfile.TemporaryDirectory() as folder:
         root = Path(folder)

@@ -42,9 +42,12 @@ def wait_for(predicate, timeout: float, what: str):  # type: ignore[no-untyped-d
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def start(args: list[str], env: dict[str, str], log: Path) -> subprocess.Popen[bytes]:
+def start(
+    args: list[str], env: dict[str, str], log: Path, cwd: Path = ROOT
+) -> subprocess.Popen[bytes]:
+    """``args`` run from the checkout ``cwd`` in a session of their own, output to ``log``."""
     with log.open("wb") as handle:  # the child keeps its own copy of the descriptor
-        return subprocess.Popen(args, cwd=ROOT, env=env, stdout=handle, stderr=subprocess.STDOUT,
+        return subprocess.Popen(args, cwd=cwd, env=env, stdout=handle, stderr=subprocess.STDOUT,
                                 start_new_session=True)  # fmt: skip
 
 
@@ -58,10 +61,14 @@ def stop(process: subprocess.Popen[bytes], sig: int = signal.SIGTERM) -> None:
             process.wait()
 
 
-def serve(env: dict[str, str], tmp_path: Path) -> tuple[subprocess.Popen[bytes], str]:
+def serve(
+    env: dict[str, str], tmp_path: Path, tree: Path = ROOT
+) -> tuple[subprocess.Popen[bytes], str]:
+    """The service of checkout ``tree`` on a free port, once it answers; its log in
+    ``tmp_path``."""
     port = free_port()
     process = start(
-        [sys.executable, "-m", "service", "--port", str(port)], env, tmp_path / "api.log"
+        [sys.executable, "-m", "service", "--port", str(port)], env, tmp_path / "api.log", tree
     )
     base = f"http://127.0.0.1:{port}"
 
@@ -71,7 +78,7 @@ def serve(env: dict[str, str], tmp_path: Path) -> tuple[subprocess.Popen[bytes],
         except httpx.HTTPError:
             return False
 
-    wait_for(healthy, 60, "the API to answer")
+    wait_for(healthy, 60, f"the API of {tree} to answer")
     return process, base
 
 
