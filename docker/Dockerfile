@@ -8,7 +8,7 @@ COPY pyproject.toml README.md alembic.ini ./
 COPY coach_core ./coach_core
 COPY service ./service
 COPY migrations ./migrations
-RUN pip install .
+RUN pip install '.[s3]'
 
 RUN useradd --create-home coach && mkdir -p /data && chown coach /data
 USER coach

@@ -18,6 +18,7 @@ from .errors import ServiceError
 from .routes import athletes, coaches, comparisons, jobs, references, sessions, trials, uploads
 from .routes import pages as pages_routes
 from .schemas import Problem
+from .storage import StorageUnavailable
 
 log = logging.getLogger("virtual_coach.api")
 
@@ -89,6 +90,13 @@ def install_handlers(app: FastAPI) -> None:
     async def _busy(_: Request, error: PoolTimeout) -> JSONResponse:
         log.error("no database connection free: %s", error)
         return _unavailable("the service is too busy to answer; nothing was changed, try again")
+
+    @app.exception_handler(StorageUnavailable)
+    async def _storage_down(_: Request, error: StorageUnavailable) -> JSONResponse:
+        log.error("object store unavailable: %s", error)
+        return _unavailable(
+            "the object store does not answer; nothing was stored, try again shortly"
+        )
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, error: Exception) -> JSONResponse:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -26,7 +25,7 @@ from .schemas import ReadyOut
 from .services import FeatureIndex
 from .settings import Settings, get_settings
 from .states import JobState
-from .storage import LocalStorage
+from .storage import open_storage
 
 
 def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None = None) -> FastAPI:
@@ -70,7 +69,7 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
     _serve_documents(app)
     app.state.settings = settings
     app.state.database = Database(settings.database_url)
-    app.state.storage = LocalStorage(settings.storage_dir)
+    app.state.storage = open_storage(settings)
     app.state.features = FeatureIndex()
     install_handlers(app)
     app.add_middleware(BodyLimit, upload=settings.max_upload_bytes, small=settings.max_body_bytes)
@@ -101,7 +100,7 @@ def create_app(settings: Settings | None = None, dispatcher: Dispatcher | None =
         workers that are alive. 503 with what is wrong otherwise."""
         checks = {
             "database": _check_database(app.state.database),
-            "storage": _check_storage(app.state.storage),
+            "storage": app.state.storage.check(),
             "workers": app.state.dispatcher.check() if hasattr(app.state, "dispatcher") else None,
         }
         failing = {name: problem for name, problem in checks.items() if problem}
@@ -149,15 +148,4 @@ def _check_database(database: Database) -> str | None:
             connection.execute(text("SELECT 1"))
     except Exception as error:
         return f"the database does not answer: {type(error).__name__}"
-    return None
-
-
-def _check_storage(storage: LocalStorage) -> str | None:
-    probe = storage.root / f".ready-{uuid.uuid4().hex}"
-    try:
-        storage.root.mkdir(parents=True, exist_ok=True)
-        probe.write_bytes(b"ok")
-        probe.unlink()
-    except OSError as error:
-        return f"storage is not writable: {error.strerror}"
     return None

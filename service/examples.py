@@ -194,7 +194,7 @@ def _walk(seen: dict[str, dict[str, Any]], clean: _Anonymiser) -> dict[str, dict
         """Runs each job at once, in this process; or, while ``held``, when told to."""
 
         def __init__(self, settings: Settings) -> None:
-            self.values = settings.model_dump(mode="json")
+            self.values = settings.values()
             self.held: list[uuid.UUID] | None = None
 
         def enqueue(self, job_id: uuid.UUID) -> None:

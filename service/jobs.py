@@ -42,12 +42,12 @@ from .orphans import sweep_orphans
 from .services import FeatureIndex, write_thumbnail
 from .settings import Settings
 from .states import PENDING, JobKind, JobState, ReferenceStatus, TrialStatus
-from .storage import LocalStorage, owned_folder
+from .storage import Storage, open_storage, owned_folder
 
 log = logging.getLogger("virtual_coach.jobs")
 
 Progress = Callable[[int, int], None]
-Handler = Callable[["Database", LocalStorage, Settings, uuid.UUID, Progress], None]
+Handler = Callable[["Database", Storage, Settings, uuid.UUID, Progress], None]
 
 
 class _Heartbeat:
@@ -81,7 +81,7 @@ def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
     a job that another worker holds (its heartbeat is fresh) or that is finished is left alone."""
     settings = Settings(**(settings_values or {}))
     database = Database(settings.database_url)
-    storage = LocalStorage(settings.storage_dir)
+    storage = open_storage(settings)
     identifier = uuid.UUID(job_id)
     try:
         with database.session_scope() as session:
@@ -165,14 +165,14 @@ def _present(row: T | None, what: str, row_id: object) -> T:
     return row
 
 
-def _background(storage: LocalStorage, key: str | None) -> np.ndarray | None:
+def _background(storage: Storage, key: str | None) -> np.ndarray | None:
     if key is None:
         return None
     return cv2.imread(str(storage.path(key)), cv2.IMREAD_COLOR)
 
 
 def _propose(
-    database: Database, storage: LocalStorage, settings: Settings, reference_id: uuid.UUID,
+    database: Database, storage: Storage, settings: Settings, reference_id: uuid.UUID,
     _progress: Progress,
 ) -> None:  # fmt: skip
     with database.session_scope() as session:
@@ -191,6 +191,7 @@ def _propose(
     for i, frame in enumerate(iter_frames(storage.path(video))):
         if i in wanted:
             write_thumbnail(target, i, frame)
+    storage.publish(folder)
     with database.session_scope() as session:
         row = _present(repo.reference(session, reference_id), "reference", reference_id)
         row.keyframes = sorted(wanted)
@@ -198,7 +199,7 @@ def _propose(
 
 
 def _track_reference(
-    database: Database, storage: LocalStorage, settings: Settings, reference_id: uuid.UUID,
+    database: Database, storage: Storage, settings: Settings, reference_id: uuid.UUID,
     progress: Progress,
 ) -> None:  # fmt: skip
     with database.session_scope() as session:
@@ -225,7 +226,7 @@ def _track_reference(
 
 
 def _analyse(
-    database: Database, storage: LocalStorage, settings: Settings, trial_id: uuid.UUID,
+    database: Database, storage: Storage, settings: Settings, trial_id: uuid.UUID,
     progress: Progress,
 ) -> None:  # fmt: skip
     with database.session_scope() as session:
@@ -316,6 +317,7 @@ def _analyse(
     except Exception as error:  # the results stand; the videos are a view of them
         log.error("trial %s: plots or videos not written", trial_id, exc_info=True)
         videos, extra = [], [f"the plots or videos could not be drawn ({type(error).__name__})"]
+    storage.publish(video.rsplit("/", 1)[0])
     with database.session_scope() as session:
         trial = _present(repo.trial(session, trial_id), "trial", trial_id)
         trial.results = {
@@ -399,7 +401,7 @@ def _features(
 
 
 def _write_session_report(
-    database: Database, storage: LocalStorage, coach_id: uuid.UUID, session_id: uuid.UUID
+    database: Database, storage: Storage, coach_id: uuid.UUID, session_id: uuid.UUID
 ) -> None:
     """Once a session's last pending trial is analysed, its report is written to storage
     (sessions/<id>/report.json and report.pdf), which the API serves while it is current."""
@@ -443,7 +445,7 @@ class InProcessDispatcher(Dispatcher):
     the new pool (the one that was running comes back through its lease)."""
 
     def __init__(self, settings: Settings, executor: Executor | None = None) -> None:
-        self.settings_values = settings.model_dump(mode="json")
+        self.settings_values = settings.values()
         self.workers = settings.worker_processes
         self.lock = threading.Lock()
         self.closed = False
@@ -596,7 +598,7 @@ class Sweeper:
                 if time.monotonic() - last_orphan_sweep > self.settings.orphan_sweep_s:
                     last_orphan_sweep = time.monotonic()
                     sweep_orphans(
-                        self.database, LocalStorage(self.settings.storage_dir),
+                        self.database, open_storage(self.settings),
                         self.settings.orphan_sweep_s, self.settings.upload_expiry_s,
                     )  # fmt: skip
             except Exception:  # the database may be down for a while; try at the next tick

@@ -7,13 +7,12 @@ from __future__ import annotations
 import logging
 import time
 import uuid
-from pathlib import Path
 
 from sqlalchemy import select
 
 from .db import Database
 from .models import Coach, PracticeSession, Reference, Trial
-from .storage import LocalStorage
+from .storage import Storage
 
 log = logging.getLogger("virtual_coach.orphans")
 
@@ -23,45 +22,55 @@ _OWNED = {"trials": Trial.id, "references": Reference.id, "sessions": PracticeSe
 
 def sweep_orphans(
     database: Database,
-    storage: LocalStorage,
+    storage: Storage,
     older_than_s: float,
     upload_expiry_s: float | None = None,
 ) -> list[str]:
     """Delete what no row refers to and nothing has touched for ``older_than_s``, and resumable
-    uploads not written to for ``upload_expiry_s``; returns the storage keys deleted."""
-    cutoff = time.time() - older_than_s
+    uploads not written to for ``upload_expiry_s``; returns the storage keys deleted.
+
+    Looks at the local folder and, when storage has one, the object store: a file cut off on
+    one machine is found by the sweep of any."""
+    now = time.time()
+    cutoff = now - older_than_s
     removed: list[str] = []
-    if upload_expiry_s is not None:
-        stale = time.time() - upload_expiry_s
-        for upload in storage.root.glob("coaches/*/uploads/*"):
-            if _newest(upload) < stale:
-                key = str(upload.relative_to(storage.root))
+    # The newest write under each row's folder, coaches/<coach>/<kind>/<id>.
+    newest: dict[str, float] = {}
+    for key, modified in storage.files().items():
+        parts = key.split("/")
+        if parts[-1].startswith(".") and parts[-1].endswith(".part"):
+            if modified < cutoff:
                 storage.delete(key)
                 removed.append(key)
-    for part in storage.root.rglob(".*.part"):
-        try:
-            if part.stat().st_mtime < cutoff:
-                part.unlink(missing_ok=True)
-                removed.append(str(part.relative_to(storage.root)))
-        except FileNotFoundError:  # renamed into place meanwhile
             continue
-    coaches_dir = storage.root / "coaches"
-    if not coaches_dir.is_dir():
-        return removed
+        if len(parts) >= 5 and parts[0] == "coaches":
+            folder = "/".join(parts[:4])
+            newest[folder] = max(newest.get(folder, 0.0), modified)
+    for directory in storage.root.glob("coaches/*/*/*"):
+        try:
+            if directory.is_dir():
+                folder = str(directory.relative_to(storage.root))
+                newest[folder] = max(newest.get(folder, 0.0), directory.stat().st_mtime)
+        except FileNotFoundError:  # removed meanwhile
+            continue
     with database.session_scope() as session:
         coaches = {str(c) for c in session.scalars(select(Coach.id))}
         known = {
             kind: {str(i) for i in session.scalars(select(ids))} for kind, ids in _OWNED.items()
         }
-    for coach_dir in coaches_dir.iterdir():
-        for kind in _OWNED:
-            for folder in (coach_dir / kind).glob("*"):
-                if not _is_uuid(folder.name) or folder.name in known[kind]:
-                    continue
-                if coach_dir.name in coaches and _newest(folder) >= cutoff:
-                    continue  # perhaps an upload still on its way to its row
-                storage.delete(str(folder.relative_to(storage.root)))
-                removed.append(str(folder.relative_to(storage.root)))
+    for folder, modified in sorted(newest.items()):
+        _, coach, kind, name = folder.split("/")
+        if kind == "uploads":
+            if upload_expiry_s is not None and modified < now - upload_expiry_s:
+                storage.delete(folder)
+                removed.append(folder)
+            continue
+        if kind not in _OWNED or not _is_uuid(name) or name in known[kind]:
+            continue
+        if coach in coaches and modified >= cutoff:
+            continue  # perhaps an upload still on its way to its row
+        storage.delete(folder)
+        removed.append(folder)
     for key in removed:
         log.info("removed orphan %s", key)
     return removed
@@ -73,12 +82,3 @@ def _is_uuid(name: str) -> bool:
     except ValueError:
         return False
     return True
-
-
-def _newest(folder: Path) -> float:
-    """The latest modification time of ``folder`` or anything in it (now, if it changes under
-    the sweep)."""
-    try:
-        return max([p.stat().st_mtime for p in folder.rglob("*")] + [folder.stat().st_mtime])
-    except FileNotFoundError:
-        return time.time()

@@ -36,7 +36,7 @@ from .models import Athlete, Coach, PracticeSession
 from .schemas import SessionReportOut
 from .services import get_owned, load_joints
 from .states import PENDING, TrialStatus
-from .storage import LocalStorage, owned_folder
+from .storage import Storage, owned_folder
 
 COLUMNS = (
     ("backswing_s", "backswing (s)", 2),
@@ -140,7 +140,7 @@ def _extreme(rows: list[dict[str, Any]], pick: Any) -> dict[str, Any] | None:
 
 
 def session_report(
-    session: Session, storage: LocalStorage, coach: Coach, session_id: uuid.UUID
+    session: Session, storage: Storage, coach: Coach, session_id: uuid.UUID
 ) -> dict[str, Any]:
     """The report of one practice session. Keys starting with "_" carry plotting data."""
     practice = get_owned(session, PracticeSession, coach, session_id, "session")
@@ -207,7 +207,7 @@ def analysed(trials: list[Any]) -> list[Any]:
 
 
 def stored_report(
-    session: Session, storage: LocalStorage, coach: Coach, session_id: uuid.UUID, name: str
+    session: Session, storage: Storage, coach: Coach, session_id: uuid.UUID, name: str
 ) -> Path | None:
     """The report file ``name`` (report.json or report.pdf) the worker wrote once the
     session's last trial was analysed, while it is current: no trial of the session pending,

@@ -38,7 +38,7 @@ from .errors import BadVideo, Conflict, Forbidden, Invalid, NotFound, TooLarge, 
 from .models import ApiKey, Athlete, Coach, Job, PracticeSession, Reference, Trial, now
 from .settings import Settings
 from .states import PENDING, JobKind, JobState, ReferenceStatus, TrialStatus
-from .storage import LocalStorage, StorageError, owned_folder
+from .storage import Storage, StorageError, owned_folder
 
 VIDEO_TYPES = ("video/", "application/octet-stream")
 IMAGE_TYPES = ("image/png", "image/jpeg", "application/octet-stream")
@@ -186,7 +186,7 @@ def image_size(path: Path) -> tuple[int, int] | None:
 
 
 def store_video(
-    storage: LocalStorage,
+    storage: Storage,
     settings: Settings,
     key: str,
     chunks: Iterable[bytes],
@@ -222,7 +222,7 @@ def store_video(
 
 
 def store_image(
-    storage: LocalStorage, settings: Settings, key: str, chunks: Iterable[bytes],
+    storage: Storage, settings: Settings, key: str, chunks: Iterable[bytes],
     content_type: str | None,
 ) -> None:  # fmt: skip
     """Stream an image upload to ``key``; its size is read from its header and checked before
@@ -248,7 +248,7 @@ def store_image(
 
 def create_reference(
     session: Session,
-    storage: LocalStorage,
+    storage: Storage,
     settings: Settings,
     coach: Coach,
     *,
@@ -382,7 +382,7 @@ def _after_keyframes_changed(session: Session, coach: Coach, reference: Referenc
 
 def add_keyframe(
     session: Session,
-    storage: LocalStorage,
+    storage: Storage,
     coach: Coach,
     reference_id: uuid.UUID,
     frame: int,
@@ -405,13 +405,14 @@ def add_keyframe(
         raise Invalid(error.message, field=error.field) from None
     save_reference(model, folder)
     write_thumbnail(folder, frame, image)
+    storage.publish(proposed.folder_key)
     reference.keyframes = sorted({*proposed.keyframes, frame})
     _after_keyframes_changed(session, coach, reference)
     return reference
 
 
 def remove_keyframe(
-    session: Session, storage: LocalStorage, coach: Coach, reference_id: uuid.UUID, frame: int
+    session: Session, storage: Storage, coach: Coach, reference_id: uuid.UUID, frame: int
 ) -> tuple[Reference, Job | None]:
     """Drop key frame ``frame`` and its labels; track again when every other one is labelled."""
     reference = get_owned(session, Reference, coach, reference_id, "reference")
@@ -426,6 +427,7 @@ def remove_keyframe(
     except CoachError as error:
         raise Invalid(error.message, field=error.field) from None
     save_reference(model, folder)
+    storage.publish(proposed.folder_key)
     reference.keyframes = [k for k in proposed.keyframes if k != frame]
     labelled = _labelled_frames(reference)
     labelled.pop(str(frame), None)
@@ -437,7 +439,7 @@ def remove_keyframe(
 
 
 def label_proposals(
-    session: Session, storage: LocalStorage, coach: Coach, reference_id: uuid.UUID
+    session: Session, storage: Storage, coach: Coach, reference_id: uuid.UUID
 ) -> dict[str, Any]:
     """Joints proposed for every key frame not labelled yet, from the labelled ones and from
     the coach's earlier references of the same motion filmed at the same size."""
@@ -510,7 +512,7 @@ class _Digest:
 
 def create_trial(
     session: Session,
-    storage: LocalStorage,
+    storage: Storage,
     settings: Settings,
     coach: Coach,
     *,
@@ -725,7 +727,7 @@ def revoke_key(session: Session, coach: Coach, prefix: str) -> ApiKey:
 
 
 def compare(
-    session: Session, storage: LocalStorage, coach: Coach, trial_ids: list[uuid.UUID],
+    session: Session, storage: Storage, coach: Coach, trial_ids: list[uuid.UUID],
     reference_ids: list[uuid.UUID], pose: str,
 ) -> dict[str, Any]:  # fmt: skip
     """Dissimilarity matrices (eq. 6.1 and the order-type distance), MDS, rank inconsistency."""
@@ -775,7 +777,7 @@ def compare(
     }
 
 
-def load_joints(storage: LocalStorage, key: str) -> dict[str, Any]:
+def load_joints(storage: Storage, key: str) -> dict[str, Any]:
     """A stored joints document's joints (n_frames, 15, 2) and fps."""
     document = json.loads(storage.path(key).read_text())
     return {"joints": np.asarray(document["joints"], dtype=float), "fps": float(document["fps"])}
@@ -825,7 +827,7 @@ class FeatureIndex:
 
 
 def similar_references(
-    session: Session, storage: LocalStorage, index: FeatureIndex, coach: Coach,
+    session: Session, storage: Storage, index: FeatureIndex, coach: Coach,
     trial_id: uuid.UUID, pose: str, limit: int,
 ) -> dict[str, Any]:  # fmt: skip
     """The coach's stored references of the trial's motion nearest to the trial (eq. 6.1)."""

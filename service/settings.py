@@ -2,7 +2,10 @@
 
 The defaults are the embedded mode: a SQLite file and a storage folder under ``./coach-data``,
 and an in-process worker pool. Production sets ``COACH_DATABASE_URL`` (PostgreSQL),
-``COACH_WORKER=celery`` and ``COACH_BROKER_URL`` (Redis).
+``COACH_WORKER=celery`` and ``COACH_BROKER_URL`` (Redis); on several machines,
+``COACH_STORAGE_BACKEND=s3`` with ``COACH_S3_ENDPOINT_URL``, ``COACH_S3_BUCKET`` and the
+``COACH_S3_ACCESS_KEY_ID``/``COACH_S3_SECRET_ACCESS_KEY`` credentials (an S3-compatible object
+store).
 """
 
 from __future__ import annotations
@@ -10,9 +13,9 @@ from __future__ import annotations
 import os
 from functools import lru_cache
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import Field
+from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from coach_core.video import WORKING_SIZE
@@ -28,7 +31,16 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="COACH_", extra="ignore")
 
     database_url: str = "sqlite:///./coach-data/coach.db"
+    #: The storage folder; with an object store, each machine's working copy of it.
     storage_dir: Path = Path("./coach-data/storage")
+    #: ``s3``: uploads, results and videos are kept in an S3-compatible object store (shared by
+    #: API processes and workers on several machines), ``storage_dir`` being a working copy.
+    storage_backend: Literal["local", "s3"] = "local"
+    s3_endpoint_url: str | None = None
+    s3_bucket: str = Field("virtual-coach", min_length=3, max_length=63)
+    s3_access_key_id: str | None = None
+    s3_secret_access_key: SecretStr | None = None
+    s3_region: str = "us-east-1"
     worker: Literal["inprocess", "celery"] = "inprocess"
     worker_processes: int = Field(default_factory=default_worker_processes, ge=1, le=64)
     broker_url: str = "redis://127.0.0.1:6379/0"
@@ -73,6 +85,15 @@ class Settings(BaseSettings):
     #: the nearest others by their stored features.
     compare_limit: int = Field(20, ge=1, le=1000)
     public_url: str = "http://127.0.0.1:8000"
+
+    def values(self) -> dict[str, Any]:
+        """The settings as plain JSON values, secrets included: what a worker process is
+        started with (``model_dump`` writes secrets as stars)."""
+        values = self.model_dump(mode="json")
+        for name, value in self:
+            if isinstance(value, SecretStr):
+                values[name] = value.get_secret_value()
+        return values
 
 
 @lru_cache

@@ -1,4 +1,19 @@
-"""Local file storage under one root folder; keys are relative paths."""
+"""File storage: a local working folder, optionally mirrored to an S3-compatible object store.
+
+Keys are relative paths (``coaches/<coach>/trials/<id>/video.mp4``). The video decoders, the
+reference folders and the drawn videos work on files, so every key is used through its local
+path (:meth:`Storage.path`). On one machine that folder is the storage itself (the embedded
+default). When API processes and workers run on several machines, an object store
+(:class:`S3Store`, selected by ``COACH_STORAGE_BACKEND=s3``) holds the data they share and the
+local folder becomes each machine's working copy:
+
+- what is written through :meth:`Storage.write_stream` is sent to the store as it is written;
+  files written in place (a reference's folder, a trial's plots and videos, a resumable
+  upload's bytes) are sent by :meth:`Storage.publish` once complete;
+- :meth:`Storage.path` brings a key (one object, or every object under ``key/``) from the store
+  when the local copy is missing or older than the stored one;
+- :meth:`Storage.delete` removes a key from both.
+"""
 
 from __future__ import annotations
 
@@ -6,30 +21,106 @@ import os
 import shutil
 import uuid
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
+if TYPE_CHECKING:
+    from .settings import Settings
 
 
 class StorageError(Exception):
-    pass
+    """A write refused: more bytes than its limit, or a key outside the storage."""
 
 
-class LocalStorage:
-    def __init__(self, root: str | os.PathLike[str]) -> None:
+class StorageUnavailable(Exception):
+    """The object store does not answer (or refuses the service's credentials)."""
+
+
+@dataclass(frozen=True)
+class Stored:
+    """An object in the store: its size in bytes and when it was last written (epoch s)."""
+
+    size: int
+    modified: float
+
+
+class ObjectStore(Protocol):
+    """What :class:`Storage` needs of an object store."""
+
+    def put(self, key: str, source: Path) -> Stored: ...
+    def get(self, key: str, target: Path) -> None: ...
+    def under(self, key: str) -> dict[str, Stored]: ...
+    def remove(self, keys: Iterable[str]) -> None: ...
+    def check(self) -> str | None: ...
+
+
+class Storage:
+    """Keys as files under ``root``, mirrored to ``remote`` when one is given."""
+
+    def __init__(self, root: str | os.PathLike[str], remote: ObjectStore | None = None) -> None:
         self.root = Path(root).resolve()
         self.root.mkdir(parents=True, exist_ok=True)
+        self.remote = remote
 
-    def path(self, key: str) -> Path:
+    def local(self, key: str) -> Path:
+        """Where ``key`` lies in the local folder, as it is (nothing fetched)."""
         target = (self.root / key).resolve()
         if self.root not in target.parents and target != self.root:
             raise StorageError(f"key {key!r} escapes the storage root")
         return target
 
+    def path(self, key: str) -> Path:
+        """The local file (or folder) of ``key``, brought up to date from the object store."""
+        target = self.local(key)
+        if self.remote is not None:
+            for name, stored in self.remote.under(key).items():
+                copy = self.local(name)
+                if not _current(copy, stored):
+                    copy.parent.mkdir(parents=True, exist_ok=True)
+                    partial = copy.with_name(f".{copy.name}.{uuid.uuid4().hex}.part")
+                    try:
+                        self.remote.get(name, partial)
+                        os.utime(partial, (stored.modified, stored.modified))
+                        partial.replace(copy)
+                    finally:
+                        partial.unlink(missing_ok=True)
+        return target
+
+    def publish(self, key: str) -> None:
+        """Send the local file of ``key``, or every file under its folder written since it was
+        last sent or fetched, to the object store (nothing to do without one). Each local copy
+        then carries its stored time."""
+        if self.remote is None:
+            return
+        target = self.local(key)
+        if target.is_file():
+            files = [target]
+        else:
+            files = sorted(p for p in target.rglob("*") if p.is_file())
+        known = self.remote.under(key)
+        for path in files:
+            name = str(path.relative_to(self.root))
+            if path.name.startswith(".") and path.name.endswith(".part"):
+                continue
+            status = path.stat()
+            held = known.get(name)
+            if (
+                held is not None
+                and held.size == status.st_size
+                and held.modified == status.st_mtime
+            ):
+                continue  # sent (or fetched) before, and not written since
+            stored = self.remote.put(name, path)
+            os.utime(path, (stored.modified, stored.modified))
+
     def write_stream(self, key: str, chunks: Iterable[bytes], limit: int | None = None) -> int:
-        """Write ``chunks`` to ``key`` atomically (temporary file, fsync, rename); returns bytes.
+        """Write ``chunks`` to ``key`` atomically (temporary file, fsync, rename), and to the
+        object store; returns the bytes written.
 
         Raises StorageError (leaving nothing behind) when more than ``limit`` bytes arrive.
         """
-        target = self.path(key)
+        target = self.local(key)
         target.parent.mkdir(parents=True, exist_ok=True)
         temporary = target.with_name(f".{target.name}.{uuid.uuid4().hex}.part")
         size = 0
@@ -46,20 +137,193 @@ class LocalStorage:
         except BaseException:
             temporary.unlink(missing_ok=True)
             raise
+        self.publish(key)
         return size
 
     def exists(self, key: str) -> bool:
-        return self.path(key).exists()
+        if self.local(key).exists():
+            return True
+        return self.remote is not None and bool(self.remote.under(key))
 
     def delete(self, key: str) -> None:
-        target = self.path(key)
+        """Remove ``key`` (a file, or a folder and all under it) here and in the object store."""
+        target = self.local(key)
         if target.is_dir():
             shutil.rmtree(target, ignore_errors=True)
         else:
             target.unlink(missing_ok=True)
+        if self.remote is not None:
+            self.remote.remove(self.remote.under(key))
 
-    def files(self) -> list[str]:
-        return sorted(str(p.relative_to(self.root)) for p in self.root.rglob("*") if p.is_file())
+    def files(self) -> dict[str, float]:
+        """Every stored key with the time it was last written: the local folder's files and,
+        with an object store, its objects (cut-off ``.part`` files included)."""
+        found: dict[str, float] = {}
+        for path in self.root.rglob("*"):
+            try:
+                if path.is_file():
+                    found[str(path.relative_to(self.root))] = path.stat().st_mtime
+            except FileNotFoundError:  # renamed or removed meanwhile
+                continue
+        if self.remote is not None:
+            for key, stored in self.remote.under("").items():
+                found[key] = max(found.get(key, 0.0), stored.modified)
+        return found
+
+    def check(self) -> str | None:
+        """What keeps storage from being written, or None."""
+        probe = self.root / f".ready-{uuid.uuid4().hex}"
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+            probe.write_bytes(b"")
+            probe.unlink()
+        except OSError as error:
+            return f"storage is not writable: {error.strerror}"
+        return None if self.remote is None else self.remote.check()
+
+
+def _current(copy: Path, stored: Stored) -> bool:
+    """Whether the local ``copy`` holds what the store holds (same size, not older)."""
+    try:
+        status = copy.stat()
+    except FileNotFoundError:
+        return False
+    # The store keeps whole seconds on some servers.
+    return status.st_size == stored.size and status.st_mtime >= stored.modified - 1.0
+
+
+class S3Store:
+    """One bucket of an S3-compatible object store (AWS S3, SeaweedFS, MinIO, Ceph), through
+    boto3. The bucket is created on first use if it does not exist."""
+
+    def __init__(
+        self,
+        bucket: str,
+        *,
+        endpoint_url: str | None = None,
+        access_key_id: str | None = None,
+        secret_access_key: str | None = None,
+        region: str = "us-east-1",
+        timeout_s: float = 10.0,
+    ) -> None:
+        try:
+            import boto3
+            from botocore.config import Config
+        except ImportError as error:  # pragma: no cover - depends on the install
+            raise StorageUnavailable(
+                "COACH_STORAGE_BACKEND=s3 needs boto3: pip install 'virtual-coach[s3]'"
+            ) from error
+        self.bucket = bucket
+        self.client: Any = boto3.client(
+            "s3",
+            endpoint_url=endpoint_url,
+            aws_access_key_id=access_key_id,
+            aws_secret_access_key=secret_access_key,
+            region_name=region,
+            config=Config(
+                s3={"addressing_style": "path"},
+                connect_timeout=timeout_s,
+                read_timeout=timeout_s,
+                retries={"max_attempts": 3, "mode": "standard"},
+            ),
+        )
+        self._bucket_ready = False
+
+    def _call(self, method: str, **arguments: Any) -> Any:
+        from botocore.exceptions import BotoCoreError, ClientError
+
+        if not self._bucket_ready and method != "head_bucket":
+            self._ensure_bucket()
+        try:
+            return getattr(self.client, method)(**arguments)
+        except ClientError as error:
+            code = error.response.get("Error", {}).get("Code", "")
+            raise StorageUnavailable(f"the object store refused {method}: {code}") from error
+        except BotoCoreError as error:
+            raise StorageUnavailable(f"the object store does not answer: {error}") from error
+
+    def _ensure_bucket(self) -> None:
+        from botocore.exceptions import BotoCoreError, ClientError
+
+        try:
+            self.client.head_bucket(Bucket=self.bucket)
+        except ClientError as error:
+            if error.response.get("Error", {}).get("Code") not in ("404", "NoSuchBucket"):
+                code = error.response.get("Error", {}).get("Code", "")
+                raise StorageUnavailable(f"the object store refused the bucket: {code}") from error
+            try:
+                self.client.create_bucket(Bucket=self.bucket)
+            except ClientError as created:
+                code = created.response.get("Error", {}).get("Code", "")
+                if code not in ("BucketAlreadyOwnedByYou", "BucketAlreadyExists"):
+                    raise StorageUnavailable(
+                        f"the object store refused to create the bucket: {code}"
+                    ) from created
+        except BotoCoreError as error:
+            raise StorageUnavailable(f"the object store does not answer: {error}") from error
+        self._bucket_ready = True
+
+    def put(self, key: str, source: Path) -> Stored:
+        with source.open("rb") as handle:
+            self._call("put_object", Bucket=self.bucket, Key=key, Body=handle)
+        head = self._call("head_object", Bucket=self.bucket, Key=key)
+        return Stored(int(head["ContentLength"]), head["LastModified"].timestamp())
+
+    def get(self, key: str, target: Path) -> None:
+        answer = self._call("get_object", Bucket=self.bucket, Key=key)
+        with target.open("wb") as handle:
+            for chunk in answer["Body"].iter_chunks(1024 * 1024):
+                handle.write(chunk)
+
+    def under(self, key: str) -> dict[str, Stored]:
+        """The object ``key`` and every object under ``key/`` (every object for ``""``)."""
+        found: dict[str, Stored] = {}
+        prefix = "" if not key else key.rstrip("/")
+        token: str | None = None
+        while True:
+            arguments: dict[str, Any] = {"Bucket": self.bucket, "Prefix": prefix}
+            if token:
+                arguments["ContinuationToken"] = token
+            page = self._call("list_objects_v2", **arguments)
+            for item in page.get("Contents", []):
+                name = item["Key"]
+                if not prefix or name == prefix or name.startswith(prefix + "/"):
+                    found[name] = Stored(int(item["Size"]), item["LastModified"].timestamp())
+            if not page.get("IsTruncated"):
+                return found
+            token = page.get("NextContinuationToken")
+
+    def remove(self, keys: Iterable[str]) -> None:
+        names = list(keys)
+        for start in range(0, len(names), 1000):
+            batch = [{"Key": name} for name in names[start : start + 1000]]
+            self._call("delete_objects", Bucket=self.bucket, Delete={"Objects": batch})
+
+    def check(self) -> str | None:
+        try:
+            self._ensure_bucket()
+            self._call("list_objects_v2", Bucket=self.bucket, MaxKeys=1)
+        except StorageUnavailable as error:
+            return str(error)
+        return None
+
+
+def open_storage(settings: Settings) -> Storage:
+    """The storage the settings select: the local folder alone, or mirrored to S3."""
+    if settings.storage_backend == "s3":
+        remote = S3Store(
+            settings.s3_bucket,
+            endpoint_url=settings.s3_endpoint_url,
+            access_key_id=settings.s3_access_key_id,
+            secret_access_key=(
+                None
+                if settings.s3_secret_access_key is None
+                else settings.s3_secret_access_key.get_secret_value()
+            ),
+            region=settings.s3_region,
+        )
+        return Storage(settings.storage_dir, remote)
+    return Storage(settings.storage_dir)
 
 
 def owned_folder(coach_id: object, kind: str, row_id: object) -> str:

@@ -27,7 +27,7 @@ from .errors import Conflict, Invalid, NotFound, TooLarge
 from .models import Coach
 from .services import VIDEO_TYPES, check_type
 from .settings import Settings
-from .storage import LocalStorage
+from .storage import Storage
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,7 @@ def folder(coach_id: uuid.UUID, upload_id: uuid.UUID) -> str:
 
 
 def create_upload(
-    storage: LocalStorage, settings: Settings, coach: Coach, length: int, content_type: str
+    storage: Storage, settings: Settings, coach: Coach, length: int, content_type: str
 ) -> Upload:
     """A new, empty upload of ``length`` bytes of a video of ``content_type``."""
     if length > settings.max_upload_bytes:
@@ -67,12 +67,11 @@ def create_upload(
     meta = {"length": length, "content_type": content_type, "created_at": created.isoformat()}
     storage.write_stream(f"{key}/upload.json", [json.dumps(meta).encode()])
     storage.path(f"{key}/data").touch()
+    storage.publish(f"{key}/data")
     return _upload(upload_id, meta, 0, settings)
 
 
-def get_upload(
-    storage: LocalStorage, settings: Settings, coach: Coach, upload_id: uuid.UUID
-) -> Upload:
+def get_upload(storage: Storage, settings: Settings, coach: Coach, upload_id: uuid.UUID) -> Upload:
     """The coach's upload ``upload_id``; 404 if there is none (or it has expired)."""
     base = storage.path(folder(coach.id, upload_id))
     try:
@@ -88,7 +87,7 @@ def get_upload(
 
 
 def append(
-    storage: LocalStorage,
+    storage: Storage,
     settings: Settings,
     coach: Coach,
     upload_id: uuid.UUID,
@@ -134,18 +133,19 @@ def append(
         finally:
             handle.flush()
             os.fsync(handle.fileno())
+            # What arrived is kept in the object store too, for a piece sent to another
+            # machine next (while the lock is held: no other piece is being written).
+            storage.publish(f"{folder(coach.id, upload_id)}/data")
     return dataclasses.replace(upload, offset=size)
 
 
-def delete_upload(
-    storage: LocalStorage, settings: Settings, coach: Coach, upload_id: uuid.UUID
-) -> None:
+def delete_upload(storage: Storage, settings: Settings, coach: Coach, upload_id: uuid.UUID) -> None:
     get_upload(storage, settings, coach, upload_id)
     storage.delete(folder(coach.id, upload_id))
 
 
 def completed_bytes(
-    storage: LocalStorage, settings: Settings, coach: Coach, upload_id: uuid.UUID
+    storage: Storage, settings: Settings, coach: Coach, upload_id: uuid.UUID
 ) -> tuple[Iterator[bytes], str]:
     """The bytes of a complete upload, read in pieces, and its content type; 409 while it is
     incomplete."""

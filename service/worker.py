@@ -28,4 +28,4 @@ app.conf.update(
 @app.task(name="virtual_coach.run_job")
 def analyse(job_id: str) -> str:
     """Run one job (any kind) to its end."""
-    return run_job(job_id, settings.model_dump(mode="json"))
+    return run_job(job_id, settings.values())

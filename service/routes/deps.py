@@ -8,11 +8,12 @@ from collections.abc import Iterator
 from typing import Annotated, Any
 
 from fastapi import Depends, Query, Request, Response, UploadFile
+from fastapi.responses import FileResponse
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
 from .. import services, uploads
-from ..errors import Invalid
+from ..errors import Invalid, NotFound
 from ..jobs import hand_over
 from ..models import Coach, Job, Reference, now
 from ..schemas import JobOut, KeyFrameOut, ReferenceOut
@@ -110,6 +111,15 @@ def reference_out(request: Request, reference: Reference) -> ReferenceOut:
         labels=reference.labels,
         error=reference.error, created_at=reference.created_at,
     )  # fmt: skip
+
+
+def stored_file(request: Request, key: str, media_type: str, what: str) -> FileResponse:
+    """The stored file ``key`` as the response; a 404 naming ``what`` when storage has lost it
+    (removed by hand, or never sent to the object store)."""
+    path = request.app.state.storage.path(key)
+    if not path.is_file():
+        raise NotFound(f"{what} is not in storage", field=None)
+    return FileResponse(path, media_type=media_type)
 
 
 def file_chunks(upload: UploadFile, size: int = 1 << 20) -> Iterator[bytes]:

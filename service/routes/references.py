@@ -26,6 +26,7 @@ from .deps import (
     file_chunks,
     job_out,
     reference_out,
+    stored_file,
     used_up,
     video_source,
 )
@@ -106,8 +107,10 @@ def keyframe_thumbnail(
         raise NotFound(
             f"frame {frame} is not a key frame of reference {reference_id}", field="frame"
         )
-    path = request.app.state.storage.path(f"{reference.folder_key}/keyframe_{frame:05d}.png")
-    return FileResponse(path, media_type="image/png")
+    return stored_file(
+        request, f"{reference.folder_key}/keyframe_{frame:05d}.png", "image/png",
+        f"the picture of key frame {frame}",
+    )  # fmt: skip
 
 
 @router.put(

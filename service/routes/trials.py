@@ -34,6 +34,7 @@ from .deps import (
     commit_and_enqueue,
     erase,
     job_out,
+    stored_file,
     used_up,
     video_source,
 )
@@ -125,8 +126,9 @@ def trial_joints(
     trial = services.get_owned(session, Trial, coach, trial_id, "trial")
     if not trial.joints_key:
         raise NotFound(f"trial {trial_id} has no joints yet", field="trial_id")
-    path = request.app.state.storage.path(trial.joints_key)
-    return FileResponse(path, media_type="application/json")
+    return stored_file(
+        request, trial.joints_key, "application/json", f"the joints of trial {trial_id}"
+    )
 
 
 @router.get("/trials/{trial_id}/videos/{name}.mp4", tags=["trials"], response_class=FileResponse)
@@ -155,8 +157,9 @@ def _trial_file(
     if name not in ((trial.results or {}).get(f"{kind}s") or []):
         raise NotFound(f"trial {trial_id} has no {kind} {name!r}", field="name")
     folder = trial.video_key.rsplit("/", 1)[0]
-    path = request.app.state.storage.path(f"{folder}/{name}.{suffix}")
-    return FileResponse(path, media_type=media_type)
+    return stored_file(
+        request, f"{folder}/{name}.{suffix}", media_type, f"the {kind} {name!r} of trial {trial_id}"
+    )
 
 
 @router.post(

@@ -61,7 +61,7 @@ class InlineDispatcher(Dispatcher):
     """Runs each job to completion at enqueue time, in this process: the real job code."""
 
     def __init__(self, settings: Settings) -> None:
-        self.values = settings.model_dump(mode="json")
+        self.values = settings.values()
         self.states: list[str] = []
 
     def enqueue(self, job_id: uuid.UUID) -> None:

@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from service.models import Coach
 from service.orphans import sweep_orphans
 from service.settings import Settings
-from service.storage import LocalStorage
+from service.storage import open_storage
 from service.uploads import append, create_upload, get_upload
 
 from .test_api import athlete_and_session, ready_reference
@@ -102,7 +102,7 @@ def test_a_trial_uploaded_in_pieces_and_resumed_is_analysed(
 
 
 def test_bytes_that_arrived_before_a_connection_dropped_are_kept(settings: Settings):
-    storage = LocalStorage(settings.storage_dir)
+    storage = open_storage(settings)
     coach = Coach(id=uuid.uuid4(), name="Ann")
     upload = create_upload(storage, settings, coach, 30, "video/mp4")
 

@@ -1,0 +1,244 @@
+"""The S3-compatible storage backend against a real object store (SeaweedFS): what one
+machine writes, another reads; what is deleted is gone from both; a store that does not
+answer is a 503, not a lost upload."""
+
+from __future__ import annotations
+
+import shutil
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from service.app import create_app
+from service.settings import Settings
+from service.storage import S3Store, Storage, StorageUnavailable
+from tests.seaweedfs import S3Server, s3_server
+
+from .conftest import InlineDispatcher
+from .test_api import athlete_and_session, ready_reference, upload_trial
+from .test_uploads import send
+
+pytestmark = pytest.mark.s3
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[S3Server]:
+    with s3_server(tmp_path_factory.mktemp("seaweedfs")) as running:
+        yield running
+
+
+@pytest.fixture
+def bucket() -> str:
+    return f"coach-{uuid.uuid4().hex[:12]}"
+
+
+def store(server: S3Server, bucket: str) -> S3Store:
+    return S3Store(
+        bucket, endpoint_url=server.url, access_key_id=server.key,
+        secret_access_key=server.secret,
+    )  # fmt: skip
+
+
+def test_what_one_machine_writes_another_reads_and_deletes(
+    server: S3Server, bucket: str, tmp_path: Path
+):
+    here = Storage(tmp_path / "here", store(server, bucket))
+    there = Storage(tmp_path / "there", store(server, bucket))
+    here.write_stream("coaches/c/trials/t/video.mp4", [b"abc", b"def"])
+    # A folder written in place (a reference's model), then sent whole.
+    folder = here.path("coaches/c/references/r")
+    folder.mkdir(parents=True)
+    (folder / "reference.json").write_text('{"n": 1}')
+    (folder / "keyframes.npz").write_bytes(bytes(range(256)) * 40)
+    here.publish("coaches/c/references/r")
+
+    assert not (tmp_path / "there" / "coaches").exists()
+    assert there.path("coaches/c/trials/t/video.mp4").read_bytes() == b"abcdef"
+    fetched = there.path("coaches/c/references/r")
+    assert sorted(p.name for p in fetched.iterdir()) == ["keyframes.npz", "reference.json"]
+    assert (fetched / "keyframes.npz").read_bytes() == bytes(range(256)) * 40
+    assert there.exists("coaches/c/references/r/reference.json")
+    stored = store(server, bucket).under("")
+    assert sorted(stored) == [
+        "coaches/c/references/r/keyframes.npz",
+        "coaches/c/references/r/reference.json",
+        "coaches/c/trials/t/video.mp4",
+    ]
+    # Written again on one machine: the other's copy is brought up to date.
+    here.write_stream("coaches/c/references/r/reference.json", [b'{"n": 22}'])
+    assert there.path("coaches/c/references/r/reference.json").read_text() == '{"n": 22}'
+    # A key that only shares a prefix is not part of a folder.
+    here.write_stream("coaches/c/references/r2/reference.json", [b"{}"])
+    assert sorted(store(server, bucket).under("coaches/c/references/r")) == [
+        "coaches/c/references/r/keyframes.npz",
+        "coaches/c/references/r/reference.json",
+    ]
+
+    there.delete("coaches/c/references/r")
+    assert not there.local("coaches/c/references/r").exists()
+    assert sorted(store(server, bucket).under("")) == [
+        "coaches/c/references/r2/reference.json",
+        "coaches/c/trials/t/video.mp4",
+    ]
+    assert "coaches/c/trials/t/video.mp4" in Storage(tmp_path / "third", here.remote).files()
+
+
+def test_files_sent_before_are_not_sent_again(server: S3Server, bucket: str, tmp_path: Path):
+    sent: list[str] = []
+    remote = store(server, bucket)
+    put = remote.put
+
+    def counted(key: str, source: Path) -> Any:
+        sent.append(key)
+        return put(key, source)
+
+    remote.put = counted  # type: ignore[method-assign]
+    storage = Storage(tmp_path / "local", remote)
+    storage.write_stream("a/video.mp4", [b"x" * 5000])
+    (storage.path("a") / "plot.png").write_bytes(b"png")
+    storage.publish("a")
+    storage.publish("a")
+    assert sent == ["a/video.mp4", "a/plot.png"]
+
+
+def test_a_store_that_does_not_answer_is_said_and_refused(tmp_path: Path):
+    remote = S3Store("coach-down", endpoint_url="http://127.0.0.1:1", timeout_s=1.0)
+    storage = Storage(tmp_path / "local", remote)
+    problem = storage.check()
+    assert problem is not None
+    assert "does not answer" in problem
+    with pytest.raises(StorageUnavailable):
+        storage.write_stream("a/b.json", [b"{}"])
+
+
+def coach(client: TestClient) -> dict[str, str]:
+    created = client.post("/v1/coaches", json={"name": "Ann"})
+    assert created.status_code == 201, created.text
+    return {"Authorization": f"Bearer {created.json()['api_key']}"}
+
+
+def s3_settings(settings: Settings, server: S3Server, bucket: str, folder: Path) -> Settings:
+    return Settings(
+        **{
+            **settings.model_dump(), "storage_dir": folder, "storage_backend": "s3",
+            "s3_endpoint_url": server.url, "s3_bucket": bucket, "s3_access_key_id": server.key,
+            "s3_secret_access_key": server.secret,
+        }
+    )  # fmt: skip
+
+
+def test_a_trial_analysed_on_another_machine_is_served_from_the_store(
+    server: S3Server, bucket: str, settings: Settings, tmp_path: Path, clips
+):
+    """The API keeps its files in one folder, the worker in another (another machine): the
+    reference, trial, joints, plots and videos reach each other through the object store."""
+    api = s3_settings(settings, server, bucket, tmp_path / "api")
+    worker = s3_settings(settings, server, bucket, tmp_path / "worker")
+    app = create_app(api, dispatcher=InlineDispatcher(worker))
+    with TestClient(app) as client:
+        ready = client.get("/ready").json()
+        assert ready["checks"]["storage"] == "ok", ready
+        headers = {
+            "Authorization": f"Bearer {client.post('/v1/coaches', json={'name': 'A'}).json()['api_key']}"
+        }
+        reference = ready_reference(client, headers, clips)
+        athlete, session = athlete_and_session(client, headers)
+        created = upload_trial(client, headers, clips, athlete, reference["id"], session)
+        assert created.status_code == 202, created.text
+        trial_id = created.json()["trial"]["id"]
+        trial = client.get(f"/v1/trials/{trial_id}", headers=headers).json()
+        assert trial["status"] == "done", trial
+        assert trial["results"]["videos"], trial["results"]
+        # The worker's files are not in the API's folder, only in the store: drop what the
+        # API holds and every file is still served.
+        shutil.rmtree(tmp_path / "api" / "coaches")
+        joints = client.get(f"/v1/trials/{trial_id}/joints", headers=headers)
+        assert joints.status_code == 200
+        assert len(joints.json()["joints"]) > 10
+        name = trial["results"]["videos"][0]
+        video = client.get(f"/v1/trials/{trial_id}/videos/{name}.mp4", headers=headers)
+        assert video.status_code == 200
+        assert video.content[4:8] == b"ftyp"
+        for plot in trial["results"]["plots"]:
+            picture = client.get(f"/v1/trials/{trial_id}/plots/{plot}.png", headers=headers)
+            assert picture.status_code == 200
+            assert picture.content[:4] == b"\x89PNG"
+        keys = store(server, bucket).under("")
+        assert any(k.endswith(f"trials/{trial_id}/joints.json") for k in keys)
+        assert any(k.endswith(f"trials/{trial_id}/video.mp4") for k in keys)
+        # Erasure reaches the store.
+        assert client.delete(f"/v1/trials/{trial_id}", headers=headers).status_code == 204
+        assert not any(f"trials/{trial_id}/" in k for k in store(server, bucket).under(""))
+
+
+def test_a_resumable_upload_goes_on_through_another_api_machine(
+    server: S3Server, bucket: str, settings: Settings, tmp_path: Path, clips
+):
+    """Pieces of one upload sent to two API processes with their own folders (a load
+    balancer between them) make one video, analysed as a trial."""
+    one = s3_settings(settings, server, bucket, tmp_path / "one")
+    two = s3_settings(settings, server, bucket, tmp_path / "two")
+    video = (clips["folder"] / "trial.mp4").read_bytes()
+    half = len(video) // 2
+    with (
+        TestClient(create_app(one, dispatcher=InlineDispatcher(one))) as first,
+        TestClient(create_app(two, dispatcher=InlineDispatcher(two))) as second,
+    ):
+        headers = coach(first)
+        reference = ready_reference(first, headers, clips)
+        athlete, session = athlete_and_session(first, headers)
+        created = first.post(
+            "/v1/uploads", headers=headers, json={"length": len(video), "content_type": "video/mp4"}
+        )
+        assert created.status_code == 201, created.text
+        url = created.headers["Location"]
+        assert send(first, headers, url, 0, video[:half]).status_code == 200
+        head = second.head(url, headers=headers)
+        assert head.headers["Upload-Offset"] == str(half)
+        assert send(second, headers, url, half, video[half:]).status_code == 200
+        trial = first.post(
+            "/v1/trials", headers=headers,
+            data={"athlete_id": athlete, "reference_id": reference["id"], "session_id": session,
+                  "upload_id": created.json()["id"]},
+        )  # fmt: skip
+        assert trial.status_code == 202, trial.text
+        done = second.get(f"/v1/trials/{trial.json()['trial']['id']}", headers=headers).json()
+        assert done["status"] == "done", done
+        assert done["results"]["tracking"]["frames"] > 10
+
+
+def test_an_upload_while_the_store_is_down_is_a_503_and_nothing_is_kept(
+    settings: Settings, tmp_path: Path, clips
+):
+    down = Settings(
+        **{
+            **settings.model_dump(),
+            "storage_dir": tmp_path / "api",
+            "storage_backend": "s3",
+            "s3_endpoint_url": "http://127.0.0.1:1",
+        }
+    )
+    app = create_app(down, dispatcher=InlineDispatcher(down))
+    with TestClient(app) as client:
+        ready = client.get("/ready")
+        assert ready.status_code == 503
+        assert "object store" in ready.json()["checks"]["storage"]
+        headers = {
+            "Authorization": f"Bearer {client.post('/v1/coaches', json={'name': 'A'}).json()['api_key']}"
+        }
+        with (clips["folder"] / "reference.mp4").open("rb") as handle:
+            response = client.post(
+                "/v1/references", headers=headers, data={"name": "model", "motion": "golf"},
+                files={"video": ("reference.mp4", handle, "video/mp4")},
+            )  # fmt: skip
+        assert response.status_code == 503, response.text
+        assert response.headers["content-type"] == "application/problem+json"
+        assert response.headers["retry-after"] == "5"
+        assert "object store" in response.json()["detail"]
+        listed = client.get("/v1/references", headers=headers)
+        assert listed.status_code == 200
+        assert listed.json() == []
