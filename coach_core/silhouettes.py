@@ -36,7 +36,8 @@ class Silhouette:
     centre : ndarray of shape (2,)
         Robust centre of the athlete (median of the foreground pixels), pixels.
     scale : float
-        Height of the athlete's foreground, pixels (2nd to 98th percentile of its rows).
+        Height of the athlete's foreground, pixels (between two quantiles of its rows, the 2nd
+        and 98th percentiles by default: see :func:`extract_silhouette`).
     quality : float
         In ``[0, 1]``: how trustworthy the silhouette is (enough edge points, one dominant
         foreground blob). Below about 0.3 the frame is hard to track.
@@ -102,20 +103,34 @@ def colour_canny(image: Image, low: float, high: float) -> NDArray[np.uint8]:
     return union
 
 
-def _grid_sample(xs: NDArray[np.intp], ys: NDArray[np.intp], n_points: int) -> NDArray[np.intp]:
-    """Indices of about ``n_points`` edge pixels spread evenly over the edge map."""
+def _grid_sample(
+    xs: NDArray[np.intp],
+    ys: NDArray[np.intp],
+    n_points: int,
+    *,
+    oversample: float = 3.0,
+    shrink: float = 1.5,
+) -> NDArray[np.intp]:
+    """Indices of about ``n_points`` edge pixels spread evenly over the edge map.
+
+    The map is cut into square cells, first of a size the edges cross about ``oversample``
+    times ``n_points`` of, and one edge pixel is kept per cell crossed; while fewer than
+    ``n_points`` cells are crossed, the cells are made ``shrink`` times smaller (down to one
+    pixel).
+    """
     count = xs.size
     if count <= n_points:
         return np.arange(count)
     # Edges are curves (often doubled by the three channels): a cell of this size leaves a few
     # times n_points occupied cells; one pixel is kept per cell, then an even subset of those.
-    cell = max(count / (3.0 * n_points), 1.0)
+    cell = max(count / (oversample * n_points), 1.0)
     while True:
+        # Row and column of the cell in one key (the multiplier exceeds any column).
         keys = (ys // cell).astype(np.int64) * 100_003 + (xs // cell).astype(np.int64)
         _, first = np.unique(keys, return_index=True)
         if first.size >= n_points or cell <= 1.0:
             break
-        cell = max(cell / 1.5, 1.0)
+        cell = max(cell / shrink, 1.0)
     if first.size > n_points:
         first = first[np.linspace(0, first.size - 1, n_points).round().astype(np.intp)]
     return np.sort(first)
@@ -133,6 +148,11 @@ def extract_silhouette(
     stabilise: bool = True,
     static_mask: NDArray[np.bool_] | None = None,
     max_shift: float = 0.03,
+    min_shift: float = 0.25,
+    blob_share: float = 0.05,
+    min_blob: int = 20,
+    scale_quantiles: tuple[float, float] = (0.02, 0.98),
+    min_scale: float = 8.0,
 ) -> Silhouette:
     """Extract the silhouette of the athlete in ``frame``.
 
@@ -155,6 +175,18 @@ def extract_silhouette(
         Where the scene is known to be static (used to measure the drift).
     max_shift : float
         Largest drift undone, as a share of the frame's longer side.
+    min_shift : float
+        Smallest drift undone, pixels: a frame that drifted less is taken as it is.
+    blob_share, min_blob : float, int
+        Foreground blobs of at least ``blob_share`` times the largest one's area, and of at
+        least ``min_blob`` pixels, are the athlete too (a club, or a limb parted from the body
+        where its colour meets the background's); smaller ones are noise.
+    scale_quantiles : (float, float)
+        Quantiles of the foreground's rows between which the athlete's height, the
+        silhouette's scale, is measured (so that a few stray pixels above the head or below the
+        feet do not count).
+    min_scale : float
+        Smallest scale, pixels: a sliver of foreground is no athlete's height.
     """
     if frame.shape != background.image.shape:
         raise InvalidInputError(
@@ -164,14 +196,20 @@ def extract_silhouette(
         )
     if n_points < 8:
         raise InvalidInputError(f"n_points must be at least 8, got {n_points}", field="n_points")
+    if not 0.0 <= scale_quantiles[0] < scale_quantiles[1] <= 1.0:
+        raise InvalidInputError(
+            f"scale_quantiles must be two increasing shares in [0, 1], got {scale_quantiles}",
+            field="scale_quantiles",
+        )
     shift = (0.0, 0.0)
     if stabilise:
         shift = background.shift_estimator(static_mask)(frame)
         if max(abs(shift[0]), abs(shift[1])) > max_shift * max(frame.shape[:2]):
             # Beyond drift: a cut or an overlay, not a camera that moved; nothing to undo.
             shift = (0.0, 0.0)
-        if abs(shift[0]) > 0.25 or abs(shift[1]) > 0.25:
+        if abs(shift[0]) > min_shift or abs(shift[1]) > min_shift:
             frame = shift_image(frame, -shift[0], -shift[1])
+    # Blurred as the plate is (BackgroundModel), so that the two compare.
     blurred = cv2.GaussianBlur(frame, (5, 5), 0)
     diff = channel_max(cv2.absdiff(blurred, background.blurred))
     mask = (diff > diff_threshold).astype(np.uint8)
@@ -183,7 +221,7 @@ def extract_silhouette(
         return empty
     areas = stats[1:, cv2.CC_STAT_AREA]
     largest = float(areas.max())
-    keep = 1 + np.flatnonzero(areas >= max(0.05 * largest, 20))
+    keep = 1 + np.flatnonzero(areas >= max(blob_share * largest, min_blob))
     if keep.size == 0:
         # Only specks differ from the background (a grey or broken frame of a cut-off clip).
         return empty
@@ -224,7 +262,8 @@ def extract_silhouette(
     rows = foreground.sum(axis=1, dtype=np.int64)
     cols = foreground.sum(axis=0, dtype=np.int64)
     centre = np.array([_quantile(cols, 0.5) + x0, _quantile(rows, 0.5) + y0], dtype=np.float64)
-    scale = max(_quantile(rows, 0.98) - _quantile(rows, 0.02), 8.0)
+    low, high = scale_quantiles
+    scale = max(_quantile(rows, high) - _quantile(rows, low), min_scale)
     coverage = min(xs.size / n_points, 1.0)
     quality = float(coverage * dominance)
     points = np.column_stack([xs + x0, ys + y0]).astype(np.float64)
