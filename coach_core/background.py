@@ -119,6 +119,13 @@ def estimate_background(
     rare_colour: float = 0.02,
     max_shift: float = 0.03,
     foreign_share: float = 0.5,
+    min_moving_share: float = 0.0005,
+    blob_share: float = 0.2,
+    stand_pad: float = 0.25,
+    legs_percentiles: tuple[float, float] = (15.0, 85.0),
+    legs_pad: float = 0.25,
+    rare_bins: int = 8,
+    min_scene_pixels: int = 500,
 ) -> tuple[Image, NDArray[np.bool_]]:
     """Estimate the empty scene behind an athlete from frames of the clip.
 
@@ -139,8 +146,8 @@ def estimate_background(
         Radius in pixels of the inpainting neighbourhood.
     rare_colour : float
         A colour holding less than ``rare_colour`` times a uniform share of the scene's pixels
-        (on 8 smoothed bins per channel) is foreign to the scene: where legs stand it is taken
-        as the athlete. 0 disables this.
+        (on ``rare_bins`` smoothed bins per channel) is foreign to the scene: where legs stand
+        it is taken as the athlete. 0 disables this.
     stabilise : bool
         Register the frames onto each other first (camera drift of a few pixels).
     max_shift : float
@@ -149,6 +156,26 @@ def estimate_background(
         A sample differing from the others' median over more than this share of its pixels is
         not of the scene (an overlay, a cut to another shot, a phone's control panel in a
         screen recording) and is left out, as long as such samples are a minority.
+    min_moving_share : float
+        The athlete is seen moving only where the largest moving region covers at least this
+        share of the frame; otherwise the median is the plate as it is.
+    blob_share : float
+        Moving regions of at least this share of the largest one's area are the athlete too;
+        smaller ones are compression flicker and camera jitter on high-contrast scenery.
+    stand_pad : float
+        The athlete may stand still up to this share of the moving region's width beyond it,
+        on either side (and anywhere below it, down to the ground).
+    legs_percentiles : (float, float)
+        Percentiles of the columns of the moving region's lower half between which the legs
+        stand (a club or racket sweeps far wider than the legs ever stand).
+    legs_pad : float
+        The legs may stand up to this share of the width between those columns beyond them,
+        on either side.
+    rare_bins : int
+        Bins per colour channel of the scene's colours that ``rare_colour`` is judged on.
+    min_scene_pixels : int
+        Least number of the scene's pixels away from the legs for its colours to tell a rare
+        one; with fewer, ``rare_colour`` is not applied.
 
     Returns
     -------
@@ -165,6 +192,12 @@ def estimate_background(
         raise InvalidInputError(
             f"at least 3 frames are needed to estimate a background, got {stack.shape[0]}",
             field="frames",
+        )
+    if not 0.0 <= legs_percentiles[0] <= legs_percentiles[1] <= 100.0:
+        raise InvalidInputError(
+            f"legs_percentiles must be two percentiles in [0, 100], the first not above the "
+            f"second, got {legs_percentiles}",
+            field="legs_percentiles",
         )
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
     stack = _of_the_scene(stack, motion_threshold, foreign_share)
@@ -187,15 +220,15 @@ def estimate_background(
     # are compression flicker and camera jitter on high-contrast scenery.
     n_blobs, blobs, stats, _ = cv2.connectedComponentsWithStats(moving, connectivity=8)
     areas = stats[1:, cv2.CC_STAT_AREA]
-    if n_blobs <= 1 or areas.max() < 0.0005 * height * width:
+    if n_blobs <= 1 or areas.max() < min_moving_share * height * width:
         return median, np.zeros((height, width), bool)
-    keep = 1 + np.flatnonzero(areas >= 0.2 * areas.max())
+    keep = 1 + np.flatnonzero(areas >= blob_share * areas.max())
     moving = np.isin(blobs, keep).astype(np.uint8)
 
     # Only where an athlete can stand: around the moving region, down to the ground.
     ys, xs = np.nonzero(moving)
     x0, x1, y0 = xs.min(), xs.max(), ys.min()
-    pad = int(0.25 * (x1 - x0 + 1))
+    pad = int(stand_pad * (x1 - x0 + 1))
     region = np.zeros_like(moving)
     region[y0:, max(x0 - pad, 0) : min(x1 + pad + 1, width)] = 1
 
@@ -203,8 +236,8 @@ def estimate_background(
     # its lower half (a club or racket sweeps far wider than the legs ever stand).
     mid = int(np.median(ys))
     lower = ys >= mid
-    lx0, lx1 = np.percentile(xs[lower], [15.0, 85.0]).astype(int)
-    low_pad = int(0.25 * (lx1 - lx0 + 1))
+    lx0, lx1 = np.percentile(xs[lower], legs_percentiles).astype(int)
+    low_pad = int(legs_pad * (lx1 - lx0 + 1))
     legs = np.zeros_like(moving)
     legs[mid:, max(lx0 - low_pad, 0) : min(lx1 + low_pad + 1, width)] = 1
 
@@ -227,16 +260,15 @@ def estimate_background(
         # smoothed bins so that textured scenery (grass, foliage) is well covered, and the
         # search stays low, where legs stand: rare-coloured scenery (a post, a flag) is as
         # likely higher up.
-        coarse = 8
         far_scene = median[outside & (legs == 0)]
-        if far_scene.shape[0] >= 500:
-            hist = np.bincount(_colour_index(far_scene, coarse), minlength=coarse**3)
-            hist = hist.reshape(coarse, coarse, coarse).astype(np.float64)
+        if far_scene.shape[0] >= min_scene_pixels:
+            hist = np.bincount(_colour_index(far_scene, rare_bins), minlength=rare_bins**3)
+            hist = hist.reshape(rare_bins, rare_bins, rare_bins).astype(np.float64)
             for axis in range(3):
                 hist = hist + np.roll(hist, 1, axis) + np.roll(hist, -1, axis)
             prob = hist / hist.sum()
-            rare = prob[np.unravel_index(_colour_index(median, coarse), prob.shape)]
-            candidate |= (rare < rare_colour / coarse**3) & (legs > 0)
+            rare = prob[np.unravel_index(_colour_index(median, rare_bins), prob.shape)]
+            candidate |= (rare < rare_colour / rare_bins**3) & (legs > 0)
     # Above the legs, a part of the athlete that stays put (a head held still) is rarer than
     # scenery the moving arms and club uncover, which lends the athlete's colour model its
     # colours: trust the colour models only where legs stand.
