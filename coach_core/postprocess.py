@@ -114,7 +114,7 @@ def _unwrap_across_gaps(angle: FloatArray, t: FloatArray) -> FloatArray:
 
 
 def fill_gaps_kinematic(
-    joints: FloatArray, max_turning_gap: int = 6, *, steady: float = 0.05
+    joints: FloatArray, max_turning_gap: int = 6, *, steady: float = 0.05, partner_seen: float = 0.8
 ) -> FloatArray:
     """Fill NaN joints along the skeleton's chains: limbs turn, they do not cut corners.
 
@@ -129,7 +129,8 @@ def fill_gaps_kinematic(
     to have turned back 3.8). Joints of a limb never seen whole, and gaps longer than
     ``max_turning_gap`` frames (a limb hidden for a while, whose turn in between is anybody's
     guess), fall back to :func:`fill_gaps`, unless the joint moves with its counterpart
-    (:func:`_beside_counterpart`, within ``steady`` body heights).
+    (:func:`_beside_counterpart`, within ``steady`` body heights) and the counterpart is
+    measured on at least the share ``partner_seen`` of the gap's frames.
     """
     x = np.array(joints, dtype=np.float64)
     if x.ndim != 3 or x.shape[1:] != (N_JOINTS, 2):
@@ -173,11 +174,13 @@ def fill_gaps_kinematic(
         if child in _CARRIES_TURN:
             limb = out[:, child] - out[:, parent]
             heading[child] = np.arctan2(limb[:, 1], limb[:, 0])
-    _beside_counterpart(x, out, max_turning_gap, steady)
+    _beside_counterpart(x, out, max_turning_gap, steady, partner_seen=partner_seen)
     return _place_never_seen(out)
 
 
-def _beside_counterpart(x: FloatArray, out: FloatArray, max_gap: int, steady: float) -> None:
+def _beside_counterpart(
+    x: FloatArray, out: FloatArray, max_gap: int, steady: float, *, partner_seen: float = 0.8
+) -> None:
     """Long gaps of a joint filled beside its counterpart of the other side, in place.
 
     Holding a hidden joint where it was last seen (:func:`fill_gaps`) leaves it behind while
@@ -186,7 +189,8 @@ def _beside_counterpart(x: FloatArray, out: FloatArray, max_gap: int, steady: fl
     wrists (or any pair) kept one offset wherever both were measured, its median deviation under
     ``steady`` body heights, the hidden joint is put at its counterpart plus that offset,
     interpolated in time between the gap's ends (held beyond them). The counterpart must be
-    measured on most of the gap (four frames in five).
+    measured on most of the gap: on at least the share ``partner_seen`` of its frames (four
+    frames in five by default).
     """
     known = np.all(np.isfinite(x), axis=2)
     framed = known.sum(axis=1) >= 2
@@ -206,7 +210,7 @@ def _beside_counterpart(x: FloatArray, out: FloatArray, max_gap: int, steady: fl
             continue
         gaps = np.flatnonzero(long)
         for gap in np.split(gaps, np.flatnonzero(np.diff(gaps) > 1) + 1):
-            if known[gap, partner].mean() < 0.8:
+            if known[gap, partner].mean() < partner_seen:
                 continue
             between = np.column_stack([np.interp(gap, t[both], offset[:, c]) for c in (0, 1)])
             out[gap, joint] = out[gap, partner] + between
@@ -281,17 +285,18 @@ def temporal_outliers(
 
 
 def limb_length_bounds(
-    joints: FloatArray, weights: FloatArray, percentile: float = 90.0
+    joints: FloatArray, weights: FloatArray, percentile: float = 90.0, *, confident: float = 0.5
 ) -> FloatArray:
     """Upper bound on each limb's projected length, shape (n_limbs,).
 
     The ``percentile`` of the observed lengths, over frames where both ends are confident
-    (``weights`` > 0.5), made equal across left/right pairs (the larger of the two).
+    (``weights`` above ``confident``), made equal across left/right pairs (the larger of the
+    two).
     """
     bounds = np.zeros(len(LIMBS))
     for i, (a, b) in enumerate(LIMBS):
         length = np.hypot(*(joints[:, b] - joints[:, a]).T)
-        good = (weights[:, a] > 0.5) & (weights[:, b] > 0.5) & np.isfinite(length)
+        good = (weights[:, a] > confident) & (weights[:, b] > confident) & np.isfinite(length)
         sample = length[good] if good.sum() >= 3 else length[np.isfinite(length)]
         bounds[i] = np.percentile(sample, percentile) if sample.size else np.inf
     for right, left in SYMMETRIC_LIMBS:
