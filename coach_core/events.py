@@ -550,6 +550,15 @@ def club_events(
     top_reach: float = 0.5,
     clear_low: float = 0.75,
     low_band: float = 0.05,
+    address_window_s: float = 1.0,
+    rest_percentile: float = 10.0,
+    quiet_window: float = 0.5,
+    min_quiet: int = 3,
+    flicker_percentile: float = 80.0,
+    address_reach: float = 0.5,
+    hold_window: float = 0.5,
+    min_hold: int = 4,
+    hold_band: float = 2.0,
 ) -> dict[str, float]:
     """Address, top and finish moved to where the picture says the club moves, turns, stops.
 
@@ -562,14 +571,18 @@ def club_events(
       top; ``motion`` without it) within ``top_reach`` of a downswing of the hands' turn, on
       either side: the middle of the run of frames within ``low_band`` of the way from that
       low to the backswing's level, or a parabola's vertex at a single low frame;
-    - address: the first frame of the last climb from the rest level (the rest's lowest decile
-      plus ``start_share`` of the way to the backswing's median), less half a frame (the
-      onset lies between it and the frame before), looked for within a second before the
-      hands' takeaway, when the rest just before it is still: its flicker (80th percentile
-      over the lowest decile) under ``clean`` times the backswing's level;
+    - address: the first frame of the last climb from the rest level (the rest's
+      ``rest_percentile``, its lowest decile by default, plus ``start_share`` of the way to the
+      backswing's median), less half a frame (the onset lies between it and the frame
+      before), looked for within ``address_window_s`` seconds before the hands' takeaway,
+      when the rest just before it (``quiet_window`` of a downswing, ``min_quiet`` frames at
+      least) is still: its flicker (its ``flicker_percentile`` over the rest level) under
+      ``clean`` times the backswing's level;
     - finish: the first frame after the follow-through's peak that is back within
-      ``settle_share`` of the way from the final rest level to that peak, less half a frame,
-      when the picture stays that still for half a downswing after it.
+      ``settle_share`` of the way from the final rest level (the ``rest_percentile`` of the
+      picture after impact) to that peak, less half a frame, when the picture stays that
+      still for ``hold_window`` of a downswing after it (``min_hold`` frames at least): within
+      ``hold_band`` times that band above the rest level.
 
     ``motion[k]`` is the change from frame ``k - 1`` to ``k``, so it stands for the instant half a
     frame before ``k``.
@@ -585,11 +598,10 @@ def club_events(
     is the finer clock). The blend keeps the top continuous in the evidence: a hard switch
     jumps by the whole disagreement when a frame's change tips it, as the same swing slowed
     down or encoded again can (the slowed pair of ``bench/real_clips.py``); the address when
-    it comes more
-    than ``agree`` before the hands' onset (the club head leaves first); the finish when it
-    comes more than ``finish_agree`` before the hands settle (the held pose is reached before
-    the hands come to
-    rest). Elsewhere the hands' sub-frame timing is kept.
+    it comes more than ``agree`` before the hands' onset (the club head leaves first), but
+    less than ``address_reach`` of the backswing (the hands' address to top) before it; the
+    finish when it comes more than ``finish_agree`` before the hands settle (the held pose is
+    reached before the hands come to rest). Elsewhere the hands' sub-frame timing is kept.
     """
     keep, take = top_agree
     if not 0 <= keep <= take:
@@ -631,8 +643,8 @@ def club_events(
             out["top"] = top + weight * (turn - top)
     # Address.
     start = round(address)
-    earliest = max(start - round(fps), 0)
-    rest = float(np.percentile(motion[earliest : start + 1], 10))
+    earliest = max(start - round(address_window_s * fps), 0)
+    rest = float(np.percentile(motion[earliest : start + 1], rest_percentile))
     moving = rest + start_share * (backswing - rest)
     if backswing > rest and calm[start] > moving:
         # Back from the hands' onset, through the club's motion, to the rest it left.
@@ -642,28 +654,30 @@ def club_events(
         onset = first - 0.5
         # Only a still picture can tell when the club starts: a shaking camera, a waggle or
         # flickering light just before leave the hands' own onset.
-        quiet = motion[max(first - max(3, round(0.5 * downswing)), earliest) : first]
-        at_rest = quiet.size >= 2 and float(np.percentile(quiet, 80)) - rest < clean * (
-            backswing - rest
+        quiet_frames = max(min_quiet, round(quiet_window * downswing))
+        quiet = motion[max(first - quiet_frames, earliest) : first]
+        at_rest = quiet.size >= 2 and (
+            float(np.percentile(quiet, flicker_percentile)) - rest < clean * (backswing - rest)
         )
         # The club head leaves before the hands visibly do, never after them.
         earlier = address - onset
-        if at_rest and first > earliest and agree * downswing < earlier < 0.5 * (top - address):
+        reach = address_reach * (top - address)
+        if at_rest and first > earliest and agree * downswing < earlier < reach:
             out["address"] = float(onset)
     # Finish.
     after = calm[int(impact) :]
     if after.size > 3:
         peak_at = int(np.argmax(after))
         peak = float(after[peak_at])
-        settled = float(np.percentile(after, 10))
+        settled = float(np.percentile(after, rest_percentile))
         level = settled + settle_share * (peak - settled)
         still = np.flatnonzero(after[peak_at:] <= level)
         if still.size and peak > settled:
             settle = int(impact) + peak_at + int(still[0])
-            held = motion[settle : settle + max(4, round(0.5 * downswing))]
+            held = motion[settle : settle + max(min_hold, round(hold_window * downswing))]
             finish = settle - 0.5
             # Held still, as a finish is: not a lull in a camera's zoom or pan, or in a shake.
-            steady = float(held.max()) <= settled + 2 * (level - settled)
+            steady = float(held.max()) <= settled + hold_band * (level - settled)
             # The finish is held before the hands settle into their rest, not after.
             if steady and frames["finish"] - finish > finish_agree * downswing:
                 out["finish"] = finish
