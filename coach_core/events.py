@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -265,13 +266,16 @@ def _start_of_last_run(starts: NDArray[np.intp]) -> int:
     return int(starts[breaks[-1] + 1]) if breaks.size else int(starts[0])
 
 
-def _last_low_rest(still: NDArray[np.bool_], height: FloatArray, span: int) -> int:
-    """Start of the last rest (``span`` still frames or more) with the hands in the lower half
-    of their range, ended before an earlier swing's rise; 0 when the clip holds no such rest
-    after another swing (the usual single swing from address)."""
+def _last_low_rest(
+    still: NDArray[np.bool_], height: FloatArray, span: int, *, share: float = 0.5
+) -> int:
+    """Start of the last rest (``span`` still frames or more) with the hands in the lowest
+    ``share`` of their range (the lower half by default), ended before an earlier swing's
+    rise; 0 when the clip holds no such rest after another swing (the usual single swing from
+    address)."""
     if np.ptp(height) <= 0:
         return 0
-    low = height < height.min() + 0.5 * np.ptp(height)
+    low = height < height.min() + share * np.ptp(height)
     starts = _rest_starts(still, span)
     starts = starts[low[starts]]
     if starts.size == 0:
@@ -298,6 +302,15 @@ def detect_golf_events(
     turn_window_s: float = 0.05,
     impact_window_s: float = 0.035,
     takeaway_share: float = 0.25,
+    moving_change: float = 1e-4,
+    smooth_window: int = 5,
+    peak_slack: int = 2,
+    top_search: float = 3.0,
+    rise_share: float = 0.5,
+    early_share: float = 1 / 3,
+    settle_delay: float = 0.5,
+    min_settle_delay: int = 3,
+    low_rest_share: float = 0.5,
 ) -> SwingEvents:
     """Address, top, impact and finish of a golf swing from the tracked joints.
 
@@ -338,6 +351,33 @@ def detect_golf_events(
     takeaway_share : float
         The takeaway has begun once the hands are this share of the way to the top; the rest
         at address is looked for before it.
+    moving_change : float
+        Frames whose ``motion`` exceeds this are in motion (for ``slowed_share``).
+    smooth_window : int
+        Window in frames of the zero-phase smoothing of the hands' path and height, on which
+        the fastest motion, the top, impact and the rests are looked for.
+    peak_slack : int
+        With ``downswing``, the hands' fastest motion is looked for from the rough top to this
+        many frames after the rough impact.
+    top_search : float
+        With ``downswing``, the top is looked for no earlier than this many of its downswings
+        before the rough top.
+    rise_share : float
+        Impact is the lowest hand point between the top and the hands' rise into the
+        follow-through: back above the top's height less this share of the hands' range
+        before the downswing, once they have come down past it.
+    early_share : float
+        The hands' place at address is their median over this share of the frames before the
+        top: the ``takeaway_share`` is measured from it, and the address too when no rest is
+        found before the takeaway.
+    settle_delay, min_settle_delay : float, int
+        The hands' final rest is measured from their first still frame after the
+        follow-through to ``settle_delay`` of the follow-through's length (impact to that
+        frame) later, ``min_settle_delay`` frames at least, while the athlete still holds the
+        finish (smoothing spreads motion, so that frame can come before the true rest).
+    low_rest_share : float
+        In a clip of several swings, a rest starts a later swing only with the hands in the
+        lowest ``low_rest_share`` of their height range, after a high point of an earlier swing.
 
     Raises
     ------
@@ -347,12 +387,15 @@ def detect_golf_events(
     j = check_joints(joints, "joints", 8)
     if fps <= 0:
         raise InvalidInputError(f"fps must be positive, got {fps}", field="fps")
-    # Passed on whole where a part of the clip is timed on its own.
-    tuning = {
+    # Passed on whole where a part of the clip is timed on its own (floats and frame counts).
+    tuning: dict[str, Any] = {
         "slowed_share": slowed_share, "rest_speed": rest_speed, "pause_speed": pause_speed,
         "min_pause_s": min_pause_s, "first_share": first_share, "rest_s": rest_s,
         "turn_window_s": turn_window_s, "impact_window_s": impact_window_s,
-        "takeaway_share": takeaway_share,
+        "takeaway_share": takeaway_share, "moving_change": moving_change,
+        "smooth_window": smooth_window, "peak_slack": peak_slack, "top_search": top_search,
+        "rise_share": rise_share, "early_share": early_share, "settle_delay": settle_delay,
+        "min_settle_delay": min_settle_delay, "low_rest_share": low_rest_share,
     }  # fmt: skip
     if body_height(j) <= 1e-6:
         raise NoSwingError("no swing found: no athlete was seen", field="joints")
@@ -364,7 +407,7 @@ def detect_golf_events(
             else np.asarray(repeated, dtype=bool)
         )
         m = np.asarray(motion, dtype=np.float64)
-        moving = m > 1e-4
+        moving = m > moving_change
         if repeats.sum() >= slowed_share * max(int((moving | repeats).sum()), 1):
             # Playback slowed by repeating frames: the copies carry no time of their own, and
             # the hands' path stalls at each. The swing is timed on the frames that show
@@ -400,8 +443,8 @@ def detect_golf_events(
     hands = j[:, WRISTS].mean(axis=1)
     scale = body_height(j)
     raw_height = hand_height(j, centre="torso", window=1)
-    height = smooth(raw_height, 5)
-    speed = np.linalg.norm(np.gradient(smooth(hands, 5), axis=0), axis=1) / scale
+    height = smooth(raw_height, smooth_window)
+    speed = np.linalg.norm(np.gradient(smooth(hands, smooth_window), axis=0), axis=1) / scale
     fastest = float(speed.max())
     if fastest <= 0:
         raise NoSwingError("no swing found: the hands never move fast", field="joints")
@@ -409,7 +452,7 @@ def detect_golf_events(
     # whole one, rather than whichever is a little faster (perhaps cut off by the clip's end).
     if downswing is not None:
         rough_top, rough_impact = downswing
-        peak = rough_top + int(np.argmax(speed[rough_top : rough_impact + 3]))
+        peak = rough_top + int(np.argmax(speed[rough_top : rough_impact + peak_slack + 1]))
         fastest = float(speed[peak])
     else:
         fast = np.flatnonzero(speed >= first_share * fastest)
@@ -419,7 +462,7 @@ def detect_golf_events(
         raise NoSwingError("no swing found: the hands never move fast", field="joints")
     still = speed < rest_speed * fastest
     span = max(round(rest_s * fps), 2)
-    origin = _last_low_rest(still[: peak + 1], height[: peak + 1], span)
+    origin = _last_low_rest(still[: peak + 1], height[: peak + 1], span, share=low_rest_share)
     if origin > 0:
         # A clip of several swings: this one, from the rest at address before it (an earlier
         # swing's top may be higher than this one's).
@@ -443,7 +486,10 @@ def detect_golf_events(
     # The top: highest hands before the fastest motion (the downswing), near the rough top
     # when there is one.
     before = height[: peak + 1]
-    since = 0 if downswing is None else max(downswing[0] - 3 * (downswing[1] - downswing[0]), 0)
+    since = 0
+    if downswing is not None:
+        searched = top_search * (downswing[1] - downswing[0])
+        since = max(int(np.floor(downswing[0] - searched)), 0)
     top_index = since + int(np.argmax(before[since:]))
     if top_index < 2:
         raise NoSwingError("no swing found: no backswing before the downswing", field="joints")
@@ -460,7 +506,7 @@ def detect_golf_events(
         top_pause = (float(pause[0]), float(pause[1]))
         top = float(pause[1])
     # Impact: the lowest hands between the top and the hands' rise into the follow-through.
-    halfway = height[top_index] - 0.5 * np.ptp(before)
+    halfway = height[top_index] - rise_share * np.ptp(before)
     below = np.flatnonzero(height[peak:] < halfway)
     low_start = peak + (int(below[0]) if below.size else 0)
     above = np.flatnonzero(height[low_start:] >= halfway)
@@ -475,7 +521,8 @@ def detect_golf_events(
     # Address: the hands leave their last rest before the takeaway (a forward press or a
     # waggle before it moves them to another rest, from which the takeaway starts). Rests once
     # the hands are a quarter of the way to the top (a pause at the top) do not count.
-    early = np.median(hands[: max(top_index // 3, 1)], axis=0)
+    early_frames = max(int(early_share * top_index), 1)
+    early = np.median(hands[:early_frames], axis=0)
     gone = np.linalg.norm(hands[: top_index + 1] - early, axis=1)
     reach = float(np.linalg.norm(hands[top_index] - early))
     rising = np.flatnonzero(gone > takeaway_share * reach)
@@ -489,14 +536,15 @@ def detect_golf_events(
         first = _start_of_last_run(rests)
         start = np.median(held[first : int(rests[-1]) + span], axis=0)
     else:
-        start = np.median(held[: max(top_index // 3, 1)], axis=0)
+        start = np.median(held[:early_frames], axis=0)
     travel = float(np.linalg.norm(held[top_index] - start))
     away = np.linalg.norm(held[: top_index + 1] - start, axis=1)
     address = _onset(away, travel)
     # Finish: mirror image of the address, from the final rest position backwards. The still
     # frame found above can precede the true rest (smoothing spreads motion), so the search
     # starts a little later, while the athlete still holds the finish.
-    hold_end = min(j.shape[0] - 1, rest_index + max(3, (rest_index - impact_index) // 2))
+    delay = max(min_settle_delay, int(np.floor(settle_delay * (rest_index - impact_index))))
+    hold_end = min(j.shape[0] - 1, rest_index + delay)
     final = np.median(held[rest_index : hold_end + 1], axis=0)
     tail = np.linalg.norm(held[impact_index : hold_end + 1][::-1] - final, axis=1)
     follow_travel = float(np.linalg.norm(held[impact_index] - final))
@@ -661,8 +709,8 @@ def club_events(
         )
         # The club head leaves before the hands visibly do, never after them.
         earlier = address - onset
-        reach = address_reach * (top - address)
-        if at_rest and first > earliest and agree * downswing < earlier < reach:
+        bound = address_reach * (top - address)
+        if at_rest and first > earliest and agree * downswing < earlier < bound:
             out["address"] = float(onset)
     # Finish.
     after = calm[int(impact) :]

@@ -1,8 +1,11 @@
 """Finding the swings in a clip, and timing them whatever the playback speed or frame timing."""
 
+import inspect
+
 import numpy as np
 import pytest
 
+from coach_core import events as events_module
 from coach_core.assess import Motion, assess
 from coach_core.errors import InvalidInputError, NoSwingError
 from coach_core.events import SwingEvents, club_events, detect_golf_events, detect_view, find_swings
@@ -209,3 +212,26 @@ def test_the_tuning_reaches_the_swing_timed_on_its_own():
     tuned = detect_golf_events(real.joints, 30.0, turn_window_s=0.12, impact_window_s=0.1).frames
     default = detect_golf_events(real.joints, 30.0).frames
     assert tuned != default  # the tuning above changes the answer
+
+
+def test_every_tuning_parameter_is_passed_on_to_the_inner_timing(monkeypatch: pytest.MonkeyPatch):
+    """Every keyword parameter of ``detect_golf_events`` but the clip's own signals reaches the
+    timing of the later swing of a clip of two, with the value given."""
+    _, _, joints = two_swings()
+    parameters = inspect.signature(detect_golf_events).parameters
+    signals = {"motion", "club_motion", "repeated", "downswing"}
+    tuning = {
+        name: p.default
+        for name, p in parameters.items()
+        if p.kind is p.KEYWORD_ONLY and name not in signals
+    }
+    seen: dict[str, object] = {}
+
+    def inner(*args: object, **kwargs: object) -> SwingEvents:
+        seen.update(kwargs)
+        return detect_golf_events(*args, **kwargs)
+
+    monkeypatch.setattr(events_module, "detect_golf_events", inner)
+    detect_golf_events(joints, 30.0, **tuning)
+    assert seen, "the later swing was not timed on its own"
+    assert {name: seen.get(name) for name in tuning} == tuning
