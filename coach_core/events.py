@@ -763,6 +763,9 @@ def detect_view(
     wide_shoulders: float = 0.15,
     wide_stance: float = 0.12,
     ramp: float = 0.04,
+    face_on_ramp: float = 1.25,
+    handed_ramp: float = 0.1,
+    address_s: float = 0.3,
 ) -> ViewEstimate:
     """Which side the camera films from, and which hand leads.
 
@@ -773,18 +776,21 @@ def detect_view(
     (camera behind the hands), a right-handed golfer faces the viewer's right, leaning the head
     towards the ball.
 
-    Measured in body heights over the address: down the line when the hands hang more than
-    ``hands_ahead_dtl`` ahead of the pelvis, or when the shoulders and the feet both lie less
-    than ``narrow`` apart; face-on when the shoulders lie more than ``wide_shoulders`` and the
-    feet more than ``wide_stance`` apart; else "other". The confidence grows from 0 at a
-    threshold to 1 ``ramp`` beyond it (a quarter more for face-on).
+    Measured in body heights over the address (the last ``address_s`` seconds up to the
+    takeaway): down the line when the hands hang more than ``hands_ahead_dtl`` ahead of the
+    pelvis, or when the shoulders and the feet both lie less than ``narrow`` apart; face-on
+    when the shoulders lie more than ``wide_shoulders`` and the feet more than
+    ``wide_stance`` apart; else "other". The confidence grows from 0 at a threshold to 1
+    ``ramp`` beyond it (``face_on_ramp`` times as far for face-on, a quarter more by default).
+    The handedness's confidence grows from 0 to 1 as the head's lean towards the ball (down
+    the line) or the hands' sideways travel to the top (face-on) reaches ``handed_ramp``.
     """
     j = check_joints(joints)
     at = round(np.clip(events.frames["address"], 0, j.shape[0] - 1))
     top = round(np.clip(events.frames["top"], 0, j.shape[0] - 1))
     scale = body_height(j)
-    # Measured over the address (up to 0.3 s before the takeaway), not on one frame.
-    before = slice(max(at - round(0.3 * events.fps), 0), at + 1)
+    # Measured over the address, not on one frame.
+    before = slice(max(at - round(address_s * events.fps), 0), at + 1)
 
     def spread(right: str, left: str) -> float:
         return float(np.median(np.abs(j[before, J[right], 0] - j[before, J[left], 0]))) / scale
@@ -810,7 +816,7 @@ def detect_view(
         )
     elif width > wide_shoulders and stance > wide_stance:
         view = "face-on"
-        wider = 1.25 * ramp
+        wider = face_on_ramp * ramp
         view_conf = float(
             min(
                 (width - wide_shoulders) / wider,
@@ -824,13 +830,13 @@ def detect_view(
     if view == "down-the-line":
         lean = (j[at, J["head"], 0] - j[at, J["pelvis"], 0]) / scale
         handed = "right" if lean > 0 else "left"
-        handed_conf = float(min(abs(lean) / 0.1, 1.0))
+        handed_conf = float(min(abs(lean) / handed_ramp, 1.0))
     else:
         hands_at = j[at, WRISTS].mean(axis=0)
         hands_top = j[top, WRISTS].mean(axis=0)
         sideways = (hands_top[0] - hands_at[0]) / scale
         handed = "right" if sideways < 0 else "left"
-        handed_conf = float(min(abs(sideways) / 0.1, 1.0))
+        handed_conf = float(min(abs(sideways) / handed_ramp, 1.0))
     return ViewEstimate(view, view_conf, handed, handed_conf, float(width))
 
 
@@ -869,6 +875,8 @@ def find_swings(
     min_drop: float = 0.5,
     rest_band: float = 0.1,
     follow_rise: float = 0.3,
+    follow_span: int = 3,
+    smooth_window: int = 5,
 ) -> list[Swing]:
     """Every full swing in a clip, in order: waggles, half swings and the relaxing after a
     finish are not swings.
@@ -879,18 +887,20 @@ def find_swings(
     clip's largest such rise, from which the hands come down at least ``min_drop`` times as
     far, at least ``faster`` times as fast on average as they rose (a 3:1 tempo comes down
     three times as fast; the default leaves room for a top that tracking smears), and rise
-    again into a follow-through (by ``follow_rise`` of the rise, within three downswings). The
-    rise is timed from the last frame within ``rest_band`` of it above the low point (a rest at
-    address is flat). Its downswing is at least ``relative_speed`` times as fast on average as
-    the clip's fastest (a slow-motion replay at up to about 3x is still listed; the hands
-    lowered from a finish at the clip's end are not a swing). The finish also lifts the hands,
-    but they come down from it slowly, if at all, and stay down.
+    again into a follow-through (by ``follow_rise`` of the rise, within ``follow_span``
+    downswings). The rise is timed from the last frame within ``rest_band`` of it above the
+    low point (a rest at address is flat). Its downswing is at least ``relative_speed`` times
+    as fast on average as the clip's fastest (a slow-motion replay at up to about 3x is still
+    listed; the hands lowered from a finish at the clip's end are not a swing). The finish
+    also lifts the hands, but they come down from it slowly, if at all, and stay down.
 
     Parameters
     ----------
     joints : ndarray of shape (n_frames, 15, 2)
     fps : float
         Frames per second (the speeds are per second; the criteria are ratios).
+    smooth_window : int
+        Window in frames of the zero-phase smoothing of the hands' height.
 
     Returns
     -------
@@ -901,7 +911,7 @@ def find_swings(
     n = j.shape[0]
     if body_height(j) <= 1e-6:
         return []  # no athlete seen: nothing was measured, every joint stands in one place
-    height = hand_height(j, centre="torso", window=5)
+    height = hand_height(j, centre="torso", window=smooth_window)
     peaks = [i for i in range(1, n - 1) if height[i] >= height[i - 1] and height[i] > height[i + 1]]
     by_impact: dict[int, tuple[int, int, float, float]] = {}
     lowest = float(height.min())
@@ -924,8 +934,8 @@ def find_swings(
             continue
         # And a follow-through lifts the hands again (unless the clip ends first); the hands
         # lowered after a finish stay low.
-        after = height[impact : impact + 3 * (impact - top) + 2]
-        within = impact + 3 * (impact - top) + 2 < n
+        after = height[impact : impact + follow_span * (impact - top) + 2]
+        within = impact + follow_span * (impact - top) + 2 < n
         if within and after.max() - height[impact] < follow_rise * rise:
             continue
         # Jitter on a slow rise makes several peaks before one downswing: the highest counts.
