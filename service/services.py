@@ -192,33 +192,40 @@ def store_video(
     chunks: Iterable[bytes],
     content_type: str | None,
 ) -> VideoInfo:
-    """Stream an upload to ``key`` and check it is a usable video; nothing is left on failure."""
+    """Stream an upload to ``key`` if it is a usable video: its bytes are sniffed and its header
+    probed in the temporary file, before it is moved into place (and sent to an object store);
+    nothing is left on failure."""
     check_type(content_type, VIDEO_TYPES, "video")
+    probed: list[VideoInfo] = []
+
+    def usable(path: Path) -> None:
+        with path.open("rb") as handle:
+            found = sniff(handle.read(16))
+        if found not in ("mp4", "avi", "mkv"):
+            raise UnsupportedMedia(
+                "video is not an MP4, MOV, AVI or MKV file"
+                + (f" (its bytes are a {found.upper()} image)" if found else ""),
+                field="video",
+            )
+        try:
+            probed.append(
+                probe_video(
+                    path,
+                    max_duration_s=settings.max_video_seconds,
+                    max_pixels=settings.max_video_pixels,
+                    max_frames=settings.max_video_frames,
+                )
+            )
+        except CoachError as error:
+            raise BadVideo(error.message, field="video") from None
+
     try:
-        storage.write_stream(key, chunks, limit=settings.max_upload_bytes)
+        storage.write_stream(key, chunks, limit=settings.max_upload_bytes, verify=usable)
     except StorageError:
         raise TooLarge(
             f"video is larger than the limit of {settings.max_upload_bytes} bytes", field="video"
         ) from None
-    with storage.path(key).open("rb") as handle:
-        found = sniff(handle.read(16))
-    if found not in ("mp4", "avi", "mkv"):
-        storage.delete(key)
-        raise UnsupportedMedia(
-            "video is not an MP4, MOV, AVI or MKV file"
-            + (f" (its bytes are a {found.upper()} image)" if found else ""),
-            field="video",
-        )
-    try:
-        return probe_video(
-            storage.path(key),
-            max_duration_s=settings.max_video_seconds,
-            max_pixels=settings.max_video_pixels,
-            max_frames=settings.max_video_frames,
-        )
-    except CoachError as error:
-        storage.delete(key)
-        raise BadVideo(error.message, field="video") from None
+    return probed[0]
 
 
 def store_image(
@@ -226,24 +233,25 @@ def store_image(
     content_type: str | None,
 ) -> None:  # fmt: skip
     """Stream an image upload to ``key``; its size is read from its header and checked before
-    it is decoded (a small file can decode to gigabytes)."""
+    it is decoded (a small file can decode to gigabytes), all before it is moved into place."""
     import cv2
 
     check_type(content_type, IMAGE_TYPES, "background")
-    storage.write_stream(key, chunks, limit=50 * 1024 * 1024)
-    size = image_size(storage.path(key))
-    if size is None:
-        storage.delete(key)
-        raise Invalid("background is not a PNG or JPEG image", field="background")
-    if size[0] * size[1] > settings.max_video_pixels or min(size) < 1:
-        storage.delete(key)
-        raise Invalid(
-            f"background is {size[0]}x{size[1]}; the limit is {settings.max_video_pixels} pixels",
-            field="background",
-        )
-    if cv2.imread(str(storage.path(key)), cv2.IMREAD_COLOR) is None:
-        storage.delete(key)
-        raise Invalid("background is not a readable PNG or JPEG image", field="background")
+
+    def usable(path: Path) -> None:
+        size = image_size(path)
+        if size is None:
+            raise Invalid("background is not a PNG or JPEG image", field="background")
+        if size[0] * size[1] > settings.max_video_pixels or min(size) < 1:
+            raise Invalid(
+                f"background is {size[0]}x{size[1]}; the limit is "
+                f"{settings.max_video_pixels} pixels",
+                field="background",
+            )
+        if cv2.imread(str(path), cv2.IMREAD_COLOR) is None:
+            raise Invalid("background is not a readable PNG or JPEG image", field="background")
+
+    storage.write_stream(key, chunks, limit=50 * 1024 * 1024, verify=usable)
 
 
 def create_reference(

@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 import shutil
 import uuid
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -114,11 +114,19 @@ class Storage:
             stored = self.remote.put(name, path)
             os.utime(path, (stored.modified, stored.modified))
 
-    def write_stream(self, key: str, chunks: Iterable[bytes], limit: int | None = None) -> int:
+    def write_stream(
+        self,
+        key: str,
+        chunks: Iterable[bytes],
+        limit: int | None = None,
+        verify: Callable[[Path], None] | None = None,
+    ) -> int:
         """Write ``chunks`` to ``key`` atomically (temporary file, fsync, rename), and to the
         object store; returns the bytes written.
 
         Raises StorageError (leaving nothing behind) when more than ``limit`` bytes arrive.
+        ``verify`` is called with the temporary file once it is complete: what it raises
+        leaves nothing behind either, and nothing is ever at ``key`` meanwhile.
         """
         target = self.local(key)
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -133,6 +141,8 @@ class Storage:
                     handle.write(chunk)
                 handle.flush()
                 os.fsync(handle.fileno())
+            if verify is not None:
+                verify(temporary)
             temporary.replace(target)
         except BaseException:
             temporary.unlink(missing_ok=True)

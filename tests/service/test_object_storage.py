@@ -105,6 +105,19 @@ def test_files_sent_before_are_not_sent_again(server: S3Server, bucket: str, tmp
     assert sent == ["a/video.mp4", "a/plot.png"]
 
 
+def test_an_upload_refused_by_its_check_never_reaches_the_store(
+    server: S3Server, bucket: str, tmp_path: Path
+):
+    storage = Storage(tmp_path / "local", store(server, bucket))
+
+    def refuse(_: Path) -> None:
+        raise ValueError("not a video")
+
+    with pytest.raises(ValueError, match="not a video"):
+        storage.write_stream("a/video.mp4", [b"png"], verify=refuse)
+    assert store(server, bucket).under("") == {}
+
+
 def test_a_store_that_does_not_answer_is_said_and_refused(tmp_path: Path):
     remote = S3Store("coach-down", endpoint_url="http://127.0.0.1:1", timeout_s=1.0)
     storage = Storage(tmp_path / "local", remote)
