@@ -42,7 +42,7 @@ from .orphans import sweep_orphans
 from .services import FeatureIndex, write_thumbnail
 from .settings import Settings
 from .states import PENDING, JobKind, JobState, ReferenceStatus, TrialStatus
-from .storage import Storage, open_storage, owned_folder
+from .storage import Storage, StorageUnavailable, open_storage, owned_folder
 
 log = logging.getLogger("virtual_coach.jobs")
 
@@ -108,6 +108,21 @@ def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
                 if handler is None:
                     raise ValueError(f"unknown job kind {kind!r}")
                 handler(database, storage, settings, target, progress)
+        except StorageUnavailable as error:
+            # A dependency that is down for a while is no fault of the job: it waits and is
+            # handed over again, until its attempts are spent.
+            if attempts < settings.job_max_attempts:
+                delay = settings.job_retry_backoff_s * 2 ** (attempts - 1)
+                log.warning("job %s: %s; handed over again in %.0f s", identifier, error, delay)
+                requeue_job(database, identifier, delay, settings, f"waiting: {error}")
+                return JobState.QUEUED
+            message = (
+                f"{error} during each of its {attempts} attempts; retry with "
+                f"POST /v1/jobs/{identifier}/retry"
+            )
+            log.error("job %s failed: %s", identifier, message, exc_info=True)
+            fail_job(database, identifier, message, traceback.format_exc())
+            return JobState.FAILED
         except Exception as error:
             message = error.message if isinstance(error, CoachError) else repr(error)
             log.error("job %s failed: %s", identifier, message, exc_info=True)
@@ -117,12 +132,33 @@ def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
             job = repo.job(session, identifier)
             if job is not None and job.state == JobState.RUNNING:  # not given up on meanwhile
                 job.state = JobState.DONE
+                job.error = None
                 if job.progress_total == 0:
                     job.progress_total = job.progress_done = 1
         log.info("job %s: done", identifier)
         return JobState.DONE
     finally:
         database.engine.dispose()
+
+
+def requeue_job(
+    database: Database, job_id: uuid.UUID, delay_s: float, settings: Settings, note: str
+) -> None:
+    """The running job back in the queue, to be handed over again by the sweep in ``delay_s``
+    (its trial back to queued); ``note`` says why, on the job, meanwhile."""
+    with database.session_scope() as session:
+        job = repo.job(session, job_id)
+        if job is None or job.state != JobState.RUNNING:
+            return
+        job.state = JobState.QUEUED
+        job.error = note
+        # Due once it was handed over redeliver_after_s ago (see repository.due_jobs): the
+        # time of its hand-over is put where that falls ``delay_s`` from now.
+        job.dispatched_at = now() + timedelta(seconds=delay_s - settings.job_redeliver_after_s)
+        if job.kind == JobKind.ANALYSE_TRIAL:
+            trial = repo.trial(session, job.target_id)
+            if trial is not None and trial.status == TrialStatus.PROCESSING:
+                trial.status = TrialStatus.QUEUED
 
 
 def fail_job(

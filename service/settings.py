@@ -52,6 +52,9 @@ class Settings(BaseSettings):
     job_lease_s: float = Field(60.0, gt=0)
     #: Deliveries of one job before it fails for good (a job that kills its worker each time).
     job_max_attempts: int = Field(3, ge=1, le=100)
+    #: A job that finds the object store down waits this long before its next attempt, twice
+    #: as long before the one after, and so on.
+    job_retry_backoff_s: float = Field(30.0, ge=0)
     #: A queued job handed over this long ago and never claimed is handed over again (a broker
     #: that lost it, a pool that died with it).
     job_redeliver_after_s: float = Field(600.0, gt=0)

@@ -14,9 +14,10 @@ import pytest
 from fastapi.testclient import TestClient
 
 from service.app import create_app
+from service.jobs import Dispatcher, run_job, sweep
 from service.settings import Settings
 from service.storage import S3Store, Storage, StorageUnavailable
-from tests.seaweedfs import S3Server, s3_server
+from tests.seaweedfs import KEY, SECRET, S3Server, free_ports, halt, launch, s3_server, wait_ready
 
 from .conftest import InlineDispatcher
 from .test_api import athlete_and_session, ready_reference, upload_trial
@@ -255,3 +256,72 @@ def test_an_upload_while_the_store_is_down_is_a_503_and_nothing_is_kept(
         listed = client.get("/v1/references", headers=headers)
         assert listed.status_code == 200
         assert listed.json() == []
+
+
+class Queue(Dispatcher):
+    """Keeps the jobs handed over, to be run when the test says."""
+
+    def __init__(self) -> None:
+        self.jobs: list[uuid.UUID] = []
+
+    def enqueue(self, job_id: uuid.UUID) -> None:
+        self.jobs.append(job_id)
+
+
+def test_a_job_that_finds_the_store_down_waits_and_runs_once_it_is_back(
+    settings: Settings, tmp_path: Path, clips
+):
+    """The store goes down between an upload and its job: the job is put back in the queue
+    (not failed), and runs once the store answers again; with every attempt spent, it fails
+    and says why."""
+    folder = tmp_path / "seaweedfs"
+    folder.mkdir()
+    ports = free_ports()
+    server, url = launch(folder, ports)
+    try:
+        wait_ready(server, url, folder)
+        up = S3Server(url, KEY, SECRET)
+        chosen = s3_settings(settings, up, f"coach-{uuid.uuid4().hex[:12]}", tmp_path / "api")
+        chosen = Settings(**{**chosen.model_dump(), "job_retry_backoff_s": 0.0,
+                             "job_max_attempts": 2})  # fmt: skip
+        queue = Queue()
+        app = create_app(chosen, dispatcher=queue)
+        with TestClient(app) as client:
+            headers = coach(client)
+            # The reference is made with every job run as it is handed over.
+            app.state.dispatcher = InlineDispatcher(chosen)
+            reference = ready_reference(client, headers, clips)
+            athlete, session = athlete_and_session(client, headers)
+            app.state.dispatcher = queue
+            trials = []
+            for _ in range(2):
+                created = upload_trial(client, headers, clips, athlete, reference["id"], session)
+                assert created.status_code == 202, created.text
+                trials.append(created.json())
+            halt(server)
+            first, second = (t["job"]["id"] for t in trials)
+            assert run_job(first, chosen.values()) == "queued"
+            waiting = client.get(f"/v1/jobs/{first}", headers=headers).json()
+            assert waiting["state"] == "queued"
+            assert "object store" in waiting["error"]
+            trial = client.get(f"/v1/trials/{trials[0]['trial']['id']}", headers=headers).json()
+            assert trial["status"] == "queued"
+            # The second one finds the store down on both its attempts.
+            assert run_job(second, chosen.values()) == "queued"
+            assert run_job(second, chosen.values()) == "failed"
+            failed = client.get(f"/v1/jobs/{second}", headers=headers).json()
+            assert "during each of its 2 attempts" in failed["error"]
+
+            server, url = launch(folder, ports)
+            wait_ready(server, url, folder)
+            queue.jobs.clear()
+            assert sweep(app.state.database, queue, chosen) == 1
+            assert [str(j) for j in queue.jobs] == [first]
+            assert run_job(first, chosen.values()) == "done"
+            done = client.get(f"/v1/jobs/{first}", headers=headers).json()
+            assert done["attempts"] == 2
+            assert done["error"] is None
+            trial = client.get(f"/v1/trials/{trials[0]['trial']['id']}", headers=headers).json()
+            assert trial["status"] == "done"
+    finally:
+        halt(server)
