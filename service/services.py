@@ -217,7 +217,9 @@ def store_video(
                 )
             )
         except CoachError as error:
-            raise BadVideo(error.message, field="video") from None
+            # Named as the client sent it, not as the temporary file it is checked in.
+            message = error.message.replace(path.name, key.rsplit("/", 1)[-1])
+            raise BadVideo(message, field="video") from None
 
     try:
         storage.write_stream(key, chunks, limit=settings.max_upload_bytes, verify=usable)

@@ -17,8 +17,11 @@ local folder becomes each machine's working copy:
 
 from __future__ import annotations
 
+import json
+import logging
 import os
 import shutil
+import time
 import uuid
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -27,6 +30,9 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 if TYPE_CHECKING:
     from .settings import Settings
+
+
+log = logging.getLogger("virtual_coach.storage")
 
 
 class StorageError(Exception):
@@ -39,17 +45,19 @@ class StorageUnavailable(Exception):
 
 @dataclass(frozen=True)
 class Stored:
-    """An object in the store: its size in bytes and when it was last written (epoch s)."""
+    """An object in the store: its size in bytes, when it was last written (epoch s) and its
+    entity tag (which changes whenever it is written)."""
 
     size: int
     modified: float
+    etag: str = ""
 
 
 class ObjectStore(Protocol):
     """What :class:`Storage` needs of an object store."""
 
     def put(self, key: str, source: Path) -> Stored: ...
-    def get(self, key: str, target: Path) -> None: ...
+    def get(self, key: str, target: Path) -> bool: ...
     def under(self, key: str) -> dict[str, Stored]: ...
     def remove(self, keys: Iterable[str]) -> None: ...
     def check(self) -> str | None: ...
@@ -71,26 +79,46 @@ class Storage:
         return target
 
     def path(self, key: str) -> Path:
-        """The local file (or folder) of ``key``, brought up to date from the object store."""
+        """The local file (or folder) of ``key``, brought up to date from the object store.
+
+        A local copy is replaced when the store holds another version than the one it was
+        last sent or fetched as (its entity tag), unless it has been written here since and not
+        sent yet (a resumable upload's bytes being appended); one the store no longer holds
+        (deleted on another machine) is removed, unless it was never sent."""
         target = self.local(key)
-        if self.remote is not None:
-            for name, stored in self.remote.under(key).items():
-                copy = self.local(name)
-                if not _current(copy, stored):
-                    copy.parent.mkdir(parents=True, exist_ok=True)
-                    partial = copy.with_name(f".{copy.name}.{uuid.uuid4().hex}.part")
-                    try:
-                        self.remote.get(name, partial)
-                        os.utime(partial, (stored.modified, stored.modified))
-                        partial.replace(copy)
-                    finally:
-                        partial.unlink(missing_ok=True)
+        if self.remote is None:
+            return target
+        stored = self.remote.under(key)
+        for name, held in stored.items():
+            copy = self.local(name)
+            synced = self._synced(name)
+            if copy.exists() and synced is not None:
+                if synced["etag"] == held.etag or not _unchanged(copy, synced):
+                    continue
+            elif copy.exists():
+                continue  # written here and not sent yet
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            partial = copy.with_name(f".{copy.name}.{uuid.uuid4().hex}.part")
+            try:
+                if self.remote.get(name, partial):
+                    partial.replace(copy)
+                    self._record(name, copy, held.etag)
+            finally:
+                partial.unlink(missing_ok=True)
+        removed = False
+        for copy in [target] if target.is_file() else target.rglob("*") if target.is_dir() else []:
+            name = str(copy.relative_to(self.root))
+            if copy.is_file() and name not in stored and self._synced(name) is not None:
+                copy.unlink(missing_ok=True)
+                self._forget(name)
+                removed = True
+        if removed and target.is_dir() and not any(p.is_file() for p in target.rglob("*")):
+            shutil.rmtree(target, ignore_errors=True)  # the whole folder was deleted elsewhere
         return target
 
     def publish(self, key: str) -> None:
         """Send the local file of ``key``, or every file under its folder written since it was
-        last sent or fetched, to the object store (nothing to do without one). Each local copy
-        then carries its stored time."""
+        last sent or fetched, to the object store (nothing to do without one)."""
         if self.remote is None:
             return
         target = self.local(key)
@@ -98,21 +126,41 @@ class Storage:
             files = [target]
         else:
             files = sorted(p for p in target.rglob("*") if p.is_file())
-        known = self.remote.under(key)
         for path in files:
             name = str(path.relative_to(self.root))
             if path.name.startswith(".") and path.name.endswith(".part"):
                 continue
-            status = path.stat()
-            held = known.get(name)
-            if (
-                held is not None
-                and held.size == status.st_size
-                and held.modified == status.st_mtime
-            ):
+            synced = self._synced(name)
+            if synced is not None and _unchanged(path, synced):
                 continue  # sent (or fetched) before, and not written since
             stored = self.remote.put(name, path)
-            os.utime(path, (stored.modified, stored.modified))
+            self._record(name, path, stored.etag)
+
+    def _record_path(self, name: str) -> Path:
+        return self.root / SYNC / f"{name}.json"
+
+    def _synced(self, name: str) -> dict[str, Any] | None:
+        """What the local copy of ``name`` was when last sent or fetched, if it ever was."""
+        try:
+            record: dict[str, Any] = json.loads(self._record_path(name).read_text())
+        except (FileNotFoundError, ValueError):
+            return None
+        return record
+
+    def _record(self, name: str, copy: Path, etag: str) -> None:
+        status = copy.stat()
+        record = self._record_path(name)
+        record.parent.mkdir(parents=True, exist_ok=True)
+        partial = record.with_name(f".{record.name}.{uuid.uuid4().hex}.part")
+        partial.write_text(
+            json.dumps({"etag": etag, "size": status.st_size, "mtime_ns": status.st_mtime_ns})
+        )
+        partial.replace(record)
+
+    def _forget(self, key: str) -> None:
+        record = self._record_path(key)
+        record.unlink(missing_ok=True)
+        shutil.rmtree(self.root / SYNC / key, ignore_errors=True)
 
     def write_stream(
         self,
@@ -151,9 +199,7 @@ class Storage:
         return size
 
     def exists(self, key: str) -> bool:
-        if self.local(key).exists():
-            return True
-        return self.remote is not None and bool(self.remote.under(key))
+        return self.path(key).exists()
 
     def delete(self, key: str) -> None:
         """Remove ``key`` (a file, or a folder and all under it) here and in the object store."""
@@ -163,6 +209,7 @@ class Storage:
         else:
             target.unlink(missing_ok=True)
         if self.remote is not None:
+            self._forget(key)
             self.remote.remove(self.remote.under(key))
 
     def files(self) -> dict[str, float]:
@@ -171,7 +218,7 @@ class Storage:
         found: dict[str, float] = {}
         for path in self.root.rglob("*"):
             try:
-                if path.is_file():
+                if path.is_file() and path.relative_to(self.root).parts[0] != SYNC:
                     found[str(path.relative_to(self.root))] = path.stat().st_mtime
             except FileNotFoundError:  # renamed or removed meanwhile
                 continue
@@ -192,14 +239,18 @@ class Storage:
         return None if self.remote is None else self.remote.check()
 
 
-def _current(copy: Path, stored: Stored) -> bool:
-    """Whether the local ``copy`` holds what the store holds (same size, not older)."""
+#: Folder under the storage root where each local copy's last exchange with the object store
+#: is recorded (entity tag, size and time of the local file then).
+SYNC = ".sync"
+
+
+def _unchanged(copy: Path, synced: dict[str, Any]) -> bool:
+    """Whether ``copy`` is as it was when last sent or fetched."""
     try:
         status = copy.stat()
     except FileNotFoundError:
         return False
-    # The store keeps whole seconds on some servers.
-    return status.st_size == stored.size and status.st_mtime >= stored.modified - 1.0
+    return bool(status.st_size == synced["size"] and status.st_mtime_ns == synced["mtime_ns"])
 
 
 class S3Store:
@@ -248,9 +299,15 @@ class S3Store:
             return getattr(self.client, method)(**arguments)
         except ClientError as error:
             code = error.response.get("Error", {}).get("Code", "")
-            raise StorageUnavailable(f"the object store refused {method}: {code}") from error
+            if code in ("NoSuchKey", "404") and method in ("get_object", "head_object"):
+                raise FileNotFoundError(arguments.get("Key")) from error
+            log.error("object store: %s refused: %s", method, error)
+            raise StorageUnavailable(f"the object store refused {method} ({code})") from error
         except BotoCoreError as error:
-            raise StorageUnavailable(f"the object store does not answer: {error}") from error
+            log.error("object store: %s: %s", method, error)
+            raise StorageUnavailable(
+                f"the object store does not answer ({type(error).__name__})"
+            ) from error
 
     def _ensure_bucket(self) -> None:
         from botocore.exceptions import BotoCoreError, ClientError
@@ -260,30 +317,47 @@ class S3Store:
         except ClientError as error:
             if error.response.get("Error", {}).get("Code") not in ("404", "NoSuchBucket"):
                 code = error.response.get("Error", {}).get("Code", "")
-                raise StorageUnavailable(f"the object store refused the bucket: {code}") from error
+                log.error("object store: the bucket: %s", error)
+                raise StorageUnavailable(f"the object store refused the bucket ({code})") from error
             try:
                 self.client.create_bucket(Bucket=self.bucket)
             except ClientError as created:
                 code = created.response.get("Error", {}).get("Code", "")
                 if code not in ("BucketAlreadyOwnedByYou", "BucketAlreadyExists"):
                     raise StorageUnavailable(
-                        f"the object store refused to create the bucket: {code}"
+                        f"the object store refused to create the bucket ({code})"
                     ) from created
         except BotoCoreError as error:
-            raise StorageUnavailable(f"the object store does not answer: {error}") from error
+            log.error("object store: the bucket: %s", error)
+            raise StorageUnavailable(
+                f"the object store does not answer ({type(error).__name__})"
+            ) from error
         self._bucket_ready = True
 
     def put(self, key: str, source: Path) -> Stored:
+        size = source.stat().st_size
         with source.open("rb") as handle:
-            self._call("put_object", Bucket=self.bucket, Key=key, Body=handle)
-        head = self._call("head_object", Bucket=self.bucket, Key=key)
-        return Stored(int(head["ContentLength"]), head["LastModified"].timestamp())
+            answer = self._call("put_object", Bucket=self.bucket, Key=key, Body=handle)
+        return Stored(size, time.time(), str(answer.get("ETag", "")))
 
-    def get(self, key: str, target: Path) -> None:
-        answer = self._call("get_object", Bucket=self.bucket, Key=key)
-        with target.open("wb") as handle:
-            for chunk in answer["Body"].iter_chunks(1024 * 1024):
-                handle.write(chunk)
+    def get(self, key: str, target: Path) -> bool:
+        """``key`` written to ``target``; False if the store no longer holds it."""
+        from botocore.exceptions import BotoCoreError
+
+        try:
+            answer = self._call("get_object", Bucket=self.bucket, Key=key)
+        except FileNotFoundError:
+            return False
+        try:
+            with target.open("wb") as handle:
+                for chunk in answer["Body"].iter_chunks(1024 * 1024):
+                    handle.write(chunk)
+        except BotoCoreError as error:  # the connection lost while reading
+            log.error("object store: reading %s: %s", key, error)
+            raise StorageUnavailable(
+                f"the object store does not answer ({type(error).__name__})"
+            ) from error
+        return True
 
     def under(self, key: str) -> dict[str, Stored]:
         """The object ``key`` and every object under ``key/`` (every object for ``""``)."""
@@ -298,16 +372,25 @@ class S3Store:
             for item in page.get("Contents", []):
                 name = item["Key"]
                 if not prefix or name == prefix or name.startswith(prefix + "/"):
-                    found[name] = Stored(int(item["Size"]), item["LastModified"].timestamp())
-            if not page.get("IsTruncated"):
-                return found
+                    found[name] = Stored(
+                        int(item["Size"]), item["LastModified"].timestamp(),
+                        str(item.get("ETag", "")),
+                    )  # fmt: skip
             token = page.get("NextContinuationToken")
+            if not page.get("IsTruncated") or not token:
+                return found
 
     def remove(self, keys: Iterable[str]) -> None:
         names = list(keys)
         for start in range(0, len(names), 1000):
             batch = [{"Key": name} for name in names[start : start + 1000]]
-            self._call("delete_objects", Bucket=self.bucket, Delete={"Objects": batch})
+            answer = self._call("delete_objects", Bucket=self.bucket, Delete={"Objects": batch})
+            if answer.get("Errors"):
+                first = answer["Errors"][0]
+                raise StorageUnavailable(
+                    f"the object store kept {len(answer['Errors'])} of the objects to delete "
+                    f"({first.get('Code', '')})"
+                )
 
     def check(self) -> str | None:
         try:

@@ -3,6 +3,7 @@ paging, the commit that hands a job over, and how jobs, references and videos ar
 
 from __future__ import annotations
 
+import logging
 import uuid
 from collections.abc import Iterator
 from typing import Annotated, Any
@@ -17,6 +18,9 @@ from ..errors import Invalid, NotFound
 from ..jobs import hand_over
 from ..models import Coach, Job, Reference, now
 from ..schemas import JobOut, KeyFrameOut, ReferenceOut
+from ..storage import StorageUnavailable
+
+log = logging.getLogger("virtual_coach.api")
 
 
 def get_session(request: Request) -> Iterator[Session]:
@@ -162,5 +166,8 @@ def erase(request: Request, session: Session, folders: list[str]) -> Response:
     orphan; a file removed before a failed commit would be lost)."""
     session.commit()
     for folder in folders:
-        request.app.state.storage.delete(folder)
+        try:
+            request.app.state.storage.delete(folder)
+        except StorageUnavailable:  # the rows are gone: the orphan sweep removes the rest
+            log.warning("erased %s, its files are left to the orphan sweep", folder)
     return Response(status_code=204)

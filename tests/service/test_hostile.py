@@ -208,3 +208,16 @@ def test_an_empty_admin_token_is_a_configuration_error():
 
     with pytest.raises(ValidationError, match="admin_token"):
         Settings(admin_token="")
+
+
+def test_a_video_that_cannot_be_opened_is_named_as_stored_not_as_its_temporary_file(
+    client: TestClient, coach_headers
+):
+    broken = b"\x00\x00\x00\x18ftypmp42\x00\x00\x00\x00mp42isom" + b"\x07" * 4000
+    response = client.post(
+        "/v1/references", headers=coach_headers, data={"name": "model", "motion": "golf"},
+        files={"video": ("swing.mp4", broken, "video/mp4")},
+    )  # fmt: skip
+    assert response.status_code == 422, response.text
+    assert response.json()["field"] == "video"
+    assert ".part" not in response.json()["detail"]

@@ -5,6 +5,7 @@ answer is a 503, not a lost upload."""
 from __future__ import annotations
 
 import shutil
+import time
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -81,11 +82,34 @@ def test_what_one_machine_writes_another_reads_and_deletes(
 
     there.delete("coaches/c/references/r")
     assert not there.local("coaches/c/references/r").exists()
+    # The first machine's copies go once it looks: the store is the record.
+    assert not here.exists("coaches/c/references/r/reference.json")
+    assert not here.path("coaches/c/references/r").exists()
     assert sorted(store(server, bucket).under("")) == [
         "coaches/c/references/r2/reference.json",
         "coaches/c/trials/t/video.mp4",
     ]
     assert "coaches/c/trials/t/video.mp4" in Storage(tmp_path / "third", here.remote).files()
+
+
+def test_a_copy_written_here_and_not_sent_yet_is_kept_and_a_same_size_rewrite_is_fetched(
+    server: S3Server, bucket: str, tmp_path: Path
+):
+    here = Storage(tmp_path / "here", store(server, bucket))
+    there = Storage(tmp_path / "there", store(server, bucket))
+    here.write_stream("u/data", [b"12345"])
+    with here.path("u/data").open("ab") as handle:  # a piece being appended, not sent yet
+        handle.write(b"678")
+    assert here.path("u").joinpath("data").read_bytes() == b"12345678"
+    assert there.path("u/data").read_bytes() == b"12345"
+    here.publish("u/data")
+    assert there.path("u/data").read_bytes() == b"12345678"
+    # Rewritten elsewhere within the same second, to the same size.
+    here.write_stream("u/data", [b"abcdefgh"])
+    assert there.path("u/data").read_bytes() == b"abcdefgh"
+    # A file written here that was never sent is no copy of a deleted one: it stays.
+    (there.path("u") / "new").write_bytes(b"n")
+    assert there.path("u").joinpath("new").read_bytes() == b"n"
 
 
 def test_files_sent_before_are_not_sent_again(server: S3Server, bucket: str, tmp_path: Path):
@@ -282,7 +306,7 @@ def test_a_job_that_finds_the_store_down_waits_and_runs_once_it_is_back(
         wait_ready(server, url, folder)
         up = S3Server(url, KEY, SECRET)
         chosen = s3_settings(settings, up, f"coach-{uuid.uuid4().hex[:12]}", tmp_path / "api")
-        chosen = Settings(**{**chosen.model_dump(), "job_retry_backoff_s": 0.0,
+        chosen = Settings(**{**chosen.model_dump(), "job_retry_backoff_s": 2.0,
                              "job_max_attempts": 2})  # fmt: skip
         queue = Queue()
         app = create_app(chosen, dispatcher=queue)
@@ -306,6 +330,7 @@ def test_a_job_that_finds_the_store_down_waits_and_runs_once_it_is_back(
             assert "object store" in waiting["error"]
             trial = client.get(f"/v1/trials/{trials[0]['trial']['id']}", headers=headers).json()
             assert trial["status"] == "queued"
+            assert sweep(app.state.database, queue, chosen) == 0  # it waits its backoff first
             # The second one finds the store down on both its attempts.
             assert run_job(second, chosen.values()) == "queued"
             assert run_job(second, chosen.values()) == "failed"
@@ -314,6 +339,7 @@ def test_a_job_that_finds_the_store_down_waits_and_runs_once_it_is_back(
 
             server, url = launch(folder, ports)
             wait_ready(server, url, folder)
+            time.sleep(2.0)  # past the backoff, whatever the restart took
             queue.jobs.clear()
             assert sweep(app.state.database, queue, chosen) == 1
             assert [str(j) for j in queue.jobs] == [first]
