@@ -184,6 +184,10 @@ def transfer_joints(
     min_support: float = 3.0,
     full_support: float = 12.0,
     residual_scale: float = 0.03,
+    min_weight: float = 0.02,
+    min_near: int = 3,
+    homography_near: int = 8,
+    max_reach: float = 2.0,
 ) -> Transfer:
     """Carry labelled joints from a key frame to a new frame (thesis 7.1, fig. 7.5).
 
@@ -210,6 +214,16 @@ def transfer_joints(
         Total weight at which support no longer limits confidence.
     residual_scale : float
         Residual (share of ``scale``) at which confidence falls to exp(-1/2).
+    min_weight : float
+        Correspondences weighted less than this (about 2.8 widths away) do not count.
+    min_near : int
+        Fewest counted correspondences near a joint for it to be decidable.
+    homography_near : int
+        Fewest counted correspondences near a joint for a homography to be fitted (8 above the
+        four it needs, against noise).
+    max_reach : float
+        An affine map or homography that throws the joint more than this many widths beyond
+        its neighbours' mean shift is near-degenerate, and not used.
     """
     joints = np.asarray(joints, dtype=np.float64).reshape(-1, 2)
     n = joints.shape[0]
@@ -227,11 +241,11 @@ def transfer_joints(
         axis=2
     )
     weights = np.exp(-0.5 * d2 / (sigma * sigma))
-    weights[weights < 0.02] = 0.0
+    weights[weights < min_weight] = 0.0
     weights[~labelled] = 0.0
     support = weights.sum(axis=1)
     near = (weights > 0).sum(axis=1)
-    decidable = labelled & (support >= min_support) & (near >= 3)
+    decidable = labelled & (support >= min_support) & (near >= min_near)
     if not decidable.any():
         return Transfer(positions, confidence, support, residual, model)
     idx = np.flatnonzero(decidable)
@@ -241,7 +255,7 @@ def transfer_joints(
     translation = np.tile(np.eye(3), (len(idx), 1, 1))
     translation[:, :2, 2] = shift
     candidates = [(1, translation), (2, _batched_affines(key_points, frame_points, w))]
-    homography_ok = near[idx] >= 8
+    homography_ok = near[idx] >= homography_near
     if homography_ok.any():
         candidates.append((3, _batched_homographies(key_points, frame_points, w)))
     chosen = np.zeros(len(idx), dtype=np.intp)
@@ -258,7 +272,7 @@ def transfer_joints(
         reach = np.hypot(*(moved - src - shift).T)
         ok = np.all(np.isfinite(moved), axis=1) & np.isfinite(rms)
         if code > 1:
-            ok &= reach <= 2.0 * sigma
+            ok &= reach <= max_reach * sigma
         if code == 3:
             ok &= homography_ok
         # Later (richer) models replace earlier ones wherever they are sound.

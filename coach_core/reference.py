@@ -106,11 +106,15 @@ class Reference:
         return (options or TrackerOptions()).tracker(keyframes)
 
 
-def background_from_frames(frames: Sequence[Image]) -> tuple[BackgroundModel, NDArray[np.bool_]]:
-    """Background model estimated from sampled frames, and the mask of the static scene."""
+def background_from_frames(
+    frames: Sequence[Image], *, change: int = 30, max_changed: int = 2
+) -> tuple[BackgroundModel, NDArray[np.bool_]]:
+    """Background model estimated from sampled frames, and the mask of the static scene: the
+    pixels that differ from the model by more than ``change`` grey levels (0-255, in any
+    channel) in fewer than ``max_changed`` of the frames."""
     image, _ = estimate_background(frames)
     diff = abs_diff_max(np.asarray(frames), image)
-    static = (diff > 30).sum(axis=0) < 2
+    static = (diff > change).sum(axis=0) < max_changed
     return BackgroundModel(image), static
 
 

@@ -372,6 +372,7 @@ def track_descriptors(
     relative_distance: float = 2.0,
     refit: bool = True,
     min_support: float = 0.7,
+    scale_quality: float = 0.2,
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
 ) -> TrackResult:
@@ -381,7 +382,9 @@ def track_descriptors(
     ``refit`` (and a tracker that fits the skeleton), every frame is fitted a second time from
     the refined trajectory, which keeps each frame's edge points until the end (about 3 kB a
     frame); a second fit whose support is under ``min_support`` times the trial's median
-    support is not trusted, and the joints there are filled from the frames around.
+    support is not trusted, and the joints there are filled from the frames around. The
+    athlete's size in the trial (which bounds the trajectories' outliers) is the median
+    silhouette height of the frames whose silhouette quality is over ``scale_quality``.
     """
     joints, confidence, keys, distances, quality, scales = [], [], [], [], [], []
     shifts: list[tuple[float, float]] = []
@@ -406,7 +409,7 @@ def track_descriptors(
         distances.append(result.distance)
         quality.append(descriptor.silhouette.quality)
         shifts.append(descriptor.silhouette.shift)
-        if descriptor.silhouette.quality > 0.2:
+        if descriptor.silhouette.quality > scale_quality:
             scales.append(descriptor.silhouette.scale)
         if progress is not None:
             progress(i + 1)

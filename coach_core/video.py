@@ -84,14 +84,16 @@ class VideoInfo:
 
 
 def frame_times(
-    stamps_ms: NDArray[np.float64], fps: float, *, tolerance: float = 0.1
-) -> tuple[NDArray[np.float64], bool, str | None]:
+    stamps_ms: NDArray[np.float64], fps: float, *, tolerance: float = 0.1,
+    stray_share: float = 0.05,
+) -> tuple[NDArray[np.float64], bool, str | None]:  # fmt: skip
     """Frame times in seconds from the stream's timestamps, whether they vary, and a warning.
 
     ``stamps_ms`` are the decoder's presentation times in milliseconds, one per decoded frame.
     They are used when they increase strictly; otherwise (a stream without usable timestamps)
     the times are ``index / fps`` and the warning says so. The rate counts as variable when more
-    than 5% of the frame intervals stray from their median by more than ``tolerance`` of it.
+    than ``stray_share`` of the frame intervals stray from their median by more than
+    ``tolerance`` of it.
     """
     n = stamps_ms.size
     even = np.arange(n, dtype=np.float64) / fps
@@ -103,7 +105,7 @@ def frame_times(
     times = (stamps_ms - stamps_ms[0]) / 1000.0
     typical = float(np.median(steps))
     stray = np.abs(steps / typical - 1.0) > tolerance
-    return times, bool(stray.mean() > 0.05), None
+    return times, bool(stray.mean() > stray_share), None
 
 
 def _looks_like_container(path: Path) -> bool:
