@@ -4,6 +4,7 @@ answer is a 503, not a lost upload."""
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 import time
 import uuid
@@ -12,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from botocore.exceptions import ClientError
 from fastapi.testclient import TestClient
 
 from service.app import create_app
@@ -34,8 +36,14 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[S3Server]:
 
 
 @pytest.fixture
-def bucket() -> str:
-    return f"coach-{uuid.uuid4().hex[:12]}"
+def bucket(server: S3Server) -> Iterator[str]:
+    """A new bucket, removed at the end (a bucket holds volumes of the server's own)."""
+    name = f"coach-{uuid.uuid4().hex[:12]}"
+    yield name
+    remote = store(server, name)
+    with contextlib.suppress(StorageUnavailable, ClientError):
+        remote.remove(remote.under(""))
+        remote.client.delete_bucket(Bucket=name)
 
 
 def store(server: S3Server, bucket: str) -> S3Store:
@@ -213,6 +221,7 @@ def test_a_trial_analysed_on_another_machine_is_served_from_the_store(
         assert not any(f"trials/{trial_id}/" in k for k in store(server, bucket).under(""))
 
 
+@pytest.mark.parametrize("database_url", ["sqlite"], indirect=True)  # a test of storage
 def test_a_resumable_upload_goes_on_through_another_api_machine(
     server: S3Server, bucket: str, settings: Settings, tmp_path: Path, clips
 ):
@@ -292,6 +301,7 @@ class Queue(Dispatcher):
         self.jobs.append(job_id)
 
 
+@pytest.mark.parametrize("database_url", ["sqlite"], indirect=True)  # a test of storage
 def test_a_job_that_finds_the_store_down_waits_and_runs_once_it_is_back(
     settings: Settings, tmp_path: Path, clips
 ):
