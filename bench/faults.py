@@ -24,13 +24,11 @@ import argparse
 import json
 import os
 import signal
-import struct
 import sys
 import tempfile
 import threading
 import time
 import uuid
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,14 +45,17 @@ from alembic import command  # noqa: E402
 from coach_core.synthetic import write_clip  # noqa: E402
 from tests.seaweedfs import KEY, SECRET, free_ports, halt, launch, wait_ready  # noqa: E402
 from tests.service.conftest import POSTGRES_ADMIN, alembic_config  # noqa: E402
+from tests.service.test_hostile import png_header  # noqa: E402
 from tests.service.test_processes import (  # noqa: E402
+    celery_env,
     children,
+    long_trial_under_way,
     make_reference,
     serve,
     start_worker,
     stop,
-    wait_for,
 )
+from tests.service.test_processes import embedded_env as tests_embedded_env  # noqa: E402
 
 UUID_LENGTH = 36
 
@@ -121,6 +122,13 @@ def coach(probe: Probe, media: dict[str, Any]) -> tuple[str, str]:
     return reference, athlete
 
 
+def under_way(probe: Probe, media: dict[str, Any], athlete: str, reference: str) -> None:
+    """A 12 s trial uploaded and its job some frames in (:func:`long_trial_under_way`)."""
+    accepted, _ = long_trial_under_way(probe.base, probe.headers, media, athlete, reference)
+    probe.requests += 1  # the upload; the progress polls are not counted
+    probe.accepted.append(accepted["trial"]["id"])
+
+
 def settle(probe: Probe, timeout: float = 300) -> tuple[int, int]:
     """Waits for every job to end; (lost uploads, stuck jobs)."""
 
@@ -170,9 +178,9 @@ def orphans(database_url: str, storage: Path) -> int:
 
 
 def embedded_env(work: Path, **extra: str) -> dict[str, str]:
-    return {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{work / 'coach.db'}",
-            "COACH_STORAGE_DIR": str(work / "storage"), "COACH_WORKING_MAX_SIDE": "320",
-            "COACH_JOB_LEASE_S": "6", "COACH_DISPATCH_INTERVAL_S": "1", **extra}  # fmt: skip
+    """The tests' embedded default, with a short lease and sweep (a killed job is seen soon)."""
+    return {**tests_embedded_env(work), "COACH_JOB_LEASE_S": "6",
+            "COACH_DISPATCH_INTERVAL_S": "1", **extra}  # fmt: skip
 
 
 @dataclass
@@ -198,13 +206,8 @@ class Postgres:
 
 
 def production_env(work: Path, database_url: str, **extra: str) -> dict[str, str]:
-    return {**os.environ, "COACH_DATABASE_URL": database_url,
-            "COACH_STORAGE_DIR": str(work / "storage"), "COACH_WORKER": "celery",
-            "COACH_BROKER_URL": "redis://127.0.0.1:6379/0",
-            "COACH_QUEUE": f"faults-{uuid.uuid4().hex[:8]}", "COACH_VISIBILITY_TIMEOUT_S": "5",
-            "COACH_JOB_LEASE_S": "6", "COACH_DISPATCH_INTERVAL_S": "1",
-            "COACH_JOB_REDELIVER_AFTER_S": "5", "COACH_WORKING_MAX_SIDE": "320",
-            **extra}  # fmt: skip
+    """The tests' Celery setup, with a job never claimed handed over again after 5 s."""
+    return {**celery_env(work, database_url), "COACH_JOB_REDELIVER_AFTER_S": "5", **extra}
 
 
 def row(name: str, probe: Probe, lost: int, stuck: int, orphaned: int, notes: str = "") -> Row:
@@ -220,9 +223,7 @@ def pool_killed(work: Path, media: dict[str, Any]) -> Row:
     probe = Probe(base)
     try:
         reference, athlete = coach(probe, media)
-        first = probe.upload(media["folder"] / "long.mp4", athlete, reference).json()
-        wait_for(lambda: probe.call("GET", f"/v1/jobs/{first['job']['id']}").json()
-                 ["progress_done"] >= 20, 120, "the job under way")  # fmt: skip
+        under_way(probe, media, athlete, reference)
         for pid in children(process.pid):
             os.kill(pid, signal.SIGKILL)
         for _ in range(3):
@@ -323,9 +324,7 @@ def worker_killed(work: Path, media: dict[str, Any]) -> Row:
         probe = Probe(base)
         try:
             reference, athlete = coach(probe, media)
-            first = probe.upload(media["folder"] / "long.mp4", athlete, reference).json()
-            wait_for(lambda: probe.call("GET", f"/v1/jobs/{first['job']['id']}").json()
-                     ["progress_done"] >= 20, 120, "the job under way")  # fmt: skip
+            under_way(probe, media, athlete, reference)
             stop(worker, signal.SIGKILL)
             probe.upload(media["folder"] / "trial.mp4", athlete, reference)
             worker = start_worker(env, work / "worker2.log")
@@ -375,14 +374,6 @@ def store_down(work: Path, media: dict[str, Any]) -> Row:
     codes = sorted({r.status_code for r in refused})
     return row("production + object store: store down", probe, lost, stuck, found,
                f"uploads while down answered {codes}")  # fmt: skip
-
-
-def png_header(width: int, height: int) -> bytes:
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    chunk = b"IHDR" + ihdr
-    return (
-        b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + chunk + struct.pack(">I", zlib.crc32(chunk))
-    )
 
 
 def hostile(work: Path, media: dict[str, Any]) -> Row:
