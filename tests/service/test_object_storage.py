@@ -289,6 +289,7 @@ def test_an_upload_while_the_store_is_down_is_a_503_and_nothing_is_kept(
         listed = client.get("/v1/references", headers=headers)
         assert listed.status_code == 200
         assert listed.json() == []
+        assert not [p for p in (tmp_path / "api").rglob("*") if p.is_file()]  # not even a part
 
 
 class Queue(Dispatcher):
