@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import multiprocessing
+import os
 import threading
 import time
 import traceback
@@ -278,9 +279,12 @@ def _analyse(
     if folder is None:
         raise Gone(f"reference {reference.id} has no model folder")
     model = load_reference(storage.path(folder), labels=labels)
+    # Decoding and silhouettes in a thread of their own: results come sooner where a core is
+    # free (the default pool leaves one to the API, which is mostly idle).
     tracked = track_trial(
-        storage.path(video), model, max_side=settings.working_max_side, progress=progress
-    )
+        storage.path(video), model, max_side=settings.working_max_side, progress=progress,
+        pipeline=True,
+    )  # fmt: skip
     result = tracked.result
     with database.session_scope() as session:
         chosen = _nearest_references(
@@ -473,6 +477,15 @@ class Dispatcher:
         pass
 
 
+def lower_priority(nice: int) -> None:
+    """Run this process's jobs ``nice`` steps below the API (where the system allows it)."""
+    if nice > 0 and hasattr(os, "nice"):
+        try:
+            os.nice(nice)
+        except OSError:  # not allowed here: jobs run at the API's priority
+            log.warning("could not lower the worker's priority by %d", nice)
+
+
 class InProcessDispatcher(Dispatcher):
     """The embedded mode: a pool of worker processes beside the API (never its event loop).
 
@@ -491,8 +504,9 @@ class InProcessDispatcher(Dispatcher):
         # Spawned, not forked: a forked worker would inherit the API's listening socket (and
         # hold its port after the API is gone) and its signal handlers (and ignore SIGTERM).
         return ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
-        )
+            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
+            initializer=lower_priority, initargs=(self.settings_values["worker_nice"],),
+        )  # fmt: skip
 
     def _replace(self, broken: Executor) -> Executor:
         with self.lock:

@@ -43,6 +43,10 @@ class Settings(BaseSettings):
     s3_region: str = "us-east-1"
     worker: Literal["inprocess", "celery"] = "inprocess"
     worker_processes: int = Field(default_factory=default_worker_processes, ge=1, le=64)
+    #: Niceness added to the processes that run jobs (the embedded pool, Celery workers): an
+    #: analysis takes a core for seconds, a request a few milliseconds, so the API's requests go
+    #: first where they share cores. 0 runs jobs at the API's own priority.
+    worker_nice: int = Field(10, ge=0, le=19)
     broker_url: str = "redis://127.0.0.1:6379/0"
     queue: str = "virtual-coach"
     #: Seconds before the broker hands an unacknowledged job (its worker died) to another.

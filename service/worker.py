@@ -8,9 +8,11 @@ CPU-bound.
 
 from __future__ import annotations
 
-from celery import Celery
+from typing import Any
 
-from .jobs import run_job
+from celery import Celery, signals
+
+from .jobs import lower_priority, run_job
 from .settings import get_settings
 
 settings = get_settings()
@@ -23,6 +25,13 @@ app.conf.update(
     broker_connection_retry_on_startup=True,
     task_default_queue=settings.queue,
 )
+
+
+@signals.worker_init.connect
+def _lower_priority(**_: Any) -> None:
+    """Jobs run below the API's priority where they share cores; the pool's processes inherit
+    it from the worker."""
+    lower_priority(settings.worker_nice)
 
 
 @app.task(name="virtual_coach.run_job")

@@ -151,6 +151,16 @@ def test_a_dead_embedded_pool_is_replaced(settings: Settings):
         dispatcher.close()
 
 
+@pytest.mark.parametrize("nice", [0, 7])
+def test_embedded_jobs_run_below_the_api_s_priority(settings: Settings, nice: int):
+    dispatcher = InProcessDispatcher(settings.model_copy(update={"worker_nice": nice}))
+    try:
+        # os.nice(0) answers the process's niceness without changing it.
+        assert dispatcher.executor.submit(os.nice, 0).result(timeout=60) == os.nice(0) + nice
+    finally:
+        dispatcher.close()
+
+
 def test_readiness_names_what_is_wrong(client: TestClient, settings):
     ready = client.get("/ready")
     assert ready.status_code == 200, ready.text

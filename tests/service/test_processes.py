@@ -294,10 +294,10 @@ def celery_env(tmp_path: Path, database_url: str) -> dict[str, str]:
     }
 
 
-def start_worker(env: dict[str, str], log: Path) -> subprocess.Popen[bytes]:
+def start_worker(env: dict[str, str], log: Path, tree: Path = ROOT) -> subprocess.Popen[bytes]:
     return start([sys.executable, "-m", "celery", "-A", "service.worker", "worker", "--pool=solo",
                   "--concurrency=1", "--loglevel=INFO", "--without-gossip", "--without-mingle"],
-                 env, log)  # fmt: skip
+                 env, log, tree)  # fmt: skip
 
 
 def test_celery_worker_killed_mid_job_still_completes_the_trial_once(
@@ -311,10 +311,13 @@ def test_celery_worker_killed_mid_job_still_completes_the_trial_once(
         accepted, job_url = long_trial_under_way(base, headers, swing_files, athlete, reference)
         stop(worker, signal.SIGKILL)  # the worker dies mid-job
         assert httpx.get(job_url, headers=headers).json()["state"] == "running"
-        worker = start_worker(env, tmp_path / "worker2.log")
+        worker = start_worker(env | {"COACH_WORKER_NICE": "7"}, tmp_path / "worker2.log")
         job = wait_for(lambda: (j := httpx.get(job_url, headers=headers).json())["state"] == "done" and j,
                        240, "the retried job")  # fmt: skip
         assert job["attempts"] >= 2
+        # The worker ran the job below the API's priority (field 19 of /proc/<pid>/stat; 17
+        # after the command name and the state).
+        assert int(_stat(worker.pid)[16]) == int(_stat(process.pid)[16]) + 7  # type: ignore[index]
         trial = httpx.get(f"{base}/v1/trials/{accepted['trial']['id']}", headers=headers).json()
         assert trial["status"] == "done"
         assert trial["results"]["tracking"]["frames"] == swing_files["long"].joints.shape[0]
