@@ -86,18 +86,31 @@ class _Distances:
             ).distance  # fmt: skip
         return self.known[pair]
 
+    def shortlisted(self, frame: int, keys: Sequence[int], shortlist: int) -> list[int]:
+        """Positions in ``keys`` of the ``shortlist`` key frames closest to ``frame`` by the
+        coarse descriptor, closest first."""
+        coarse = np.stack([self.descriptors[k].coarse for k in keys])
+        prefilter = np.linalg.norm(coarse - self.descriptors[frame].coarse, axis=1)
+        return [int(p) for p in np.argsort(prefilter, kind="stable")[:shortlist]]
+
     def nearest(self, frame: int, keys: Sequence[int], shortlist: int) -> tuple[int, float]:
         """Position in ``keys`` of the key frame nearest ``frame`` among the ``shortlist``
         closest by the coarse descriptor, and its distance."""
-        coarse = np.stack([self.descriptors[k].coarse for k in keys])
-        prefilter = np.linalg.norm(coarse - self.descriptors[frame].coarse, axis=1)
-        order = np.argsort(prefilter, kind="stable")[:shortlist]
         best, best_d = -1, float("inf")
-        for position in order.tolist():
+        for position in self.shortlisted(frame, keys, shortlist):
             d = self(frame, keys[position])
             if d < best_d:
                 best, best_d = position, d
         return best, best_d
+
+    def within(self, frame: int, keys: Sequence[int], shortlist: int, gamma: float) -> bool:
+        """Whether a key frame of the shortlist (as :meth:`nearest`) lies within ``gamma`` of
+        ``frame``: the pairs already compared first, then the others closest first, stopping
+        at the first that does (the scan needs no more than that)."""
+        candidates = [keys[p] for p in self.shortlisted(frame, keys, shortlist)]
+        known = [k for k in candidates if (frame, k) in self.known]
+        unknown = [k for k in candidates if (frame, k) not in self.known]
+        return any(self(frame, k) <= gamma for k in known + unknown)
 
 
 def cover_keyframes(
@@ -278,8 +291,7 @@ def scan_keyframes(
     distance = distances or _Distances(descriptors, threshold, weights, alpha_offset)
     chosen = [usable[0]]
     for i in usable[1:]:
-        _, d = distance.nearest(i, chosen, shortlist)
-        if d > gamma:
+        if not distance.within(i, chosen, shortlist, gamma):
             if len(chosen) >= max_keyframes:
                 return chosen, False
             chosen.append(i)

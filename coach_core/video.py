@@ -155,6 +155,38 @@ def working_scale(width: int, height: int, max_side: int | None) -> float:
     return max_side / max(width, height)
 
 
+def shrink(image: NDArray[Any], size: tuple[int, int]) -> NDArray[Any]:
+    """``image`` reduced to ``size`` (width, height), with the geometry of
+    ``cv2.resize(image, size, interpolation=cv2.INTER_AREA)`` and nearly its pixels, faster.
+
+    OpenCV's area filter is fast for whole factors only: at 962x1710 to 360x640 (2.67x) it cost
+    5 ms a frame, more than decoding it. So the image is first averaged over whole k x k blocks
+    (k the whole part of the factor, the fast path), then brought to ``size`` by a bilinear warp
+    of what is left (under 1.5x, where bilinear sampling still reads every pixel), with pixel
+    centres mapped exactly as the direct resize maps them: 0.6 ms for that frame, and within a
+    grey level of the direct filter on average.
+    """
+    height, width = image.shape[:2]
+    factor = int(min(width / size[0], height / size[1]))
+    if factor < 2:
+        resized: NDArray[Any] = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+        return resized
+    rows, cols = height // factor, width // factor
+    boxed = cv2.resize(
+        image[: rows * factor, : cols * factor], (cols, rows), interpolation=cv2.INTER_AREA
+    )
+    # Block j covers source pixels factor * j to factor * j + factor - 1 (centre factor * j +
+    # (factor - 1) / 2); output pixel x has its centre at (x + 0.5) / scale - 0.5 in the source.
+    sx, sy = size[0] / width, size[1] / height
+    warp = np.array(
+        [[factor * sx, 0.0, 0.5 * factor * sx - 0.5], [0.0, factor * sy, 0.5 * factor * sy - 0.5]]
+    )
+    warped: NDArray[Any] = cv2.warpAffine(
+        boxed, warp, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    return warped
+
+
 def probe_video(
     path: str | os.PathLike[str],
     *,
@@ -291,7 +323,7 @@ def iter_frames(
             scale = working_scale(frame.shape[1], frame.shape[0], max_side)
             if scale != 1.0:
                 size = (round(frame.shape[1] * scale), round(frame.shape[0] * scale))
-                frame = cv2.resize(frame, size, interpolation=cv2.INTER_AREA)
+                frame = shrink(frame, size)
             yield frame
             index += 1
     finally:

@@ -10,8 +10,8 @@ from coach_core.errors import (
     VideoTooLargeError,
     VideoTooLongError,
 )
-from coach_core.synthetic import write_clip
-from coach_core.video import iter_frames, probe_video
+from coach_core.synthetic import render_clip, write_clip
+from coach_core.video import iter_frames, probe_video, shrink
 
 from .conftest import write_mp4
 
@@ -162,3 +162,43 @@ def test_a_4k_clip_is_scaled_to_the_working_size_as_it_is_decoded(tmp_path: Path
     frames = list(iter_frames(path, max_side=640))
     assert len(frames) == 3
     assert all(f.shape == (360, 640, 3) for f in frames)
+
+
+@pytest.mark.parametrize(
+    ("source", "size"),
+    [((962, 1710), (360, 640)), ((1920, 1080), (640, 360)), ((963, 1711), (360, 640)),
+     ((1281, 721), (640, 360))],
+)  # fmt: skip
+def test_shrinking_maps_pixel_centres_as_the_area_filter_does(
+    source: tuple[int, int], size: tuple[int, int]
+):
+    # A linear ramp keeps its value at every output pixel's centre, (x + 0.5) / scale - 0.5:
+    # the box average and the bilinear warp are both exact on it.
+    width, height = source
+    x, y = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    out = shrink(np.dstack([x, y, x + y]), size)
+    assert out.shape == (size[1], size[0], 3)
+    centre_x = (np.arange(size[0]) + 0.5) * width / size[0] - 0.5
+    centre_y = (np.arange(size[1]) + 0.5) * height / size[1] - 0.5
+    inner = (slice(2, -2), slice(2, -2))
+    assert np.abs(out[..., 0] - centre_x[None, :])[inner].max() < 1e-3
+    assert np.abs(out[..., 1] - centre_y[:, None])[inner].max() < 1e-3
+
+
+def test_shrinking_a_picture_is_within_a_grey_level_of_the_area_filter():
+    import cv2
+
+    # A rendered swing frame, enlarged to a phone's portrait size, and brought back down.
+    _, frames = render_clip(width=360, height=640, duration_s=0.2)
+    frame = list(frames)[3]
+    large = cv2.resize(frame, (962, 1710), interpolation=cv2.INTER_CUBIC)
+    direct = cv2.resize(large, (360, 640), interpolation=cv2.INTER_AREA).astype(float)
+    assert np.abs(shrink(large, (360, 640)) - direct).mean() < 1.0
+    # A whole factor (phones' 1080x1920 to 360x640) is the area filter's own box average.
+    portrait = cv2.resize(frame, (1080, 1920), interpolation=cv2.INTER_CUBIC)
+    boxed = cv2.resize(portrait, (360, 640), interpolation=cv2.INTER_AREA)
+    assert np.array_equal(shrink(portrait, (360, 640)), boxed)
+    # Under twice smaller there is no whole block to average: the area filter itself.
+    small = cv2.resize(frame, (500, 700), interpolation=cv2.INTER_CUBIC)
+    expected = cv2.resize(small, (457, 640), interpolation=cv2.INTER_AREA)
+    assert np.array_equal(shrink(small, (457, 640)), expected)
