@@ -156,3 +156,17 @@ def test_keyframe_options_forward_every_field_as_given(monkeypatch: pytest.Monke
     )  # fmt: skip
     options.propose([])
     assert seen == {f.name: getattr(options, f.name) for f in dataclasses.fields(options)}
+
+
+def test_the_scan_takes_the_thesis_rule_s_key_frames(proposal):
+    # A slow reference of eq. 4.1: a frame is a key frame when its nearest shortlisted key
+    # frame, every distance computed, is farther than gamma.
+    _, descriptors = proposal
+    usable = list(range(len(descriptors)))
+    for gamma in (0.3, 1.0, 3.0):
+        slow = keyframes._Distances(descriptors, 0.45, MatchWeights(), 0.0)
+        chosen = [usable[0]]
+        for i in usable[1:]:
+            if slow.nearest(i, chosen, 4)[1] > gamma:
+                chosen.append(i)
+        assert keyframes.scan_keyframes(descriptors, usable, gamma, 1000) == (chosen, True)
