@@ -7,8 +7,11 @@ connection dropped are kept. A complete upload is then named (``upload_id``) whe
 reference would take its video file, and is used up by it.
 
 An upload lives in its coach's folder (``coaches/<coach>/uploads/<id>/``): ``upload.json`` (its
-length, content type and creation time) and ``data``, the bytes received so far, whose size is
-the offset. Uploads older than ``Settings.upload_expiry_s`` are removed by the orphan sweep.
+length, content type and creation time) and ``pieces/``, the bytes received so far, one file a
+piece named by the offset it starts at; their sizes add up to the offset. With an object store,
+each piece is sent once, as it ends: a machine that receives the next piece fetches only the
+pieces it has not seen, so an upload of n pieces moves its bytes once, not n times. Uploads
+older than ``Settings.upload_expiry_s`` are removed by the orphan sweep.
 """
 
 from __future__ import annotations
@@ -66,8 +69,6 @@ def create_upload(
     key = folder(coach.id, upload_id)
     meta = {"length": length, "content_type": content_type, "created_at": created.isoformat()}
     storage.write_stream(f"{key}/upload.json", [json.dumps(meta).encode()])
-    storage.path(f"{key}/data").touch()
-    storage.publish(f"{key}/data")
     return _upload(upload_id, meta, 0, settings)
 
 
@@ -76,7 +77,7 @@ def get_upload(storage: Storage, settings: Settings, coach: Coach, upload_id: uu
     base = storage.path(folder(coach.id, upload_id))
     try:
         meta = json.loads((base / "upload.json").read_text())
-        offset = (base / "data").stat().st_size
+        offset = sum(piece.stat().st_size for piece in _pieces(base))
     except (FileNotFoundError, ValueError):
         raise NotFound(f"no upload {upload_id}", field="upload_id") from None
     upload = _upload(upload_id, meta, offset, settings)
@@ -101,41 +102,54 @@ def append(
     refused whole.
     """
     upload = get_upload(storage, settings, coach, upload_id)
-    data = storage.path(f"{folder(coach.id, upload_id)}/data")
-    with data.open("ab") as handle:
+    key = folder(coach.id, upload_id)
+    pieces = storage.local(f"{key}/{PIECES}")
+    pieces.mkdir(parents=True, exist_ok=True)
+    lock = os.open(pieces, os.O_RDONLY)
+    try:
         try:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             raise Conflict(
                 f"a piece of upload {upload_id} is being received; ask its offset and go on "
                 "from there once it ends",
                 field="Upload-Offset",
             ) from None
-        size = os.fstat(handle.fileno()).st_size
+        size = sum(piece.stat().st_size for piece in _pieces(pieces.parent))
         if offset != size:
             raise Conflict(
                 f"Upload-Offset is {offset} but upload {upload_id} holds {size} bytes: send "
                 f"from offset {size}",
                 field="Upload-Offset",
             )
+        piece = pieces / f"{offset:015d}"
+        piece.unlink(missing_ok=True)  # an empty piece left by a connection that sent nothing
         try:
-            for chunk in chunks:
-                if size + len(chunk) > upload.length:
-                    raise Invalid(
-                        f"the piece goes past the upload's length of {upload.length} bytes",
-                        field="Upload-Offset",
-                    )
-                handle.write(chunk)
-                size += len(chunk)
+            with piece.open("xb") as handle:
+                try:
+                    for chunk in chunks:
+                        if size + len(chunk) > upload.length:
+                            raise Invalid(
+                                f"the piece goes past the upload's length of {upload.length} bytes",
+                                field="Upload-Offset",
+                            )
+                        handle.write(chunk)
+                        size += len(chunk)
+                finally:
+                    handle.flush()
+                    os.fsync(handle.fileno())
         except Invalid:
-            handle.truncate(offset)
+            piece.unlink()  # refused whole
             raise
         finally:
-            handle.flush()
-            os.fsync(handle.fileno())
-            # What arrived is kept in the object store too, for a piece sent to another
-            # machine next (while the lock is held: no other piece is being written).
-            storage.publish(f"{folder(coach.id, upload_id)}/data")
+            # What arrived is kept, and sent to the object store for a piece that reaches
+            # another machine next (while the lock is held: no other piece is being written).
+            if piece.exists() and piece.stat().st_size == 0:
+                piece.unlink()
+            elif piece.exists():
+                storage.publish(f"{key}/{PIECES}/{piece.name}")
+    finally:
+        os.close(lock)
     return dataclasses.replace(upload, offset=size)
 
 
@@ -156,13 +170,28 @@ def completed_bytes(
             "rest first",
             field="upload_id",
         )
-    return _read(storage.path(f"{folder(coach.id, upload_id)}/data")), upload.content_type
+    pieces = _pieces(storage.local(folder(coach.id, upload_id)))
+    return _read(pieces), upload.content_type
 
 
-def _read(path: Path, size: int = 1 << 20) -> Iterator[bytes]:
-    with path.open("rb") as handle:
-        while chunk := handle.read(size):
-            yield chunk
+#: The folder of an upload's pieces.
+PIECES = "pieces"
+
+
+def _pieces(base: Path) -> list[Path]:
+    """The pieces of the upload in ``base``, in order; an upload begun before pieces were
+    kept apart holds its bytes in one file, ``data``, the first piece."""
+    found = base / PIECES
+    pieces = [p for p in found.iterdir() if p.name.isdigit()] if found.is_dir() else []
+    legacy = base / "data"
+    return [legacy] * legacy.is_file() + sorted(pieces, key=lambda p: int(p.name))
+
+
+def _read(pieces: list[Path], size: int = 1 << 20) -> Iterator[bytes]:
+    for piece in pieces:
+        with piece.open("rb") as handle:
+            while chunk := handle.read(size):
+                yield chunk
 
 
 def _upload(upload_id: uuid.UUID, meta: dict[str, object], offset: int, s: Settings) -> Upload:

@@ -247,6 +247,12 @@ def test_a_resumable_upload_goes_on_through_another_api_machine(
         head = second.head(url, headers=headers)
         assert head.headers["Upload-Offset"] == str(half)
         assert send(second, headers, url, half, video[half:]).status_code == 200
+        # Each piece went to the store once, as an object of its own: an upload's bytes are
+        # moved once, however many pieces it comes in.
+        upload = f"/uploads/{created.json()['id']}/pieces/"
+        held = store(server, bucket).under("")
+        pieces = sorted((k.rsplit("/", 1)[1], v.size) for k, v in held.items() if upload in k)
+        assert pieces == [(f"{0:015d}", half), (f"{half:015d}", len(video) - half)]
         trial = first.post(
             "/v1/trials", headers=headers,
             data={"athlete_id": athlete, "reference_id": reference["id"], "session_id": session,

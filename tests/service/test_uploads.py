@@ -16,7 +16,7 @@ from service.models import Coach
 from service.orphans import sweep_orphans
 from service.settings import Settings
 from service.storage import open_storage
-from service.uploads import append, create_upload, get_upload
+from service.uploads import append, completed_bytes, create_upload, folder, get_upload
 
 from .test_api import athlete_and_session, ready_reference
 
@@ -114,6 +114,18 @@ def test_bytes_that_arrived_before_a_connection_dropped_are_kept(settings: Setti
         append(storage, settings, coach, upload.id, 0, cut_off())
     assert get_upload(storage, settings, coach, upload.id).offset == 12
     assert append(storage, settings, coach, upload.id, 12, [b"y" * 18]).complete
+
+
+def test_an_upload_begun_as_one_data_file_goes_on_in_pieces(settings: Settings):
+    storage = open_storage(settings)
+    coach = Coach(id=uuid.uuid4(), name="Ann")
+    upload = create_upload(storage, settings, coach, 10, "video/mp4")
+    # Its first bytes as uploads kept them before pieces were kept apart.
+    storage.local(f"{folder(coach.id, upload.id)}/data").write_bytes(b"head")
+    assert get_upload(storage, settings, coach, upload.id).offset == 4
+    assert append(storage, settings, coach, upload.id, 4, [b"tail.."]).complete
+    chunks, _ = completed_bytes(storage, settings, coach, upload.id)
+    assert b"".join(chunks) == b"headtail.."
 
 
 def test_uploads_refuse_what_does_not_fit_and_name_the_field(
