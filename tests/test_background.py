@@ -95,3 +95,16 @@ def test_silhouette_rejects_a_frame_of_another_size(trial_clip: Rendered):
     model = BackgroundModel(trial_clip.clip.background)
     with pytest.raises(InvalidInputError, match="does not match"):
         extract_silhouette(np.zeros((10, 10, 3), np.uint8), model)
+
+
+@pytest.mark.parametrize("count", [3, 4, 7, 24, 25, 40])
+def test_the_temporal_median_is_numpy_s(count: int):
+    from coach_core.background import temporal_median
+
+    rng = np.random.default_rng(count)
+    stack = rng.integers(0, 256, size=(count, 31, 17, 3), dtype=np.uint8)
+    stack[:, 0] = 0  # ties and the extremes
+    stack[:, 1] = 255
+    stack[: count // 2, 2] = 7
+    expected = np.median(stack, axis=0).astype(np.uint8)
+    assert np.array_equal(temporal_median(stack), expected)
