@@ -11,6 +11,7 @@ from sqlalchemy import (
     DateTime,
     Float,
     ForeignKey,
+    Index,
     Integer,
     LargeBinary,
     String,
@@ -98,6 +99,12 @@ class PracticeSession(Timestamped, Base):
 
 class Reference(Timestamped, Base):
     __tablename__ = "reference"
+    #: What a similarity query checks first, whether the coach's set of stored features has
+    #: changed (count and latest update of the ready references of a motion), read from the
+    #: index alone: a scan of the whole table at 100,000 references before.
+    __table_args__ = (
+        Index("ix_reference_features_version", "coach_id", "motion", "status", "updated_at"),
+    )
     id: Mapped[uuid.UUID] = mapped_column(primary_key=True, default=new_id)
     coach_id: Mapped[uuid.UUID] = mapped_column(
         ForeignKey("coach.id", ondelete="CASCADE"), index=True

@@ -321,7 +321,7 @@ def reference_features_version(
     set of stored features does."""
     from sqlalchemy import func
 
-    statement = select(func.count(Reference.id), func.max(Reference.updated_at)).where(
+    statement = select(func.count(), func.max(Reference.updated_at)).where(
         Reference.coach_id == coach_id,
         Reference.motion == motion,
         Reference.status == ReferenceStatus.READY,
