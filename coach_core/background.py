@@ -200,8 +200,8 @@ def estimate_background(
             field="legs_percentiles",
         )
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
-    stack = _of_the_scene(stack, motion_threshold, foreign_share)
-    median, moving = _median_and_motion(stack, motion_threshold, min_motion_frames, kernel)
+    stack, median = _of_the_scene(stack, motion_threshold, foreign_share)
+    median, moving = _median_and_motion(stack, motion_threshold, min_motion_frames, kernel, median)
     if stabilise:
         # Register every sample onto the rough median through the static scene, then redo.
         # A shift beyond drift is no drift (a scene change, or the correlation locked onto the
@@ -318,20 +318,26 @@ def temporal_median(stack: NDArray[np.uint8]) -> NDArray[np.uint8]:
     return middle.reshape(stack.shape[1:])
 
 
-def _of_the_scene(stack: NDArray[np.uint8], threshold: float, share: float) -> NDArray[np.uint8]:
-    """The samples that show the scene: those not differing from the median almost everywhere."""
+def _of_the_scene(
+    stack: NDArray[np.uint8], threshold: float, share: float
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8] | None]:
+    """The samples that show the scene: those not differing from the median almost everywhere;
+    and their median, when they are all the samples (None when some were left out)."""
     median = temporal_median(stack)
     foreign = (abs_diff_max(stack, median) > threshold).mean(axis=(1, 2)) > share
     if foreign.any() and (~foreign).sum() >= max(3, foreign.sum()):
         scene: NDArray[np.uint8] = stack[~foreign]
-        return scene
-    return stack
+        return scene, None
+    return stack, median
 
 
 def _median_and_motion(
-    stack: NDArray[np.uint8], threshold: float, min_frames: int, kernel: NDArray[np.uint8]
-) -> tuple[Image, NDArray[np.uint8]]:
-    median = temporal_median(stack)
+    stack: NDArray[np.uint8], threshold: float, min_frames: int, kernel: NDArray[np.uint8],
+    median: NDArray[np.uint8] | None = None,
+) -> tuple[Image, NDArray[np.uint8]]:  # fmt: skip
+    """The stack's median (``median``, when it is known already) and where it moves."""
+    if median is None:
+        median = temporal_median(stack)
     diff = abs_diff_max(stack, median)
     moving = ((diff > threshold).sum(axis=0) >= min_frames).astype(np.uint8)
     return median, cv2.morphologyEx(moving, cv2.MORPH_OPEN, kernel)
