@@ -143,11 +143,11 @@ def append(
             raise
         finally:
             # What arrived is kept, and sent to the object store for a piece that reaches
-            # another machine next (while the lock is held: no other piece is being written).
+            # another machine next (while the lock is held: no other piece is being written),
+            # with any earlier piece a store that was down did not take (only those unsent).
             if piece.exists() and piece.stat().st_size == 0:
                 piece.unlink()
-            elif piece.exists():
-                storage.publish(f"{key}/{PIECES}/{piece.name}")
+            storage.publish(f"{key}/{PIECES}")
     finally:
         os.close(lock)
     return dataclasses.replace(upload, offset=size)

@@ -264,6 +264,33 @@ def test_a_resumable_upload_goes_on_through_another_api_machine(
         assert done["results"]["tracking"]["frames"] > 10
 
 
+def test_a_piece_the_store_did_not_take_is_sent_with_the_next(
+    server: S3Server, bucket: str, settings: Settings, tmp_path: Path
+):
+    from service.models import Coach
+    from service.uploads import append, completed_bytes, create_upload
+
+    here = Storage(tmp_path / "here", store(server, bucket))
+    coach = Coach(id=uuid.uuid4(), name="Ann")
+    upload = create_upload(here, settings, coach, 8, "video/mp4")
+    working = here.remote
+    dead = S3Store(bucket, endpoint_url="http://127.0.0.1:1", access_key_id=KEY,
+                   secret_access_key=SECRET, timeout_s=1.0)  # fmt: skip
+
+    def store_goes_down() -> Iterator[bytes]:
+        yield b"abcd"
+        here.remote = dead  # the store stops answering while the piece arrives
+
+    with pytest.raises(StorageUnavailable):
+        append(here, settings, coach, upload.id, 0, store_goes_down())
+    here.remote = working
+    # The piece is kept here; the next one, once the store answers again, takes it along.
+    assert append(here, settings, coach, upload.id, 4, [b"efgh"]).complete
+    there = Storage(tmp_path / "there", store(server, bucket))
+    chunks, _ = completed_bytes(there, settings, coach, upload.id)
+    assert b"".join(chunks) == b"abcdefgh"
+
+
 def test_an_upload_while_the_store_is_down_is_a_503_and_nothing_is_kept(
     settings: Settings, tmp_path: Path, clips
 ):
