@@ -24,19 +24,18 @@ of the project (a baseline, for example ``git worktree add /tmp/base <commit>``)
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import sys
 import tempfile
 import threading
 import time
-import uuid
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import httpx
-import sqlalchemy as sa
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
@@ -46,12 +45,11 @@ from tests.service.test_processes import (  # noqa: E402
     celery_env,
     embedded_env,
     make_reference,
+    scratch_postgres,
     serve,
     start_worker,
     stop,
 )
-
-ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 
 
 class Load:
@@ -154,22 +152,19 @@ def main() -> None:
     args = parser.parse_args()
     load = Load()
     cores = os.cpu_count() or 1
-    with tempfile.TemporaryDirectory(prefix="api-load-") as name:
+    with tempfile.TemporaryDirectory(prefix="api-load-") as name, contextlib.ExitStack() as stack:
         folder = Path(name)
         reference = write_clip(folder / "reference.mp4", motion="golf", width=240, height=320,
                                seed=1)  # fmt: skip
         write_clip(folder / "trial.mp4", motion="golf", width=240, height=320, seed=2,
                    duration_s=10.0, loop=True)  # fmt: skip
-        database = admin = None
         workers: list[Any] = []
         if args.mode == "embedded":
             env = embedded_env(folder)
         else:
-            database = f"coach_load_{uuid.uuid4().hex[:8]}"
-            admin = sa.create_engine(ADMIN_URL, isolation_level="AUTOCOMMIT")
-            with admin.connect() as connection:
-                connection.execute(sa.text(f'CREATE DATABASE "{database}"'))
-            env = celery_env(folder, f"postgresql+psycopg://postgres@127.0.0.1:5432/{database}")
+            # Migrated by the service served on it (``--tree`` may be another checkout).
+            database = stack.enter_context(scratch_postgres("coach_load", migrate=False))
+            env = celery_env(folder, database)
             # The lease and redelivery of a real deployment, not of the fault tests.
             for setting in ("COACH_VISIBILITY_TIMEOUT_S", "COACH_JOB_LEASE_S"):
                 env.pop(setting)
@@ -207,11 +202,6 @@ def main() -> None:
             (HERE / "out").mkdir(exist_ok=True)
             log = (folder / "api.log").read_text(errors="replace")
             (HERE / "out" / "api_load.log").write_text(log)
-            if admin is not None:
-                with admin.connect() as connection:
-                    drop = f'DROP DATABASE IF EXISTS "{database}" WITH (FORCE)'
-                    connection.execute(sa.text(drop))
-                admin.dispose()
     failed = sum(load.failures.values())
     paced = f"a loop every {args.pace:g} s" if args.pace else "without pause"
     print(f"{args.mode}, {args.clients} clients ({paced}) for {elapsed:.0f} s with "

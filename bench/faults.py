@@ -40,17 +40,16 @@ import sqlalchemy as sa
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from alembic import command  # noqa: E402
 
 from coach_core.synthetic import write_clip  # noqa: E402
 from tests.seaweedfs import KEY, SECRET, free_ports, halt, launch, wait_ready  # noqa: E402
-from tests.service.conftest import POSTGRES_ADMIN, alembic_config  # noqa: E402
 from tests.service.test_hostile import png_header  # noqa: E402
 from tests.service.test_processes import (  # noqa: E402
     celery_env,
     children,
     long_trial_under_way,
     make_reference,
+    scratch_postgres,
     serve,
     start_worker,
     stop,
@@ -183,28 +182,6 @@ def embedded_env(work: Path, **extra: str) -> dict[str, str]:
             "COACH_DISPATCH_INTERVAL_S": "1", **extra}  # fmt: skip
 
 
-@dataclass
-class Postgres:
-    url: str = ""
-
-    def __enter__(self) -> Postgres:
-        name = f"coach_faults_{uuid.uuid4().hex[:10]}"
-        admin = sa.create_engine(POSTGRES_ADMIN, isolation_level="AUTOCOMMIT")
-        with admin.connect() as connection:
-            connection.execute(sa.text(f'CREATE DATABASE "{name}"'))
-        admin.dispose()
-        self.url = f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
-        command.upgrade(alembic_config(self.url), "head")
-        return self
-
-    def __exit__(self, *_: object) -> None:
-        admin = sa.create_engine(POSTGRES_ADMIN, isolation_level="AUTOCOMMIT")
-        name = self.url.rsplit("/", 1)[1]
-        with admin.connect() as connection:
-            connection.execute(sa.text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-        admin.dispose()
-
-
 def production_env(work: Path, database_url: str, **extra: str) -> dict[str, str]:
     """The tests' Celery setup, with a job never claimed handed over again after 5 s."""
     return {**celery_env(work, database_url), "COACH_JOB_REDELIVER_AFTER_S": "5", **extra}
@@ -287,8 +264,8 @@ def api_killed_mid_upload(work: Path, media: dict[str, Any]) -> Row:
 
 def broker_down(work: Path, media: dict[str, Any]) -> Row:
     """Production: uploads while the broker does not answer; the broker back, a worker up."""
-    with Postgres() as database:
-        env = production_env(work, database.url)
+    with scratch_postgres("coach_faults") as database:
+        env = production_env(work, database)
         worker = start_worker(env, work / "worker.log")
         process, base = serve(env, work)
         probe = Probe(base)
@@ -310,15 +287,15 @@ def broker_down(work: Path, media: dict[str, Any]) -> Row:
         finally:
             stop(process)
             stop(worker)
-        found = orphans(database.url, work / "storage")
+        found = orphans(database, work / "storage")
     return row("production: broker down at upload", probe, lost, stuck, found,
                f"{len(probe.accepted)} uploads accepted while it was down")  # fmt: skip
 
 
 def worker_killed(work: Path, media: dict[str, Any]) -> Row:
     """Production: kill -9 of the Celery worker mid-job; another worker started."""
-    with Postgres() as database:
-        env = production_env(work, database.url)
+    with scratch_postgres("coach_faults") as database:
+        env = production_env(work, database)
         worker = start_worker(env, work / "worker.log")
         process, base = serve(env, work)
         probe = Probe(base)
@@ -332,7 +309,7 @@ def worker_killed(work: Path, media: dict[str, Any]) -> Row:
         finally:
             stop(process)
             stop(worker)
-        found = orphans(database.url, work / "storage")
+        found = orphans(database, work / "storage")
     return row("production: Celery worker killed mid-job", probe, lost, stuck, found)
 
 
@@ -343,9 +320,9 @@ def store_down(work: Path, media: dict[str, Any]) -> Row:
     ports = free_ports()
     store, url = launch(folder, ports)
     wait_ready(store, url, folder)
-    with Postgres() as database:
+    with scratch_postgres("coach_faults") as database:
         env = production_env(
-            work, database.url, COACH_STORAGE_BACKEND="s3", COACH_S3_ENDPOINT_URL=url,
+            work, database, COACH_STORAGE_BACKEND="s3", COACH_S3_ENDPOINT_URL=url,
             COACH_S3_BUCKET=f"faults-{uuid.uuid4().hex[:8]}", COACH_S3_ACCESS_KEY_ID=KEY,
             COACH_S3_SECRET_ACCESS_KEY=SECRET,
         )  # fmt: skip
@@ -370,7 +347,7 @@ def store_down(work: Path, media: dict[str, Any]) -> Row:
             stop(process)
             stop(worker)
             halt(store)
-        found = orphans(database.url, work / "storage")
+        found = orphans(database, work / "storage")
     codes = sorted({r.status_code for r in refused})
     return row("production + object store: store down", probe, lost, stuck, found,
                f"uploads while down answered {codes}")  # fmt: skip

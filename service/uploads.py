@@ -77,7 +77,7 @@ def get_upload(storage: Storage, settings: Settings, coach: Coach, upload_id: uu
     base = storage.path(folder(coach.id, upload_id))
     try:
         meta = json.loads((base / "upload.json").read_text())
-        offset = sum(piece.stat().st_size for piece in _pieces(base))
+        offset = _held(base)
     except (FileNotFoundError, ValueError):
         raise NotFound(f"no upload {upload_id}", field="upload_id") from None
     upload = _upload(upload_id, meta, offset, settings)
@@ -115,7 +115,7 @@ def append(
                 "from there once it ends",
                 field="Upload-Offset",
             ) from None
-        size = sum(piece.stat().st_size for piece in _pieces(pieces.parent))
+        size = _held(pieces.parent)
         if offset != size:
             raise Conflict(
                 f"Upload-Offset is {offset} but upload {upload_id} holds {size} bytes: send "
@@ -184,7 +184,13 @@ def _pieces(base: Path) -> list[Path]:
     found = base / PIECES
     pieces = [p for p in found.iterdir() if p.name.isdigit()] if found.is_dir() else []
     legacy = base / "data"
-    return [legacy] * legacy.is_file() + sorted(pieces, key=lambda p: int(p.name))
+    ordered = sorted(pieces, key=lambda p: int(p.name))
+    return [legacy, *ordered] if legacy.is_file() else ordered
+
+
+def _held(base: Path) -> int:
+    """Bytes the upload in ``base`` holds: its offset."""
+    return sum(piece.stat().st_size for piece in _pieces(base))
 
 
 def _read(pieces: list[Path], size: int = 1 << 20) -> Iterator[bytes]:

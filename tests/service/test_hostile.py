@@ -210,6 +210,19 @@ def test_an_empty_admin_token_is_a_configuration_error():
         Settings(admin_token="")
 
 
+@pytest.mark.parametrize("nice", ["-5", "20", "high"])
+def test_a_worker_priority_out_of_range_is_a_configuration_error(
+    nice: str, monkeypatch: pytest.MonkeyPatch
+):
+    from pydantic import ValidationError
+
+    from service.settings import Settings
+
+    monkeypatch.setenv("COACH_WORKER_NICE", nice)
+    with pytest.raises(ValidationError, match="worker_nice"):
+        Settings()
+
+
 def test_a_video_that_cannot_be_opened_is_named_as_stored_not_as_its_temporary_file(
     client: TestClient, coach_headers
 ):

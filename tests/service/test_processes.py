@@ -10,6 +10,8 @@ import subprocess
 import sys
 import time
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -265,18 +267,29 @@ def test_a_killed_embedded_worker_is_replaced_and_its_job_finished(tmp_path: Pat
     assert not [p for p in replacements if _alive(p)]
 
 
-@pytest.fixture
-def postgres_url() -> Any:
-    name = f"coach_celery_{uuid.uuid4().hex[:10]}"
+@contextmanager
+def scratch_postgres(prefix: str = "coach_celery", migrate: bool = True) -> Iterator[str]:
+    """The URL of a new database on the machine's PostgreSQL, migrated (unless the service
+    served on it migrates it, perhaps another checkout's); dropped afterwards."""
+    name = f"{prefix}_{uuid.uuid4().hex[:10]}"
     admin = sa.create_engine(POSTGRES_ADMIN, isolation_level="AUTOCOMMIT")
     with admin.connect() as connection:
         connection.execute(sa.text(f'CREATE DATABASE "{name}"'))
     url = f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
-    command.upgrade(alembic_config(url), "head")
-    yield url
-    with admin.connect() as connection:
-        connection.execute(sa.text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-    admin.dispose()
+    try:
+        if migrate:
+            command.upgrade(alembic_config(url), "head")
+        yield url
+    finally:
+        with admin.connect() as connection:
+            connection.execute(sa.text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+        admin.dispose()
+
+
+@pytest.fixture
+def postgres_url() -> Iterator[str]:
+    with scratch_postgres() as url:
+        yield url
 
 
 def celery_env(tmp_path: Path, database_url: str) -> dict[str, str]:
