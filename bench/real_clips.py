@@ -1,7 +1,7 @@
 """The whole pipeline on real clips with hand-made event labels, as a user runs it.
 
     .venv/bin/python bench/real_clips.py [--data ../shared/data/real] [--clips NAME ...]
-                                         [--reuse] [--out bench/out/real]
+                                         [--reuse] [--mirror] [--out bench/out/real]
 
 For every clip of the development set (``labels.json`` beside the clips, GolfDB's event
 definitions) and the sample clip:
@@ -18,7 +18,9 @@ finish errors, top and impact hits within GolfDB's tolerance (``max(round((impac
 30), 1)`` frames), tempo against the labels' ratio (a hit within 10%, or within the band the
 labels' stated uncertainties allow), view and handedness, and agreement with MediaPipe (PCK@0.2
 of its torso length) on frames that are not key frames. ``--reuse`` re-assesses the joints an
-earlier run tracked, to judge a change of the event logic alone.
+earlier run tracked, to judge a change of the event logic alone. ``--mirror`` runs the same on
+mirrored copies of the clips (left-handed swings, re-encoded): a check of what the event logic
+and the tracking assume of a side, and of how near a tolerance's edge each event lies.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
@@ -197,6 +200,29 @@ def change_counts(video: Path, shifts: list | None = None) -> ChangeCounter:
     return counter
 
 
+def mirrored(video: Path, folder: Path) -> Path:
+    """A left-right mirrored copy of ``video`` in ``folder`` (made once): the same swing by a
+    golfer of the other hand, with the same decoded frames, re-encoded."""
+    out = folder / video.name
+    if out.exists():
+        return out
+    folder.mkdir(parents=True, exist_ok=True)
+    info = probe_video(video)
+    partial = out.with_suffix(".part.mp4")
+    writer = None
+    for frame in iter_frames(video, max_side=None):
+        if writer is None:
+            fourcc = cv2.VideoWriter_fourcc(*"mp4v")
+            size = (frame.shape[1], frame.shape[0])
+            writer = cv2.VideoWriter(str(partial), fourcc, info.fps, size)
+        writer.write(cv2.flip(frame, 1))
+    if writer is None:
+        raise SystemExit(f"{video} has no frame to mirror")
+    writer.release()
+    partial.rename(out)
+    return out
+
+
 def fmt(value: float | None, digits: int = 1) -> str:
     return "-" if value is None else f"{value:+.{digits}f}"
 
@@ -208,6 +234,11 @@ def main() -> None:
     parser.add_argument("--clips", nargs="*", help="only these clip names")
     parser.add_argument("--reuse", action="store_true", help="re-assess earlier tracked joints")
     parser.add_argument("--out", default=str(HERE / "out" / "real"))
+    parser.add_argument(
+        "--mirror", action="store_true",
+        help="run on mirrored copies (left-handed swings; re-encoded, at constant frame rate), "
+        "written with their results under OUT/mirrored",
+    )  # fmt: skip
     args = parser.parse_args()
     data = Path(args.data)
     labels: dict[str, Any] = json.loads((data / "labels.json").read_text())["clips"]
@@ -217,6 +248,12 @@ def main() -> None:
     if args.clips:
         videos = [v for v in videos if v.name in args.clips or v.stem in args.clips]
     out_root = Path(args.out)
+    if args.mirror:
+        out_root = out_root / "mirrored"
+        videos = [mirrored(v, out_root / "clips") for v in videos]
+        other = {"right": "left", "left": "right"}
+        labels = {k: {**v, "handed": other.get(v.get("handed"), v.get("handed"))}
+                  for k, v in labels.items()}  # fmt: skip
 
     rows = []
     for video in videos:

@@ -555,7 +555,7 @@ def detect_golf_events(
         if club_motion is not None and np.size(club_motion) == j.shape[0]:
             club = _bridge(np.asarray(club_motion, dtype=np.float64), repeats)
         picture = _bridge(np.asarray(motion, dtype=np.float64), repeats)
-        frames = club_events(picture, frames, fps, club=club)
+        frames = club_events(picture, frames, fps, club=club, hands=height)
     return SwingEvents(frames, fps, top_pause=top_pause)
 
 
@@ -570,16 +570,22 @@ def _bridge(values: FloatArray, gaps: NDArray[np.bool_]) -> FloatArray:
     return out
 
 
-def _plateau_middle(values: FloatArray, index: int, level: float) -> float:
-    """Middle of the run of ``values`` at or under ``level`` around ``index``; at a single
-    low frame, the vertex of the parabola through it and its neighbours."""
+def _plateau_middle(
+    values: FloatArray, index: int, level: float, allowed: NDArray[np.bool_] | None = None
+) -> float:
+    """Middle of the run of ``values`` at or under ``level`` around ``index``, within the
+    ``allowed`` frames (all by default); at a single low frame, the vertex of the parabola
+    through it and its neighbours (when they are allowed too, else the frame itself)."""
+    ok = np.ones(values.size, dtype=bool) if allowed is None else allowed
     start = end = index
-    while start > 0 and values[start - 1] <= level:
+    while start > 0 and ok[start - 1] and values[start - 1] <= level:
         start -= 1
-    while end < values.size - 1 and values[end + 1] <= level:
+    while end < values.size - 1 and ok[end + 1] and values[end + 1] <= level:
         end += 1
     if end > start:
         return 0.5 * (start + end)
+    if not ok[max(index - 1, 0) : index + 2].all():
+        return float(index)
     return _parabola_peak(values, index)
 
 
@@ -589,6 +595,8 @@ def club_events(
     fps: float,
     *,
     club: FloatArray | None = None,
+    hands: FloatArray | None = None,
+    top_high: float = 0.3,
     top_agree: tuple[float, float] = (0.05, 0.15),
     finish_agree: float = 0.5,
     agree: float = 0.3,
@@ -617,8 +625,11 @@ def club_events(
 
     - top: the lowest ``club`` (the change outside the body's box, where the club is at the
       top; ``motion`` without it) within ``top_reach`` of a downswing of the hands' turn, on
-      either side: the middle of the run of frames within ``low_band`` of the way from that
-      low to the backswing's level, or a parabola's vertex at a single low frame;
+      either side, on frames where the ``hands`` (their height, when given) are high: within
+      ``top_high`` of their rise from address below the top (the club turns with the hands
+      up; earlier in the backswing the club can pass inside the body's box, where no change
+      outside it is counted): the middle of the run of frames within ``low_band`` of the way
+      from that low to the backswing's level, or a parabola's vertex at a single low frame;
     - address: the first frame of the last climb from the rest level (the rest's
       ``rest_percentile``, its lowest decile by default, plus ``start_share`` of the way to the
       backswing's median), less half a frame (the onset lies between it and the frame
@@ -673,16 +684,22 @@ def club_events(
     turning = motion if club is None else club
     backswing = float(np.median(motion[int(address) : int(top) + 1]))
     club_backswing = float(np.median(turning[int(address) : int(top) + 1]))
-    if hi - lo >= 2 and club_backswing > 0:
-        low_index = lo + int(np.argmin(turning[lo : hi + 1]))
-        lowest = float(turning[low_index])
+    candidates = np.asarray(turning, dtype=np.float64).copy()
+    if hands is not None and np.size(hands) == n:
+        peak = float(hands[round(top)])
+        rise = peak - float(hands[round(address)])
+        if rise > 0:
+            candidates[np.asarray(hands) < peak - top_high * rise] = np.inf
+    if hi - lo >= 2 and club_backswing > 0 and np.isfinite(candidates[lo : hi + 1]).any():
+        low_index = lo + int(np.argmin(candidates[lo : hi + 1]))
+        lowest = float(candidates[low_index])
         if lowest < clear_low * club_backswing:
             # ``motion[k]`` is the change from frame k - 1 to k, centred half a frame before k;
             # but the hands and club arrive at the top slowly and leave fast, which puts the
             # least change on the slow side, about as much earlier: the two cancel (within 0.6
             # frames on synthetic swings whose club turns with the hands).
             level = lowest + low_band * (club_backswing - lowest)
-            turn = _plateau_middle(turning, low_index, level)
+            turn = _plateau_middle(turning, low_index, level, np.isfinite(candidates))
             # Near the hands' own sub-frame turn the picture is the coarser clock (its change
             # is counted per frame): it is taken where the two disagree by more than that,
             # and in part where they disagree by a little less.

@@ -161,6 +161,26 @@ def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
         club_events(motion, agreeing, 30.0, top_agree=(0.2, 0.1))
 
 
+def test_the_club_turns_at_the_top_only_where_the_hands_are_high():
+    # Hands that rise from address (22) to a flat top (44 to 50), then come down to impact
+    # (58). Outside the body's box nothing changes at frames 34-37, where the club passes in
+    # front of the body in the backswing, and the club reverses (least change) at frame 47.
+    frames = {"address": 22.0, "top": 44.0, "impact": 58.0, "finish": 85.0}
+    t = np.arange(120, dtype=float)
+    hands = np.interp(t, [0, 22, 44, 50, 58, 70, 119], [0.0, 0.0, 1.0, 1.0, 0.0, 0.8, 0.8])
+    motion = np.where((t > 22) & (t < 80), 0.03, 0.0005)
+    club = motion.copy()
+    club[34:38] = 0.0
+    club[47] = 0.004
+    # Frame 37 lies within half a downswing of the hands' turn (37 to 51), with the hands
+    # there at 0.68 of their rise: without the hands, the top is taken in the backswing.
+    assert club_events(motion, frames, 30.0, club=club)["top"] < 40.0
+    top = club_events(motion, frames, 30.0, club=club, hands=hands)["top"]
+    assert top == pytest.approx(47.0, abs=0.5)
+    # Within ``top_high`` of the top (0.4 of the rise below it), frame 37 counts again.
+    assert club_events(motion, frames, 30.0, club=club, hands=hands, top_high=0.4)["top"] < 40
+
+
 def test_seconds_come_from_the_frames_timestamps():
     times = np.concatenate([[0.0], np.cumsum(np.where(np.arange(99) % 2, 0.05, 0.025))])
     events = SwingEvents(
