@@ -779,6 +779,7 @@ def detect_view(
     narrow: float = 0.1,
     wide_shoulders: float = 0.15,
     wide_stance: float = 0.12,
+    wide_stance_alone: float = 0.25,
     ramp: float = 0.04,
     face_on_ramp: float = 1.25,
     handed_ramp: float = 0.1,
@@ -797,10 +798,13 @@ def detect_view(
     takeaway): down the line when the hands hang more than ``hands_ahead_dtl`` ahead of the
     pelvis, or when the shoulders and the feet both lie less than ``narrow`` apart; face-on
     when the shoulders lie more than ``wide_shoulders`` and the feet more than
-    ``wide_stance`` apart; else "other". The confidence grows from 0 at a threshold to 1
-    ``ramp`` beyond it (``face_on_ramp`` times as far for face-on, a quarter more by default).
-    The handedness's confidence grows from 0 to 1 as the head's lean towards the ball (down
-    the line) or the hands' sideways travel to the top (face-on) reaches ``handed_ramp``.
+    ``wide_stance`` apart, or the feet alone more than ``wide_stance_alone`` (down the line the
+    feet line up with the camera: feet that far apart face it, where shoulders turned at
+    address, or tracked narrow, may not show); else "other". The confidence grows from 0 at a
+    threshold to 1 ``ramp`` beyond it (``face_on_ramp`` times as far for face-on, a quarter
+    more by default). The handedness's confidence grows from 0 to 1 as the head's lean
+    towards the ball (down the line) or the hands' sideways travel to the top (face-on)
+    reaches ``handed_ramp``.
     """
     j = check_joints(joints)
     at = round(np.clip(events.frames["address"], 0, j.shape[0] - 1))
@@ -831,13 +835,13 @@ def detect_view(
                 min((narrow - width) / ramp, (narrow - stance) / ramp, 1.0),
             )
         )
-    elif width > wide_shoulders and stance > wide_stance:
+    elif (width > wide_shoulders and stance > wide_stance) or stance > wide_stance_alone:
         view = "face-on"
         wider = face_on_ramp * ramp
+        both = min((width - wide_shoulders) / wider, (stance - wide_stance) / wider)
         view_conf = float(
             min(
-                (width - wide_shoulders) / wider,
-                (stance - wide_stance) / wider,
+                max(both, (stance - wide_stance_alone) / wider),
                 (hands_ahead_dtl - hands_ahead) / ramp,
                 1.0,
             )

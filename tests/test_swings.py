@@ -7,6 +7,7 @@ import pytest
 
 from coach_core import events as events_module
 from coach_core.assess import Motion, assess
+from coach_core.body import body_height
 from coach_core.errors import InvalidInputError, NoSwingError
 from coach_core.events import SwingEvents, club_events, detect_golf_events, detect_view, find_swings
 from coach_core.motion import ChangeCounter, athlete_motion, repeated_frames
@@ -206,6 +207,36 @@ def test_an_oblique_down_the_line_view_is_down_the_line():
         oblique[:, JOINT_INDEX[joint], 0] += 0.2 * height
     assert detect_view(oblique, events).view == "down-the-line"
     assert detect_view(clip.joints, events).view == "face-on"
+
+
+def test_feet_wide_apart_face_the_camera_whatever_the_shoulders_show():
+    clip, _ = swing_clip()
+    events = detect_golf_events(clip.joints, 30.0)
+    height = body_height(clip.joints)
+    face_on = detect_view(clip.joints, events)
+    assert face_on.view == "face-on"
+
+    def shoulders_and_feet(shoulders: float, feet: float) -> np.ndarray:
+        # Shoulders and ankles set ``shoulders`` and ``feet`` body heights apart, about
+        # their own middles, in every frame.
+        joints = clip.joints.copy()
+        for (right, left), spread in (
+            (("right_shoulder", "left_shoulder"), shoulders),
+            (("right_ankle", "left_ankle"), feet),
+        ):
+            r, lt = JOINT_INDEX[right], JOINT_INDEX[left]
+            middle = 0.5 * (joints[:, r, 0] + joints[:, lt, 0])
+            side = np.sign(joints[:, r, 0] - joints[:, lt, 0])
+            joints[:, r, 0] = middle + side * 0.5 * spread * height
+            joints[:, lt, 0] = middle - side * 0.5 * spread * height
+        return joints
+
+    # Shoulders turned (or tracked) narrow at address: the wide stance still faces the camera.
+    turned = detect_view(shoulders_and_feet(0.12, 0.35), events)
+    assert turned.view == "face-on"
+    assert turned.view_confidence > 0.5
+    # Neither wide enough on its own, nor both: not said.
+    assert detect_view(shoulders_and_feet(0.12, 0.2), events).view == "other"
 
 
 def test_a_joint_hidden_in_every_frame_is_placed_not_left_undefined():
