@@ -55,7 +55,7 @@ from coach_core.motion import (  # noqa: E402
 )
 from coach_core.postprocess import fill_gaps  # noqa: E402
 from coach_core.reference import track_video  # noqa: E402
-from coach_core.video import iter_frames, probe_video  # noqa: E402
+from coach_core.video import iter_frames, probe_video, write_video  # noqa: E402
 
 DATA = HERE.parent.parent / "shared" / "data"
 VIEWS = {"face_on": "face-on", "down_the_line": "down-the-line"}
@@ -207,18 +207,10 @@ def mirrored(video: Path, folder: Path) -> Path:
     if out.exists():
         return out
     folder.mkdir(parents=True, exist_ok=True)
-    info = probe_video(video)
     partial = out.with_suffix(".part.mp4")
-    writer = None
-    for frame in iter_frames(video, max_side=None):
-        if writer is None:
-            fourcc = cv2.VideoWriter_fourcc(*"mp4v")
-            size = (frame.shape[1], frame.shape[0])
-            writer = cv2.VideoWriter(str(partial), fourcc, info.fps, size)
-        writer.write(cv2.flip(frame, 1))
-    if writer is None:
+    flipped = (cv2.flip(frame, 1) for frame in iter_frames(video, max_side=None))
+    if write_video(partial, flipped, probe_video(video).fps, codec="mp4v") == 0:
         raise SystemExit(f"{video} has no frame to mirror")
-    writer.release()
     partial.rename(out)
     return out
 
