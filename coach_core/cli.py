@@ -94,9 +94,9 @@ def cmd_keyframes(args: argparse.Namespace) -> int:
     )
     folder = save_reference(reference, args.out)
     wanted = {int(k) for k in reference.keyframes.indices}
-    for i, frame in enumerate(iter_frames(args.video)):
-        if i in wanted:
-            cv2.imwrite(str(folder / f"keyframe_{i:05d}.png"), frame)
+    keys = sorted(wanted)
+    for i, frame in zip(keys, iter_frames(args.video, only=keys), strict=False):
+        cv2.imwrite(str(folder / f"keyframe_{i:05d}.png"), frame)
     template = labels_document({k: np.full((len(JOINT_NAMES), 2), np.nan) for k in sorted(wanted)})
     (folder / "labels.template.json").write_text(json.dumps(template, indent=1))
     print(f"{len(wanted)} key frames (gamma {reference.keyframes.gamma:.3f}): {sorted(wanted)}")

@@ -40,7 +40,14 @@ from .tracking import (
     TrackResult,
     track_descriptors,
 )
-from .video import WORKING_SIZE, iter_frames, probe_video, working_scale
+from .video import (
+    WORKING_SIZE,
+    iter_frames,
+    probe_and_sample,
+    probe_video,
+    read_video,
+    working_scale,
+)
 
 FloatArray = NDArray[np.float64]
 Image = NDArray[np.uint8]
@@ -143,13 +150,6 @@ def describe_frames(
         yield descriptor
 
 
-def _sample_video(
-    path: str | os.PathLike[str], n_frames: int, count: int, max_side: int | None
-) -> list[Image]:
-    wanted = np.linspace(0, n_frames - 1, min(count, n_frames)).round().astype(int).tolist()
-    return list(iter_frames(path, max_side=max_side, only=sorted(set(wanted))))
-
-
 def _plate(image: Image | None, shape: tuple[int, ...]) -> Image | None:
     """A background plate fitted to frames of ``shape`` (:func:`_fitted_plate`), if any."""
     return None if image is None else _fitted_plate(image, shape)
@@ -226,9 +226,8 @@ def build_reference_video(
 ) -> Reference:
     """Probe a reference video and propose its key frames (``progress`` and ``keyframe_options`` as
     :func:`build_reference`)."""
-    info = probe_video(path)
+    info, frames = read_video(path, max_side=max_side)
     scale = working_scale(info.width, info.height, max_side)
-    frames = list(iter_frames(path, max_side=max_side))
     reference, _ = build_reference(
         frames, fps=info.fps, scale=scale, background=background, progress=progress,
         keyframe_options=keyframe_options,
@@ -367,15 +366,17 @@ def track_video(
 ) -> TrackResult:
     """Track a trial video, streaming its frames (``tracker_options`` as :func:`track_frames`).
 
-    Without a background plate the video is read twice: ``background_frames`` frames spread
-    over the clip for the background estimate, then every frame for tracking.
+    The video is read twice: once to probe it (and, without a background plate, to take
+    ``background_frames`` frames spread over the clip for the background estimate), then every
+    frame for tracking.
     """
-    info = probe_video(path, max_duration_s=max_duration_s)
+    if background is None:
+        info, samples = probe_and_sample(
+            path, background_frames, max_side=max_side, max_duration_s=max_duration_s
+        )
+    else:
+        info, samples = probe_video(path, max_duration_s=max_duration_s), []
     scale = working_scale(info.width, info.height, max_side)
-
-    def samples() -> list[Image]:
-        return _sample_video(path, info.n_frames, background_frames, max_side)
-
     report = None if progress is None else (lambda done: progress(done, info.n_frames))
     result = track_frames(
         reference,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -210,8 +210,93 @@ def probe_video(
     ------
     NotAVideoError, CorruptVideoError, EmptyVideoError, VideoTooLongError, VideoTooLargeError
     """
+    info, _ = _scan(
+        Path(path), max_duration_s=max_duration_s, max_pixels=max_pixels, max_frames=max_frames
+    )
+    return info
+
+
+def read_video(
+    path: str | os.PathLike[str],
+    *,
+    max_side: int | None = None,
+    max_duration_s: float | None = None,
+    max_pixels: int | None = None,
+    max_frames: int | None = None,
+) -> tuple[VideoInfo, list[NDArray[np.uint8]]]:
+    """:func:`probe_video` and every frame, as :func:`iter_frames` gives them, in one decoding
+    pass: for a clip that is held in memory whole (a reference)."""
+    info, frames = _scan(
+        Path(path), max_duration_s=max_duration_s, max_pixels=max_pixels,
+        max_frames=max_frames, keep=lambda _: True, max_side=max_side,
+    )  # fmt: skip
+    return info, [frames[i] for i in sorted(frames)]
+
+
+def sample_indices(n_frames: int, count: int) -> list[int]:
+    """``count`` frame indices spread evenly over a clip of ``n_frames`` (all when it has fewer),
+    first and last included."""
+    if n_frames <= 0 or count <= 0:
+        return []
+    spread = np.linspace(0, n_frames - 1, min(count, n_frames)).round().astype(int)
+    return sorted(set(spread.tolist()))
+
+
+def probe_and_sample(
+    path: str | os.PathLike[str],
+    count: int,
+    *,
+    max_side: int | None = None,
+    max_duration_s: float | None = None,
+) -> tuple[VideoInfo, list[NDArray[np.uint8]]]:
+    """:func:`probe_video` and ``count`` frames spread over the clip (:func:`sample_indices`),
+    as :func:`iter_frames` gives them.
+
+    The frames are taken during the probe's own pass where the header's frame count is right
+    (the spread then falls on the same frames); where it is wrong, they are read again once the
+    true count is known.
+    """
     source = Path(path)
+    declared = _declared_frames(source)
+    guess = set(sample_indices(declared, count))
+    info, frames = _scan(
+        source, max_duration_s=max_duration_s, keep=guess.__contains__, max_side=max_side
+    )
+    wanted = sample_indices(info.n_frames, count)
+    if not set(wanted) <= set(frames):
+        again = iter_frames(source, max_side=max_side, only=wanted)
+        frames = dict(zip(wanted, again, strict=False))
+    return info, [frames[i] for i in wanted if i in frames]
+
+
+def _declared_frames(path: Path) -> int:
+    capture = _open(path)
+    try:
+        return int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+    finally:
+        capture.release()
+
+
+def _to_working_size(frame: NDArray[np.uint8], max_side: int | None) -> NDArray[np.uint8]:
+    scale = working_scale(frame.shape[1], frame.shape[0], max_side)
+    if scale == 1.0:
+        return frame
+    return shrink(frame, (round(frame.shape[1] * scale), round(frame.shape[0] * scale)))
+
+
+def _scan(
+    source: Path,
+    *,
+    max_duration_s: float | None = None,
+    max_pixels: int | None = None,
+    max_frames: int | None = None,
+    keep: Callable[[int], bool] | None = None,
+    max_side: int | None = None,
+) -> tuple[VideoInfo, dict[int, NDArray[np.uint8]]]:
+    """One decoding pass over a video: what it is (:class:`VideoInfo`), and the frames whose
+    index ``keep`` accepts, brought to ``max_side`` (the others are decoded, not converted)."""
     capture = _open(source)
+    kept: dict[int, NDArray[np.uint8]] = {}
     try:
         fps = float(capture.get(cv2.CAP_PROP_FPS) or 0.0)
         declared = int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
@@ -233,6 +318,8 @@ def probe_video(
                 f"{max_pixels} pixels",
                 field="video",
             )
+        if keep is not None and keep(0):
+            kept[0] = _to_working_size(frame, max_side)
         stamps = [float(capture.get(cv2.CAP_PROP_POS_MSEC))]
         frame_limit = max_frames
         if max_duration_s is not None:
@@ -241,6 +328,12 @@ def probe_video(
         # Counted by decoding, never taken from the header: phones and editors often write a
         # wrong frame count or duration, and the frames that decode are what there is.
         while capture.grab():
+            index = len(stamps)
+            if keep is not None and keep(index):
+                ok, frame = capture.retrieve()
+                if not ok or frame is None:
+                    break
+                kept[index] = _to_working_size(frame, max_side)
             stamps.append(float(capture.get(cv2.CAP_PROP_POS_MSEC)))
             if frame_limit is not None and len(stamps) > frame_limit:
                 raise VideoTooLongError(
@@ -269,7 +362,7 @@ def probe_video(
             "timed by their timestamps"
         )
         fps = rate
-    return VideoInfo(
+    info = VideoInfo(
         path=str(source),
         fps=fps,
         width=width,
@@ -281,6 +374,7 @@ def probe_video(
         variable_rate=variable,
         warnings=tuple(warnings),
     )
+    return info, kept
 
 
 def iter_frames(
@@ -320,11 +414,7 @@ def iter_frames(
             ok, frame = capture.read()
             if not ok or frame is None:
                 return
-            scale = working_scale(frame.shape[1], frame.shape[0], max_side)
-            if scale != 1.0:
-                size = (round(frame.shape[1] * scale), round(frame.shape[0] * scale))
-                frame = shrink(frame, size)
-            yield frame
+            yield _to_working_size(frame, max_side)
             index += 1
     finally:
         capture.release()

@@ -225,9 +225,9 @@ def _propose(
     target = storage.path(folder)
     save_reference(model, target)
     wanted = {int(k) for k in model.keyframes.indices}
-    for i, frame in enumerate(iter_frames(storage.path(video))):
-        if i in wanted:
-            write_thumbnail(target, i, frame)
+    keys = sorted(wanted)
+    for i, frame in zip(keys, iter_frames(storage.path(video), only=keys), strict=False):
+        write_thumbnail(target, i, frame)
     storage.publish(folder)
     with database.session_scope() as session:
         row = _present(repo.reference(session, reference_id), "reference", reference_id)

@@ -11,7 +11,14 @@ from coach_core.errors import (
     VideoTooLongError,
 )
 from coach_core.synthetic import render_clip, write_clip
-from coach_core.video import iter_frames, probe_video, shrink
+from coach_core.video import (
+    iter_frames,
+    probe_and_sample,
+    probe_video,
+    read_video,
+    sample_indices,
+    shrink,
+)
 
 from .conftest import write_mp4
 
@@ -113,6 +120,34 @@ def test_a_header_that_overstates_the_frame_count_is_a_warning_not_an_error(tmp_
     (warning,) = info.warnings
     assert f"declares 60 frames but {info.n_frames} decode" in warning
     assert probe_video(whole).warnings == ()
+
+
+def test_one_pass_gives_what_the_probe_and_the_frames_give(clip_path: Path):
+    info, frames = read_video(clip_path, max_side=80)
+    assert info == probe_video(clip_path)
+    streamed = list(iter_frames(clip_path, max_side=80))
+    assert len(frames) == len(streamed) == 25
+    assert all(np.array_equal(a, b) for a, b in zip(frames, streamed, strict=True))
+
+
+def test_samples_taken_while_probing_are_the_frames_spread_over_the_clip(
+    clip_path: Path, tmp_path: Path
+):
+    assert sample_indices(25, 6) == [0, 5, 10, 14, 19, 24]
+    assert sample_indices(3, 6) == [0, 1, 2]
+    # A right header (the samples come from the probe's pass) and one that overstates the
+    # frame count (the spread over 60 frames would miss the end: they are read again).
+    whole = tmp_path / "whole.mp4"
+    _write_with_times(whole, np.arange(60) / 30.0)
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(whole.read_bytes()[: len(whole.read_bytes()) // 2])
+    for path in (clip_path, whole, cut):
+        info, samples = probe_and_sample(path, 6, max_side=80)
+        assert info == probe_video(path)
+        wanted = sample_indices(info.n_frames, 6)
+        expected = list(iter_frames(path, max_side=80, only=wanted))
+        assert len(samples) == len(expected) == 6
+        assert all(np.array_equal(a, b) for a, b in zip(samples, expected, strict=True))
 
 
 def test_variable_frame_rate_frames_are_timed_by_their_timestamps(tmp_path: Path):

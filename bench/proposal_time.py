@@ -1,0 +1,111 @@
+"""What proposing a reference's key frames costs, clip by clip, beside another checkout.
+
+    .venv/bin/python bench/proposal_time.py [--clips NAME ...] [--repeats 3] [--against DIR]
+
+For the sample clip and every clip of ``../shared/data/real/``, times
+:func:`coach_core.reference.build_reference_video` (decode, background, silhouettes, the
+thesis's key-frame rule) as the service's reference job runs it, each run in a fresh process.
+Prints the median seconds per clip, the same per 10 s of video (target: under 5 s), and their
+median over the clips. ``--against DIR`` runs a second checkout (a baseline, for example
+``git worktree add /tmp/base <commit>``) alternately with this one, run by run, and prints the
+ratio of the medians and whether both proposed the same key frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+DATA = HERE.parent.parent / "shared" / "data"
+
+
+def run_once(tree: Path, video: Path) -> dict[str, object]:
+    """One proposal of ``video`` by the checkout ``tree``, in a process of its own."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--worker", str(video)],
+        env=env, cwd="/tmp", capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    result: dict[str, object] = json.loads(out.stdout.strip().splitlines()[-1])
+    return result
+
+
+def worker(video: Path) -> None:
+    import time
+
+    from coach_core.reference import build_reference_video
+    from coach_core.video import probe_video
+
+    start = time.perf_counter()
+    reference = build_reference_video(video)
+    seconds = time.perf_counter() - start
+    duration = probe_video(video).duration_s
+    keys = [int(k) for k in reference.keyframes.indices]
+    print(json.dumps({"seconds": seconds, "duration": duration, "keys": keys}))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--data", default=str(DATA / "real"))
+    parser.add_argument("--sample", default=str(DATA / "golf_swing_dtl_30fps.mp4"))
+    parser.add_argument("--clips", nargs="*", help="only these clip names")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--against", type=Path, help="a second checkout, run alternately")
+    parser.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.worker is not None:
+        worker(args.worker)
+        return
+    data = Path(args.data)
+    names = json.loads((data / "labels.json").read_text())["clips"]
+    videos = [data / name for name in names]
+    if Path(args.sample).exists():
+        videos.append(Path(args.sample))
+    if args.clips:
+        videos = [v for v in videos if v.name in args.clips or v.stem in args.clips]
+    trees = [("this", HERE.parent)] + ([("against", args.against)] if args.against else [])
+    header = f"{'clip':<34} {'video':>6} {'this':>7} {'per 10 s':>9}"
+    if args.against:
+        header += f" {'against':>8} {'per 10 s':>9} {'ratio':>6}  same keys"
+    print(header)
+    per_10s: dict[str, list[float]] = {name: [] for name, _ in trees}
+    ratios = []
+    for video in videos:
+        runs: dict[str, list[dict[str, object]]] = {name: [] for name, _ in trees}
+        for _ in range(args.repeats):
+            for name, tree in trees:
+                runs[name].append(run_once(tree, video))
+        duration = float(runs["this"][0]["duration"])  # type: ignore[arg-type]
+        medians = {
+            name: statistics.median(float(r["seconds"]) for r in rs)  # type: ignore[arg-type]
+            for name, rs in runs.items()
+        }
+        line = f"{video.name:<34} {duration:5.1f}s {medians['this']:6.2f}s"
+        line += f" {10 * medians['this'] / duration:8.2f}s"
+        per_10s["this"].append(10 * medians["this"] / duration)
+        if args.against:
+            same = runs["this"][0]["keys"] == runs["against"][0]["keys"]
+            ratio = medians["this"] / medians["against"]
+            ratios.append(ratio)
+            per_10s["against"].append(10 * medians["against"] / duration)
+            line += f" {medians['against']:7.2f}s {10 * medians['against'] / duration:8.2f}s"
+            line += f" {ratio:5.2f}x  {'yes' if same else 'NO'}"
+        print(line, flush=True)
+    this = statistics.median(per_10s["this"])
+    summary = f"per 10 s of video, median over {len(videos)} clips: this {this:.2f} s"
+    if args.against:
+        summary += (
+            f", against {statistics.median(per_10s['against']):.2f} s; "
+            f"ratio this / against: median {statistics.median(ratios):.2f}x"
+        )
+    print(summary + " (target: under 5 s)")
+
+
+if __name__ == "__main__":
+    main()
