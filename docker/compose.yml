@@ -32,6 +32,9 @@ services:
     build: {context: .., dockerfile: docker/Dockerfile}
     command: ["celery", "-A", "service.worker", "worker", "--concurrency=2", "--loglevel=INFO"]
     environment: *coach-env
+    # Containers share the cores by weight, whatever their processes' niceness: the analyses
+    # yield to the API's requests where both run on one machine (the default weight is 1024).
+    cpu_shares: 128
     volumes: [worker-cache:/data]
     depends_on:
       postgres: {condition: service_healthy}

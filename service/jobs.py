@@ -21,6 +21,7 @@ from collections.abc import Callable
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from datetime import datetime, timedelta
+from pathlib import Path
 from typing import Any, TypeVar
 
 import cv2
@@ -478,12 +479,36 @@ class Dispatcher:
 
 
 def lower_priority(nice: int) -> None:
-    """Run this process's jobs ``nice`` steps below the API (where the system allows it)."""
-    if nice > 0 and hasattr(os, "nice"):
-        try:
-            os.nice(nice)
-        except OSError:  # not allowed here: jobs run at the API's priority
-            log.warning("could not lower the worker's priority by %d", nice)
+    """Run this process's jobs ``nice`` steps below the API (where the system allows it).
+
+    Linux's autogroup scheduling ranks a process's niceness only against the processes of its
+    own session; sessions share the cores evenly. A worker that leads a session of its own
+    (started by a service manager, a supervisor, or ``setsid``) would take its share whatever
+    its niceness, so its session's group is lowered by as much too. A worker in the API's
+    session (the embedded pool, or both started from one shell) leaves the group alone: it is
+    the API's as well.
+    """
+    if nice <= 0 or not hasattr(os, "nice"):
+        return
+    try:
+        os.nice(nice)
+    except OSError:  # not allowed here: jobs run at the API's priority
+        log.warning("could not lower the worker's priority by %d", nice)
+        return
+    if os.getsid(0) == os.getpid():
+        _lower_session_group(nice)
+
+
+#: Where Linux shows and takes the niceness of a process's session group (autogroup).
+AUTOGROUP = Path("/proc/self/autogroup")
+
+
+def _lower_session_group(nice: int) -> None:
+    try:
+        current = int(AUTOGROUP.read_text().split("nice")[-1])
+        AUTOGROUP.write_text(str(min(current + nice, 19)))
+    except (OSError, ValueError):  # no autogroup scheduling here: niceness alone ranks it
+        log.debug("no session group to lower", exc_info=True)
 
 
 class InProcessDispatcher(Dispatcher):
