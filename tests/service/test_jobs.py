@@ -164,35 +164,31 @@ def test_embedded_jobs_run_below_the_api_s_priority(settings: Settings, nice: in
         dispatcher.close()
 
 
-def _session_group_after_lowering(nice: int, own_session: bool) -> tuple[str, str]:
-    """The session group (autogroup) of a fresh process before and after it lowers its
-    priority by ``nice``, leading a session of its own or not."""
-    code = (
-        "import os, sys\n"
-        "from pathlib import Path\n"
-        f"if {own_session}: os.setsid()\n"
-        "before = Path('/proc/self/autogroup').read_text().strip()\n"
-        "from service.jobs import lower_priority\n"
-        f"lower_priority({nice})\n"
-        "print(before, '|', Path('/proc/self/autogroup').read_text().strip())\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    before, after = out.stdout.strip().split(" | ")
-    return before, after
-
-
 @pytest.mark.skipif(
     not Path("/proc/self/autogroup").exists(), reason="the kernel groups no sessions"
 )
 def test_a_worker_leading_its_own_session_lowers_its_session_s_group_too():
     # Sessions share the cores evenly under autogroup scheduling, whatever their processes'
-    # niceness: a worker in a session of its own must lower the session's group.
-    before, after = _session_group_after_lowering(7, own_session=True)
-    assert before.endswith("nice 0")
-    assert after.endswith("nice 7")
-    # In the API's session (the embedded pool) the group is the API's too: left alone.
-    before, after = _session_group_after_lowering(7, own_session=False)
-    assert after == before
+    # niceness: a worker in a session of its own must lower the session's group. In the API's
+    # session (the embedded pool) the group is the API's too, and is left alone.
+    code = (
+        "import os\n"
+        "from pathlib import Path\n"
+        "from service.jobs import lower_priority\n"
+        "group = Path('/proc/self/autogroup')\n"
+        "before = group.read_text().strip()\n"
+        "lower_priority(7)\n"
+        "shared = group.read_text().strip()\n"
+        "os.setsid()\n"
+        "own = group.read_text().strip()\n"
+        "lower_priority(7)\n"
+        "print(before, shared, own, group.read_text().strip(), sep='|')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    before, shared, own, lowered = out.stdout.strip().split("|")
+    assert shared == before
+    assert own.endswith("nice 0")
+    assert lowered.endswith("nice 7")
 
 
 def test_readiness_names_what_is_wrong(client: TestClient, settings):
