@@ -9,6 +9,7 @@ distance, which, unlike chi-squared, is one matrix product for all point pairs a
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,10 @@ def shape_context(
     ndarray of shape (n_points, n_radial * n_angular)
         Square roots of the normalised histograms, so that the dot product of two rows is the
         Bhattacharyya coefficient of the two histograms.
+
+    Each pair of points is measured once: its distance is the same from either end, and seen
+    from the other end its direction is turned by half a circle (half the sectors, with an even
+    ``n_angular``).
     """
     pts = np.asarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2:
@@ -51,23 +56,39 @@ def shape_context(
     n_bins = n_radial * n_angular
     if n < 2:
         return np.zeros((n, n_bins))
-    delta = pts[None, :, :] - pts[:, None, :]
-    dist = np.hypot(delta[..., 0], delta[..., 1])
-    mean = dist.sum() / (n * (n - 1))
+    first, second = _pairs(n)
+    delta = pts[second] - pts[first]
+    dist = np.hypot(delta[:, 0], delta[:, 1])
+    mean = 2.0 * dist.sum() / (n * (n - 1))
     if mean <= 0:
         return np.zeros((n, n_bins))
-    radius = dist / mean
     edges = np.logspace(np.log10(r_inner), np.log10(r_outer), n_radial)
-    ring = np.searchsorted(edges, radius)
-    angle = np.arctan2(delta[..., 1], delta[..., 0])
-    sector = ((angle + np.pi) / (2 * np.pi) * n_angular).astype(np.intp) % n_angular
-    valid = (ring < n_radial) & ~np.eye(n, dtype=bool)
-    rows = np.broadcast_to(np.arange(n)[:, None], (n, n))[valid]
-    flat = rows * n_bins + ring[valid] * n_angular + sector[valid]
+    ring = np.searchsorted(edges, dist / mean)
+    angle = np.arctan2(delta[:, 1], delta[:, 0])
+    # Where the second point lies from the first, and the first from the second.
+    out = ((angle + np.pi) / (2 * np.pi) * n_angular).astype(np.intp) % n_angular
+    if n_angular % 2 == 0:
+        back = (out + n_angular // 2) % n_angular
+    else:
+        back = ((angle + 2 * np.pi) / (2 * np.pi) * n_angular).astype(np.intp) % n_angular
+    near = ring < n_radial
+    ring, out, back = ring[near], out[near], back[near]
+    flat = np.concatenate([
+        first[near] * n_bins + ring * n_angular + out,
+        second[near] * n_bins + ring * n_angular + back,
+    ])  # fmt: skip
     hist = np.bincount(flat, minlength=n * n_bins).reshape(n, n_bins).astype(np.float64)
     totals = hist.sum(axis=1, keepdims=True)
     np.divide(hist, totals, out=hist, where=totals > 0)
     return np.sqrt(hist)
+
+
+@functools.lru_cache(maxsize=8)
+def _pairs(n: int) -> tuple[IntArray, IntArray]:
+    """Every pair ``(i, j)`` of ``n`` points with ``i < j``, as two index arrays."""
+    first, second = (index.astype(np.intp) for index in np.triu_indices(n, 1))
+    first.flags.writeable = second.flags.writeable = False
+    return first, second
 
 
 @dataclass(frozen=True)

@@ -75,6 +75,37 @@ def _silhouette(points: np.ndarray, scale: float = 1.0) -> SilhouetteDescriptor:
     return SilhouetteDescriptor.of(Silhouette(points, orientation, centre, scale, 1.0))
 
 
+def _shape_context_slowly(points: np.ndarray, n_radial: int = 5, n_angular: int = 12) -> np.ndarray:
+    """Shape contexts by their definition: for every point, a loop over every other point."""
+    n = len(points)
+    distances = [np.hypot(*(points[j] - points[i])) for i in range(n) for j in range(n) if i != j]
+    mean = float(np.mean(distances))
+    edges = np.logspace(np.log10(0.125), np.log10(2.0), n_radial)
+    out = np.zeros((n, n_radial * n_angular))
+    for i in range(n):
+        for j in range(n):
+            if i == j:
+                continue
+            dx, dy = points[j] - points[i]
+            ring = int(np.searchsorted(edges, np.hypot(dx, dy) / mean))
+            sector = int((np.arctan2(dy, dx) + np.pi) / (2 * np.pi) * n_angular) % n_angular
+            if ring < n_radial:
+                out[i, ring * n_angular + sector] += 1
+    totals = out.sum(axis=1, keepdims=True)
+    return np.sqrt(np.divide(out, totals, out=out, where=totals > 0))
+
+
+@pytest.mark.parametrize("n_angular", [12, 7])
+def test_shape_context_measuring_each_pair_once_counts_as_the_definition(n_angular: int):
+    rng = np.random.default_rng(11)
+    for n in (2, 3, 40, 150):
+        points = rng.normal(size=(n, 2)) * [1.0, 2.5]
+        np.testing.assert_array_equal(
+            shape_context(points, n_angular=n_angular),
+            _shape_context_slowly(points, n_angular=n_angular),
+        )
+
+
 def test_shape_context_is_invariant_to_translation_and_scale():
     rng = np.random.default_rng(3)
     points = rng.normal(size=(60, 2))
