@@ -46,8 +46,10 @@ def shape_context(
         Bhattacharyya coefficient of the two histograms.
 
     Each pair of points is measured once: its distance is the same from either end, and seen
-    from the other end its direction is turned by half a circle (half the sectors, with an even
-    ``n_angular``).
+    from the other end its direction is turned by half a circle. Only the directions that lie
+    on a sector's edge after the half-turn (edge pixels in a row, or at 45 degrees, and repeated
+    points) are measured again from the other end, where the half-turn's rounding could move
+    them into the next sector.
     """
     pts = np.asarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2:
@@ -64,15 +66,19 @@ def shape_context(
         return np.zeros((n, n_bins))
     edges = np.logspace(np.log10(r_inner), np.log10(r_outer), n_radial)
     ring = np.searchsorted(edges, dist / mean)
-    angle = np.arctan2(delta[:, 1], delta[:, 0])
-    # Where the second point lies from the first, and the first from the second.
-    out = ((angle + np.pi) / (2 * np.pi) * n_angular).astype(np.intp) % n_angular
-    if n_angular % 2 == 0:
-        back = (out + n_angular // 2) % n_angular
-    else:
-        back = ((angle + 2 * np.pi) / (2 * np.pi) * n_angular).astype(np.intp) % n_angular
     near = ring < n_radial
-    ring, out, back = ring[near], out[near], back[near]
+    delta, ring = delta[near], ring[near]
+    # Where the second point lies from the first (in sectors), and the first from the second.
+    turns = (np.arctan2(delta[:, 1], delta[:, 0]) + np.pi) / (2 * np.pi) * n_angular
+    out = turns.astype(np.intp) % n_angular
+    behind = turns + n_angular / 2
+    back = behind.astype(np.intp) % n_angular
+    edge = np.flatnonzero(np.abs(behind - np.round(behind)) < 1e-9)
+    if edge.size:
+        # ``+ 0.0``: the negated zero of two equal coordinates is the zero a subtraction gives.
+        reverse = -delta[edge] + 0.0
+        turned = (np.arctan2(reverse[:, 1], reverse[:, 0]) + np.pi) / (2 * np.pi) * n_angular
+        back[edge] = turned.astype(np.intp) % n_angular
     flat = np.concatenate([
         first[near] * n_bins + ring * n_angular + out,
         second[near] * n_bins + ring * n_angular + back,

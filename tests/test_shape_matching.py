@@ -95,11 +95,17 @@ def _shape_context_slowly(points: np.ndarray, n_radial: int = 5, n_angular: int 
     return np.sqrt(np.divide(out, totals, out=out, where=totals > 0))
 
 
-@pytest.mark.parametrize("n_angular", [12, 7])
+@pytest.mark.parametrize("n_angular", [12, 8, 7])
 def test_shape_context_measuring_each_pair_once_counts_as_the_definition(n_angular: int):
     rng = np.random.default_rng(11)
-    for n in (2, 3, 40, 150):
-        points = rng.normal(size=(n, 2)) * [1.0, 2.5]
+    sets = [rng.normal(size=(n, 2)) * [1.0, 2.5] for n in (2, 3, 40, 150)]
+    # Edge pixels normalised as a silhouette's are: many pairs lie at 45 degrees, on the edge
+    # of a sector when the sectors are a multiple of eight.
+    pixels = rng.integers(0, 60, size=(120, 2)).astype(float)
+    sets.append((pixels - np.median(pixels, axis=0)) / 57.0)
+    # Repeated points: each lies at a zero offset from its twin, from either end.
+    sets.append(np.array([[0.0, 0.0], [1.0, 2.0], [1.0, 2.0], [-3.0, 0.5]]))
+    for points in sets:
         np.testing.assert_array_equal(
             shape_context(points, n_angular=n_angular),
             _shape_context_slowly(points, n_angular=n_angular),
