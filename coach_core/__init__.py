@@ -67,7 +67,14 @@ if TYPE_CHECKING:
     from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
     from .skeleton import JOINT_INDEX, JOINT_NAMES, LIMBS, N_JOINTS, SYMMETRIC_JOINTS
     from .tracking import KeyFrame, KeyFrameTracker, TrackerOptions, TrackResult
-    from .video import VideoInfo, iter_frames, probe_video
+    from .video import (
+        VideoInfo,
+        iter_frames,
+        probe_and_sample,
+        probe_video,
+        read_video,
+        sample_indices,
+    )
 
 # Each public name, by the module that defines it: a module is imported when one of its names is
 # first used, so that a command which needs none of the analysis (``coach --help``) starts at
@@ -132,7 +139,10 @@ _MODULES: dict[str, str] = {
     "TrackResult": "tracking",
     "VideoInfo": "video",
     "iter_frames": "video",
+    "probe_and_sample": "video",
     "probe_video": "video",
+    "read_video": "video",
+    "sample_indices": "video",
 }
 
 
@@ -200,11 +210,14 @@ __all__ = [
     "match_silhouettes",
     "parse_labels",
     "point_costs",
+    "probe_and_sample",
     "probe_video",
     "propose_keyframes",
     "propose_labels",
+    "read_video",
     "refine_trajectories",
     "remove_keyframe",
+    "sample_indices",
     "save_reference",
     "shape_context",
     "track_frames",

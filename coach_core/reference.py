@@ -367,15 +367,18 @@ def track_video(
     """Track a trial video, streaming its frames (``tracker_options`` as :func:`track_frames`).
 
     The video is read twice: once to probe it (and, without a background plate, to take
-    ``background_frames`` frames spread over the clip for the background estimate), then every
-    frame for tracking.
+    ``background_frames`` frames spread over the clip for the background estimate; a third
+    time when its header's frame count is wrong), then every frame for tracking. ``timings``
+    gets that first pass as ``probe``.
     """
-    if background is None:
-        info, samples = probe_and_sample(
-            path, background_frames, max_side=max_side, max_duration_s=max_duration_s
-        )
-    else:
-        info, samples = probe_video(path, max_duration_s=max_duration_s), []
+    clock = timings if timings is not None else StageTimes()
+    with clock.measure("probe"):
+        if background is None:
+            info, samples = probe_and_sample(
+                path, background_frames, max_side=max_side, max_duration_s=max_duration_s
+            )
+        else:
+            info, samples = probe_video(path, max_duration_s=max_duration_s), []
     scale = working_scale(info.width, info.height, max_side)
     report = None if progress is None else (lambda done: progress(done, info.n_frames))
     result = track_frames(
@@ -387,7 +390,7 @@ def track_video(
         background=background,
         background_samples=None if background is not None else samples,
         progress=report,
-        timings=timings,
+        timings=clock,
         pipeline=pipeline,
         tracker_options=tracker_options,
     )

@@ -1,4 +1,4 @@
-"""Streaming video input: probing metadata and iterating frames without holding the whole clip."""
+"""Video input: probing metadata, and frames streamed one at a time or read whole in one pass."""
 
 from __future__ import annotations
 
@@ -225,7 +225,8 @@ def read_video(
     max_frames: int | None = None,
 ) -> tuple[VideoInfo, list[NDArray[np.uint8]]]:
     """:func:`probe_video` and every frame, as :func:`iter_frames` gives them, in one decoding
-    pass: for a clip that is held in memory whole (a reference)."""
+    pass: for a clip that is held in memory whole (a reference). Like :func:`iter_frames`,
+    the frames stop at the first that decodes without a picture."""
     info, frames = _scan(
         Path(path), max_duration_s=max_duration_s, max_pixels=max_pixels,
         max_frames=max_frames, keep=lambda _: True, max_side=max_side,
@@ -235,7 +236,7 @@ def read_video(
 
 def sample_indices(n_frames: int, count: int) -> list[int]:
     """``count`` frame indices spread evenly over a clip of ``n_frames`` (all when it has fewer),
-    first and last included."""
+    the first and, for two or more, the last included."""
     if n_frames <= 0 or count <= 0:
         return []
     spread = np.linspace(0, n_frames - 1, min(count, n_frames)).round().astype(int)
@@ -256,6 +257,8 @@ def probe_and_sample(
     (the spread then falls on the same frames); where it is wrong, they are read again once the
     true count is known.
     """
+    if count < 1:
+        raise InvalidInputError(f"count must be at least 1, got {count}", field="count")
     source = Path(path)
     declared = _declared_frames(source)
     guess = set(sample_indices(declared, count))
@@ -331,9 +334,10 @@ def _scan(
             index = len(stamps)
             if keep is not None and keep(index):
                 ok, frame = capture.retrieve()
-                if not ok or frame is None:
-                    break
-                kept[index] = _to_working_size(frame, max_side)
+                if ok and frame is not None:
+                    kept[index] = _to_working_size(frame, max_side)
+                else:  # counted as the probe counts it; no frame kept after it, as iter_frames
+                    keep = None
             stamps.append(float(capture.get(cv2.CAP_PROP_POS_MSEC)))
             if frame_limit is not None and len(stamps) > frame_limit:
                 raise VideoTooLongError(
@@ -395,8 +399,8 @@ def iter_frames(
     start, stop : int
         Half-open range of frame indices to deliver.
     only : list of int, optional
-        Deliver just these frame indices (ascending); the others are skipped without decoding
-        their pictures.
+        Deliver just these frame indices (ascending); the others are decoded but not converted
+        to colour pictures or shrunk.
     """
     capture = _open(Path(path))
     wanted = None if only is None else set(only)

@@ -1,4 +1,5 @@
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -131,8 +132,17 @@ def test_one_pass_gives_what_the_probe_and_the_frames_give(clip_path: Path):
 
 
 def test_samples_taken_while_probing_are_the_frames_spread_over_the_clip(
-    clip_path: Path, tmp_path: Path
+    clip_path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ):
+    import coach_core.video as video
+
+    reread: list[Path] = []
+
+    def counted(path: Path, **options: Any) -> Any:
+        reread.append(Path(path))
+        return iter_frames(path, **options)
+
+    monkeypatch.setattr(video, "iter_frames", counted)
     assert sample_indices(25, 6) == [0, 5, 10, 14, 19, 24]
     assert sample_indices(3, 6) == [0, 1, 2]
     # A right header (the samples come from the probe's pass) and one that overstates the
@@ -148,6 +158,51 @@ def test_samples_taken_while_probing_are_the_frames_spread_over_the_clip(
         expected = list(iter_frames(path, max_side=80, only=wanted))
         assert len(samples) == len(expected) == 6
         assert all(np.array_equal(a, b) for a, b in zip(samples, expected, strict=True))
+    # Read again only where the header's count was wrong.
+    assert reread == [cut]
+
+
+class _PictureLostAt:
+    """A capture whose frame ``lost`` decodes without a picture (grabbed, not retrieved)."""
+
+    def __init__(self, capture: Any, lost: int) -> None:
+        self.capture, self.lost, self.index = capture, lost, -1
+
+    def get(self, prop: int) -> float:
+        return float(self.capture.get(prop))
+
+    def grab(self) -> bool:
+        self.index += 1
+        return bool(self.capture.grab())
+
+    def retrieve(self) -> tuple[bool, Any]:
+        ok, frame = self.capture.retrieve()
+        return (False, None) if self.index == self.lost else (ok, frame)
+
+    def read(self) -> tuple[bool, Any]:
+        return self.retrieve() if self.grab() else (False, None)
+
+    def release(self) -> None:
+        self.capture.release()
+
+
+def test_a_frame_without_a_picture_ends_the_frames_not_the_count(
+    clip_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    import coach_core.video as video
+
+    whole = probe_video(clip_path)
+    opened = video._open
+    monkeypatch.setattr(video, "_open", lambda path: _PictureLostAt(opened(path), 10))
+    streamed = list(iter_frames(clip_path))
+    info, frames = read_video(clip_path)
+    assert info == whole  # counted as the probe counts, timed and warned alike
+    assert len(streamed) == len(frames) == 10
+    assert all(np.array_equal(a, b) for a, b in zip(frames, streamed, strict=True))
+    # A sample lost so is read again as iter_frames reads it: the frames before it.
+    info, samples = probe_and_sample(clip_path, 6)
+    assert info == whole
+    assert len(samples) == 2  # frames 0 and 5 of 0, 5, 10, 14, 19 and 24
 
 
 def test_variable_frame_rate_frames_are_timed_by_their_timestamps(tmp_path: Path):
