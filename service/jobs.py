@@ -481,12 +481,15 @@ class Dispatcher:
 def lower_priority(nice: int) -> None:
     """Run this process's jobs ``nice`` steps below the API (where the system allows it).
 
-    Linux's autogroup scheduling ranks a process's niceness only against the processes of its
-    own session; sessions share the cores evenly. A worker that leads a session of its own
-    (started by a service manager, a supervisor, or ``setsid``) would take its share whatever
-    its niceness, so its session's group is lowered by as much too. A worker in the API's
-    session (the embedded pool, or both started from one shell) leaves the group alone: it is
-    the API's as well.
+    Under Linux's autogroup scheduling (processes in the root CPU cgroup), niceness ranks a
+    process only against the processes of its own session, and sessions share the cores
+    evenly. A worker that leads a session of its own (started with ``setsid``, as
+    ``start_new_session`` or a service manager does) would take its share whatever its
+    niceness, so its session's group is lowered by as much too. A worker in the API's session
+    (the embedded pool, or both started from one shell) leaves the group alone: it is the
+    API's as well. A worker that leads a session the API was then started in would lower the
+    API with it: start them apart. In a cgroup of its own (a container, a systemd unit with the
+    CPU controller) the group is not used; the cgroup's CPU weight ranks it instead.
     """
     if nice <= 0 or not hasattr(os, "nice"):
         return
@@ -503,12 +506,26 @@ def lower_priority(nice: int) -> None:
 AUTOGROUP = Path("/proc/self/autogroup")
 
 
-def _lower_session_group(nice: int) -> None:
+def _lower_session_group(nice: int, attempts: int = 5) -> None:
+    """Lower this session's scheduling group by ``nice`` steps. The kernel takes one such
+    change every 100 ms from unprivileged processes (workers started together wait their
+    turn)."""
     try:
         current = int(AUTOGROUP.read_text().split("nice")[-1])
-        AUTOGROUP.write_text(str(min(current + nice, 19)))
-    except (OSError, ValueError):  # no autogroup scheduling here: niceness alone ranks it
-        log.debug("no session group to lower", exc_info=True)
+    except FileNotFoundError:  # no autogroup scheduling here: niceness alone ranks it
+        return
+    except (OSError, ValueError):
+        log.warning("could not read this worker's session group", exc_info=True)
+        return
+    for attempt in range(attempts):
+        try:
+            AUTOGROUP.write_text(str(min(current + nice, 19)))
+            return
+        except BlockingIOError:  # another group changed less than 100 ms ago
+            time.sleep(0.11 * (attempt + 1))
+        except OSError:
+            break
+    log.warning("could not lower this worker's session group by %d", nice, exc_info=True)
 
 
 class InProcessDispatcher(Dispatcher):

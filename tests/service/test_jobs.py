@@ -169,26 +169,31 @@ def test_embedded_jobs_run_below_the_api_s_priority(settings: Settings, nice: in
 )
 def test_a_worker_leading_its_own_session_lowers_its_session_s_group_too():
     # Sessions share the cores evenly under autogroup scheduling, whatever their processes'
-    # niceness: a worker in a session of its own must lower the session's group. In the API's
-    # session (the embedded pool) the group is the API's too, and is left alone.
+    # niceness: a worker in a session of its own must lower the session's group. A worker in
+    # another's session (the embedded pool in the API's) leaves that group alone. Both run in a
+    # new session, so that a wrong call lowers no group but theirs.
     code = (
         "import os\n"
         "from pathlib import Path\n"
         "from service.jobs import lower_priority\n"
         "group = Path('/proc/self/autogroup')\n"
-        "before = group.read_text().strip()\n"
-        "lower_priority(7)\n"
-        "shared = group.read_text().strip()\n"
         "os.setsid()\n"
-        "own = group.read_text().strip()\n"
+        "fresh = group.read_text().strip()\n"
+        "child = os.fork()\n"
+        "if child == 0:\n"
+        "    lower_priority(7)\n"
+        "    os._exit(0 if group.read_text().strip() == fresh else 3)\n"
+        "_, status = os.waitpid(child, 0)\n"
+        "member = group.read_text().strip()\n"
         "lower_priority(7)\n"
-        "print(before, shared, own, group.read_text().strip(), sep='|')\n"
+        "print(os.waitstatus_to_exitcode(status), fresh, member, group.read_text().strip(), sep='|')\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    before, shared, own, lowered = out.stdout.strip().split("|")
-    assert shared == before
-    assert own.endswith("nice 0")
-    assert lowered.endswith("nice 7")
+    member_exit, fresh, member, lowered = out.stdout.strip().split("|")
+    assert member_exit == "0"  # the member left the group as it was
+    assert fresh.endswith("nice 0")
+    assert member == fresh
+    assert lowered.endswith("nice 7")  # the leader lowered it
 
 
 def test_readiness_names_what_is_wrong(client: TestClient, settings):
