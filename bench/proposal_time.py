@@ -7,8 +7,10 @@ For the sample clip and every clip of ``../shared/data/real/``, times
 thesis's key-frame rule) as the service's reference job runs it, each run in a fresh process.
 Prints the median seconds per clip, the same per 10 s of video (target: under 5 s), and their
 median over the clips. ``--against DIR`` runs a second checkout (a baseline, for example
-``git worktree add /tmp/base <commit>``) alternately with this one, run by run, and prints the
-ratio of the medians and whether both proposed the same key frames.
+``git worktree add /tmp/base <commit>``) alternately with this one, run by run, each going
+first in turn, and prints the ratio of the medians and whether both proposed the same key
+frames. Each run checks that it imported the engine of the checkout it was meant for. The
+times include each fresh process's first use of its libraries, as a worker's first job does.
 """
 
 from __future__ import annotations
@@ -26,19 +28,26 @@ DATA = HERE.parent.parent / "shared" / "data"
 
 
 def run_once(tree: Path, video: Path) -> dict[str, object]:
-    """One proposal of ``video`` by the checkout ``tree``, in a process of its own."""
+    """One proposal of ``video`` by the checkout ``tree``, in a process of its own (which
+    must have imported that checkout's engine, not another one installed)."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     out = subprocess.run(
         [sys.executable, str(Path(__file__).resolve()), "--worker", str(video)],
-        env=env, cwd="/tmp", capture_output=True, text=True, check=True,
+        env=env, cwd="/tmp", capture_output=True, text=True,
     )  # fmt: skip
+    if out.returncode != 0:
+        raise SystemExit(f"{tree} failed on {video.name}:\n{out.stderr}")
     result: dict[str, object] = json.loads(out.stdout.strip().splitlines()[-1])
+    engine = Path(str(result["engine"]))
+    if tree not in engine.parents:
+        raise SystemExit(f"the run meant for {tree} imported the engine at {engine}")
     return result
 
 
 def worker(video: Path) -> None:
     import time
 
+    import coach_core
     from coach_core.reference import build_reference_video
     from coach_core.video import probe_video
 
@@ -47,7 +56,8 @@ def worker(video: Path) -> None:
     seconds = time.perf_counter() - start
     duration = probe_video(video).duration_s
     keys = [int(k) for k in reference.keyframes.indices]
-    print(json.dumps({"seconds": seconds, "duration": duration, "keys": keys}))
+    engine = str(Path(coach_core.__file__).resolve())
+    print(json.dumps({"seconds": seconds, "duration": duration, "keys": keys, "engine": engine}))
 
 
 def main() -> None:
@@ -69,7 +79,12 @@ def main() -> None:
         videos.append(Path(args.sample))
     if args.clips:
         videos = [v for v in videos if v.name in args.clips or v.stem in args.clips]
-    trees = [("this", HERE.parent)] + ([("against", args.against)] if args.against else [])
+    trees = [("this", HERE.parent.resolve())]
+    if args.against:
+        against = args.against.resolve()
+        if not (against / "coach_core").is_dir():
+            raise SystemExit(f"--against {args.against}: no coach_core there")
+        trees.append(("against", against))
     header = f"{'clip':<34} {'video':>6} {'this':>7} {'per 10 s':>9}"
     if args.against:
         header += f" {'against':>8} {'per 10 s':>9} {'ratio':>6}  same keys"
@@ -78,8 +93,9 @@ def main() -> None:
     ratios = []
     for video in videos:
         runs: dict[str, list[dict[str, object]]] = {name: [] for name, _ in trees}
-        for _ in range(args.repeats):
-            for name, tree in trees:
+        for repeat in range(args.repeats):
+            # Each tree goes first in turn (the first run of a clip reads it from disk).
+            for name, tree in trees[repeat % len(trees) :] + trees[: repeat % len(trees)]:
                 runs[name].append(run_once(tree, video))
         duration = float(runs["this"][0]["duration"])  # type: ignore[arg-type]
         medians = {
