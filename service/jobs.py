@@ -517,15 +517,18 @@ def _lower_session_group(nice: int, attempts: int = 5) -> None:
     except (OSError, ValueError):
         log.warning("could not read this worker's session group", exc_info=True)
         return
+    refused: OSError | None = None
     for attempt in range(attempts):
         try:
             AUTOGROUP.write_text(str(min(current + nice, 19)))
             return
-        except BlockingIOError:  # another group changed less than 100 ms ago
+        except BlockingIOError as error:  # another group changed less than 100 ms ago
+            refused = error
             time.sleep(0.11 * (attempt + 1))
-        except OSError:
+        except OSError as error:
+            refused = error
             break
-    log.warning("could not lower this worker's session group by %d", nice, exc_info=True)
+    log.warning("could not lower this worker's session group by %d: %s", nice, refused)
 
 
 class InProcessDispatcher(Dispatcher):

@@ -196,6 +196,36 @@ def test_a_worker_leading_its_own_session_lowers_its_session_s_group_too():
     assert lowered.endswith("nice 7")  # the leader lowered it
 
 
+class _Group:
+    """A session group whose writes the kernel refuses with ``error``."""
+
+    def __init__(self, error: OSError) -> None:
+        self.error, self.writes = error, 0
+
+    def read_text(self) -> str:
+        return "/autogroup-7 nice 0\n"
+
+    def write_text(self, _: str) -> int:
+        self.writes += 1
+        raise self.error
+
+
+@pytest.mark.parametrize(
+    ("error", "writes"), [(BlockingIOError(11, "again"), 3), (PermissionError(1, "no"), 1)]
+)
+def test_a_session_group_the_kernel_refuses_is_retried_while_busy_then_named(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture, error: OSError, writes: int
+):
+    from service import jobs
+
+    group = _Group(error)
+    monkeypatch.setattr(jobs, "AUTOGROUP", group)
+    monkeypatch.setattr(jobs.time, "sleep", lambda _: None)
+    jobs._lower_session_group(7, attempts=3)
+    assert group.writes == writes  # the 100 ms limit waited out, a refusal not
+    assert f"could not lower this worker's session group by 7: {error}" in caplog.text
+
+
 def test_readiness_names_what_is_wrong(client: TestClient, settings):
     ready = client.get("/ready")
     assert ready.status_code == 200, ready.text
