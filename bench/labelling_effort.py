@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import statistics
 import sys
 import time
@@ -45,7 +44,7 @@ sys.path.insert(0, str(HERE))
 
 from accuracy import TRIALS, scores  # noqa: E402
 from mediapipe_compare import mediapipe_labels  # noqa: E402
-from real_clips import DATA, agreement, mediapipe_joints  # noqa: E402
+from real_clips import DATA, agreement, development_clips, mediapipe_joints  # noqa: E402
 
 from coach_core.errors import LabelError  # noqa: E402
 from coach_core.keyframes import KeyFrameOptions, associate, propose_keyframes  # noqa: E402
@@ -288,13 +287,7 @@ def main() -> None:
     )  # fmt: skip
     parser.add_argument("--out", default=str(HERE / "out" / "real"))
     args = parser.parse_args()
-    data = Path(args.data)
-    names = json.loads((data / "labels.json").read_text())["clips"]
-    videos = [data / name for name in names]
-    if Path(args.sample).exists():
-        videos.append(Path(args.sample))
-    if args.clips:
-        videos = [v for v in videos if v.name in args.clips or v.stem in args.clips]
+    _, videos = development_clips(Path(args.data), Path(args.sample), args.clips)
     if args.real_curve:
         real_curve(videos, Path(args.out), args.budgets)
         return

@@ -72,13 +72,11 @@ def main() -> None:
     if args.worker is not None:
         worker(args.worker)
         return
-    data = Path(args.data)
-    names = json.loads((data / "labels.json").read_text())["clips"]
-    videos = [data / name for name in names]
-    if Path(args.sample).exists():
-        videos.append(Path(args.sample))
-    if args.clips:
-        videos = [v for v in videos if v.name in args.clips or v.stem in args.clips]
+    # Here, not at the top: a worker imports the checkout it times, which may lack what the
+    # other benches use.
+    from real_clips import development_clips
+
+    _, videos = development_clips(Path(args.data), Path(args.sample), args.clips)
     trees = [("this", HERE.parent.resolve())]
     if args.against:
         against = args.against.resolve()

@@ -215,6 +215,20 @@ def mirrored(video: Path, folder: Path) -> Path:
     return out
 
 
+def development_clips(
+    data: Path, sample: Path, only: list[str] | None = None
+) -> tuple[dict[str, Any], list[Path]]:
+    """The labels of the clips in ``data`` (its ``labels.json``), and those clips with the
+    ``sample`` clip (when it exists), ``only`` those named (by file name or stem) if given."""
+    labels: dict[str, Any] = json.loads((data / "labels.json").read_text())["clips"]
+    videos = [data / name for name in labels]
+    if sample.exists():
+        videos.append(sample)
+    if only:
+        videos = [v for v in videos if v.name in only or v.stem in only]
+    return labels, videos
+
+
 def fmt(value: float | None, digits: int = 1) -> str:
     return "-" if value is None else f"{value:+.{digits}f}"
 
@@ -232,13 +246,7 @@ def main() -> None:
         "written with their results under OUT/mirrored",
     )  # fmt: skip
     args = parser.parse_args()
-    data = Path(args.data)
-    labels: dict[str, Any] = json.loads((data / "labels.json").read_text())["clips"]
-    videos = [data / name for name in labels]
-    if Path(args.sample).exists():
-        videos.append(Path(args.sample))
-    if args.clips:
-        videos = [v for v in videos if v.name in args.clips or v.stem in args.clips]
+    labels, videos = development_clips(Path(args.data), Path(args.sample), args.clips)
     out_root = Path(args.out)
     if args.mirror:
         out_root = out_root / "mirrored"

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterator
+import sys
+from collections.abc import Callable, Container, Iterator
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -229,7 +230,7 @@ def read_video(
     the frames stop at the first that decodes without a picture."""
     info, frames = _scan(
         Path(path), max_duration_s=max_duration_s, max_pixels=max_pixels,
-        max_frames=max_frames, keep=lambda _: True, max_side=max_side,
+        max_frames=max_frames, keep=lambda _: range(sys.maxsize), max_side=max_side,
     )  # fmt: skip
     return info, [frames[i] for i in sorted(frames)]
 
@@ -260,24 +261,15 @@ def probe_and_sample(
     if count < 1:
         raise InvalidInputError(f"count must be at least 1, got {count}", field="count")
     source = Path(path)
-    declared = _declared_frames(source)
-    guess = set(sample_indices(declared, count))
     info, frames = _scan(
-        source, max_duration_s=max_duration_s, keep=guess.__contains__, max_side=max_side
-    )
+        source, max_duration_s=max_duration_s, max_side=max_side,
+        keep=lambda declared: set(sample_indices(declared, count)),
+    )  # fmt: skip
     wanted = sample_indices(info.n_frames, count)
     if not set(wanted) <= set(frames):
         again = iter_frames(source, max_side=max_side, only=wanted)
         frames = dict(zip(wanted, again, strict=False))
     return info, [frames[i] for i in wanted if i in frames]
-
-
-def _declared_frames(path: Path) -> int:
-    capture = _open(path)
-    try:
-        return int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
-    finally:
-        capture.release()
 
 
 def _to_working_size(frame: NDArray[np.uint8], max_side: int | None) -> NDArray[np.uint8]:
@@ -293,11 +285,12 @@ def _scan(
     max_duration_s: float | None = None,
     max_pixels: int | None = None,
     max_frames: int | None = None,
-    keep: Callable[[int], bool] | None = None,
+    keep: Callable[[int], Container[int]] | None = None,
     max_side: int | None = None,
 ) -> tuple[VideoInfo, dict[int, NDArray[np.uint8]]]:
     """One decoding pass over a video: what it is (:class:`VideoInfo`), and the frames whose
-    index ``keep`` accepts, brought to ``max_side`` (the others are decoded, not converted)."""
+    index is in ``keep(the header's frame count)``, brought to ``max_side`` (the others are
+    decoded, not converted)."""
     capture = _open(source)
     kept: dict[int, NDArray[np.uint8]] = {}
     try:
@@ -321,7 +314,8 @@ def _scan(
                 f"{max_pixels} pixels",
                 field="video",
             )
-        if keep is not None and keep(0):
+        wanted: Container[int] = () if keep is None else keep(declared)
+        if 0 in wanted:
             kept[0] = _to_working_size(frame, max_side)
         stamps = [float(capture.get(cv2.CAP_PROP_POS_MSEC))]
         frame_limit = max_frames
@@ -332,12 +326,12 @@ def _scan(
         # wrong frame count or duration, and the frames that decode are what there is.
         while capture.grab():
             index = len(stamps)
-            if keep is not None and keep(index):
+            if index in wanted:
                 ok, frame = capture.retrieve()
                 if ok and frame is not None:
                     kept[index] = _to_working_size(frame, max_side)
                 else:  # counted as the probe counts it; no frame kept after it, as iter_frames
-                    keep = None
+                    wanted = ()
             stamps.append(float(capture.get(cv2.CAP_PROP_POS_MSEC)))
             if frame_limit is not None and len(stamps) > frame_limit:
                 raise VideoTooLongError(

@@ -7,6 +7,7 @@ import pytest
 from coach_core.errors import (
     CorruptVideoError,
     EmptyVideoError,
+    InvalidInputError,
     NotAVideoError,
     VideoTooLargeError,
     VideoTooLongError,
@@ -160,6 +161,8 @@ def test_samples_taken_while_probing_are_the_frames_spread_over_the_clip(
         assert all(np.array_equal(a, b) for a, b in zip(samples, expected, strict=True))
     # Read again only where the header's count was wrong.
     assert reread == [cut]
+    with pytest.raises(InvalidInputError, match="count must be at least 1"):
+        probe_and_sample(clip_path, 0)
 
 
 class _PictureLostAt:
