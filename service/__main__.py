@@ -51,6 +51,16 @@ def registration_problem(host: str, admin_token: str | None, open_registration: 
     )
 
 
+def processes_problem(processes: int, worker: str) -> str | None:
+    """Why the API cannot be served by ``processes`` processes with this worker, if it cannot."""
+    if processes > 1 and worker != "celery":
+        return (
+            f"COACH_API_PROCESSES={processes} needs COACH_WORKER=celery: the embedded worker "
+            "runs its jobs inside the one API process (leave COACH_API_PROCESSES unset, or 1)"
+        )
+    return None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m service")
     parser.add_argument("--host", default="127.0.0.1")
@@ -58,13 +68,18 @@ def main() -> None:
     args = parser.parse_args()
     settings = get_settings()
     problem = registration_problem(args.host, settings.admin_token, settings.open_registration)
+    processes = settings.serving_processes()
+    problem = problem or processes_problem(processes, settings.worker)
     if problem is not None:
         raise SystemExit(f"python -m service: {problem}")
     upgrade(settings.database_url)
     print(f"Virtual Coach API on http://{args.host}:{args.port} (docs at /docs); "
           f"database {settings.database_url}, storage {settings.storage_dir}, "
-          f"worker {settings.worker}", flush=True)  # fmt: skip
-    uvicorn.run("service.app:create_app", factory=True, host=args.host, port=args.port)
+          f"worker {settings.worker}, {processes} API process"
+          f"{'es' if processes > 1 else ''}", flush=True)  # fmt: skip
+    uvicorn.run(
+        "service.app:create_app", factory=True, host=args.host, port=args.port, workers=processes
+    )
 
 
 if __name__ == "__main__":

@@ -42,6 +42,11 @@ class Settings(BaseSettings):
     s3_secret_access_key: SecretStr | None = None
     s3_region: str = "us-east-1"
     worker: Literal["inprocess", "celery"] = "inprocess"
+    #: Processes serving the API (``python -m service``). With Celery the jobs run elsewhere
+    #: and the API processes share nothing but the database, so by default there is one a
+    #: core (a process answers one request at a time in Python, whatever its threads); the
+    #: embedded worker lives inside the one API process, so there it can only be 1.
+    api_processes: int | None = Field(None, ge=1, le=64)
     worker_processes: int = Field(default_factory=default_worker_processes, ge=1, le=64)
     #: Niceness added to the processes that run jobs (the embedded pool, Celery workers): an
     #: analysis takes a core for seconds, a request a few milliseconds, so the API's requests go
@@ -92,6 +97,12 @@ class Settings(BaseSettings):
     #: the nearest others by their stored features.
     compare_limit: int = Field(20, ge=1, le=1000)
     public_url: str = "http://127.0.0.1:8000"
+
+    def serving_processes(self) -> int:
+        """The API processes to start: ``api_processes``, or its default for the worker."""
+        if self.api_processes is not None:
+            return self.api_processes
+        return max(1, os.cpu_count() or 1) if self.worker == "celery" else 1
 
     def values(self) -> dict[str, Any]:
         """The settings as plain JSON values, secrets included: what a worker process is

@@ -1,4 +1,5 @@
-"""``python -m service`` will not serve open registration beyond this machine."""
+"""``python -m service`` will not serve open registration beyond this machine, nor several API
+processes with the embedded worker."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import os
 import subprocess
 import sys
 
-from service.__main__ import loopback, registration_problem
+from service.__main__ import loopback, processes_problem, registration_problem
 
 
 def test_loopback_addresses_are_told_from_others():
@@ -54,3 +55,36 @@ def test_the_embedded_pool_follows_the_cores(monkeypatch):
     assert module.Settings().worker_processes == 4
     monkeypatch.setenv("COACH_WORKER_PROCESSES", "2")
     assert module.Settings().worker_processes == 2
+
+
+def test_api_processes_follow_the_cores_only_where_jobs_run_elsewhere(monkeypatch):
+    from service import settings as module
+
+    monkeypatch.delenv("COACH_API_PROCESSES", raising=False)
+    monkeypatch.setattr(module.os, "cpu_count", lambda: 6)
+    assert module.Settings(worker="celery").serving_processes() == 6
+    assert module.Settings(worker="inprocess").serving_processes() == 1
+    monkeypatch.setenv("COACH_API_PROCESSES", "3")
+    assert module.Settings(worker="celery").serving_processes() == 3
+    assert processes_problem(3, "celery") is None
+    assert processes_problem(1, "inprocess") is None
+    problem = processes_problem(3, "inprocess")
+    assert problem is not None
+    assert "COACH_WORKER=celery" in problem
+
+
+def test_several_api_processes_with_the_embedded_worker_are_refused(tmp_path):
+    environment = {
+        **{k: v for k, v in os.environ.items() if not k.startswith("COACH_")},
+        "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
+        "COACH_STORAGE_DIR": str(tmp_path / "storage"),
+        "COACH_API_PROCESSES": "2",
+    }
+    done = subprocess.run(
+        [sys.executable, "-m", "service", "--port", "0"],
+        capture_output=True, text=True, env=environment, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 1
+    assert "COACH_API_PROCESSES=2 needs COACH_WORKER=celery" in done.stderr
+    assert "Traceback" not in done.stderr
+    assert not (tmp_path / "coach.db").exists()
