@@ -55,25 +55,29 @@ def prepared(base: str, clips: Path, truth: Any) -> tuple[dict[str, str], str, s
 def time_trial(
     base: str, headers: dict[str, str], trial: Path, reference_id: str, athlete: str
 ) -> tuple[float, float]:
-    """Seconds from the end of one trial's upload to its results, and to its job's end."""
-    with trial.open("rb") as handle:
-        accepted = httpx.post(
-            f"{base}/v1/trials", headers=headers, timeout=120,
-            data={"athlete_id": athlete, "reference_id": reference_id},
-            files={"video": ("trial.mp4", handle, "video/mp4")},
-        ).json()  # fmt: skip
-    uploaded = time.perf_counter()
-    trial_url = f"{base}/v1/trials/{accepted['trial']['id']}"
-    results_at = None
-    while True:
-        if results_at is None:
-            if httpx.get(trial_url, headers=headers).json()["status"] in ("done", "failed"):
-                results_at = time.perf_counter()
-        job = httpx.get(accepted["job"]["url"], headers=headers).json()
-        if job["state"] in ("done", "failed"):
-            videos_at = time.perf_counter()
-            return (results_at or videos_at) - uploaded, videos_at - uploaded
-        time.sleep(0.05)
+    """Seconds from the end of one trial's upload to its results, and to its job's end.
+
+    Polled every 50 ms on one kept-alive connection, as an app would: a new client for each
+    request (``httpx.get``) costs this process about 40 ms of CPU (its TLS context), which at
+    this rate takes a core from the analysis being timed."""
+    with httpx.Client(headers=headers, timeout=120) as client:
+        with trial.open("rb") as handle:
+            accepted = client.post(
+                f"{base}/v1/trials", data={"athlete_id": athlete, "reference_id": reference_id},
+                files={"video": ("trial.mp4", handle, "video/mp4")},
+            ).json()  # fmt: skip
+        uploaded = time.perf_counter()
+        trial_url = f"{base}/v1/trials/{accepted['trial']['id']}"
+        results_at = None
+        while True:
+            if results_at is None:
+                if client.get(trial_url).json()["status"] in ("done", "failed"):
+                    results_at = time.perf_counter()
+            job = client.get(accepted["job"]["url"]).json()
+            if job["state"] in ("done", "failed"):
+                videos_at = time.perf_counter()
+                return (results_at or videos_at) - uploaded, videos_at - uploaded
+            time.sleep(0.05)
 
 
 def main() -> None:

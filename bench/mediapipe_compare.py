@@ -124,6 +124,16 @@ def main() -> None:
         start = time.perf_counter()
         track_video(video, reference, pipeline=True)
         piped.append(result.joints.shape[0] / (time.perf_counter() - start))
+    # And in a second process (the service's way): its server process starts once per
+    # tracking process, timed apart; then as many runs.
+    start = time.perf_counter()
+    track_video(video, reference, pipeline="process")
+    first_split = result.joints.shape[0] / (time.perf_counter() - start)
+    split = []
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        track_video(video, reference, pipeline="process")
+        split.append(result.joints.shape[0] / (time.perf_counter() - start))
     (out / "joints.json").write_text(json.dumps(result_document(result)))
     write_overlay(str(video), result, str(out / "overlay.mp4"))
 
@@ -142,6 +152,11 @@ def main() -> None:
     print(
         f"engine, two-thread pipeline:   {statistics.median(piped):7.1f}   "
         f"runs {[round(r, 1) for r in piped]}"
+    )
+    print(
+        f"engine, two-process pipeline:  {statistics.median(split):7.1f}   "
+        f"runs {[round(r, 1) for r in split]} ({statistics.median(split) / theirs:.2f}x "
+        f"MediaPipe; {first_split:.1f} on the first run, which starts its server process)"
     )
     print("\ncost by stage, last single-threaded run (ms per frame):")
     for stage, seconds in serial.seconds.items():

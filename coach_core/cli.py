@@ -143,8 +143,8 @@ def cmd_track(args: argparse.Namespace) -> int:
         background=_read_image(args.background),
         max_side=args.max_side,
         progress=Progress("tracking", not args.quiet),
-        # One trial, one process: decoding and silhouettes get a thread of their own.
-        pipeline=(os.cpu_count() or 1) > 1,
+        # One trial: decoding and silhouettes get a process of their own.
+        pipeline="process" if (os.cpu_count() or 1) > 1 else False,
     )
     _write_json(args.out, tracked.document)
     _print_tracking(tracked.result)
@@ -180,7 +180,7 @@ def cmd_analyse(args: argparse.Namespace) -> int:
         plots=out,
         max_side=args.max_side,
         progress=Progress("tracking", not args.quiet),
-        pipeline=(os.cpu_count() or 1) > 1,
+        pipeline="process" if (os.cpu_count() or 1) > 1 else False,
     )
     tracked, assessed = analysis.tracked, analysis.assessed
     _write_json(str(out / "joints.json"), tracked.document)

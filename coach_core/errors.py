@@ -14,6 +14,15 @@ class CoachError(Exception):
         self.message = message
         self.field = field
 
+    def __reduce__(self) -> tuple[object, ...]:
+        # Pickled whole (an error raised in another process): the field too, not the message
+        # alone.
+        return (_restore, (type(self), self.message, self.field))
+
+
+def _restore(kind: type[CoachError], message: str, field: str | None) -> CoachError:
+    return kind(message, field=field)
+
 
 class InvalidInputError(CoachError, ValueError):
     """An argument has the wrong shape, type or value."""

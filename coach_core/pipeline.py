@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from .assess import Assessment, Motion, assess
 from .documents import joints_document
 from .errors import CoachError
-from .reference import Reference, track_video
+from .reference import Pipeline, Reference, track_video
 from .tracking import TrackResult
 from .video import WORKING_SIZE
 
@@ -80,15 +80,16 @@ def track_trial(
     *,
     max_side: int | None = WORKING_SIZE,
     progress: Callable[[int, int], None] | None = None,
-    pipeline: bool = False,
+    pipeline: Pipeline = False,
     background: NDArray[np.uint8] | None = None,
     events: Mapping[str, float] | None = None,
 ) -> Tracked:
     """Track ``video`` against ``reference`` (a reference's own clip too, with a coach's
     ``events`` marked on it).
 
-    ``pipeline`` decodes and cuts silhouettes in a thread of their own (one trial in one
-    process with cores to spare).
+    ``pipeline`` decodes and cuts silhouettes in a thread (``True``) or a process
+    (``"process"``) of their own, for one trial on a machine with cores to spare
+    (:func:`coach_core.reference.track_frames`).
     """
     result = track_video(
         video, reference, background=background, max_side=max_side, progress=progress,
@@ -154,7 +155,7 @@ def analyse_trial(
     reference_names: Mapping[str, str] | None = None,
     max_side: int | None = WORKING_SIZE,
     progress: Callable[[int, int], None] | None = None,
-    pipeline: bool = False,
+    pipeline: Pipeline = False,
 ) -> TrialAnalysis:
     """Track and assess a trial (:func:`track_trial`, then :func:`assess_trial`)."""
     tracked = track_trial(video, reference, max_side=max_side, progress=progress, pipeline=pipeline)

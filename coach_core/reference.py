@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import os
 import queue
 import threading
@@ -17,7 +18,7 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 import cv2
 import numpy as np
@@ -29,6 +30,7 @@ from .errors import InvalidInputError, LabelError
 from .flow import FlowClip
 from .keyframes import KeyFrameOptions, KeyFrameSet, association_strength
 from .motion import ChangeCounter, athlete_motion, club_motion, repeated_frames
+from .producer import DescribingProcess, Estimated, FrameSource, Plate
 from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
 from .skeleton import JOINT_INDEX, JOINT_NAMES, N_JOINTS
@@ -54,6 +56,10 @@ Image = NDArray[np.uint8]
 
 FORMAT_VERSION = 1
 T = TypeVar("T")
+#: How :func:`track_frames` splits its work: on one thread (False), decoding and silhouettes in
+#: a second thread (True or "thread") or in a second process ("process").
+Pipeline = bool | Literal["thread", "process"]
+logger = logging.getLogger(__name__)
 
 
 def _one_blas_thread() -> AbstractContextManager[object]:
@@ -238,7 +244,7 @@ def build_reference_video(
 
 def track_frames(
     reference: Reference,
-    frames: Iterable[Image],
+    frames: Iterable[Image] | FrameSource,
     *,
     fps: float,
     size: tuple[int, int],
@@ -247,7 +253,7 @@ def track_frames(
     background_samples: Sequence[Image] | Callable[[], Sequence[Image]] | None = None,
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
-    pipeline: bool = False,
+    pipeline: Pipeline = False,
     tracker_options: TrackerOptions | None = None,
 ) -> TrackResult:
     """Track frames (working resolution ``scale``) against a labelled reference, with the
@@ -255,53 +261,125 @@ def track_frames(
 
     The trial's background comes from ``background`` (a plate), else is estimated from
     ``background_samples`` (frames spread over the trial, or a function that reads them).
-    ``timings``, when given, receives the seconds spent per stage. With ``pipeline``, decoding
-    and silhouette extraction run in a second thread, ahead of matching and transfer: on two
-    cores about a fifth faster on the sample clip, once matrix products keep to one thread
-    (``bench/mediapipe_compare.py``). Off by default, for callers that already run one tracking
-    process per core.
+    ``timings``, when given, receives the seconds spent per stage. With ``pipeline`` (``True``
+    or ``"thread"``), decoding and silhouette extraction run in a second thread, ahead of
+    matching and transfer: on two cores about a fifth faster on the sample clip, once matrix
+    products keep to one thread (``bench/mediapipe_compare.py``). With ``"process"`` they run
+    in a second process (:mod:`coach_core.producer`), which reads the frames itself: ``frames``
+    is then a :class:`coach_core.producer.FrameSource`; where no process can be started, the
+    thread is used. Off by default, for callers that already run one tracking process per core.
     """
-    with _one_blas_thread():
-        clock = timings if timings is not None else StageTimes()
-        tracker = reference.tracker(tracker_options)
-        stream = clock.timed("decode", frames)
+    producer = _start_producer(frames) if pipeline == "process" else None
+    try:
+        with _one_blas_thread():
+            return _track_frames(
+                reference, frames, producer, fps=fps, size=size, scale=scale,
+                background=background, background_samples=background_samples,
+                progress=progress, timings=timings, pipeline=bool(pipeline),
+                tracker_options=tracker_options,
+            )  # fmt: skip
+    finally:
+        if producer is not None:
+            producer.close()
+
+
+def _start_producer(frames: Iterable[Image] | FrameSource) -> DescribingProcess | None:
+    """The process that cuts ``frames``' silhouettes, started; None where none can be."""
+    if not isinstance(frames, FrameSource):
+        raise InvalidInputError(
+            "pipeline='process' reads the frames itself: give them as a FrameSource",
+            field="frames",
+        )
+    try:
+        return DescribingProcess(frames).start()
+    except (AssertionError, OSError) as error:
+        # A daemonic process (some job runners' pools) may not start one of its own.
+        logger.warning("silhouettes cut in a thread: no second process (%s)", error)
+        return None
+
+
+def _track_frames(
+    reference: Reference,
+    frames: Iterable[Image] | FrameSource,
+    producer: DescribingProcess | None,
+    *,
+    fps: float,
+    size: tuple[int, int],
+    scale: float,
+    background: Image | None,
+    background_samples: Sequence[Image] | Callable[[], Sequence[Image]] | None,
+    progress: Callable[[int], None] | None,
+    timings: StageTimes | None,
+    pipeline: bool,
+    tracker_options: TrackerOptions | None,
+) -> TrackResult:
+    """:func:`track_frames`, its silhouettes cut by ``producer`` when there is one."""
+    clock = timings if timings is not None else StageTimes()
+    tracker = reference.tracker(tracker_options)
+    changes = ChangeCounter()
+    descriptors: Iterator[SilhouetteDescriptor]
+    if producer is not None:
         if background is not None:
-            first = next(stream, None)
-            if first is None:
-                raise InvalidInputError("the trial has no frame", field="video")
-            model, static = BackgroundModel(_fitted_plate(background, first.shape)), None
-            stream = _chain(first, stream)
+            setup: Plate | Estimated = Plate(background)
         elif background_samples is not None:
             with clock.measure("background"):
                 samples = (
                     background_samples() if callable(background_samples) else background_samples
                 )
-                model, static = background_from_frames(list(samples))
+                setup = Estimated(*background_from_frames(list(samples)))
         else:
             raise InvalidInputError(
                 "give a background plate or background samples", field="background"
             )
-        changes = ChangeCounter()
-        descriptors: Iterator[SilhouetteDescriptor] = describe_frames(
-            stream, model, static, timings=clock, changes=changes
-        )
-        if pipeline:
-            descriptors = prefetch(descriptors)
-        result = track_descriptors(
-            tracker,
-            descriptors,
-            fps=fps,
-            size=size,
-            to_output=1.0 / scale,
-            progress=progress,
-            timings=clock,
-        )
-        with clock.measure("motion"):
-            grids = changes.grids
-            motion = athlete_motion(grids, result.joints, size)
-            club = club_motion(grids, result.joints, size)
-            repeated = repeated_frames(changes.raw)
-        return dataclasses.replace(result, motion=motion, club_motion=club, repeated=repeated)
+        descriptors = producer.descriptors(setup, clock)
+    else:
+        descriptors = _described(
+            frames() if isinstance(frames, FrameSource) else frames, background,
+            background_samples, clock, changes, pipeline,
+        )  # fmt: skip
+    result = track_descriptors(
+        tracker,
+        descriptors,
+        fps=fps,
+        size=size,
+        to_output=1.0 / scale,
+        progress=progress,
+        timings=clock,
+    )
+    if producer is not None and producer.changes is not None:
+        changes = producer.changes
+    with clock.measure("motion"):
+        grids = changes.grids
+        motion = athlete_motion(grids, result.joints, size)
+        club = club_motion(grids, result.joints, size)
+        repeated = repeated_frames(changes.raw)
+    return dataclasses.replace(result, motion=motion, club_motion=club, repeated=repeated)
+
+
+def _described(
+    frames: Iterable[Image],
+    background: Image | None,
+    background_samples: Sequence[Image] | Callable[[], Sequence[Image]] | None,
+    clock: StageTimes,
+    changes: ChangeCounter,
+    pipeline: bool,
+) -> Iterator[SilhouetteDescriptor]:
+    """The frames' descriptors cut here (in a second thread with ``pipeline``)."""
+    stream = clock.timed("decode", frames)
+    if background is not None:
+        first = next(stream, None)
+        if first is None:
+            raise InvalidInputError("the trial has no frame", field="video")
+        model, static = BackgroundModel(_fitted_plate(background, first.shape)), None
+        stream = _chain(first, stream)
+    elif background_samples is not None:
+        with clock.measure("background"):
+            samples = background_samples() if callable(background_samples) else background_samples
+            model, static = background_from_frames(list(samples))
+    else:
+        raise InvalidInputError("give a background plate or background samples", field="background")
+    descriptors = describe_frames(stream, model, static, timings=clock, changes=changes)
+    return prefetch(descriptors) if pipeline else descriptors
 
 
 _DONE = object()
@@ -361,7 +439,7 @@ def track_video(
     progress: Callable[[int, int], None] | None = None,
     timings: StageTimes | None = None,
     background_frames: int = 24,
-    pipeline: bool = False,
+    pipeline: Pipeline = False,
     tracker_options: TrackerOptions | None = None,
 ) -> TrackResult:
     """Track a trial video, streaming its frames (``tracker_options`` as :func:`track_frames`).
@@ -383,7 +461,9 @@ def track_video(
     report = None if progress is None else (lambda done: progress(done, info.n_frames))
     result = track_frames(
         reference,
-        iter_frames(path, max_side=max_side),
+        FrameSource(os.fspath(path), max_side)
+        if pipeline == "process"
+        else iter_frames(path, max_side=max_side),
         fps=info.fps,
         size=(info.width, info.height),
         scale=scale,

@@ -33,6 +33,7 @@ from coach_core.errors import CoachError
 from coach_core.events import SwingEvents, detect_golf_events
 from coach_core.keyframes import KeyFrameOptions
 from coach_core.pipeline import assess_trial, plot_trial, track_trial, write_stills, write_videos
+from coach_core.producer import warm_up
 from coach_core.reference import build_reference_video, load_reference, save_reference
 from coach_core.similarity import vector_dissimilarities
 from coach_core.video import iter_frames
@@ -280,11 +281,11 @@ def _analyse(
     if folder is None:
         raise Gone(f"reference {reference.id} has no model folder")
     model = load_reference(storage.path(folder), labels=labels)
-    # Decoding and silhouettes in a thread of their own: results come sooner where a core is
+    # Decoding and silhouettes in a process of their own: results come sooner where a core is
     # free (the default pool leaves one to the API, which is mostly idle).
     tracked = track_trial(
         storage.path(video), model, max_side=settings.working_max_side, progress=progress,
-        pipeline=True,
+        pipeline="process",
     )  # fmt: skip
     result = tracked.result
     with database.session_scope() as session:
@@ -478,6 +479,13 @@ class Dispatcher:
         pass
 
 
+def prepare_worker(nice: int) -> None:
+    """A job process's start: below the API's priority (:func:`lower_priority`), with the
+    process that cuts trials' silhouettes ready (:func:`coach_core.producer.warm_up`)."""
+    lower_priority(nice)
+    warm_up()
+
+
 def lower_priority(nice: int) -> None:
     """Run this process's jobs ``nice`` steps below the API (where the system allows it).
 
@@ -550,7 +558,7 @@ class InProcessDispatcher(Dispatcher):
         # hold its port after the API is gone) and its signal handlers (and ignore SIGTERM).
         return ProcessPoolExecutor(
             max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-            initializer=lower_priority, initargs=(self.settings_values["worker_nice"],),
+            initializer=prepare_worker, initargs=(self.settings_values["worker_nice"],),
         )  # fmt: skip
 
     def _replace(self, broken: Executor) -> Executor:

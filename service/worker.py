@@ -12,6 +12,8 @@ from typing import Any
 
 from celery import Celery, signals
 
+from coach_core.producer import warm_up
+
 from .jobs import lower_priority, run_job
 from .settings import get_settings
 
@@ -32,6 +34,12 @@ def _lower_priority(**_: Any) -> None:
     """Jobs run below the API's priority where they share cores; the pool's processes inherit
     it from the worker."""
     lower_priority(settings.worker_nice)
+
+
+@signals.worker_process_init.connect
+def _prepare_pool_process(**_: Any) -> None:
+    """Each pool process has its silhouettes' server ready before its first trial."""
+    warm_up()
 
 
 @app.task(name="virtual_coach.run_job")

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from coach_core import tracking
-from coach_core.errors import InvalidInputError, LabelError
+from coach_core.errors import InvalidInputError, LabelError, VideoError
+from coach_core.producer import FrameSource
 from coach_core.reference import (
     Reference,
     labels_document,
@@ -15,10 +16,12 @@ from coach_core.reference import (
     parse_labels,
     save_reference,
     track_frames,
+    track_video,
 )
 from coach_core.shape_matching import MatchWeights
 from coach_core.skeleton import JOINT_NAMES, N_JOINTS
 from coach_core.tracking import KeyFrameTracker, TrackerOptions
+from coach_core.video import iter_frames, write_video
 
 from .conftest import Rendered, pck
 
@@ -176,3 +179,70 @@ def test_tracker_options_forward_every_field_as_given(monkeypatch: pytest.Monkey
     options.tracker([])
     assert seen == {f.name: getattr(options, f.name) for f in dataclasses.fields(options)}
     assert seen["weights"] is options.weights
+
+
+def test_silhouettes_cut_in_a_second_process_track_to_the_same_bits(
+    labelled_reference: Reference, trial_clip: Rendered, tmp_path: Path
+):
+    path = tmp_path / "trial.mp4"
+    write_video(path, iter(trial_clip.frames), trial_clip.clip.fps)
+    clip = trial_clip.clip
+    plate = {"fps": clip.fps, "size": clip.size, "background": clip.background}
+    pairs = [
+        # A background plate: fitted to the frames in the second process.
+        (
+            track_frames(labelled_reference, iter_frames(path), **plate),
+            track_frames(labelled_reference, FrameSource(str(path)), pipeline="process", **plate),
+        ),
+        # The background estimated from samples of the clip, as a service's trial is.
+        (
+            track_video(path, labelled_reference),
+            track_video(path, labelled_reference, pipeline="process"),
+        ),
+    ]
+    for alone, split in pairs:
+        assert alone.joints.shape[0] == len(trial_clip.frames)
+        for name in ("joints", "confidence", "keyframe", "keyframe_distance", "motion",
+                     "club_motion", "repeated"):  # fmt: skip
+            assert np.array_equal(getattr(alone, name), getattr(split, name), equal_nan=True), name
+
+
+def test_an_error_in_the_second_process_reaches_the_caller_typed(
+    labelled_reference: Reference, trial_clip: Rendered, tmp_path: Path
+):
+    broken = tmp_path / "broken.mp4"
+    broken.write_bytes(b"this is no video at all" * 100)
+    clip = trial_clip.clip
+    with pytest.raises(VideoError) as raised:
+        track_frames(
+            labelled_reference, FrameSource(str(broken)), pipeline="process", fps=clip.fps,
+            size=clip.size, background=clip.background,
+        )  # fmt: skip
+    assert raised.value.field == "video"
+    with pytest.raises(InvalidInputError, match="FrameSource"):
+        track_frames(
+            labelled_reference, iter(trial_clip.frames), pipeline="process", fps=clip.fps,
+            size=clip.size, background=clip.background,
+        )  # fmt: skip
+
+
+def test_a_second_process_that_dies_is_an_error_not_a_wait(trial_clip: Rendered, tmp_path: Path):
+    import os
+    import signal
+
+    from coach_core.producer import DescribingProcess, Estimated
+    from coach_core.reference import background_from_frames
+    from coach_core.tracking import StageTimes
+
+    path = tmp_path / "trial.mp4"
+    write_video(path, iter(trial_clip.frames), trial_clip.clip.fps)
+    producer = DescribingProcess(FrameSource(str(path)), depth=2).start()
+    pid = producer._process.pid if producer._process is not None else None
+    assert pid is not None
+    background = Estimated(*background_from_frames(trial_clip.frames[::10]))
+    descriptors = producer.descriptors(background, StageTimes())
+    next(descriptors)
+    os.kill(pid, signal.SIGKILL)
+    with pytest.raises(RuntimeError, match=r"ended \(exit code -9\)"):
+        for _ in descriptors:
+            pass

@@ -1,0 +1,236 @@
+"""A trial's silhouettes cut in a process of their own, ahead of the matching that reads them.
+
+Tracking a frame has two halves of about the same cost: decoding it and cutting its silhouette
+and descriptors, which need nothing but the frame and the background; then matching it to the
+key frames and fitting the skeleton, which need the tracker. A second *thread* for the first
+half (:func:`coach_core.reference.prefetch`) gains little in CPython, since most of the work is
+small NumPy operations that hold the interpreter lock. A second *process* runs the first half
+truly alongside: it opens the clip itself (:class:`FrameSource`), so that only the descriptors
+cross between the two, pickled through a bounded queue. The results are the same as on one
+thread, to the bit (``tests/test_tracking.py``).
+
+The process is not forked from the caller: OpenCV's and BLAS's thread pools do not survive a fork,
+and the caller (a service's worker) may hold threads of its own. It is forked from a server
+process instead, which does nothing else (:func:`_context`).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import queue
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from multiprocessing import forkserver
+from multiprocessing.connection import Connection
+from multiprocessing.context import ForkServerContext, SpawnContext
+from multiprocessing.process import BaseProcess
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InvalidInputError
+from .motion import ChangeCounter
+from .shape_matching import SilhouetteDescriptor
+from .silhouettes import BackgroundModel
+from .tracking import StageTimes
+from .video import iter_frames
+
+Image = NDArray[np.uint8]
+
+
+@dataclass(frozen=True)
+class FrameSource:
+    """A clip's frames as :func:`coach_core.video.iter_frames` decodes them, read afresh at
+    each call: what another process can open by itself."""
+
+    path: str
+    max_side: int | None = None
+
+    def __call__(self) -> Iterator[Image]:
+        return iter_frames(self.path, max_side=self.max_side)
+
+
+@dataclass(frozen=True)
+class Plate:
+    """A background plate, fitted to the frames' size once the first is decoded."""
+
+    image: Image
+
+
+@dataclass(frozen=True)
+class Estimated:
+    """A background model estimated from samples of the clip, and its static-scene mask."""
+
+    model: BackgroundModel
+    static: NDArray[np.bool_] | None
+
+
+def _describe(
+    source: FrameSource, channel: Connection, n_points: int
+) -> None:  # pragma: no cover - runs in the second process, checked through its results
+    """The producing process: receives the background, sends the frames' descriptors."""
+    from threadpoolctl import threadpool_limits
+
+    from .reference import _fitted_plate, describe_frames
+
+    try:
+        with threadpool_limits(limits=1, user_api="blas"):
+            background = channel.recv()
+            clock = StageTimes()
+            changes = ChangeCounter()
+            stream = clock.timed("decode", source())
+            if isinstance(background, Plate):
+                first = next(stream, None)
+                if first is None:
+                    raise InvalidInputError("the trial has no frame", field="video")
+                model = BackgroundModel(_fitted_plate(background.image, first.shape))
+                static = None
+                stream = _chain(first, stream)
+            else:
+                model, static = background.model, background.static
+            for descriptor in describe_frames(
+                stream, model, static, n_points=n_points, timings=clock, changes=changes
+            ):
+                channel.send(("frame", descriptor))
+            channel.send(("done", changes, clock.seconds))
+    except (BrokenPipeError, EOFError):
+        return  # the consumer is gone
+    except BaseException as error:  # handed to the consumer, raised there
+        channel.send(("error", error))
+    finally:
+        channel.close()
+
+
+def _chain(first: Image, rest: Iterator[Image]) -> Iterator[Image]:
+    yield first
+    yield from rest
+
+
+def _context() -> ForkServerContext | SpawnContext:
+    """Processes forked from a server process that has this module loaded: a fork of a
+    single-threaded process, safe for OpenCV and BLAS, and quick (the server is started, and
+    imports NumPy, OpenCV and SciPy, once per process that tracks; each trial's process then
+    starts in milliseconds, where a spawned one would import them again, for about a second).
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return SpawnContext()
+    context = ForkServerContext()
+    context.set_forkserver_preload([__name__])
+    return context
+
+
+def warm_up() -> None:
+    """Start the server process now, so that it has its modules loaded by the first trial
+    (for a worker process, at its start)."""
+    if isinstance(_context(), ForkServerContext):
+        forkserver.ensure_running()
+
+
+@dataclass
+class DescribingProcess:
+    """Cuts the silhouettes of ``source``'s frames in a process of its own.
+
+    Started at once, so that the process is ready while the caller estimates the background;
+    :meth:`descriptors` then hands it the background and yields the descriptors in order. A
+    thread of the caller's receives them from a pipe, at most ``depth`` ahead of the consumer
+    (the process waits beyond that). A pipe rather than a multiprocessing queue: it needs no
+    named semaphores, which a killed worker would leave for the system to sweep. Once all are
+    yielded, ``changes`` holds the frames' change counts
+    (:class:`coach_core.motion.ChangeCounter`) and the stage times are added to the caller's
+    clock.
+    """
+
+    source: FrameSource
+    n_points: int = 200
+    depth: int = 16
+    changes: ChangeCounter | None = None
+    _process: BaseProcess | None = field(default=None, repr=False)
+    _channel: Connection | None = field(default=None, repr=False)
+    _finished: bool = field(default=False, repr=False)
+    _stop: threading.Event = field(default_factory=threading.Event, repr=False)
+
+    def start(self) -> DescribingProcess:
+        context = _context()
+        ours, theirs = context.Pipe()
+        self._channel = ours
+        self._process = context.Process(
+            target=_describe, args=(self.source, theirs, self.n_points),
+            name="coach-silhouettes", daemon=True,
+        )  # fmt: skip
+        try:
+            self._process.start()
+        finally:
+            theirs.close()  # the child holds its own end: its exit ends our reads
+        return self
+
+    def _receive(self, channel: Connection, buffer: queue.Queue[Any]) -> None:
+        """The reader thread: messages from the pipe into ``buffer``, then an end mark."""
+        try:
+            while not self._stop.is_set():
+                message = channel.recv()
+                while not self._stop.is_set():
+                    try:
+                        buffer.put(message, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if message[0] != "frame":
+                    return
+        except (EOFError, OSError):
+            buffer.put(("ended",))
+
+    def descriptors(
+        self, background: Plate | Estimated, timings: StageTimes
+    ) -> Iterator[SilhouetteDescriptor]:
+        """The frames' descriptors, in order (the process's errors raised here)."""
+        process, channel = self._process, self._channel
+        if process is None or channel is None:
+            raise RuntimeError("the silhouettes' process was not started")
+        buffer: queue.Queue[Any] = queue.Queue(maxsize=self.depth)
+        reader = threading.Thread(
+            target=self._receive, args=(channel, buffer), name="coach-silhouettes-reader",
+            daemon=True,
+        )  # fmt: skip
+        try:
+            channel.send(background)
+            reader.start()
+            while True:
+                message = buffer.get()
+                kind = message[0]
+                if kind == "frame":
+                    yield message[1]
+                elif kind == "error":
+                    raise message[1]
+                elif kind == "done":
+                    self.changes = message[1]
+                    self._finished = True
+                    for stage, seconds in message[2].items():
+                        timings.add(stage, seconds)
+                    return
+                else:
+                    process.join(timeout=5.0)
+                    raise RuntimeError(
+                        f"the process cutting the silhouettes ended (exit code "
+                        f"{process.exitcode}) before the clip's last frame"
+                    )
+        finally:
+            self.close()
+            if reader.is_alive():
+                reader.join(timeout=5.0)
+
+    def close(self) -> None:
+        """Stop the process: let it end once it has sent everything, else at once (the consumer
+        gave up early, or the caller failed before reading)."""
+        self._stop.set()
+        process, self._process = self._process, None
+        if process is None:
+            return
+        if self._finished:
+            process.join(timeout=5.0)
+        if process.is_alive():
+            process.terminate()
+            process.join(timeout=5.0)
+        if self._channel is not None:
+            self._channel.close()
