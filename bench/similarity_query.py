@@ -113,27 +113,31 @@ def main() -> None:
             session.add_all(rows)
         database.engine.dispose()
 
-        for pose in ("top", "motion"):
-            url_similar = f"{base}/v1/trials/{trial_id}/similar"
-            start = time.perf_counter()
-            first = httpx.get(url_similar, headers=headers, params={"pose": pose}, timeout=60)
-            cold = time.perf_counter() - start
-            assert first.status_code == 200, first.text
-            times = []
-            for _ in range(50):
+        # One kept-alive connection, as a dashboard's client keeps: a new client per request
+        # costs the client tens of milliseconds of its own (its TLS context), which is no part of
+        # the query.
+        with httpx.Client(headers=headers, timeout=60) as client:
+            for pose in ("top", "motion"):
+                url_similar = f"{base}/v1/trials/{trial_id}/similar"
                 start = time.perf_counter()
-                response = httpx.get(url_similar, headers=headers, params={"pose": pose})
-                times.append(time.perf_counter() - start)
-                assert response.status_code == 200
-            times.sort()
-            body = first.json()
-            p50 = 1000 * statistics.median(times)
-            p95 = 1000 * times[int(0.95 * (len(times) - 1))]
-            nearest = body["references"][0]
-            print(f"{pose:<6} over {body['searched']} references ({args.database}): first query "
-                  f"{1000 * cold:.0f} ms (loads the bank), then p50 {p50:.1f} ms, "
-                  f"p95 {p95:.1f} ms; "
-                  f"nearest {nearest['name']} ({nearest['distance']:.5f})")  # fmt: skip
+                first = client.get(url_similar, params={"pose": pose})
+                cold = time.perf_counter() - start
+                assert first.status_code == 200, first.text
+                times = []
+                for _ in range(50):
+                    start = time.perf_counter()
+                    response = client.get(url_similar, params={"pose": pose})
+                    times.append(time.perf_counter() - start)
+                    assert response.status_code == 200
+                times.sort()
+                body = first.json()
+                p50 = 1000 * statistics.median(times)
+                p95 = 1000 * times[int(0.95 * (len(times) - 1))]
+                nearest = body["references"][0]
+                print(f"{pose:<6} over {body['searched']} references ({args.database}): first "
+                      f"query {1000 * cold:.0f} ms (loads the bank), then p50 {p50:.1f} ms, "
+                      f"p95 {p95:.1f} ms; "
+                      f"nearest {nearest['name']} ({nearest['distance']:.5f})")  # fmt: skip
     finally:
         stop(process)
         if admin is not None:
