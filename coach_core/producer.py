@@ -34,7 +34,7 @@ from .errors import InvalidInputError
 from .motion import ChangeCounter
 from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel
-from .tracking import StageTimes
+from .tracking import KeyFrameTracker, RefitJob, StageTimes
 from .video import iter_frames
 
 Image = NDArray[np.uint8]
@@ -95,6 +95,11 @@ def _describe(
             ):
                 channel.send(("frame", descriptor))
             channel.send(("done", changes, clock.seconds))
+            # Idle now, while the caller fits the frames a second time: a share of those fits
+            # (DescribingProcess.refit), until the caller closes the pipe.
+            while True:
+                tracker, jobs = channel.recv()
+                channel.send(("fits", [tracker.refit(*job) for job in jobs]))
     except (BrokenPipeError, EOFError):
         return  # the consumer is gone
     except BaseException as error:  # handed to the consumer, raised there
@@ -139,7 +144,8 @@ class DescribingProcess:
     named semaphores, which a killed worker would leave for the system to sweep. Once all are
     yielded, ``changes`` holds the frames' change counts
     (:class:`coach_core.motion.ChangeCounter`) and the stage times are added to the caller's
-    clock.
+    clock. The process then stays, to take a share of the frames' second fits (:meth:`refit`),
+    until :meth:`close`.
     """
 
     source: FrameSource
@@ -216,9 +222,34 @@ class DescribingProcess:
                         f"{process.exitcode}) before the clip's last frame"
                     )
         finally:
-            self.close()
+            if not self._finished:
+                self.close()
             if reader.is_alive():
                 reader.join(timeout=5.0)
+
+    def refit(
+        self, tracker: KeyFrameTracker, jobs: list[RefitJob]
+    ) -> list[tuple[NDArray[np.float64], float]]:
+        """The second fits of ``jobs`` (:meth:`KeyFrameTracker.refit`, in order): the later
+        half in the process, which has cut every silhouette by then, the rest here meanwhile.
+        Where the process is gone, all are fitted here."""
+        channel = self._channel
+        half = len(jobs) // 2
+        if not self._finished or channel is None or half == 0:
+            return [tracker.refit(*job) for job in jobs]
+        try:
+            channel.send((tracker, jobs[half:]))
+        except OSError:
+            return [tracker.refit(*job) for job in jobs]
+        ours = [tracker.refit(*job) for job in jobs[:half]]
+        try:
+            kind, theirs = channel.recv()
+        except (EOFError, OSError):
+            return ours + [tracker.refit(*job) for job in jobs[half:]]
+        if kind == "error":
+            raise theirs
+        fits: list[tuple[NDArray[np.float64], float]] = theirs
+        return ours + fits
 
     def close(self) -> None:
         """Stop the process: let it end once it has sent everything, else at once (the consumer
@@ -227,10 +258,11 @@ class DescribingProcess:
         process, self._process = self._process, None
         if process is None:
             return
+        if self._channel is not None:
+            # A process that has sent everything waits for work: the pipe's end is its end.
+            self._channel.close()
         if self._finished:
             process.join(timeout=5.0)
         if process.is_alive():
             process.terminate()
             process.join(timeout=5.0)
-        if self._channel is not None:
-            self._channel.close()

@@ -345,6 +345,8 @@ def _track_frames(
         to_output=1.0 / scale,
         progress=progress,
         timings=clock,
+        # The process, done with the silhouettes, takes half the second fits.
+        refitter=None if producer is None else producer.refit,
     )
     if producer is not None and producer.changes is not None:
         changes = producer.changes

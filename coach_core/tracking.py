@@ -361,6 +361,12 @@ def _supported(support: FloatArray, low: float) -> FloatArray:
     return (share**2)[:, None]
 
 
+#: One frame's second fit: the arguments of :meth:`KeyFrameTracker.refit`.
+RefitJob = tuple[FloatArray, int, NDArray[np.float32], NDArray[np.float16], float]
+#: Runs the second fits of a trial's frames: ``(tracker, jobs)`` to each job's joints and support.
+Refitter = Callable[[KeyFrameTracker, list[RefitJob]], list[tuple[FloatArray, float]]]
+
+
 def track_descriptors(
     tracker: KeyFrameTracker,
     descriptors: Iterable[SilhouetteDescriptor],
@@ -375,6 +381,7 @@ def track_descriptors(
     scale_quality: float = 0.2,
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
+    refitter: Refitter | None = None,
 ) -> TrackResult:
     """Track a stream of frame descriptors and refine the trajectories.
 
@@ -385,6 +392,8 @@ def track_descriptors(
     support is not trusted, and the joints there are filled from the frames around. The
     athlete's size in the trial (which bounds the trajectories' outliers) is the median
     silhouette height of the frames whose silhouette quality is over ``scale_quality``.
+    ``refitter`` runs the second fits (:meth:`KeyFrameTracker.refit` of each job, in order) where
+    the caller has a better place for them than this thread (a process that is idle by then).
     """
     joints, confidence, keys, distances, quality, scales = [], [], [], [], [], []
     shifts: list[tuple[float, float]] = []
@@ -424,12 +433,17 @@ def track_descriptors(
         # Fit every frame again, now starting from the trajectory its neighbours agree on: a
         # frame whose own start fell into the wrong pose comes back to its edges from there.
         with clock.measure("second fit"):
-            fits = [
-                tracker.refit(start, key, points, orientation, frame_scale)
+            jobs = [
+                (start, key, points, orientation, frame_scale)
                 for start, key, (points, orientation, frame_scale) in zip(
                     refined, keys, edges, strict=True
                 )
             ]
+            fits = (
+                [tracker.refit(*job) for job in jobs]
+                if refitter is None
+                else refitter(tracker, jobs)
+            )
             again = np.stack([pose for pose, _ in fits])
         # The second fit is judged by how well it explains its own frame, no longer by how far
         # the frame's silhouette was from its key frame's: an impact between two key frames that

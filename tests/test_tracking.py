@@ -2,6 +2,8 @@ import dataclasses
 import inspect
 import json
 from pathlib import Path
+from typing import Any
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -246,3 +248,59 @@ def test_a_second_process_that_dies_is_an_error_not_a_wait(trial_clip: Rendered,
     with pytest.raises(RuntimeError, match=r"ended \(exit code -9\)"):
         for _ in descriptors:
             pass
+
+
+def test_the_second_process_takes_half_the_second_fits_and_its_loss_costs_none(
+    labelled_reference: Reference, trial_clip: Rendered, tmp_path: Path
+):
+    import os
+    import signal
+
+    from coach_core.producer import DescribingProcess, Estimated
+    from coach_core.reference import background_from_frames
+    from coach_core.tracking import StageTimes
+
+    path = tmp_path / "trial.mp4"
+    write_video(path, iter(trial_clip.frames[:24]), trial_clip.clip.fps)
+    producer = DescribingProcess(FrameSource(str(path))).start()
+    try:
+        background = Estimated(*background_from_frames(trial_clip.frames[:24:4]))
+        descriptors = list(producer.descriptors(background, StageTimes()))
+        tracker = labelled_reference.tracker()
+        jobs = []
+        for descriptor in descriptors:
+            result = tracker.track(descriptor)
+            points, orientation = descriptor.silhouette.fit_points
+            jobs.append((result.joints, result.keyframe, points.astype(np.float32),
+                         orientation.astype(np.float16), descriptor.silhouette.scale))  # fmt: skip
+        here = [tracker.refit(*job) for job in jobs]
+        assert any(support > 0 for _, support in here)  # the fits did fit
+
+        def same(fits: list[tuple[np.ndarray, float]]) -> bool:
+            return len(fits) == len(here) and all(
+                np.array_equal(a, b, equal_nan=True) and s == t
+                for (a, s), (b, t) in zip(here, fits, strict=True)
+            )
+
+        # Fits made in this process are counted (the second process has a class of its own).
+        made_here: list[int] = []
+        refit = KeyFrameTracker.refit
+
+        def counted(self: KeyFrameTracker, *job: Any) -> tuple[np.ndarray, float]:
+            made_here.append(int(job[1]))
+            return refit(self, *job)
+
+        with mock.patch.object(KeyFrameTracker, "refit", counted):
+            assert same(producer.refit(tracker, jobs))
+            assert len(made_here) == len(jobs) // 2
+            # A process lost by then costs no fit: they are all made here.
+            process = producer._process
+            assert process is not None
+            assert process.pid is not None
+            os.kill(process.pid, signal.SIGKILL)
+            process.join(timeout=10)
+            made_here.clear()
+            assert same(producer.refit(tracker, jobs))
+            assert len(made_here) == len(jobs)
+    finally:
+        producer.close()
