@@ -267,7 +267,10 @@ def track_frames(
     products keep to one thread (``bench/mediapipe_compare.py``). With ``"process"`` they run
     in a second process (:mod:`coach_core.producer`), which reads the frames itself: ``frames``
     is then a :class:`coach_core.producer.FrameSource`; where no process can be started, the
-    thread is used. Off by default, for callers that already run one tracking process per core.
+    thread is used; the process also takes half the frames' second fits. As with any
+    :mod:`multiprocessing` start but a fork, a script that asks for ``"process"`` guards its
+    top level with ``if __name__ == "__main__":`` (the new process imports the script's module).
+    Off by default, for callers that already run one tracking process per core.
     """
     producer = _start_producer(frames) if pipeline == "process" else None
     try:
