@@ -7,8 +7,9 @@ on the embedded default in a temporary folder, makes a coach key, and runs schem
 whole OpenAPI schema (examples, coverage, fuzzing and stateful phases) with the
 not_a_server_error check. Then uploads a corpus of corrupt, truncated, empty, huge, mislabelled
 and wrong-type files as references and trials. Prints the number of generated requests, the 5xx
-responses in the server's log, and orphan rows (a reference or trial whose video file is gone)
-and orphan files (a stored file no row points to). Targets: 0 and 0.
+responses in the server's log, orphan rows (a reference or trial whose video file is gone) and
+orphan files (a stored file no row points to, besides resumable uploads that can still be resumed,
+counted apart). Targets: 0 and 0.
 """
 
 from __future__ import annotations
@@ -107,9 +108,19 @@ def main() -> None:
         else set()
     )
     orphan_rows = [k for k in keys if k not in files]
-    orphan_files = [f for f in files if not any(f.startswith(k.rsplit("/", 1)[0]) for k in keys)]
+    # A resumable upload the fuzzer opened and left is no orphan while it may still be resumed
+    # (``upload.json`` and its pieces, under ``coaches/<coach>/uploads/<id>/``): the sweep
+    # removes it once ``COACH_UPLOAD_EXPIRY_S`` has passed.
+    pending = {f.rsplit("/", 1)[0] for f in files if f.endswith("/upload.json")}
+    in_upload = [f for f in files if any(f.startswith(p + "/") for p in pending)]
+    orphan_files = [
+        f
+        for f in files
+        if f not in in_upload and not any(f.startswith(k.rsplit("/", 1)[0]) for k in keys)
+    ]
     print(f"5xx responses: {server_errors}; orphan rows: {len(orphan_rows)}; "
-          f"orphan files: {len(orphan_files)}")  # fmt: skip
+          f"orphan files: {len(orphan_files)}; resumable uploads left open "
+          f"(swept once expired): {len(pending)}")  # fmt: skip
 
 
 if __name__ == "__main__":
