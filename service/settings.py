@@ -83,6 +83,9 @@ class Settings(BaseSettings):
     #: A resumable upload (``/v1/uploads``) not used by a trial or reference within this long is
     #: removed (by the orphan sweep) and answers 404.
     upload_expiry_s: float = Field(24 * 3600.0, gt=0)
+    #: Resumable uploads a coach may hold open at once (neither used nor expired): each holds
+    #: files until it is used, deleted or swept.
+    max_open_uploads: int = Field(20, ge=1)
     #: Largest JSON body (labels, comparisons): a reference's labels take a few tens of KB.
     max_body_bytes: int = Field(1024 * 1024, ge=1024)
     max_video_seconds: float = Field(120.0, gt=0)

@@ -64,12 +64,51 @@ def create_upload(
             field="length",
         )
     check_type(content_type, VIDEO_TYPES, "content_type")
-    upload_id = uuid.uuid4()
-    created = datetime.now(UTC)
-    key = folder(coach.id, upload_id)
-    meta = {"length": length, "content_type": content_type, "created_at": created.isoformat()}
-    storage.write_stream(f"{key}/upload.json", [json.dumps(meta).encode()])
+    uploads = storage.local(f"coaches/{coach.id}/uploads")
+    uploads.mkdir(parents=True, exist_ok=True)
+    # One creation at a time per coach on this machine, so that the count below holds.
+    lock = os.open(uploads, os.O_RDONLY)
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        held = _open_uploads(storage, settings, coach)
+        if held >= settings.max_open_uploads:
+            raise Conflict(
+                f"{held} uploads are open, the most a coach may hold "
+                f"(COACH_MAX_OPEN_UPLOADS): use one, or DELETE one you no longer need, before "
+                "starting another",
+                field="length",
+            )
+        upload_id = uuid.uuid4()
+        created = datetime.now(UTC)
+        key = folder(coach.id, upload_id)
+        meta = {"length": length, "content_type": content_type, "created_at": created.isoformat()}
+        storage.write_stream(f"{key}/upload.json", [json.dumps(meta).encode()])
+    finally:
+        os.close(lock)
     return _upload(upload_id, meta, 0, settings)
+
+
+def _open_uploads(storage: Storage, settings: Settings, coach: Coach) -> int:
+    """How many of the coach's uploads are neither used nor expired (an expired one is left
+    to the sweep); only their ``upload.json`` is read."""
+    prefix = f"coaches/{coach.id}/uploads/"
+    names = {p.parent.name for p in storage.local(prefix).glob("*/upload.json")}
+    if storage.remote is not None:  # begun on another machine
+        names |= {
+            key[len(prefix) :].split("/", 1)[0]
+            for key in storage.remote.under(prefix)
+            if key.endswith("/upload.json")
+        }
+    now = datetime.now(UTC)
+    count = 0
+    for name in names:
+        try:
+            meta = json.loads(storage.path(f"{prefix}{name}/upload.json").read_text())
+            upload = _upload(uuid.UUID(name), meta, 0, settings)
+        except (FileNotFoundError, ValueError, KeyError):
+            continue
+        count += upload.expires_at > now
+    return count
 
 
 def get_upload(storage: Storage, settings: Settings, coach: Coach, upload_id: uuid.UUID) -> Upload:

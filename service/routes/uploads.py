@@ -40,7 +40,9 @@ def create_upload(body: UploadIn, request: Request, response: Response, coach: C
     holds; after a lost connection ``GET`` (or ``HEAD``) tells that offset, and the bytes that
     arrived before the loss are kept. A complete upload is named as ``upload_id`` in
     ``POST /v1/trials`` or ``POST /v1/references`` in place of the file, and is used up there;
-    unused, it is removed after a day (``COACH_UPLOAD_EXPIRY_S``)."""
+    unused, it is removed after a day (``COACH_UPLOAD_EXPIRY_S``). A coach holds at most 20
+    open at once (``COACH_MAX_OPEN_UPLOADS``): one more is a 409 until one is used, deleted or
+    expired."""
     state = request.app.state
     upload = uploads.create_upload(
         state.storage, state.settings, coach, body.length, body.content_type

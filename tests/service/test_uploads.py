@@ -16,7 +16,14 @@ from service.models import Coach
 from service.orphans import sweep_orphans
 from service.settings import Settings
 from service.storage import open_storage
-from service.uploads import append, completed_bytes, create_upload, folder, get_upload
+from service.uploads import (
+    append,
+    completed_bytes,
+    create_upload,
+    delete_upload,
+    folder,
+    get_upload,
+)
 
 from .test_api import athlete_and_session, ready_reference
 
@@ -185,3 +192,39 @@ def test_uploads_left_unused_are_swept_once_they_expire(
     removed = sweep_orphans(database, storage, 3600, day)
     assert removed == [str(folder.relative_to(storage.root))]
     assert not folder.exists()
+
+
+def test_a_coach_holds_a_bounded_number_of_open_uploads(settings: Settings):
+    import json
+
+    from service.errors import Conflict
+
+    bounded = settings.model_copy(update={"max_open_uploads": 3})
+    storage = open_storage(bounded)
+    coach, other = Coach(id=uuid.uuid4(), name="Ann"), Coach(id=uuid.uuid4(), name="Bo")
+    held = [create_upload(storage, bounded, coach, 10, "video/mp4") for _ in range(3)]
+    with pytest.raises(Conflict, match="3 uploads are open") as refused:
+        create_upload(storage, bounded, coach, 10, "video/mp4")
+    assert refused.value.field == "length"
+    # Each coach has its own.
+    create_upload(storage, bounded, other, 10, "video/mp4")
+    # A deleted upload frees its place; so does one past its expiry, before the sweep comes.
+    delete_upload(storage, bounded, coach, held[0].id)
+    create_upload(storage, bounded, coach, 10, "video/mp4")
+    meta = storage.local(f"{folder(coach.id, held[1].id)}/upload.json")
+    old = json.loads(meta.read_text())
+    old["created_at"] = "2020-01-01T00:00:00+00:00"
+    meta.write_text(json.dumps(old))
+    create_upload(storage, bounded, coach, 10, "video/mp4")
+    with pytest.raises(Conflict):
+        create_upload(storage, bounded, coach, 10, "video/mp4")
+
+
+def test_the_open_upload_limit_is_a_problem_document(client: TestClient, coach_headers, settings):
+    for _ in range(settings.max_open_uploads):
+        assert client.post("/v1/uploads", headers=coach_headers, json={"length": 10}).is_success
+    refused = client.post("/v1/uploads", headers=coach_headers, json={"length": 10})
+    assert refused.status_code == 409
+    assert refused.headers["content-type"].startswith("application/problem+json")
+    assert refused.json()["field"] == "length"
+    assert "COACH_MAX_OPEN_UPLOADS" in refused.json()["detail"]
