@@ -30,7 +30,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InvalidInputError
 from .motion import ChangeCounter
 from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel
@@ -73,23 +72,14 @@ def _describe(
     """The producing process: receives the background, sends the frames' descriptors."""
     from threadpoolctl import threadpool_limits
 
-    from .reference import _fitted_plate, describe_frames
+    from .reference import background_model, describe_frames
 
     try:
         with threadpool_limits(limits=1, user_api="blas"):
             background = channel.recv()
             clock = StageTimes()
             changes = ChangeCounter()
-            stream = clock.timed("decode", source())
-            if isinstance(background, Plate):
-                first = next(stream, None)
-                if first is None:
-                    raise InvalidInputError("the trial has no frame", field="video")
-                model = BackgroundModel(_fitted_plate(background.image, first.shape))
-                static = None
-                stream = _chain(first, stream)
-            else:
-                model, static = background.model, background.static
+            model, static, stream = background_model(background, clock.timed("decode", source()))
             for descriptor in describe_frames(
                 stream, model, static, n_points=n_points, timings=clock, changes=changes
             ):
@@ -106,11 +96,6 @@ def _describe(
         channel.send(("error", error))
     finally:
         channel.close()
-
-
-def _chain(first: Image, rest: Iterator[Image]) -> Iterator[Image]:
-    yield first
-    yield from rest
 
 
 def _context() -> ForkServerContext | SpawnContext:

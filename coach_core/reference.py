@@ -8,6 +8,7 @@ pixels; internally the clip may be processed at a smaller working resolution.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import logging
 import os
@@ -320,26 +321,15 @@ def _track_frames(
     clock = timings if timings is not None else StageTimes()
     tracker = reference.tracker(tracker_options)
     changes = ChangeCounter()
-    descriptors: Iterator[SilhouetteDescriptor]
-    if producer is not None:
-        if background is not None:
-            setup: Plate | Estimated = Plate(background)
-        elif background_samples is not None:
-            with clock.measure("background"):
-                samples = (
-                    background_samples() if callable(background_samples) else background_samples
-                )
-                setup = Estimated(*background_from_frames(list(samples)))
-        else:
-            raise InvalidInputError(
-                "give a background plate or background samples", field="background"
-            )
-        descriptors = producer.descriptors(setup, clock)
-    else:
-        descriptors = _described(
-            frames() if isinstance(frames, FrameSource) else frames, background,
-            background_samples, clock, changes, pipeline,
-        )  # fmt: skip
+    setup = _background_setup(background, background_samples, clock)
+    descriptors = (
+        _described(
+            frames() if isinstance(frames, FrameSource) else frames, setup, clock, changes,
+            pipeline,
+        )
+        if producer is None
+        else producer.descriptors(setup, clock)
+    )  # fmt: skip
     result = track_descriptors(
         tracker,
         descriptors,
@@ -361,28 +351,44 @@ def _track_frames(
     return dataclasses.replace(result, motion=motion, club_motion=club, repeated=repeated)
 
 
-def _described(
-    frames: Iterable[Image],
+def _background_setup(
     background: Image | None,
     background_samples: Sequence[Image] | Callable[[], Sequence[Image]] | None,
+    clock: StageTimes,
+) -> Plate | Estimated:
+    """The trial's background: the plate given, or a model estimated from the samples."""
+    if background is not None:
+        return Plate(background)
+    if background_samples is None:
+        raise InvalidInputError("give a background plate or background samples", field="background")
+    with clock.measure("background"):
+        samples = background_samples() if callable(background_samples) else background_samples
+        return Estimated(*background_from_frames(list(samples)))
+
+
+def background_model(
+    setup: Plate | Estimated, stream: Iterator[Image]
+) -> tuple[BackgroundModel, NDArray[np.bool_] | None, Iterator[Image]]:
+    """The model ``stream``'s frames are cut against, its static-scene mask, and the frames
+    (all of them): a plate is fitted to the size of the first frame, read here."""
+    if isinstance(setup, Estimated):
+        return setup.model, setup.static, stream
+    first = next(stream, None)
+    if first is None:
+        raise InvalidInputError("the trial has no frame", field="video")
+    model = BackgroundModel(_fitted_plate(setup.image, first.shape))
+    return model, None, itertools.chain([first], stream)
+
+
+def _described(
+    frames: Iterable[Image],
+    setup: Plate | Estimated,
     clock: StageTimes,
     changes: ChangeCounter,
     pipeline: bool,
 ) -> Iterator[SilhouetteDescriptor]:
     """The frames' descriptors cut here (in a second thread with ``pipeline``)."""
-    stream = clock.timed("decode", frames)
-    if background is not None:
-        first = next(stream, None)
-        if first is None:
-            raise InvalidInputError("the trial has no frame", field="video")
-        model, static = BackgroundModel(_fitted_plate(background, first.shape)), None
-        stream = _chain(first, stream)
-    elif background_samples is not None:
-        with clock.measure("background"):
-            samples = background_samples() if callable(background_samples) else background_samples
-            model, static = background_from_frames(list(samples))
-    else:
-        raise InvalidInputError("give a background plate or background samples", field="background")
+    model, static, stream = background_model(setup, clock.timed("decode", frames))
     descriptors = describe_frames(stream, model, static, timings=clock, changes=changes)
     return prefetch(descriptors) if pipeline else descriptors
 
@@ -427,11 +433,6 @@ def prefetch(items: Iterator[T], depth: int = 8) -> Iterator[T]:
     finally:
         stop.set()
         worker.join(timeout=5.0)
-
-
-def _chain(first: Image, rest: Iterator[Image]) -> Iterator[Image]:
-    yield first
-    yield from rest
 
 
 def track_video(

@@ -49,9 +49,14 @@ class Upload:
         return self.offset == self.length
 
 
+def uploads_folder(coach_id: uuid.UUID) -> str:
+    """The storage key of the folder that holds a coach's uploads."""
+    return f"coaches/{coach_id}/uploads"
+
+
 def folder(coach_id: uuid.UUID, upload_id: uuid.UUID) -> str:
     """The storage key of an upload's folder."""
-    return f"coaches/{coach_id}/uploads/{upload_id}"
+    return f"{uploads_folder(coach_id)}/{upload_id}"
 
 
 def create_upload(
@@ -64,7 +69,7 @@ def create_upload(
             field="length",
         )
     check_type(content_type, VIDEO_TYPES, "content_type")
-    uploads = storage.local(f"coaches/{coach.id}/uploads")
+    uploads = storage.local(uploads_folder(coach.id))
     uploads.mkdir(parents=True, exist_ok=True)
     # One creation at a time per coach on this machine, so that the count below holds.
     lock = os.open(uploads, os.O_RDONLY)
@@ -91,7 +96,7 @@ def create_upload(
 def _open_uploads(storage: Storage, settings: Settings, coach: Coach) -> int:
     """How many of the coach's uploads are neither used nor expired (an expired one is left
     to the sweep); only their ``upload.json`` is read."""
-    prefix = f"coaches/{coach.id}/uploads/"
+    prefix = f"{uploads_folder(coach.id)}/"
     names = {p.parent.name for p in storage.local(prefix).glob("*/upload.json")}
     if storage.remote is not None:  # begun on another machine
         names |= {

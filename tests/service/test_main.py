@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 from service.__main__ import loopback, processes_problem, registration_problem
 
@@ -26,20 +27,28 @@ def test_open_registration_is_refused_only_beyond_this_machine():
     assert "COACH_ADMIN_TOKEN" in problem
 
 
-def test_the_server_says_why_it_will_not_start(tmp_path):
+def refused_start(tmp_path: Path, arguments: list[str], **settings: str) -> str:
+    """What ``python -m service`` says on refusing to start with these ``COACH_`` settings
+    (and no others): it ends with code 1, without a traceback, before touching the database."""
     environment = {
         **{k: v for k, v in os.environ.items() if not k.startswith("COACH_")},
         "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
         "COACH_STORAGE_DIR": str(tmp_path / "storage"),
+        **settings,
     }
     done = subprocess.run(
-        [sys.executable, "-m", "service", "--host", "0.0.0.0", "--port", "0"],
+        [sys.executable, "-m", "service", *arguments],
         capture_output=True, text=True, env=environment, timeout=120,
     )  # fmt: skip
     assert done.returncode == 1
-    assert "lets anyone who reaches it register a coach" in done.stderr
     assert "Traceback" not in done.stderr
     assert not (tmp_path / "coach.db").exists()  # refused before touching anything
+    return done.stderr
+
+
+def test_the_server_says_why_it_will_not_start(tmp_path):
+    said = refused_start(tmp_path, ["--host", "0.0.0.0", "--port", "0"])
+    assert "lets anyone who reaches it register a coach" in said
 
 
 def test_the_embedded_pool_follows_the_cores(monkeypatch):
@@ -74,17 +83,5 @@ def test_api_processes_follow_the_cores_only_where_jobs_run_elsewhere(monkeypatc
 
 
 def test_several_api_processes_with_the_embedded_worker_are_refused(tmp_path):
-    environment = {
-        **{k: v for k, v in os.environ.items() if not k.startswith("COACH_")},
-        "COACH_DATABASE_URL": f"sqlite:///{tmp_path / 'coach.db'}",
-        "COACH_STORAGE_DIR": str(tmp_path / "storage"),
-        "COACH_API_PROCESSES": "2",
-    }
-    done = subprocess.run(
-        [sys.executable, "-m", "service", "--port", "0"],
-        capture_output=True, text=True, env=environment, timeout=120,
-    )  # fmt: skip
-    assert done.returncode == 1
-    assert "COACH_API_PROCESSES=2 needs COACH_WORKER=celery" in done.stderr
-    assert "Traceback" not in done.stderr
-    assert not (tmp_path / "coach.db").exists()
+    said = refused_start(tmp_path, ["--port", "0"], COACH_API_PROCESSES="2")
+    assert "COACH_API_PROCESSES=2 needs COACH_WORKER=celery" in said
