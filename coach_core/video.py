@@ -10,11 +10,12 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
-# FFmpeg inside OpenCV prints every decoding complaint of a damaged clip to the terminal; what
-# matters reaches the user as this module's errors and warnings instead. Read when OpenCV first
-# opens a video, so a user's own setting is kept.
+# FFmpeg inside OpenCV (its MPEG-4 writer here, and any capture a caller opens) prints every
+# complaint to the terminal; what matters reaches the user as this module's errors and warnings
+# instead. Read when OpenCV first opens a video, so a user's own setting is kept.
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
+import av
 import cv2
 import numpy as np
 from numpy.typing import NDArray
@@ -24,6 +25,7 @@ from .errors import (
     EmptyVideoError,
     InvalidInputError,
     NotAVideoError,
+    VideoError,
     VideoTooLargeError,
     VideoTooLongError,
 )
@@ -118,26 +120,99 @@ def _looks_like_container(path: Path) -> bool:
     return any(head[offset : offset + len(sig)] == sig for offset, sig in _CONTAINER_SIGNATURES)
 
 
-def _open(path: Path) -> cv2.VideoCapture:
-    if not path.is_file():
-        raise NotAVideoError(f"no such file: {path}", field="video")
-    if path.stat().st_size == 0:
-        raise EmptyVideoError(f"{path.name} is an empty file (0 bytes)", field="video")
-    capture = cv2.VideoCapture(str(path))
-    if not capture.isOpened():
-        capture.release()
-        if _looks_like_container(path):
-            raise CorruptVideoError(
-                f"{path.name} has a video container header but cannot be opened: the file is "
-                "truncated or corrupt",
-                field="video",
-            )
-        raise NotAVideoError(
-            f"{path.name} is not a video this service can decode (allowed: MP4/MOV, AVI, "
-            "Matroska/WebM, MPEG)",
+class _Decoder:
+    """One decoding pass over a file's video stream, with FFmpeg's decoders (PyAV), their frame
+    threads on: the same decoder and colour conversion as OpenCV's capture, to the bit, for
+    less time a frame on large clips, and the frame size known from the header before any
+    decoding.
+
+    Converting each picture straight to the working size in FFmpeg's scaler would halve the
+    cost of a 1080p frame again, but its pixels differ from these by about a grey level, and
+    ``bench/real_clips.py`` moved by more than its noise on them; so frames are converted
+    whole and shrunk (:func:`shrink`). The stream's display rotation is applied after the
+    shrink, so frames come upright.
+    """
+
+    def __init__(self, path: Path) -> None:
+        if not path.is_file():
+            raise NotAVideoError(f"no such file: {path}", field="video")
+        if path.stat().st_size == 0:
+            raise EmptyVideoError(f"{path.name} is an empty file (0 bytes)", field="video")
+        try:
+            self.container = av.open(str(path))
+        except (av.error.FFmpegError, UnicodeDecodeError) as error:
+            raise _unopenable(path) from error
+        if not self.container.streams.video:
+            self.container.close()
+            raise _unopenable(path)
+        self.name = path.name
+        self.stream = self.container.streams.video[0]
+        self.stream.thread_type = "AUTO"
+        self.fps = float(self.stream.guessed_rate or 0.0)
+        self.declared = self._declared_frames()
+        context = self.stream.codec_context
+        #: The coded size the header states (0 when it states none), before any decoding.
+        self.header_size = (int(context.width or 0), int(context.height or 0))
+
+    def _declared_frames(self) -> int:
+        if self.stream.frames:
+            return int(self.stream.frames)
+        # No count in the header: the duration times the rate, as players estimate it.
+        if self.container.duration:
+            seconds = self.container.duration / av.time_base
+        elif self.stream.duration and self.stream.time_base:
+            seconds = float(self.stream.duration * self.stream.time_base)
+        else:
+            return 0
+        return int(np.floor(seconds * self.fps + 0.5))
+
+    def frames(self) -> Iterator[Any]:
+        """The decoded frames, in order. A packet that fails to decode is passed over, as
+        players do; a stream that ends (or breaks off) ends them."""
+        try:
+            for packet in self.container.demux(self.stream):
+                try:
+                    yield from packet.decode()
+                except av.error.InvalidDataError:
+                    continue
+        except av.error.FFmpegError:
+            return
+
+    def picture(self, frame: Any, max_side: int | None) -> NDArray[np.uint8] | None:
+        """``frame`` as an upright BGR image, its longer side brought to ``max_side``
+        (:func:`shrink`); None when it carries no picture that converts."""
+        try:
+            image: NDArray[np.uint8] = frame.to_ndarray(format="bgr24")
+        except (av.error.FFmpegError, ValueError):
+            return None
+        height, width = image.shape[:2]
+        scale = working_scale(width, height, max_side)
+        if scale != 1.0:
+            image = shrink(image, (round(width * scale), round(height * scale)))
+        turns = (int(frame.rotation or 0) // 90) % 4  # counter-clockwise quarter turns
+        return np.ascontiguousarray(np.rot90(image, turns)) if turns else image
+
+    @staticmethod
+    def rotation(frame: Any) -> int:
+        """Degrees the picture is turned clockwise for display (0, 90, 180 or 270)."""
+        return (-int(frame.rotation or 0)) % 360
+
+    def close(self) -> None:
+        self.container.close()
+
+
+def _unopenable(path: Path) -> VideoError:
+    if _looks_like_container(path):
+        return CorruptVideoError(
+            f"{path.name} has a video container header but cannot be opened: the file is "
+            "truncated or corrupt",
             field="video",
         )
-    return capture
+    return NotAVideoError(
+        f"{path.name} is not a video this service can decode (allowed: MP4/MOV, AVI, "
+        "Matroska/WebM, MPEG)",
+        field="video",
+    )
 
 
 #: The working size: frames are decoded with their longer side scaled down to it (never up). The
@@ -272,11 +347,20 @@ def probe_and_sample(
     return info, [frames[i] for i in wanted if i in frames]
 
 
-def _to_working_size(frame: NDArray[np.uint8], max_side: int | None) -> NDArray[np.uint8]:
-    scale = working_scale(frame.shape[1], frame.shape[0], max_side)
-    if scale == 1.0:
-        return frame
-    return shrink(frame, (round(frame.shape[1] * scale), round(frame.shape[0] * scale)))
+def _too_large(source: Path, width: int, height: int, max_pixels: int) -> VideoTooLargeError:
+    return VideoTooLargeError(
+        f"{source.name} is {width}x{height} ({width * height} pixels); the limit is "
+        f"{max_pixels} pixels",
+        field="video",
+    )
+
+
+def _stamp_ms(frame: Any) -> float:
+    """A decoded frame's presentation time in milliseconds (NaN where it has none)."""
+    pts = frame.pts if frame.pts is not None else frame.dts
+    if pts is None or frame.time_base is None:
+        return float("nan")
+    return float(pts * frame.time_base) * 1000.0
 
 
 def _scan(
@@ -291,48 +375,53 @@ def _scan(
     """One decoding pass over a video: what it is (:class:`VideoInfo`), and the frames whose
     index is in ``keep(the header's frame count)``, brought to ``max_side`` (the others are
     decoded, not converted)."""
-    capture = _open(source)
+    decoder = _Decoder(source)
     kept: dict[int, NDArray[np.uint8]] = {}
     try:
-        fps = float(capture.get(cv2.CAP_PROP_FPS) or 0.0)
-        declared = int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
-        rotation = int(capture.get(cv2.CAP_PROP_ORIENTATION_META) or 0)
+        fps, declared = decoder.fps, decoder.declared
         if fps <= 0 or not np.isfinite(fps):
             raise CorruptVideoError(f"{source.name} declares no frame rate", field="video")
-        ok, frame = capture.read()
-        if not ok or frame is None:
+        coded = decoder.header_size
+        if max_pixels is not None and coded[0] * coded[1] > max_pixels:  # before decoding any
+            raise _too_large(source, *coded, max_pixels)
+        frames = decoder.frames()
+        frame = next(frames, None)
+        if frame is None:
             if _looks_like_container(source):
                 raise CorruptVideoError(
                     f"{source.name} opens but no frame decodes: the stream is corrupt",
                     field="video",
                 )
             raise EmptyVideoError(f"{source.name} holds no decodable frame", field="video")
-        height, width = frame.shape[:2]
+        rotation = decoder.rotation(frame)
+        width, height = int(frame.width), int(frame.height)
         if max_pixels is not None and width * height > max_pixels:
-            raise VideoTooLargeError(
-                f"{source.name} is {width}x{height} ({width * height} pixels); the limit is "
-                f"{max_pixels} pixels",
-                field="video",
-            )
+            raise _too_large(source, width, height, max_pixels)
+        if rotation in (90, 270):
+            width, height = height, width
         wanted: Container[int] = () if keep is None else keep(declared)
+        stamps = [_stamp_ms(frame)]
         if 0 in wanted:
-            kept[0] = _to_working_size(frame, max_side)
-        stamps = [float(capture.get(cv2.CAP_PROP_POS_MSEC))]
+            picture = decoder.picture(frame, max_side)
+            if picture is not None:
+                kept[0] = picture
+            else:
+                wanted = ()
         frame_limit = max_frames
         if max_duration_s is not None:
             by_time = int(np.floor(max_duration_s * fps)) + 1
             frame_limit = by_time if frame_limit is None else min(frame_limit, by_time)
         # Counted by decoding, never taken from the header: phones and editors often write a
         # wrong frame count or duration, and the frames that decode are what there is.
-        while capture.grab():
+        for frame in frames:
             index = len(stamps)
             if index in wanted:
-                ok, frame = capture.retrieve()
-                if ok and frame is not None:
-                    kept[index] = _to_working_size(frame, max_side)
+                picture = decoder.picture(frame, max_side)
+                if picture is not None:
+                    kept[index] = picture
                 else:  # counted as the probe counts it; no frame kept after it, as iter_frames
                     wanted = ()
-            stamps.append(float(capture.get(cv2.CAP_PROP_POS_MSEC)))
+            stamps.append(_stamp_ms(frame))
             if frame_limit is not None and len(stamps) > frame_limit:
                 raise VideoTooLongError(
                     f"{source.name} has more than {frame_limit} frames "
@@ -342,7 +431,7 @@ def _scan(
                     field="video",
                 )
     finally:
-        capture.release()
+        decoder.close()
     count = len(stamps)
     warnings = []
     if declared > 0 and abs(count - declared) > max(2, 0.02 * declared):
@@ -396,26 +485,21 @@ def iter_frames(
         Deliver just these frame indices (ascending); the others are decoded but not converted
         to colour pictures or shrunk.
     """
-    capture = _open(Path(path))
+    decoder = _Decoder(Path(path))
     wanted = None if only is None else set(only)
     last = None if only is None else max(only, default=-1)
     try:
-        index = 0
-        while stop is None or index < stop:
-            if last is not None and index > last:
+        for index, frame in enumerate(decoder.frames()):
+            if (stop is not None and index >= stop) or (last is not None and index > last):
                 return
             if index < start or (wanted is not None and index not in wanted):
-                if not capture.grab():
-                    return
-                index += 1
                 continue
-            ok, frame = capture.read()
-            if not ok or frame is None:
+            picture = decoder.picture(frame, max_side)
+            if picture is None:
                 return
-            yield _to_working_size(frame, max_side)
-            index += 1
+            yield picture
     finally:
-        capture.release()
+        decoder.close()
 
 
 def write_video(
@@ -437,8 +521,6 @@ def write_video(
         return _write_mp4v(path, frames, fps)
     if codec != "h264":
         raise InvalidInputError(f"codec must be 'h264' or 'mp4v', got {codec!r}", field="codec")
-    import av  # PyAV: FFmpeg's libx264, which OpenCV's wheels do not carry
-
     count = 0
     container = av.open(str(path), mode="w", options={"movflags": "faststart"})
     try:

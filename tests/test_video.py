@@ -165,47 +165,32 @@ def test_samples_taken_while_probing_are_the_frames_spread_over_the_clip(
         probe_and_sample(clip_path, 0)
 
 
-class _PictureLostAt:
-    """A capture whose frame ``lost`` decodes without a picture (grabbed, not retrieved)."""
-
-    def __init__(self, capture: Any, lost: int) -> None:
-        self.capture, self.lost, self.index = capture, lost, -1
-
-    def get(self, prop: int) -> float:
-        return float(self.capture.get(prop))
-
-    def grab(self) -> bool:
-        self.index += 1
-        return bool(self.capture.grab())
-
-    def retrieve(self) -> tuple[bool, Any]:
-        ok, frame = self.capture.retrieve()
-        return (False, None) if self.index == self.lost else (ok, frame)
-
-    def read(self) -> tuple[bool, Any]:
-        return self.retrieve() if self.grab() else (False, None)
-
-    def release(self) -> None:
-        self.capture.release()
-
-
 def test_a_frame_without_a_picture_ends_the_frames_not_the_count(
     clip_path: Path, monkeypatch: pytest.MonkeyPatch
 ):
     import coach_core.video as video
 
     whole = probe_video(clip_path)
-    opened = video._open
-    monkeypatch.setattr(video, "_open", lambda path: _PictureLostAt(opened(path), 10))
+    convert = video._Decoder.picture
+    converted: list[int] = []
+
+    def lost_at_10(self: Any, frame: Any, max_side: int | None) -> Any:
+        index = round(frame.time * whole.fps)  # the test clip's frames are evenly timed
+        converted.append(index)
+        return None if index == 10 else convert(self, frame, max_side)
+
+    monkeypatch.setattr(video._Decoder, "picture", lost_at_10)
     streamed = list(iter_frames(clip_path))
     info, frames = read_video(clip_path)
     assert info == whole  # counted as the probe counts, timed and warned alike
     assert len(streamed) == len(frames) == 10
     assert all(np.array_equal(a, b) for a, b in zip(frames, streamed, strict=True))
     # A sample lost so is read again as iter_frames reads it: the frames before it.
+    converted.clear()
     info, samples = probe_and_sample(clip_path, 6)
     assert info == whole
     assert len(samples) == 2  # frames 0 and 5 of 0, 5, 10, 14, 19 and 24
+    assert 14 not in converted  # nothing is converted after the lost picture
 
 
 def test_variable_frame_rate_frames_are_timed_by_their_timestamps(tmp_path: Path):
@@ -295,3 +280,74 @@ def test_shrinking_a_picture_is_within_a_grey_level_of_the_area_filter():
     small = cv2.resize(frame, (500, 700), interpolation=cv2.INTER_CUBIC)
     expected = cv2.resize(small, (457, 640), interpolation=cv2.INTER_AREA)
     assert np.array_equal(shrink(small, (457, 640)), expected)
+
+
+def test_a_clip_with_rotation_metadata_comes_upright_as_other_players_show_it(tmp_path: Path):
+    import av
+    import cv2
+
+    # Filmed 320x240 (landscape sensor) and flagged to be shown turned a quarter: as a phone
+    # held upright writes its clips.
+    path = tmp_path / "rotated.mp4"
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream("libx264", rate=30)
+        stream.width, stream.height, stream.pix_fmt = 320, 240, "yuv420p"
+        stream.set_display_rotation(90)
+        for _ in range(5):
+            image = np.zeros((240, 320, 3), np.uint8)
+            image[:60, :100] = (0, 0, 255)  # a red block in the sensor's top-left corner
+            for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="bgr24")):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    info = probe_video(path)
+    assert (info.width, info.height) == (240, 320)
+    assert info.rotation == 270  # degrees clockwise, as OpenCV states it
+    frames = list(iter_frames(path))
+    assert len(frames) == 5
+    assert frames[0].shape == (320, 240, 3)
+    # OpenCV applies the same metadata on its own: the pictures agree.
+    ok, shown = cv2.VideoCapture(str(path)).read()
+    assert ok
+    assert shown.shape == frames[0].shape
+    assert np.abs(shown.astype(int) - frames[0]).mean() < 1.0
+    red = np.argwhere(frames[0][:, :, 2] > 200).mean(axis=0)
+    assert red[0] > 240
+    assert red[1] < 60
+    assert next(iter(iter_frames(path, max_side=160))).shape == (160, 120, 3)
+
+
+def test_pictures_are_the_ones_opencv_decodes_shrunk_to_the_working_size(tmp_path: Path):
+    import cv2
+
+    # A textured 1080p clip, and OpenCV's own capture (another reader of the same decoder):
+    # the pictures agree to the bit, so the engine's results do not depend on the reader.
+    rng = np.random.default_rng(3)
+    base = cv2.resize(rng.integers(0, 256, (54, 96, 3), dtype=np.uint8), (1920, 1080))
+    frames = [np.roll(base, 8 * i, axis=1) for i in range(6)]
+    path = tmp_path / "hd.mp4"
+    write_mp4(path, frames, list(np.arange(6) / 30.0))
+    ours = list(iter_frames(path, max_side=640))
+    capture = cv2.VideoCapture(str(path))
+    theirs = []
+    while True:
+        ok, frame = capture.read()
+        if not ok:
+            break
+        theirs.append(shrink(frame, (640, 360)))
+    assert len(ours) == len(theirs) == 6
+    assert all(np.array_equal(a, b) for a, b in zip(ours, theirs, strict=True))
+    assert ours[0].shape == (360, 640, 3)
+
+
+def test_a_frame_over_the_pixel_limit_is_refused_from_the_header_before_any_decoding(
+    clip_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    import coach_core.video as video
+
+    def no_decoding(_self: Any) -> Any:
+        raise AssertionError("decoded before the size was checked")
+
+    monkeypatch.setattr(video._Decoder, "frames", no_decoding)
+    with pytest.raises(VideoTooLargeError, match="160x120"):
+        probe_video(clip_path, max_pixels=100 * 100)
