@@ -145,7 +145,6 @@ class _Decoder:
         if not self.container.streams.video:
             self.container.close()
             raise _unopenable(path)
-        self.name = path.name
         self.stream = self.container.streams.video[0]
         self.stream.thread_type = "AUTO"
         self.fps = float(self.stream.guessed_rate or 0.0)
@@ -168,15 +167,19 @@ class _Decoder:
 
     def frames(self) -> Iterator[Any]:
         """The decoded frames, in order. A packet that fails to decode is passed over, as
-        players do; a stream that ends (or breaks off) ends them."""
+        players do; a stream that ends (or breaks off) ends them, after the frames the
+        decoder's threads still hold."""
         try:
             for packet in self.container.demux(self.stream):
                 try:
                     yield from packet.decode()
                 except av.error.InvalidDataError:
                     continue
-        except av.error.FFmpegError:
-            return
+        except av.error.FFmpegError:  # the file breaks off: what was decoded is still there
+            try:
+                yield from self.stream.codec_context.decode(None)
+            except av.error.FFmpegError:
+                return
 
     def picture(self, frame: Any, max_side: int | None) -> NDArray[np.uint8] | None:
         """``frame`` as an upright BGR image, its longer side brought to ``max_side``
