@@ -139,8 +139,10 @@ class _Decoder:
         if path.stat().st_size == 0:
             raise EmptyVideoError(f"{path.name} is an empty file (0 bytes)", field="video")
         try:
-            self.container = av.open(str(path))
-        except (av.error.FFmpegError, UnicodeDecodeError) as error:
+            # A title or comment tag in another encoding than UTF-8 (as some phones and
+            # editors write them) is no reason to refuse the video: its bytes are replaced.
+            self.container = av.open(str(path), metadata_errors="replace")
+        except av.error.FFmpegError as error:
             raise _unopenable(path) from error
         if not self.container.streams.video:
             self.container.close()

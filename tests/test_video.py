@@ -351,3 +351,22 @@ def test_a_frame_over_the_pixel_limit_is_refused_from_the_header_before_any_deco
     monkeypatch.setattr(video._Decoder, "frames", no_decoding)
     with pytest.raises(VideoTooLargeError, match="160x120"):
         probe_video(clip_path, max_pixels=100 * 100)
+
+
+def test_a_clip_whose_tags_are_not_utf8_is_read(tmp_path: Path):
+    import av
+
+    path = tmp_path / "latin1.mp4"
+    with av.open(str(path), "w", metadata_encoding="latin-1") as container:
+        container.metadata["title"] = "Swing de José"  # written as Latin-1 bytes
+        stream = container.add_stream("mpeg4", rate=25)
+        stream.width, stream.height, stream.pix_fmt = 64, 48, "yuv420p"
+        for i in range(3):
+            image = np.full((48, 64, 3), 40 * i, np.uint8)
+            for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="bgr24")):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    info = probe_video(path)
+    assert (info.n_frames, info.width, info.height) == (3, 64, 48)
+    assert len(list(iter_frames(path))) == 3
