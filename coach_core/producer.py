@@ -218,19 +218,23 @@ class DescribingProcess:
         """The second fits of ``jobs`` (:meth:`KeyFrameTracker.refit`, in order): the later
         half in the process, which has cut every silhouette by then, the rest here meanwhile.
         Where the process is gone, all are fitted here."""
+
+        def here(share: list[RefitJob]) -> list[tuple[NDArray[np.float64], float]]:
+            return [tracker.refit(*job) for job in share]
+
         channel = self._channel
         half = len(jobs) // 2
         if not self._finished or channel is None or half == 0:
-            return [tracker.refit(*job) for job in jobs]
+            return here(jobs)
         try:
             channel.send((tracker, jobs[half:]))
         except OSError:
-            return [tracker.refit(*job) for job in jobs]
-        ours = [tracker.refit(*job) for job in jobs[:half]]
+            return here(jobs)
+        ours = here(jobs[:half])
         try:
             kind, theirs = channel.recv()
         except (EOFError, OSError):
-            return ours + [tracker.refit(*job) for job in jobs[half:]]
+            return ours + here(jobs[half:])
         if kind == "error":
             raise theirs
         fits: list[tuple[NDArray[np.float64], float]] = theirs

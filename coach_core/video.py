@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import sys
 from collections.abc import Callable, Container, Iterator
@@ -194,16 +195,16 @@ class _Decoder:
         scale = working_scale(width, height, max_side)
         if scale != 1.0:
             image = shrink(image, (round(width * scale), round(height * scale)))
-        turns = (int(frame.rotation or 0) // 90) % 4  # counter-clockwise quarter turns
+        turns = _quarter_turns(frame)
         return np.ascontiguousarray(np.rot90(image, turns)) if turns else image
-
-    @staticmethod
-    def rotation(frame: Any) -> int:
-        """Degrees the picture is turned clockwise for display (0, 90, 180 or 270)."""
-        return (-int(frame.rotation or 0)) % 360
 
     def close(self) -> None:
         self.container.close()
+
+
+def _quarter_turns(frame: Any) -> int:
+    """Quarter turns anticlockwise that bring ``frame`` upright (its display matrix)."""
+    return (int(frame.rotation or 0) // 90) % 4
 
 
 def _unopenable(path: Path) -> VideoError:
@@ -390,36 +391,29 @@ def _scan(
         if max_pixels is not None and coded[0] * coded[1] > max_pixels:  # before decoding any
             raise _too_large(source, *coded, max_pixels)
         frames = decoder.frames()
-        frame = next(frames, None)
-        if frame is None:
+        first = next(frames, None)
+        if first is None:
             if _looks_like_container(source):
                 raise CorruptVideoError(
                     f"{source.name} opens but no frame decodes: the stream is corrupt",
                     field="video",
                 )
             raise EmptyVideoError(f"{source.name} holds no decodable frame", field="video")
-        rotation = decoder.rotation(frame)
-        width, height = int(frame.width), int(frame.height)
+        rotation = (-90 * _quarter_turns(first)) % 360  # clockwise, as players state it
+        width, height = int(first.width), int(first.height)
         if max_pixels is not None and width * height > max_pixels:
             raise _too_large(source, width, height, max_pixels)
         if rotation in (90, 270):
             width, height = height, width
         wanted: Container[int] = () if keep is None else keep(declared)
-        stamps = [_stamp_ms(frame)]
-        if 0 in wanted:
-            picture = decoder.picture(frame, max_side)
-            if picture is not None:
-                kept[0] = picture
-            else:
-                wanted = ()
+        stamps: list[float] = []
         frame_limit = max_frames
         if max_duration_s is not None:
             by_time = int(np.floor(max_duration_s * fps)) + 1
             frame_limit = by_time if frame_limit is None else min(frame_limit, by_time)
         # Counted by decoding, never taken from the header: phones and editors often write a
         # wrong frame count or duration, and the frames that decode are what there is.
-        for frame in frames:
-            index = len(stamps)
+        for index, frame in enumerate(itertools.chain([first], frames)):
             if index in wanted:
                 picture = decoder.picture(frame, max_side)
                 if picture is not None:
