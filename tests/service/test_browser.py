@@ -4,6 +4,7 @@ check the reference becomes ready with those labels. Screenshots go to test-arti
 
 from __future__ import annotations
 
+import base64
 import shutil
 from pathlib import Path
 from typing import Any
@@ -242,6 +243,9 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
                 # the spread of grey levels of a scene with an athlete in it.
                 spread = video.evaluate(FRAME_SPREAD)
                 assert spread > 10, (k, spread)
+                # Page screenshots leave a video's layer out: the frame it shows, to look at.
+                shown = video.evaluate(FRAME_PNG)
+                (ARTIFACTS / f"trial_video_{k}.png").write_bytes(base64.b64decode(shown))
             page.screenshot(path=str(ARTIFACTS / "trial_page_phone.png"), full_page=True)
             browser.close()
     finally:
@@ -453,3 +457,12 @@ def test_the_api_documents_open_without_internet(tmp_path: Path):
     # Nothing the pages run on came from elsewhere (ReDoc's bundle asks a CDN for its small
     # "by Redocly" logo, which goes without).
     assert [url for kind, url in elsewhere if kind != "image"] == []
+
+
+#: The frame a video shows now, as a PNG (base64).
+FRAME_PNG = """v => {
+    const c = document.createElement("canvas");
+    c.width = v.videoWidth; c.height = v.videoHeight;
+    c.getContext("2d").drawImage(v, 0, 0);
+    return c.toDataURL("image/png").split(",")[1];
+}"""
