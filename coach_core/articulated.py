@@ -115,6 +115,7 @@ def bind_points(
 
 def _solve(
     columns: IntArray,
+    cells: IntArray,
     values: FloatArray,
     targets: FloatArray,
     weights: FloatArray,
@@ -122,16 +123,23 @@ def _solve(
     x0: FloatArray,
 ) -> FloatArray:
     """Weighted least squares over rows with four non-zero coefficients each, plus a diagonal
-    pull ``regular`` towards ``x0``: the normal equations are summed by column pair."""
+    pull ``regular`` towards ``x0``: the normal equations are summed by column pair (``cells``,
+    the flat index of each row's column pairs in the normal matrix; :func:`_pair_cells`)."""
     size = x0.size
     products = weights[:, None, None] * values[:, :, None] * values[:, None, :]
-    cells = columns[:, :, None] * size + columns[:, None, :]
     normal = np.bincount(cells.ravel(), products.ravel(), minlength=size * size)
     normal = normal.reshape(size, size) + np.diag(regular)
     rhs = np.bincount(
         columns.ravel(), (weights[:, None] * values * targets[:, None]).ravel(), minlength=size
     )
     return np.asarray(np.linalg.solve(normal, rhs + regular * x0))
+
+
+def _pair_cells(columns: IntArray, size: int) -> IntArray:
+    """Flat index in a ``size`` x ``size`` normal matrix of each row's column pairs, shape
+    (rows, 4, 4)."""
+    cells: IntArray = columns[:, :, None] * size + columns[:, None, :]
+    return cells
 
 
 def refine_pose(
@@ -216,6 +224,9 @@ def refine_pose(
     limb_columns = np.column_stack(
         [2 * _PARENT[limbs], 2 * _PARENT[limbs] + 1, 2 * _CHILD[limbs], 2 * _CHILD[limbs] + 1]
     )
+    # Where each row's column pairs fall in the normal matrix, once for every point and limb.
+    point_cells = _pair_cells(columns, 2 * N_JOINTS)
+    limb_cells = _pair_cells(limb_columns, 2 * N_JOINTS)
     regular = np.repeat(np.where(known, prior, 1.0), 2)
     for step in range(iterations):
         current = x.reshape(N_JOINTS, 2)
@@ -237,7 +248,9 @@ def refine_pose(
         target = frame_points[nearest[f]]
         normal = frame_normal[nearest[f]]
         w = bind_weight[f] * agree[f]
-        cols = [columns[f], columns[f], columns[f]]
+        forward = columns[f]
+        cols = [forward, forward, forward]
+        cells = [point_cells[f]] * 3
         values = [normal[:, :1] * cx[f] + normal[:, 1:] * cy[f], cx[f], cy[f]]
         targets = [(normal * target).sum(axis=1), target[:, 0], target[:, 1]]
         weights = [w, slide * w, slide * w]
@@ -254,6 +267,7 @@ def refine_pose(
             m = back_nearest[b]
             bn = frame_normal[b]
             cols.append(columns[m])
+            cells.append(point_cells[m])
             values.append(bn[:, :1] * cx[m] + bn[:, 1:] * cy[m])
             targets.append((bn * frame_points[b]).sum(axis=1))
             weights.append(reverse * bind_weight[m] * back_agree[b])
@@ -262,11 +276,13 @@ def refine_pose(
             direction = current[_CHILD[limbs]] - current[_PARENT[limbs]]
             u = direction / np.maximum(np.hypot(*direction.T), 1e-9)[:, None]
             cols.append(limb_columns)
+            cells.append(limb_cells)
             values.append(np.column_stack([-u[:, 0], -u[:, 1], u[:, 0], u[:, 1]]))
             targets.append(binding.lengths[limbs])
             weights.append(np.full(limbs.size, length_prior))
         x = _solve(
             np.concatenate(cols),
+            np.concatenate(cells),
             np.concatenate(values),
             np.concatenate(targets),
             np.concatenate(weights),

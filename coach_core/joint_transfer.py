@@ -132,21 +132,42 @@ def _batched_normaliser(points: FloatArray, weights: FloatArray) -> FloatArray:
     return t
 
 
+# The two rows of q x H p = 0 that the DLT keeps, as maps of the 9-vector kron(q, p) (entry
+# 3a + b is q_a p_b) to rows over H's entries (row-major): [0, -q_z p, q_y p] and
+# [q_z p, 0, -q_x p].
+_UPPER_ROW = np.zeros((9, 9))
+_LOWER_ROW = np.zeros((9, 9))
+for _b in range(3):
+    _UPPER_ROW[3 + _b, 6 + _b], _UPPER_ROW[6 + _b, 3 + _b] = -1.0, 1.0
+    _LOWER_ROW[_b, 6 + _b], _LOWER_ROW[6 + _b, _b] = 1.0, -1.0
+
+
 def _batched_homographies(p: FloatArray, q: FloatArray, w: FloatArray) -> FloatArray:
-    """Weighted normalised-DLT homographies for every weight row of ``w`` (n_joints, k)."""
-    tp, tq = _batched_normaliser(p, w), _batched_normaliser(q, w)
+    """Weighted normalised-DLT homographies for every weight row of ``w`` (n_joints, k): for
+    each row, :func:`fit_homography` of the points with those weights (the same maps, to
+    rounding: ``tests/test_joint_transfer.py``).
+
+    Each fit's normal matrix is summed from the points' second moments rather than from its
+    own design matrix. Hartley's normalisation is a similarity per fit, so ``kron(Tq q, Tp p) =
+    (Tq ⊗ Tp) kron(q, p)``: the moments ``sum_i w_i kron(q_i, p_i) kron(q_i, p_i)^T`` of all
+    the fits come from one matrix product, and each fit's normalised normal matrix from them by
+    its own 9 x 9 change of basis. The points are first brought to unit spread together, so
+    the moments stay of order one.
+    """
+    everyone = np.ones((1, len(p)))
+    gp, gq = _batched_normaliser(p, everyone)[0], _batched_normaliser(q, everyone)[0]
     ones = np.ones((len(p), 1))
-    ph = np.hstack([p, ones]) @ tp.transpose(0, 2, 1)  # (n_joints, k, 3)
-    qh = np.hstack([q, ones]) @ tq.transpose(0, 2, 1)
-    zeros = np.zeros_like(ph)
-    upper = np.concatenate([zeros, -qh[..., 2:3] * ph, qh[..., 1:2] * ph], axis=2)
-    lower = np.concatenate([qh[..., 2:3] * ph, zeros, -qh[..., 0:1] * ph], axis=2)
-    weighted_upper = upper * w[..., None]
-    weighted_lower = lower * w[..., None]
-    normal = weighted_upper.transpose(0, 2, 1) @ upper + weighted_lower.transpose(0, 2, 1) @ lower
+    pg = np.hstack([p, ones]) @ gp.T
+    qg = np.hstack([q, ones]) @ gq.T
+    tp, tq = _batched_normaliser(pg[:, :2], w), _batched_normaliser(qg[:, :2], w)
+    kron = (qg[:, :, None] * pg[:, None, :]).reshape(-1, 9)
+    moments = (w @ (kron[:, :, None] * kron[:, None, :]).reshape(-1, 81)).reshape(-1, 9, 9)
+    basis = (tq[:, :, None, :, None] * tp[:, None, :, None, :]).reshape(-1, 9, 9)
+    normalised = basis @ moments @ basis.transpose(0, 2, 1)
+    normal = _UPPER_ROW @ normalised @ _UPPER_ROW.T + _LOWER_ROW @ normalised @ _LOWER_ROW.T
     _, vectors = np.linalg.eigh(normal)
     h = vectors[:, :, 0].reshape(-1, 3, 3)
-    h = np.linalg.inv(tq) @ h @ tp
+    h = np.linalg.inv(gq) @ np.linalg.inv(tq) @ h @ tp @ gp
     corner = h[:, 2:3, 2:3]
     usable = np.abs(corner) > 1e-12
     homographies: FloatArray = np.where(usable, h / np.where(usable, corner, 1.0), h)

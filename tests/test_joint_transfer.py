@@ -77,3 +77,24 @@ def test_few_neighbours_fall_back_to_simpler_maps():
     moved = transfer_joints(np.array([[102.0, 102.0]]), key_points, key_points + [5.0, -2.0], 100.0)
     assert MODELS[moved.model[0]] in ("affine", "translation")
     np.testing.assert_allclose(moved.positions[0], [107.0, 100.0], atol=1e-6)
+
+
+def test_batched_homographies_are_the_single_fits_of_each_weight_row():
+    from coach_core.joint_transfer import _batched_homographies
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        k = int(rng.integers(20, 300))
+        src = rng.uniform(0, 640, (k, 2))
+        true = np.eye(3) + rng.normal(scale=[[0.05, 0.05, 20], [0.05, 0.05, 20], [1e-4, 1e-4, 0]])
+        dst = apply_homography(true, src) + rng.normal(scale=2.0, size=(k, 2))
+        centres = rng.uniform(100, 540, (13, 2))
+        weights = np.exp(-0.5 * ((src[None] - centres[:, None]) ** 2).sum(axis=2) / 80.0**2)
+        weights[weights < 0.02] = 0.0
+        weights = weights[(weights > 0).sum(axis=1) >= 8]
+        batched = _batched_homographies(src, dst, weights)
+        for row, h in zip(weights, batched, strict=True):
+            single = fit_homography(src[row > 0], dst[row > 0], row[row > 0])
+            np.testing.assert_allclose(
+                apply_homography(h, src), apply_homography(single, src), atol=1e-6
+            )
