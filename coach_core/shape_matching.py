@@ -59,25 +59,27 @@ def shape_context(
     if n < 2:
         return np.zeros((n, n_bins))
     first, second = _pairs(n)
-    delta = pts[second] - pts[first]
-    dist = np.hypot(delta[:, 0], delta[:, 1])
+    # Coordinates apart: gathering one column at a time is cheaper than gathering rows.
+    xs, ys = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    dx, dy = xs[second] - xs[first], ys[second] - ys[first]
+    dist = np.hypot(dx, dy)
     mean = 2.0 * dist.sum() / (n * (n - 1))
     if mean <= 0:
         return np.zeros((n, n_bins))
     edges = np.logspace(np.log10(r_inner), np.log10(r_outer), n_radial)
     ring = np.searchsorted(edges, dist / mean)
     near = ring < n_radial
-    delta, ring = delta[near], ring[near]
+    dx, dy, ring = dx[near], dy[near], ring[near]
     # Where the second point lies from the first (in sectors), and the first from the second.
-    turns = (np.arctan2(delta[:, 1], delta[:, 0]) + np.pi) / (2 * np.pi) * n_angular
+    turns = (np.arctan2(dy, dx) + np.pi) / (2 * np.pi) * n_angular
     out = turns.astype(np.intp) % n_angular
     behind = turns + n_angular / 2
     back = behind.astype(np.intp) % n_angular
     edge = np.flatnonzero(np.abs(behind - np.round(behind)) < 1e-9)
     if edge.size:
         # ``+ 0.0``: the negated zero of two equal coordinates is the zero a subtraction gives.
-        reverse = -delta[edge] + 0.0
-        turned = (np.arctan2(reverse[:, 1], reverse[:, 0]) + np.pi) / (2 * np.pi) * n_angular
+        reverse_x, reverse_y = -dx[edge] + 0.0, -dy[edge] + 0.0
+        turned = (np.arctan2(reverse_y, reverse_x) + np.pi) / (2 * np.pi) * n_angular
         back[edge] = turned.astype(np.intp) % n_angular
     flat = np.concatenate([
         first[near] * n_bins + ring * n_angular + out,
