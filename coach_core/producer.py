@@ -81,8 +81,9 @@ def _describe(
             changes = ChangeCounter()
             model, static, stream = background_model(background, clock.timed("decode", source()))
             for descriptor in describe_frames(
-                stream, model, static, n_points=n_points, timings=clock, changes=changes
-            ):
+                stream, model, static, n_points=n_points, timings=clock, changes=changes,
+                workers=2,
+            ):  # fmt: skip
                 channel.send(("frame", descriptor))
             channel.send(("done", changes, clock.seconds))
             # Idle now, while the caller fits the frames a second time: a share of those fits

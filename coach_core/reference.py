@@ -7,6 +7,7 @@ pixels; internally the clip may be processed at a smaller working resolution.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import itertools
 import json
@@ -14,8 +15,9 @@ import logging
 import os
 import queue
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
@@ -140,21 +142,52 @@ def describe_frames(
     n_points: int = 200,
     timings: StageTimes | None = None,
     changes: ChangeCounter | None = None,
+    workers: int = 1,
 ) -> Iterator[SilhouetteDescriptor]:
     """Silhouette descriptors of a stream of frames, one at a time; ``changes``, when given,
-    also counts each frame's change from the one before, with the camera's drift undone."""
+    also counts each frame's change from the one before, with the camera's drift undone.
+
+    With ``workers`` over 1, that many threads cut the silhouettes and their descriptors, a
+    few frames ahead of the one yielded (OpenCV's kernels let go of the interpreter, so the
+    threads take what the caller leaves of the cores); the change counts stay in this thread,
+    in order. The descriptors are the same, in the same order.
+    """
     clock = timings if timings is not None else StageTimes()
-    for frame in frames:
-        with clock.measure("silhouette"):
-            silhouette = extract_silhouette(
-                frame, background, n_points=n_points, static_mask=static_mask
-            )
+
+    def cut(frame: Image) -> tuple[Silhouette, SilhouetteDescriptor, float, float]:
+        start = time.perf_counter()
+        silhouette = extract_silhouette(
+            frame, background, n_points=n_points, static_mask=static_mask
+        )
+        middle = time.perf_counter()
+        descriptor = SilhouetteDescriptor.of(silhouette)
+        return silhouette, descriptor, middle - start, time.perf_counter() - middle
+
+    def counted(
+        frame: Image, done: tuple[Silhouette, SilhouetteDescriptor, float, float]
+    ) -> SilhouetteDescriptor:
+        silhouette, descriptor, cutting, describing = done
+        clock.add("silhouette", cutting)
         if changes is not None:
             with clock.measure("motion"):
                 changes.add(frame, silhouette.shift)
-        with clock.measure("descriptors"):
-            descriptor = SilhouetteDescriptor.of(silhouette)
-        yield descriptor
+        clock.add("descriptors", describing)
+        return descriptor
+
+    if workers <= 1:
+        for frame in frames:
+            yield counted(frame, cut(frame))
+        return
+    with ThreadPoolExecutor(workers) as pool:
+        ahead: collections.deque[tuple[Image, Future[Any]]] = collections.deque()
+        for frame in frames:
+            ahead.append((frame, pool.submit(cut, frame)))
+            if len(ahead) > 2 * workers:
+                first, job = ahead.popleft()
+                yield counted(first, job.result())
+        while ahead:
+            first, job = ahead.popleft()
+            yield counted(first, job.result())
 
 
 def _plate(image: Image | None, shape: tuple[int, ...]) -> Image | None:
