@@ -186,7 +186,14 @@ class DescribingProcess:
             daemon=True,
         )  # fmt: skip
         try:
-            channel.send(background)
+            try:
+                channel.send(background)
+            except OSError:  # the pipe is closed: the process is gone already
+                process.join(timeout=5.0)
+                raise RuntimeError(
+                    f"the process cutting the silhouettes ended (exit code {process.exitcode}) "
+                    "before the clip's first frame"
+                ) from None
             reader.start()
             while True:
                 message = buffer.get()

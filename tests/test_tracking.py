@@ -248,6 +248,13 @@ def test_a_second_process_that_dies_is_an_error_not_a_wait(trial_clip: Rendered,
     with pytest.raises(RuntimeError, match=r"ended \(exit code -9\)"):
         for _ in descriptors:
             pass
+    # Gone before it was handed the background (killed, or out of memory, at its start).
+    early = DescribingProcess(FrameSource(str(path))).start()
+    assert early._process is not None
+    os.kill(early._process.pid, signal.SIGKILL)
+    early._process.join(timeout=5.0)
+    with pytest.raises(RuntimeError, match=r"ended \(exit code -9\) before the clip's first"):
+        next(early.descriptors(background, StageTimes()))
 
 
 def test_the_second_process_takes_half_the_second_fits_and_its_loss_costs_none(
