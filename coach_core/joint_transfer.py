@@ -142,7 +142,9 @@ for _b in range(3):
     _LOWER_ROW[_b, 6 + _b], _LOWER_ROW[6 + _b, _b] = 1.0, -1.0
 
 
-def _batched_homographies(p: FloatArray, q: FloatArray, w: FloatArray) -> FloatArray:
+def _batched_homographies(
+    p: FloatArray, q: FloatArray, w: FloatArray, *, tight: float = 50.0
+) -> FloatArray:
     """Weighted normalised-DLT homographies for every weight row of ``w`` (n_joints, k): for
     each row, :func:`fit_homography` of the points with those weights (the same maps, to
     rounding: ``tests/test_joint_transfer.py``).
@@ -152,7 +154,11 @@ def _batched_homographies(p: FloatArray, q: FloatArray, w: FloatArray) -> FloatA
     (Tq ⊗ Tp) kron(q, p)``: the moments ``sum_i w_i kron(q_i, p_i) kron(q_i, p_i)^T`` of all
     the fits come from one matrix product, and each fit's normalised normal matrix from them by
     its own 9 x 9 change of basis. The points are first brought to unit spread together, so
-    the moments stay of order one.
+    the moments stay of order one. That change of basis loses digits as a fit's points spread
+    less than all of them (the maps agree with the single fits to 1e-12 px at an eighth of
+    the spread, a joint's neighbourhood in a silhouette, and 3e-10 px at a hundredth), so a
+    fit whose points spread less than ``1 / tight`` of all of them is summed from its own
+    design matrix instead.
     """
     everyone = np.ones((1, len(p)))
     gp, gq = _batched_normaliser(p, everyone)[0], _batched_normaliser(q, everyone)[0]
@@ -165,6 +171,18 @@ def _batched_homographies(p: FloatArray, q: FloatArray, w: FloatArray) -> FloatA
     basis = (tq[:, :, None, :, None] * tp[:, None, :, None, :]).reshape(-1, 9, 9)
     normalised = basis @ moments @ basis.transpose(0, 2, 1)
     normal = _UPPER_ROW @ normalised @ _UPPER_ROW.T + _LOWER_ROW @ normalised @ _LOWER_ROW.T
+    # Hartley's scale of a fit, in the pooled frame, is the ratio of the two spreads.
+    close = np.flatnonzero((tp[:, 0, 0] > tight) | (tq[:, 0, 0] > tight))
+    if close.size:
+        ph = pg @ tp[close].transpose(0, 2, 1)  # (fits, k, 3)
+        qh = qg @ tq[close].transpose(0, 2, 1)
+        zeros = np.zeros_like(ph)
+        upper = np.concatenate([zeros, -qh[..., 2:3] * ph, qh[..., 1:2] * ph], axis=2)
+        lower = np.concatenate([qh[..., 2:3] * ph, zeros, -qh[..., 0:1] * ph], axis=2)
+        weight = w[close][..., None]
+        normal[close] = (upper * weight).transpose(0, 2, 1) @ upper + (lower * weight).transpose(
+            0, 2, 1
+        ) @ lower
     _, vectors = np.linalg.eigh(normal)
     h = vectors[:, :, 0].reshape(-1, 3, 3)
     h = np.linalg.inv(gq) @ np.linalg.inv(tq) @ h @ tp @ gp

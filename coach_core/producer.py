@@ -189,6 +189,12 @@ class DescribingProcess:
             try:
                 channel.send(background)
             except OSError:  # the pipe is closed: the process is gone already
+                try:  # its own error, if it sent one before it went
+                    message = channel.recv() if channel.poll(1.0) else None
+                except (EOFError, OSError):
+                    message = None
+                if message is not None and message[0] == "error":
+                    raise message[1] from None
                 process.join(timeout=5.0)
                 raise RuntimeError(
                     f"the process cutting the silhouettes ended (exit code {process.exitcode}) "

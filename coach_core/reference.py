@@ -178,16 +178,32 @@ def describe_frames(
         for frame in frames:
             yield counted(frame, cut(frame))
         return
-    with ThreadPoolExecutor(workers) as pool:
-        ahead: collections.deque[tuple[Image, Future[Any]]] = collections.deque()
-        for frame in frames:
+    background.shift_estimator(static_mask)  # made once, before the threads read it
+    pool = ThreadPoolExecutor(workers)
+    ahead: collections.deque[tuple[Image, Future[Any]]] = collections.deque()
+    stream, ended = iter(frames), None
+    try:
+        while True:
+            try:
+                frame = next(stream)
+            except StopIteration:
+                break
+            except Exception as error:  # the frames cut before it come out first
+                ended = error
+                break
             ahead.append((frame, pool.submit(cut, frame)))
             if len(ahead) > 2 * workers:
                 first, job = ahead.popleft()
                 yield counted(first, job.result())
+        # In order, as one at a time: the first error of a cut before whatever ended the stream.
         while ahead:
             first, job = ahead.popleft()
             yield counted(first, job.result())
+        if ended is not None:
+            raise ended
+    finally:
+        # A consumer that stops early does not wait for the frames cut ahead of it.
+        pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _plate(image: Image | None, shape: tuple[int, ...]) -> Image | None:

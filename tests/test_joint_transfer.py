@@ -98,3 +98,20 @@ def test_batched_homographies_are_the_single_fits_of_each_weight_row():
             np.testing.assert_allclose(
                 apply_homography(h, src), apply_homography(single, src), atol=1e-6
             )
+
+
+def test_batched_homographies_hold_for_a_tight_cluster_in_a_wide_set():
+    from coach_core.joint_transfer import _batched_homographies
+
+    rng = np.random.default_rng(5)
+    for ratio in (8, 100, 1000, 10_000):
+        wide = rng.uniform(0, 640, (150, 2))
+        tight = rng.uniform(200, 440, 2) + rng.normal(scale=640 / ratio / 2, size=(30, 2))
+        src = np.vstack([wide, tight])
+        true = np.eye(3) + rng.normal(scale=[[0.02, 0.02, 5], [0.02, 0.02, 5], [1e-5, 1e-5, 0]])
+        dst = apply_homography(true, src) + rng.normal(scale=0.5, size=src.shape)
+        weights = np.zeros((1, len(src)))
+        weights[0, 150:] = 1.0
+        batched = apply_homography(_batched_homographies(src, dst, weights)[0], tight)
+        single = apply_homography(fit_homography(tight, dst[150:]), tight)
+        np.testing.assert_allclose(batched, single, atol=1e-6, err_msg=f"spread ratio {ratio}")

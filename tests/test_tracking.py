@@ -311,3 +311,44 @@ def test_the_second_process_takes_half_the_second_fits_and_its_loss_costs_none(
             assert len(made_here) == len(jobs)
     finally:
         producer.close()
+
+
+def test_silhouettes_cut_in_threads_come_out_as_one_at_a_time(trial_clip: Rendered):
+    from coach_core.motion import ChangeCounter
+    from coach_core.reference import background_from_frames, describe_frames
+
+    frames = trial_clip.frames[:40]
+    model, static = background_from_frames(frames[::4])
+
+    def run(workers: int, stream: Any) -> tuple[list[Any], ChangeCounter, Exception | None]:
+        changes, out, error = ChangeCounter(), [], None
+        try:
+            for descriptor in describe_frames(
+                stream, model, static, changes=changes, workers=workers
+            ):
+                out.append(descriptor)
+        except ValueError as raised:
+            error = raised
+        return out, changes, error
+
+    alone, alone_changes, _ = run(1, iter(frames))
+    threaded, threaded_changes, _ = run(2, iter(frames))
+    assert len(threaded) == len(alone) == len(frames)
+    for a, b in zip(alone, threaded, strict=True):
+        assert np.array_equal(a.silhouette.points, b.silhouette.points)
+        assert np.array_equal(a.context, b.context)
+    assert np.array_equal(alone_changes.raw, threaded_changes.raw)
+
+    def broken() -> Any:  # a stream that breaks off after 9 frames
+        yield from frames[:9]
+        raise ValueError("the stream broke")
+
+    for workers in (1, 2):
+        out, _, error = run(workers, broken())
+        assert len(out) == 9, workers
+        assert str(error) == "the stream broke", workers
+    # A consumer that stops early is not kept waiting, and nothing is left running.
+    early = describe_frames(iter(frames), model, static, workers=2)
+    next(early)
+    early.close()
+    assert next(early, None) is None
