@@ -157,8 +157,8 @@ def _batched_homographies(
     the moments stay of order one. That change of basis loses digits as a fit's points spread
     less than all of them (the maps agree with the single fits to 1e-12 px at an eighth of
     the spread, a joint's neighbourhood in a silhouette, and 3e-10 px at a hundredth), so a
-    fit whose points spread less than ``1 / tight`` of all of them is summed from its own
-    design matrix instead.
+    fit whose points spread less than ``1 / tight`` of all of them is made by
+    :func:`fit_homography` instead.
     """
     everyone = np.ones((1, len(p)))
     gp, gq = _batched_normaliser(p, everyone)[0], _batched_normaliser(q, everyone)[0]
@@ -171,24 +171,17 @@ def _batched_homographies(
     basis = (tq[:, :, None, :, None] * tp[:, None, :, None, :]).reshape(-1, 9, 9)
     normalised = basis @ moments @ basis.transpose(0, 2, 1)
     normal = _UPPER_ROW @ normalised @ _UPPER_ROW.T + _LOWER_ROW @ normalised @ _LOWER_ROW.T
-    # Hartley's scale of a fit, in the pooled frame, is the ratio of the two spreads.
-    close = np.flatnonzero((tp[:, 0, 0] > tight) | (tq[:, 0, 0] > tight))
-    if close.size:
-        ph = pg @ tp[close].transpose(0, 2, 1)  # (fits, k, 3)
-        qh = qg @ tq[close].transpose(0, 2, 1)
-        zeros = np.zeros_like(ph)
-        upper = np.concatenate([zeros, -qh[..., 2:3] * ph, qh[..., 1:2] * ph], axis=2)
-        lower = np.concatenate([qh[..., 2:3] * ph, zeros, -qh[..., 0:1] * ph], axis=2)
-        weight = w[close][..., None]
-        normal[close] = (upper * weight).transpose(0, 2, 1) @ upper + (lower * weight).transpose(
-            0, 2, 1
-        ) @ lower
     _, vectors = np.linalg.eigh(normal)
     h = vectors[:, :, 0].reshape(-1, 3, 3)
     h = np.linalg.inv(gq) @ np.linalg.inv(tq) @ h @ tp @ gp
     corner = h[:, 2:3, 2:3]
     usable = np.abs(corner) > 1e-12
     homographies: FloatArray = np.where(usable, h / np.where(usable, corner, 1.0), h)
+    # Hartley's scale of a fit, in the pooled frame, is the ratio of the two spreads.
+    for row in np.flatnonzero((tp[:, 0, 0] > tight) | (tq[:, 0, 0] > tight)):
+        near = w[row] > 0
+        if near.sum() >= 4:
+            homographies[row] = fit_homography(p[near], q[near], w[row, near])
     return homographies
 
 

@@ -134,6 +134,10 @@ def background_from_frames(
     return BackgroundModel(image), static
 
 
+#: A frame's silhouette and descriptor, and the seconds each took.
+_Cut = tuple[Silhouette, SilhouetteDescriptor, float, float]
+
+
 def describe_frames(
     frames: Iterable[Image],
     background: BackgroundModel,
@@ -154,7 +158,7 @@ def describe_frames(
     """
     clock = timings if timings is not None else StageTimes()
 
-    def cut(frame: Image) -> tuple[Silhouette, SilhouetteDescriptor, float, float]:
+    def cut(frame: Image) -> _Cut:
         start = time.perf_counter()
         silhouette = extract_silhouette(
             frame, background, n_points=n_points, static_mask=static_mask
@@ -163,9 +167,7 @@ def describe_frames(
         descriptor = SilhouetteDescriptor.of(silhouette)
         return silhouette, descriptor, middle - start, time.perf_counter() - middle
 
-    def counted(
-        frame: Image, done: tuple[Silhouette, SilhouetteDescriptor, float, float]
-    ) -> SilhouetteDescriptor:
+    def counted(frame: Image, done: _Cut) -> SilhouetteDescriptor:
         silhouette, descriptor, cutting, describing = done
         clock.add("silhouette", cutting)
         if changes is not None:
@@ -180,7 +182,7 @@ def describe_frames(
         return
     background.shift_estimator(static_mask)  # made once, before the threads read it
     pool = ThreadPoolExecutor(workers)
-    ahead: collections.deque[tuple[Image, Future[Any]]] = collections.deque()
+    ahead: collections.deque[tuple[Image, Future[_Cut]]] = collections.deque()
     stream, ended = iter(frames), None
     try:
         while True:
@@ -244,19 +246,16 @@ def build_reference(
         else:
             model, static = BackgroundModel(plate), None
         descriptors = []
-
-        # Each frame's silhouette is its own: cut on every core (OpenCV's kernels let go of
-        # the interpreter), in order.
-        def describe(frame: Image) -> SilhouetteDescriptor:
-            return next(describe_frames([frame], model, static, n_points=n_points))
-
-        with ThreadPoolExecutor(max(min(os.cpu_count() or 1, 4), 1)) as pool:
-            for descriptor in pool.map(describe, frames):
-                descriptors.append(descriptor)
-                if progress is not None and (
-                    len(descriptors) % 10 == 0 or len(descriptors) == len(frames)
-                ):
-                    progress(len(descriptors), len(frames))
+        # Each frame's silhouette is its own: cut on every core, in order.
+        workers = max(min(os.cpu_count() or 1, 4), 1)
+        for descriptor in describe_frames(
+            frames, model, static, n_points=n_points, workers=workers
+        ):
+            descriptors.append(descriptor)
+            if progress is not None and (
+                len(descriptors) % 10 == 0 or len(descriptors) == len(frames)
+            ):
+                progress(len(descriptors), len(frames))
         keys = (keyframe_options or KeyFrameOptions()).propose(descriptors)
     height, width = frames[0].shape[:2]
     reference = Reference(
