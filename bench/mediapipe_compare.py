@@ -1,6 +1,6 @@
 """Speed and agreement against MediaPipe Pose on the real sample clip, side by side in one run.
 
-    .venv/bin/python bench/mediapipe_compare.py [VIDEO] [--repeats 3]
+    .venv/bin/python bench/mediapipe_compare.py [VIDEO] [--repeats 3] [--against DIR]
 
 Creates (once) a virtualenv with mediapipe==0.10.14 under bench/.venv-mediapipe (MediaPipe pulls
 its own OpenCV build, so it cannot share the project's environment), then on the same clip:
@@ -14,6 +14,12 @@ its own OpenCV build, so it cannot share the project's environment), then on the
 
 Prints medians over the repeats and the ratio; writes the labelled reference folder, the joints
 and an overlay video to bench/out/sample/.
+
+``--against DIR`` also tracks the same clip against the same reference with a second checkout
+(a baseline, for example ``git worktree add /tmp/base <commit>``), in one process as in step 3,
+alternately with this one, each run in a fresh process and each tree going first in turn, and
+prints both trees' frames/s, their ratio and each one's ratio to MediaPipe. Each run checks that
+it imported the engine of the checkout it was meant for.
 """
 
 from __future__ import annotations
@@ -89,11 +95,61 @@ def mediapipe_reference(
     return reference, seconds
 
 
+def track_worker(reference_dir: Path, video: Path) -> None:
+    """One timed tracking run in this process (``--against``'s side-by-side runs)."""
+    import coach_core
+    from coach_core.reference import load_reference
+
+    reference = load_reference(reference_dir)
+    start = time.perf_counter()
+    result = track_video(video, reference, pipeline=False)
+    seconds = time.perf_counter() - start
+    engine = str(Path(coach_core.__file__).resolve())
+    print(json.dumps({"fps": result.joints.shape[0] / seconds, "engine": engine}))
+
+
+def track_in(tree: Path, reference_dir: Path, video: Path) -> float:
+    """Frames/s of one tracking run by the checkout ``tree``, in a fresh process that must have
+    imported that checkout's engine."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--track-worker", str(reference_dir),
+         str(video)],
+        env=env, cwd="/tmp", capture_output=True, text=True,
+    )  # fmt: skip
+    if out.returncode != 0:
+        raise SystemExit(f"{tree} failed to track {video.name}:\n{out.stderr}")
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    if tree not in Path(result["engine"]).parents:
+        raise SystemExit(f"the run meant for {tree} imported the engine at {result['engine']}")
+    return float(result["fps"])
+
+
+def side_by_side(baseline: Path, reference_dir: Path, video: Path, repeats: int, mp: float) -> None:
+    trees = {"this tree": HERE.parent, "baseline": baseline.resolve()}
+    rates: dict[str, list[float]] = {name: [] for name in trees}
+    for run in range(repeats):
+        order = list(trees) if run % 2 == 0 else list(trees)[::-1]
+        for name in order:
+            rates[name].append(track_in(trees[name], reference_dir, video))
+    print(f"\n== side by side, one process, fresh process per run ({repeats} runs each) ==")
+    for name, values in rates.items():
+        median = statistics.median(values)
+        print(f"{name:<9} {median:7.1f} frames/s   runs {[round(r, 1) for r in values]}   "
+              f"{median / mp:.2f}x MediaPipe")  # fmt: skip
+    ratio = statistics.median(rates["this tree"]) / statistics.median(rates["baseline"])
+    print(f"this tree / baseline: {ratio:.2f}x")
+
+
 def main() -> None:
+    if len(sys.argv) == 4 and sys.argv[1] == "--track-worker":
+        track_worker(Path(sys.argv[2]), Path(sys.argv[3]))
+        return
     parser = argparse.ArgumentParser()
     parser.add_argument("video", nargs="?", default=str(DEFAULT_VIDEO))
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", default=str(HERE / "out" / "sample"))
+    parser.add_argument("--against", type=Path, help="a baseline checkout, timed beside this one")
     args = parser.parse_args()
     video = Path(args.video)
     out = Path(args.out)
@@ -187,6 +243,8 @@ def main() -> None:
     worst = ", ".join(JOINT_NAMES[j] for j in order[:3])
     print(f"worst joints: {worst}")
     print(f"\nwritten: {out}/reference (labels.json from MediaPipe), joints.json, overlay.mp4")
+    if args.against is not None:
+        side_by_side(args.against, out / "reference", video, args.repeats, theirs)
 
 
 if __name__ == "__main__":
