@@ -599,6 +599,9 @@ def club_events(
     top_high: float = 0.3,
     top_agree: tuple[float, float] = (0.05, 0.15),
     finish_agree: float = 0.5,
+    finish_late: float = 1.0,
+    late_hold: float = 1.5,
+    min_late_hold: int = 8,
     agree: float = 0.3,
     clean: float = 0.03,
     start_share: float = 0.04,
@@ -660,7 +663,10 @@ def club_events(
     it comes more than ``agree`` before the hands' onset (the club head leaves first), but
     less than ``address_reach`` of the backswing (the hands' address to top) before it; the
     finish when it comes more than ``finish_agree`` before the hands settle (the held pose is
-    reached before the hands come to rest). Elsewhere the hands' sub-frame timing is kept.
+    reached before the hands come to rest), or more than ``agree`` but at most ``finish_late``
+    after them (the club still moving once the hands have stopped) when the picture then stays
+    that still for ``late_hold`` of a downswing (``min_late_hold`` frames at least). Elsewhere
+    the hands' sub-frame timing is kept.
     """
     keep, take = top_agree
     if not 0 <= keep <= take:
@@ -743,8 +749,23 @@ def club_events(
             finish = settle - 0.5
             # Held still, as a finish is: not a lull in a camera's zoom or pan, or in a shake.
             steady = float(held.max()) <= settled + hold_band * (level - settled)
-            # The finish is held before the hands settle into their rest, not after.
-            if steady and frames["finish"] - finish > finish_agree * downswing:
+            # The held pose is often reached before the hands come to rest (they drift on as
+            # the athlete relaxes); but a club still drooping or wrapping round the body once
+            # the hands have stopped settles after them, within a downswing or so. That later
+            # stop is taken only on longer evidence, a picture held still for ``late_hold``
+            # downswings (``min_late_hold`` frames at least) within the clip: a lull in a
+            # shaking camera's noise is shorter.
+            early = frames["finish"] - finish
+            late = -early
+            hold = max(min_late_hold, round(late_hold * downswing))
+            proof = motion[settle : settle + hold]
+            settled_late = proof.size == hold and float(proof.max()) <= settled + hold_band * (
+                level - settled
+            )
+            if steady and (
+                early > finish_agree * downswing
+                or (settled_late and agree * downswing < late <= finish_late * downswing)
+            ):
                 out["finish"] = finish
     return out
 

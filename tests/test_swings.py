@@ -141,6 +141,15 @@ def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
     # within a frame at address and two at the finish, leaves their sub-frame timing.
     agreeing = {"address": 19.8, "top": 46.1, "impact": 52.0, "finish": 79.0}
     assert club_events(motion, agreeing, 30.0) == agreeing
+    # Hands that stop before the club does (it droops on into the held pose) give way to the
+    # picture's finish within a downswing (5.9 frames here) after them, not beyond; and only
+    # when the picture then stays still for a downswing and a half: a lull of five frames in a
+    # shaking camera's noise is no finish.
+    for hands, taken in ((76.0, 79.5), (72.0, 72.0)):
+        assert club_events(motion, {**agreeing, "finish": hands}, 30.0)["finish"] == taken
+    lull = motion.copy()
+    lull[85:95] = 0.01
+    assert club_events(lull, {**agreeing, "finish": 76.0}, 30.0)["finish"] == 76.0
     # Hands that turn two frames after the club reversed (tracked hands late at the
     # transition) give way to the picture, as hands that turn too early do.
     vertex = 46 - 0.0075 / (2 * 0.0485)
