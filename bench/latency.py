@@ -1,9 +1,12 @@
-"""From a trial's upload to its results, on the embedded default, on loopback.
+"""From a trial's upload to its results, on the embedded default or on Celery, on loopback.
 
     .venv/bin/python bench/latency.py [--repeats 5] [--max-side 640] [--against DIR]
+                                      [--mode embedded|celery]
 
-Starts the service (SQLite, local storage, in-process pool) in a temporary folder, makes a
-labelled synthetic reference, then uploads a 10 s 30 fps synthetic trial ``--repeats`` times,
+Starts the service in a temporary folder: by default the embedded one (SQLite, local storage,
+in-process pool); with ``--mode celery`` production's (a scratch database on the machine's
+PostgreSQL, Redis as the broker, one Celery worker beside the API). Makes a labelled synthetic
+reference, then uploads a 10 s 30 fps synthetic trial ``--repeats`` times,
 one after the other, and prints the median (and range) of the seconds from the end of the
 upload to: its results (the trial ``done``: events, tempo, metrics, pace, similarity), and to
 its drawn plots and videos (the job ``done``).
@@ -16,6 +19,7 @@ prints the ratio of the medians.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import subprocess
@@ -31,16 +35,35 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 from coach_core.synthetic import write_clip  # noqa: E402
-from tests.service.test_processes import make_reference, serve, stop  # noqa: E402
+from tests.service.test_processes import (  # noqa: E402
+    celery_env,
+    make_reference,
+    scratch_postgres,
+    serve,
+    start_worker,
+    stop,
+)
 
 
-def serve_from(tree: Path, work: Path, max_side: int) -> tuple[subprocess.Popen[bytes], str]:
-    """The service of checkout ``tree`` on the embedded default, its data in ``work``."""
-    env = {**os.environ, "PYTHONPATH": str(tree),
-           "COACH_DATABASE_URL": f"sqlite:///{work / 'coach.db'}",
-           "COACH_STORAGE_DIR": str(work / "storage"),
-           "COACH_WORKING_MAX_SIDE": str(max_side)}  # fmt: skip
-    return serve(env, work, tree)
+def serve_from(
+    tree: Path, work: Path, max_side: int, database: str | None = None
+) -> list[tuple[subprocess.Popen[bytes], str]]:
+    """The service of checkout ``tree``, its data in ``work``: on the embedded default, or with
+    a ``database`` on PostgreSQL, production's (Celery on Redis, one worker). The API's
+    process and its address first, then the worker's, if any."""
+    if database is None:
+        env = {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{work / 'coach.db'}",
+               "COACH_STORAGE_DIR": str(work / "storage")}  # fmt: skip
+    else:
+        env = celery_env(work, database)
+        # The lease and redelivery of a real deployment, not of the fault tests.
+        for setting in ("COACH_VISIBILITY_TIMEOUT_S", "COACH_JOB_LEASE_S"):
+            env.pop(setting)
+    env.update({"PYTHONPATH": str(tree), "COACH_WORKING_MAX_SIDE": str(max_side)})
+    api = serve(env, work, tree)
+    if database is None:
+        return [api]
+    return [api, (start_worker(env, work / "worker.log", tree), "")]
 
 
 def prepared(base: str, clips: Path, truth: Any) -> tuple[dict[str, str], str, str]:
@@ -85,6 +108,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--max-side", type=int, default=640)
     parser.add_argument("--against", type=Path, help="a baseline checkout, served beside this one")
+    parser.add_argument("--mode", choices=("embedded", "celery"), default="embedded")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="coach-latency-"))
     reference = write_clip(work / "reference.mp4", motion="golf", width=360, height=480, seed=1)
@@ -93,25 +117,31 @@ def main() -> None:
     trees = {"this tree": HERE.parent}
     if args.against is not None:
         trees["baseline"] = args.against.resolve()
-    servers: dict[str, tuple[subprocess.Popen[bytes], str]] = {}
+    servers: dict[str, list[tuple[subprocess.Popen[bytes], str]]] = {}
     times: dict[str, list[tuple[float, float]]] = {name: [] for name in trees}
-    try:
-        for name, tree in trees.items():
-            folder = work / name.replace(" ", "-")
-            folder.mkdir()
-            servers[name] = serve_from(tree, folder, args.max_side)
-        ready = {
-            name: prepared(base, work, reference.joints) for name, (_, base) in servers.items()
-        }
-        for _ in range(args.repeats):
-            for name, (_, base) in servers.items():
-                headers, reference_id, athlete = ready[name]
-                times[name].append(
-                    time_trial(base, headers, work / "trial.mp4", reference_id, athlete)
-                )
-    finally:
-        for process, _ in servers.values():
-            stop(process)
+    with contextlib.ExitStack() as stack:
+        try:
+            for name, tree in trees.items():
+                folder = work / name.replace(" ", "-")
+                folder.mkdir()
+                database = None
+                if args.mode == "celery":  # each tree migrates its own database
+                    database = stack.enter_context(scratch_postgres("coach_latency", False))
+                servers[name] = serve_from(tree, folder, args.max_side, database)
+            ready = {
+                name: prepared(processes[0][1], work, reference.joints)
+                for name, processes in servers.items()
+            }
+            for _ in range(args.repeats):
+                for name, processes in servers.items():
+                    headers, reference_id, athlete = ready[name]
+                    times[name].append(time_trial(
+                        processes[0][1], headers, work / "trial.mp4", reference_id, athlete
+                    ))  # fmt: skip
+        finally:
+            for processes in servers.values():
+                for process, _ in processes[::-1]:
+                    stop(process)
     medians: dict[tuple[str, str], float] = {}
     for name, values in times.items():
         for k, what in enumerate(("results", "videos")):
@@ -119,7 +149,7 @@ def main() -> None:
             medians[(name, what)] = statistics.median(seconds)
             print(f"{name:<9} upload to {what:<7}: median {medians[(name, what)]:.2f} s "
                   f"(range {min(seconds):.2f}-{max(seconds):.2f}, {len(seconds)} trials of 10 s, "
-                  f"working size {args.max_side} px)")  # fmt: skip
+                  f"working size {args.max_side} px, {args.mode})")  # fmt: skip
     if args.against is not None:
         for what in ("results", "videos"):
             ratio = medians[("this tree", what)] / medians[("baseline", what)]
