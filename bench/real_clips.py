@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/real_clips.py [--data ../shared/data/real] [--clips NAME ...]
                                          [--reuse] [--mirror] [--out bench/out/real]
+                                         [--background-frames N]
 
 For every clip of the development set (``labels.json`` beside the clips, GolfDB's event
 definitions) and the sample clip:
@@ -21,6 +22,9 @@ of its torso length) on frames that are not key frames. ``--reuse`` re-assesses 
 earlier run tracked, to judge a change of the event logic alone. ``--mirror`` runs the same on
 mirrored copies of the clips (left-handed swings, re-encoded): a check of what the event logic
 and the tracking assume of a side, and of how near a tolerance's edge each event lies.
+``--background-frames N`` tracks with N frames sampled for each trial's background estimate
+instead of ``track_video``'s default: a small change of the tracking, to see how far the events
+move with it (use another ``--out`` to keep the default run's joints).
 """
 
 from __future__ import annotations
@@ -161,7 +165,10 @@ def agreement(joints: np.ndarray, mp: np.ndarray, keys: list[int]) -> float:
     return float(within.sum() / max(valid.sum(), 1))
 
 
-def track_clip(video: Path, out: Path, mp: np.ndarray, vis: np.ndarray, reuse: bool) -> dict:
+def track_clip(
+    video: Path, out: Path, mp: np.ndarray, vis: np.ndarray, reuse: bool,
+    options: dict[str, Any] | None = None,
+) -> dict:  # fmt: skip
     """Key frames, labels from MediaPipe, tracking: the joints document and what it cost."""
     joints_file = out / "joints.json"
     if reuse and joints_file.exists():
@@ -177,7 +184,7 @@ def track_clip(video: Path, out: Path, mp: np.ndarray, vis: np.ndarray, reuse: b
     reference, propose_s = mediapipe_reference(video, mp, vis, out)
     keys = [int(k) for k in reference.keyframes.indices]
     start = time.perf_counter()
-    result = track_video(video, reference)
+    result = track_video(video, reference, **(options or {}))
     document = result_document(result)
     document["bench"] = {
         "keyframes": keys,
@@ -245,7 +252,15 @@ def main() -> None:
         help="run on mirrored copies (left-handed swings; re-encoded, at constant frame rate), "
         "written with their results under OUT/mirrored",
     )  # fmt: skip
+    parser.add_argument(
+        "--background-frames", type=int,
+        help="frames sampled for each trial's background estimate (default: track_video's); "
+        "how far the events move with a small change of the tracking",
+    )  # fmt: skip
     args = parser.parse_args()
+    tracking: dict[str, Any] = {}
+    if args.background_frames is not None:
+        tracking["background_frames"] = args.background_frames
     labels, videos = development_clips(Path(args.data), Path(args.sample), args.clips)
     out_root = Path(args.out)
     if args.mirror:
@@ -265,7 +280,7 @@ def main() -> None:
         row: dict[str, Any] = {"clip": video.name, "label": label}
         document = None
         try:
-            document = track_clip(video, out, mp, vis, args.reuse)
+            document = track_clip(video, out, mp, vis, args.reuse, tracking)
             tracked = run_assessment(motion_from_document(document, video.name))
             tracked.warnings = list(document.get("warnings", [])) + tracked.warnings
             row["keyframes"] = len(document["bench"]["keyframes"])
