@@ -745,10 +745,17 @@ def club_events(
         still = np.flatnonzero(after[peak_at:] <= level)
         if still.size and peak > settled:
             settle = int(impact) + peak_at + int(still[0])
-            held = motion[settle : settle + max(min_hold, round(hold_window * downswing))]
+            held_level = settled + hold_band * (level - settled)
+
+            def still_for(frames: int, *, within: bool = False) -> bool:
+                """The picture stays quiet for ``frames`` from the settle (all of them in the
+                clip, ``within``)."""
+                seen = motion[settle : settle + frames]
+                return (seen.size == frames or not within) and float(seen.max()) <= held_level
+
             finish = settle - 0.5
             # Held still, as a finish is: not a lull in a camera's zoom or pan, or in a shake.
-            steady = float(held.max()) <= settled + hold_band * (level - settled)
+            steady = still_for(max(min_hold, round(hold_window * downswing)))
             # The held pose is often reached before the hands come to rest (they drift on as
             # the athlete relaxes); but a club still drooping or wrapping round the body once
             # the hands have stopped settles after them, within a downswing or so. That later
@@ -757,11 +764,7 @@ def club_events(
             # shaking camera's noise is shorter.
             early = frames["finish"] - finish
             late = -early
-            hold = max(min_late_hold, round(late_hold * downswing))
-            proof = motion[settle : settle + hold]
-            settled_late = proof.size == hold and float(proof.max()) <= settled + hold_band * (
-                level - settled
-            )
+            settled_late = still_for(max(min_late_hold, round(late_hold * downswing)), within=True)
             if steady and (
                 early > finish_agree * downswing
                 or (settled_late and agree * downswing < late <= finish_late * downswing)
