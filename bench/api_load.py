@@ -42,7 +42,7 @@ sys.path.insert(0, str(HERE.parent))
 
 from coach_core.synthetic import write_clip  # noqa: E402
 from tests.service.test_processes import (  # noqa: E402
-    celery_env,
+    deployment_env,
     embedded_env,
     make_reference,
     scratch_postgres,
@@ -164,10 +164,7 @@ def main() -> None:
         else:
             # Migrated by the service served on it (``--tree`` may be another checkout).
             database = stack.enter_context(scratch_postgres("coach_load", migrate=False))
-            env = celery_env(folder, database)
-            # The lease and redelivery of a real deployment, not of the fault tests.
-            for setting in ("COACH_VISIBILITY_TIMEOUT_S", "COACH_JOB_LEASE_S"):
-                env.pop(setting)
+            env = deployment_env(folder, database)
         env["PYTHONPATH"] = str(args.tree.resolve())
         process, base = serve(env, folder, args.tree.resolve())
         try:

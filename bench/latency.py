@@ -36,7 +36,7 @@ sys.path.insert(0, str(HERE.parent))
 
 from coach_core.synthetic import write_clip  # noqa: E402
 from tests.service.test_processes import (  # noqa: E402
-    celery_env,
+    deployment_env,
     make_reference,
     scratch_postgres,
     serve,
@@ -55,10 +55,7 @@ def serve_from(
         env = {**os.environ, "COACH_DATABASE_URL": f"sqlite:///{work / 'coach.db'}",
                "COACH_STORAGE_DIR": str(work / "storage")}  # fmt: skip
     else:
-        env = celery_env(work, database)
-        # The lease and redelivery of a real deployment, not of the fault tests.
-        for setting in ("COACH_VISIBILITY_TIMEOUT_S", "COACH_JOB_LEASE_S"):
-            env.pop(setting)
+        env = deployment_env(work, database)
     env.update({"PYTHONPATH": str(tree), "COACH_WORKING_MAX_SIDE": str(max_side)})
     api = serve(env, work, tree)
     if database is None:

@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _trees import run_in
 
 from coach_core.documents import joints_document as result_document
 from coach_core.pipeline import write_overlay
@@ -111,17 +112,9 @@ def track_worker(reference_dir: Path, video: Path) -> None:
 def track_in(tree: Path, reference_dir: Path, video: Path) -> float:
     """Frames/s of one tracking run by the checkout ``tree``, in a fresh process that must have
     imported that checkout's engine."""
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run(
-        [sys.executable, str(Path(__file__).resolve()), "--track-worker", str(reference_dir),
-         str(video)],
-        env=env, cwd="/tmp", capture_output=True, text=True,
-    )  # fmt: skip
-    if out.returncode != 0:
-        raise SystemExit(f"{tree} failed to track {video.name}:\n{out.stderr}")
-    result = json.loads(out.stdout.strip().splitlines()[-1])
-    if tree not in Path(result["engine"]).parents:
-        raise SystemExit(f"the run meant for {tree} imported the engine at {result['engine']}")
+    result = run_in(
+        tree, Path(__file__), "--track-worker", str(reference_dir.resolve()), str(video.resolve())
+    )
     return float(result["fps"])
 
 

@@ -17,31 +17,22 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
 import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from _trees import run_in  # noqa: E402
+
 DATA = HERE.parent.parent / "shared" / "data"
 
 
 def run_once(tree: Path, video: Path) -> dict[str, object]:
     """One proposal of ``video`` by the checkout ``tree``, in a process of its own (which
     must have imported that checkout's engine, not another one installed)."""
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run(
-        [sys.executable, str(Path(__file__).resolve()), "--worker", str(video)],
-        env=env, cwd="/tmp", capture_output=True, text=True,
-    )  # fmt: skip
-    if out.returncode != 0:
-        raise SystemExit(f"{tree} failed on {video.name}:\n{out.stderr}")
-    result: dict[str, object] = json.loads(out.stdout.strip().splitlines()[-1])
-    engine = Path(str(result["engine"]))
-    if tree not in engine.parents:
-        raise SystemExit(f"the run meant for {tree} imported the engine at {engine}")
-    return result
+    return run_in(tree, Path(__file__), "--worker", str(video.resolve()))
 
 
 def worker(video: Path) -> None:

@@ -307,6 +307,15 @@ def celery_env(tmp_path: Path, database_url: str) -> dict[str, str]:
     }
 
 
+def deployment_env(tmp_path: Path, database_url: str) -> dict[str, str]:
+    """:func:`celery_env` with the lease and redelivery of a real deployment (the settings'
+    defaults), not the fault tests' short ones: for the benches."""
+    env = celery_env(tmp_path, database_url)
+    for setting in ("COACH_VISIBILITY_TIMEOUT_S", "COACH_JOB_LEASE_S"):
+        env.pop(setting)
+    return env
+
+
 def start_worker(env: dict[str, str], log: Path, tree: Path = ROOT) -> subprocess.Popen[bytes]:
     return start([sys.executable, "-m", "celery", "-A", "service.worker", "worker", "--pool=solo",
                   "--concurrency=1", "--loglevel=INFO", "--without-gossip", "--without-mingle"],
