@@ -240,6 +240,17 @@ def fmt(value: float | None, digits: int = 1) -> str:
     return "-" if value is None else f"{value:+.{digits}f}"
 
 
+def positive(text: str) -> int:
+    """An argument that must be a whole number of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--data", default=str(DATA / "real"))
@@ -253,7 +264,7 @@ def main() -> None:
         "written with their results under OUT/mirrored",
     )  # fmt: skip
     parser.add_argument(
-        "--background-frames", type=int,
+        "--background-frames", type=positive,
         help="frames sampled for each trial's background estimate (default: track_video's); "
         "how far the events move with a small change of the tracking",
     )  # fmt: skip
