@@ -915,7 +915,7 @@ def find_swings(
     *,
     min_rise: float = 0.2,
     relative_rise: float = 0.5,
-    faster: float = 0.5,
+    faster: float = 0.4,
     relative_speed: float = 0.3,
     min_drop: float = 0.5,
     rest_band: float = 0.1,
@@ -931,7 +931,10 @@ def find_swings(
     least ``min_rise`` above the low point before it, and at least ``relative_rise`` times the
     clip's largest such rise, from which the hands come down at least ``min_drop`` times as
     far, at least ``faster`` times as fast on average as they rose (a 3:1 tempo comes down
-    three times as fast; the default leaves room for a top that tracking smears), and rise
+    three times as fast; the default leaves room for a top that tracking smears: on a hand-held
+    clip whose silhouettes are poor, the tracked hands peak early and come down in a straight
+    line, at 0.49 times the speed they rose, while the hands lowered from a finish came down at
+    0.33 at most on the real clips), and rise
     again into a follow-through (by ``follow_rise`` of the rise, within ``follow_span``
     downswings). The rise is timed from the last frame within ``rest_band`` of it above the
     low point (a rest at address is flat). Its downswing is at least ``relative_speed`` times

@@ -54,6 +54,20 @@ def test_one_swing_is_one_swing_and_its_finish_is_not_another():
     assert (swing.start, swing.end) == (0, clip.joints.shape[0])
 
 
+def test_a_swing_whose_top_tracking_smears_is_still_a_swing():
+    clip, _ = swing_clip()
+    top, impact = (round(clip.events[name] * 30.0) for name in ("top", "impact"))
+    # Poorly tracked, the hands peak ten frames early and come down in a straight line to
+    # impact: on average slower than they rose (about half as fast), as on a hand-held clip.
+    joints = clip.joints.copy()
+    peak = top - 10
+    u = np.linspace(0.0, 1.0, impact - peak + 1)[:, None, None]
+    joints[peak : impact + 1] = (1 - u) * clip.joints[peak] + u * clip.joints[impact]
+    (swing,) = find_swings(joints, 30.0)
+    assert swing.top == pytest.approx(peak, abs=1.5)
+    assert swing.impact == pytest.approx(impact, abs=1.5)
+
+
 def test_hands_lowered_slowly_from_the_finish_at_the_clips_end_are_no_second_swing():
     clip, _ = swing_clip(finish_angle=-200.0)
     # After the held finish the golfer lowers the club over a second, and the clip ends.
