@@ -90,6 +90,7 @@ def events_and_tempo() -> None:
                     "motion": result.motion,
                     "club_motion": result.club_motion,
                     "repeated": result.repeated,
+                    "lagged_motion": result.lagged_motion,
                 }
                 for source, evidence in zip(sources, ({}, picture), strict=True):
                     events = detect_golf_events(result.joints, fps, **evidence)
@@ -199,6 +200,7 @@ def validity_sets(reference) -> None:
                 motion=result.motion,
                 club_motion=result.club_motion,
                 repeated=result.repeated,
+                lagged_motion=result.lagged_motion,
             )
             tops_tracked.append(pose_at(result.joints, found.frames["top"]))
             tops_truth.append(pose_at(clip.joints, clip.events["top"] * fps))

@@ -180,6 +180,7 @@ def track_clip(
         document["motion"] = athlete_motion(counts.grids, joints, size).tolist()
         document["club_motion"] = club_motion(counts.grids, joints, size).tolist()
         document["repeated_frames"] = np.flatnonzero(repeated_frames(counts.raw)).tolist()
+        document["lagged_motion"] = lagged_motion(counts, joints, size)
         return document
     reference, propose_s = mediapipe_reference(video, mp, vis, out)
     keys = [int(k) for k in reference.keyframes.indices]
@@ -205,6 +206,14 @@ def change_counts(video: Path, shifts: list | None = None) -> ChangeCounter:
         shift = (0.0, 0.0) if not shifts or i >= len(shifts) else tuple(shifts[i])
         counter.add(frame, (shift[0] * scale, shift[1] * scale))
     return counter
+
+
+def lagged_motion(counts: ChangeCounter, joints: np.ndarray, size: tuple) -> dict[str, list]:
+    """The change around the athlete over each counted lag, as a joints document holds it."""
+    return {
+        str(lag): athlete_motion(counts.lagged_grids(lag), joints, size).tolist()
+        for lag in counts.lags
+    }
 
 
 def mirrored(video: Path, folder: Path) -> Path:
@@ -314,9 +323,12 @@ def main() -> None:
                 motion = athlete_motion(counts.grids, filled, size)
                 club = club_motion(counts.grids, filled, size)
                 repeated = repeated_frames(counts.raw)
+                lagged = {
+                    int(k): np.asarray(v) for k, v in lagged_motion(counts, filled, size).items()
+                }
                 fps = info.fps
             except CoachError:
-                motion, club, repeated = None, None, None
+                motion, club, repeated, lagged = None, None, None, None
                 fps = float((label or {}).get("fps", 30.0))
             n = min(filled.shape[0], motion.size if motion is not None else filled.shape[0])
             on_mediapipe = run_assessment(
@@ -326,6 +338,7 @@ def main() -> None:
                     motion=None if motion is None else motion[:n],
                     club_motion=None if club is None else club[:n],
                     repeated=None if repeated is None else repeated[:n],
+                    lagged_motion=None if lagged is None else {k: v[:n] for k, v in lagged.items()},
                 )
             )
         else:

@@ -44,8 +44,9 @@ class Motion:
     ``reference_frames`` enable the key-frame pace curve; ``events`` are marks in this motion's
     own frames (a coach's marks on a reference); ``times`` (seconds per frame, from a
     variable-rate video's timestamps), ``motion`` and ``club_motion`` (changed pixels around
-    the athlete per frame, and outside the body's box) and ``repeated`` (frames that repeat the
-    one before: :mod:`coach_core.motion`) come with a tracked video.
+    the athlete per frame, and outside the body's box), ``lagged_motion`` (the change around
+    the athlete over a few frames, per lag) and ``repeated`` (frames that repeat the one
+    before: :mod:`coach_core.motion`) come with a tracked video.
     """
 
     joints: FloatArray
@@ -58,6 +59,7 @@ class Motion:
     motion: FloatArray | None = None
     club_motion: FloatArray | None = None
     repeated: NDArray[np.bool_] | None = None
+    lagged_motion: dict[int, FloatArray] | None = None
 
 
 @dataclass(frozen=True)
@@ -229,6 +231,9 @@ def assess(
             motion=None if trial.motion is None else np.asarray(trial.motion)[span],
             club_motion=None if trial.club_motion is None else np.asarray(trial.club_motion)[span],
             repeated=None if trial.repeated is None else np.asarray(trial.repeated)[span],
+            lagged_motion=None
+            if trial.lagged_motion is None
+            else {lag: np.asarray(m)[span] for lag, m in trial.lagged_motion.items()},
             downswing=(main.top - main.start, main.impact - main.start),
         )
         events = _shifted(found, main.start)

@@ -63,6 +63,9 @@ def joints_document(
         "club_motion": None
         if result.club_motion is None
         else np.round(result.club_motion, 5).tolist(),
+        "lagged_motion": None
+        if result.lagged_motion is None
+        else {str(lag): np.round(m, 5).tolist() for lag, m in result.lagged_motion.items()},
     }
     if reference_frames is not None:
         document["reference_frames"] = int(reference_frames)
@@ -116,6 +119,12 @@ def motion_from_document(document: Any, source: str | Path) -> Motion:
     repeated = document.get("repeated_frames")
     # The picture's change per frame: the event logic leaves it out where its length differs.
     motion, club = document.get("motion"), document.get("club_motion")
+    lagged = document.get("lagged_motion")
+    if lagged is not None and not isinstance(lagged, dict):
+        raise CoachError(
+            f"{source}: lagged_motion must map lags in frames to per-frame changes",
+            field="joints",
+        )
     return Motion(
         joints=joints,
         fps=fps,
@@ -126,6 +135,9 @@ def motion_from_document(document: Any, source: str | Path) -> Motion:
         times=per_frame("times"),
         motion=None if motion is None else np.asarray(motion, dtype=float),
         club_motion=None if club is None else np.asarray(club, dtype=float),
+        lagged_motion=None
+        if lagged is None
+        else {_lag(key, source): np.asarray(v, dtype=float) for key, v in lagged.items()},
         repeated=None if repeated is None else _frame_mask(repeated, n),
     )
 
@@ -134,3 +146,16 @@ def _frame_mask(indices: list[int], n_frames: int) -> NDArray[np.bool_]:
     mask = np.zeros(n_frames, dtype=bool)
     mask[[i for i in indices if 0 <= int(i) < n_frames]] = True
     return mask
+
+
+def _lag(key: str, source: str | Path) -> int:
+    try:
+        lag = int(key)
+    except ValueError:
+        lag = 0
+    if lag < 2:
+        raise CoachError(
+            f"{source}: lagged_motion has a lag {key!r}; lags are whole frames, 2 or more",
+            field="joints",
+        )
+    return lag

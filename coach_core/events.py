@@ -18,6 +18,7 @@ the reference over to the trial through the temporal alignment.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -292,6 +293,7 @@ def detect_golf_events(
     motion: FloatArray | None = None,
     club_motion: FloatArray | None = None,
     repeated: NDArray[np.bool_] | None = None,
+    lagged_motion: dict[int, FloatArray] | None = None,
     downswing: tuple[int, int] | None = None,
     slowed_share: float = 0.3,
     rest_speed: float = 0.03,
@@ -328,6 +330,10 @@ def detect_golf_events(
     repeated : ndarray of shape (n_frames,), bool, optional
         Frames that repeat the one before (:func:`coach_core.motion.repeated_frames`); found
         from ``motion`` when not given.
+    lagged_motion : dict of int to ndarray of shape (n_frames,), optional
+        The change around the athlete from the frame that many frames before, per lag
+        (:meth:`coach_core.motion.ChangeCounter.lagged_grids`): in slow motion, where the
+        club leaves address too slowly to change a pixel from one frame to the next.
     downswing : (int, int), optional
         Rough frames of the top and of impact (:func:`find_swings`): the swing is timed there,
         whatever faster jolt of tracking lies elsewhere in the clip.
@@ -472,6 +478,9 @@ def detect_golf_events(
             motion=None if motion is None else motion[origin:],
             club_motion=None if club_motion is None else club_motion[origin:],
             repeated=None if repeated is None else np.asarray(repeated)[origin:],
+            lagged_motion=None
+            if lagged_motion is None
+            else {lag: np.asarray(m)[origin:] for lag, m in lagged_motion.items()},
             downswing=None
             if downswing is None
             else (max(downswing[0] - origin, 0), max(downswing[1] - origin, 1)),
@@ -555,7 +564,12 @@ def detect_golf_events(
         if club_motion is not None and np.size(club_motion) == j.shape[0]:
             club = _bridge(np.asarray(club_motion, dtype=np.float64), repeats)
         picture = _bridge(np.asarray(motion, dtype=np.float64), repeats)
-        frames = club_events(picture, frames, fps, club=club, hands=height)
+        lagged = {
+            lag: np.asarray(m, dtype=np.float64)
+            for lag, m in (lagged_motion or {}).items()
+            if np.size(m) == j.shape[0]
+        }
+        frames = club_events(picture, frames, fps, club=club, hands=height, lagged=lagged)
     return SwingEvents(frames, fps, top_pause=top_pause)
 
 
@@ -589,6 +603,51 @@ def _plateau_middle(
     return _parabola_peak(values, index)
 
 
+def _picture_address(
+    motion: FloatArray,
+    address: float,
+    top: float,
+    downswing: float,
+    *,
+    earliest: int,
+    rest_percentile: float,
+    start_share: float,
+    quiet_window: float,
+    min_quiet: int,
+    flicker_percentile: float,
+    clean: float,
+    agree: float,
+    address_reach: float,
+) -> float | None:
+    """Where ``motion`` sees the club leave address (parameters as :func:`club_events`), or
+    None where it does not tell."""
+    calm = median_filter(motion, size=3, mode="nearest")
+    backswing = float(np.median(motion[int(address) : int(top) + 1]))
+    start = round(address)
+    rest = float(np.percentile(motion[earliest : start + 1], rest_percentile))
+    moving = rest + start_share * (backswing - rest)
+    if not (backswing > rest and calm[start] > moving):
+        return None
+    # Back from the hands' onset, through the club's motion, to the rest it left.
+    first = start
+    while first > earliest and calm[first - 1] > moving:
+        first -= 1
+    onset = first - 0.5
+    # Only a still picture can tell when the club starts: a shaking camera, a waggle or
+    # flickering light just before leave the hands' own onset.
+    quiet_frames = max(min_quiet, round(quiet_window * downswing))
+    quiet = motion[max(first - quiet_frames, earliest) : first]
+    at_rest = quiet.size >= 2 and (
+        float(np.percentile(quiet, flicker_percentile)) - rest < clean * (backswing - rest)
+    )
+    # The club head leaves before the hands visibly do, never after them.
+    earlier = address - onset
+    bound = address_reach * (top - address)
+    if at_rest and first > earliest and agree * downswing < earlier < bound:
+        return float(onset)
+    return None
+
+
 def club_events(
     motion: FloatArray,
     frames: dict[str, float],
@@ -596,6 +655,8 @@ def club_events(
     *,
     club: FloatArray | None = None,
     hands: FloatArray | None = None,
+    lagged: dict[int, FloatArray] | None = None,
+    lag_share: float = 0.125,
     top_high: float = 0.3,
     top_agree: tuple[float, float] = (0.05, 0.15),
     finish_agree: float = 0.5,
@@ -661,8 +722,11 @@ def club_events(
     jumps by the whole disagreement when a frame's change tips it, as the same swing slowed
     down or encoded again can (the slowed pair of ``bench/real_clips.py``); the address when
     it comes more than ``agree`` before the hands' onset (the club head leaves first), but
-    less than ``address_reach`` of the backswing (the hands' address to top) before it; the
-    finish when it comes more than ``finish_agree`` before the hands settle (the held pose is
+    less than ``address_reach`` of the backswing (the hands' address to top) before it (in
+    slow motion, where ``motion`` does not see the club leave, the same on the change over a
+    few frames, ``lagged``: the earliest that any lag up to ``lag_share`` of a downswing sees,
+    a frame at 30 fps in real time and eight in 8x slow motion); the finish when
+    it comes more than ``finish_agree`` before the hands settle (the held pose is
     reached before the hands come to rest), or more than ``agree`` but at most ``finish_late``
     after them (the club still moving once the hands have stopped) when the picture then stays
     that still for ``late_hold`` of a downswing (``min_late_hold`` frames at least). Elsewhere
@@ -688,7 +752,6 @@ def club_events(
     hi = int(np.ceil(top + top_reach * downswing))
     lo, hi = max(lo, 0), min(hi, n - 1)
     turning = motion if club is None else club
-    backswing = float(np.median(motion[int(address) : int(top) + 1]))
     club_backswing = float(np.median(turning[int(address) : int(top) + 1]))
     candidates = np.asarray(turning, dtype=np.float64).copy()
     if hands is not None and np.size(hands) == n:
@@ -712,29 +775,23 @@ def club_events(
             gap = abs(turn - top) / downswing
             weight = float(np.clip((gap - keep) / max(take - keep, 1e-9), 0.0, 1.0))
             out["top"] = top + weight * (turn - top)
-    # Address.
-    start = round(address)
-    earliest = max(start - round(address_window_s * fps), 0)
-    rest = float(np.percentile(motion[earliest : start + 1], rest_percentile))
-    moving = rest + start_share * (backswing - rest)
-    if backswing > rest and calm[start] > moving:
-        # Back from the hands' onset, through the club's motion, to the rest it left.
-        first = start
-        while first > earliest and calm[first - 1] > moving:
-            first -= 1
-        onset = first - 0.5
-        # Only a still picture can tell when the club starts: a shaking camera, a waggle or
-        # flickering light just before leave the hands' own onset.
-        quiet_frames = max(min_quiet, round(quiet_window * downswing))
-        quiet = motion[max(first - quiet_frames, earliest) : first]
-        at_rest = quiet.size >= 2 and (
-            float(np.percentile(quiet, flicker_percentile)) - rest < clean * (backswing - rest)
-        )
-        # The club head leaves before the hands visibly do, never after them.
-        earlier = address - onset
-        bound = address_reach * (top - address)
-        if at_rest and first > earliest and agree * downswing < earlier < bound:
-            out["address"] = float(onset)
+    # Address: where the change frame to frame, or over a few frames in slow motion, sees the
+    # club leave; the earliest, as each lag sees a slow start only once it has changed pixels.
+    pictures = [motion] + [
+        np.asarray(values, dtype=np.float64)
+        for lag, values in sorted((lagged or {}).items())
+        if lag <= lag_share * downswing
+    ]
+    leaving = functools.partial(
+        _picture_address, address=address, top=top, downswing=downswing,
+        earliest=max(round(address) - round(address_window_s * fps), 0),
+        rest_percentile=rest_percentile, start_share=start_share, quiet_window=quiet_window,
+        min_quiet=min_quiet, flicker_percentile=flicker_percentile, clean=clean, agree=agree,
+        address_reach=address_reach,
+    )  # fmt: skip
+    seen = [onset for onset in map(leaving, pictures) if onset is not None]
+    if seen:
+        out["address"] = min(seen)
     # Finish.
     after = calm[int(impact) :]
     if after.size > 3:

@@ -9,10 +9,14 @@ the still scene's level at address, reaches a minimum where the club reverses at
 settles again once the finish is held.
 
 Counts are kept per cell of a coarse grid while frames stream past, so that the region, known
-only once the joints are tracked, can be chosen afterwards without a second decode.
+only once the joints are tracked, can be chosen afterwards without a second decode. They are
+kept too for the change over a few frames (``lags``): in slow motion a club creeping away from
+address changes no pixel from one frame to the next, but does over several.
 """
 
 from __future__ import annotations
+
+from collections import deque
 
 import cv2
 import numpy as np
@@ -38,12 +42,24 @@ class ChangeCounter:
         Grey-level change (0-255) over which a pixel counts as changed.
     cells : int
         Grid cells along the frame's longer side.
+    lags : tuple of int
+        Also counted: the change from the frame this many frames before (from the first frame,
+        for the frames before that), per lag (:meth:`lagged_grids`).
     """
 
-    def __init__(self, width: int = 160, threshold: int = 12, cells: int = 32) -> None:
+    def __init__(
+        self,
+        width: int = 160,
+        threshold: int = 12,
+        cells: int = 32,
+        lags: tuple[int, ...] = (2, 4, 8, 16),
+    ) -> None:
         self.width = width
         self.threshold = threshold
         self.cells = cells
+        self.lags = tuple(sorted({int(lag) for lag in lags if lag > 1}))
+        self._lagged: dict[int, list[NDArray[np.float32]]] = {lag: [] for lag in self.lags}
+        self._recent: deque[NDArray[np.int16]] = deque(maxlen=max(self.lags, default=1) + 1)
         self._previous: NDArray[np.int16] | None = None
         self._previous_raw: NDArray[np.int16] | None = None
         self._grids: list[NDArray[np.float32]] = []
@@ -79,15 +95,32 @@ class ChangeCounter:
                 max(round(self.cells * size[1] / longer), 1),
                 max(round(self.cells * size[0] / longer), 1),
             )
-        rows, cols = self._shape
-        if self._previous is None or self._previous.shape != grey.shape:
-            self._grids.append(np.zeros(self._shape, dtype=np.float32))
-        else:
-            changed = (np.abs(grey - self._previous) > self.threshold).astype(np.float32)
-            self._grids.append(
-                cv2.resize(changed, (cols, rows), interpolation=cv2.INTER_AREA).astype(np.float32)
-            )
+        self._grids.append(self._changed(self._previous, grey, self._shape))
         self._previous = grey
+        if self._recent and self._recent[-1].shape != grey.shape:
+            self._recent.clear()
+        self._recent.append(grey)
+        for lag in self.lags:
+            past = self._recent[max(len(self._recent) - 1 - lag, 0)]
+            before = None if past is grey else past
+            self._lagged[lag].append(self._changed(before, grey, self._shape))
+
+    def _changed(
+        self,
+        before: NDArray[np.int16] | None,
+        grey: NDArray[np.int16],
+        shape: tuple[int, int],
+    ) -> NDArray[np.float32]:
+        """Per-cell share (``shape`` cells) of the pixels that changed from ``before`` to
+        ``grey`` (none without a ``before`` of the same size)."""
+        rows, cols = shape
+        if before is None or before.shape != grey.shape:
+            return np.zeros(shape, dtype=np.float32)
+        changed = (np.abs(grey - before) > self.threshold).astype(np.float32)
+        cells: NDArray[np.float32] = cv2.resize(
+            changed, (cols, rows), interpolation=cv2.INTER_AREA
+        ).astype(np.float32)
+        return cells
 
     @property
     def raw(self) -> FloatArray:
@@ -97,9 +130,25 @@ class ChangeCounter:
     @property
     def grids(self) -> NDArray[np.float32]:
         """Array of shape (n_frames, rows, cols): share of changed pixels per cell."""
-        if not self._grids:
-            return np.zeros((0, 1, 1), dtype=np.float32)
-        return np.stack(self._grids)
+        return _stacked(self._grids)
+
+    def lagged_grids(self, lag: int) -> NDArray[np.float32]:
+        """As :attr:`grids`, for the change from ``lag`` frames before (one of :attr:`lags`)."""
+        if lag not in self._lagged:
+            raise KeyError(f"lag {lag} is not counted; the lags counted are {self.lags}")
+        return _stacked(self._lagged[lag])
+
+    def __getstate__(self) -> dict[str, object]:
+        # Sent between processes once the frames are counted: the recent frames stay behind.
+        state = dict(self.__dict__)
+        state["_recent"] = deque(maxlen=self._recent.maxlen)
+        return state
+
+
+def _stacked(grids: list[NDArray[np.float32]]) -> NDArray[np.float32]:
+    if not grids:
+        return np.zeros((0, 1, 1), dtype=np.float32)
+    return np.stack(grids)
 
 
 def athlete_motion(

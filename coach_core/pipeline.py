@@ -47,6 +47,7 @@ class Tracked:
             r.joints, r.fps, r.confidence, keyframe=r.keyframe,
             reference_frames=self.document.get("reference_frames"), times=r.times,
             motion=r.motion, club_motion=r.club_motion, repeated=r.repeated,
+            lagged_motion=r.lagged_motion,
         )  # fmt: skip
 
 

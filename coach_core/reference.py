@@ -396,7 +396,13 @@ def _track_frames(
         motion = athlete_motion(grids, result.joints, size)
         club = club_motion(grids, result.joints, size)
         repeated = repeated_frames(changes.raw)
-    return dataclasses.replace(result, motion=motion, club_motion=club, repeated=repeated)
+        lagged = {
+            lag: athlete_motion(changes.lagged_grids(lag), result.joints, size)
+            for lag in changes.lags
+        }
+    return dataclasses.replace(
+        result, motion=motion, club_motion=club, repeated=repeated, lagged_motion=lagged
+    )
 
 
 def _background_setup(

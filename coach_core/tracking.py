@@ -313,6 +313,10 @@ class TrackResult:
     motion, club_motion : ndarray of shape (n_frames,), optional
         Share of pixels changed from the previous frame around the athlete, and outside the
         body's box (:mod:`coach_core.motion`): image evidence for the swing's events.
+    lagged_motion : dict of int to ndarray of shape (n_frames,), optional
+        The change around the athlete from the frame that many frames before, per lag (the
+        evidence of a slow-motion clip, whose club creeps too slowly to change a pixel from one
+        frame to the next).
     """
 
     joints: FloatArray
@@ -329,6 +333,7 @@ class TrackResult:
     repeated: NDArray[np.bool_] | None = None
     motion: FloatArray | None = None
     club_motion: FloatArray | None = None
+    lagged_motion: dict[int, FloatArray] | None = None
 
 
 def _relative_match(distances: FloatArray, factor: float) -> FloatArray:

@@ -346,6 +346,11 @@ class JointsOut(_Document):
     club_motion: list[float] | None = Field(
         description="Per frame, the same outside the body's box, where the club is at the top."
     )
+    lagged_motion: dict[str, list[float]] | None = Field(
+        None,
+        description="Per lag in frames (2, 4, 8, 16), per frame, the share of pixels around "
+        "the athlete changed from that many frames before: slow motion's evidence.",
+    )
     reference_frames: int | None = Field(
         None, description="Frames of the reference it was tracked against."
     )

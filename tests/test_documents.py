@@ -14,7 +14,8 @@ def _document(n: int = 5) -> dict:
 def test_a_joints_document_is_read_with_its_per_frame_arrays(tmp_path):
     document = _document()
     document.update(confidence=np.full((5, 15), 0.5).tolist(), keyframe=[0, 0, 3, 3, 3],
-                    repeated_frames=[2, 9], events={"top": 2}, reference_frames=4)  # fmt: skip
+                    repeated_frames=[2, 9], events={"top": 2}, reference_frames=4,
+                    lagged_motion={"8": [0.0, 0.1, 0.2, 0.2, 0.0]})  # fmt: skip
     path = tmp_path / "joints.json"
     path.write_text(json.dumps(document))
     motion = read_motion(path)
@@ -28,6 +29,9 @@ def test_a_joints_document_is_read_with_its_per_frame_arrays(tmp_path):
     assert motion.repeated.tolist() == [0, 0, 1, 0, 0]
     assert motion.events == {"top": 2.0}
     assert motion.reference_frames == 4
+    assert motion.lagged_motion is not None
+    assert list(motion.lagged_motion) == [8]
+    assert motion.lagged_motion[8].tolist() == [0.0, 0.1, 0.2, 0.2, 0.0]
 
 
 @pytest.mark.parametrize(
@@ -38,6 +42,8 @@ def test_a_joints_document_is_read_with_its_per_frame_arrays(tmp_path):
         ({"joints": np.zeros((5, 14, 2)).tolist()}, "frames x 15 x 2"),
         ({"confidence": np.ones((4, 15)).tolist()}, "confidence has 4 entries for 5 frames"),
         ({"times": [0.0, 0.1]}, "times has 2 entries for 5 frames"),
+        ({"lagged_motion": [0.0, 0.1]}, "lagged_motion must map lags"),
+        ({"lagged_motion": {"one": [0.0] * 5}}, "a lag 'one'; lags are whole frames"),
     ],
 )
 def test_a_document_that_is_not_one_is_named_with_what_is_wrong(change, message):

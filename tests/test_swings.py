@@ -185,6 +185,51 @@ def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
         club_events(motion, agreeing, 30.0, top_agree=(0.2, 0.1))
 
 
+def test_in_slow_motion_the_club_creeping_from_address_is_seen_over_several_frames():
+    # An 8x slowed swing: address at frame 10, the hands' onset found at 40, top at 250,
+    # impact at 330 (an 80-frame downswing). The club creeps away too slowly to change a
+    # pixel from one frame to the next until frame 45; over four frames it does from frame 14,
+    # over eight from frame 11: each lag sees it once it has changed pixels, the longest first.
+    frames = {"address": 40.0, "top": 250.0, "impact": 330.0, "finish": 420.0}
+    t = np.arange(480, dtype=float)
+    motion = np.where((t >= 45) & (t < 400), 0.02, 0.0)
+    over_four = np.where((t >= 14) & (t < 404), 0.025, 0.0)
+    over_eight = np.where((t >= 11) & (t < 408), 0.03, 0.0)
+    assert club_events(motion, frames, 50.0)["address"] == 40.0
+    assert club_events(motion, frames, 50.0, lagged={4: over_four})["address"] == 13.5
+    lagged = {2: motion, 4: over_four, 8: over_eight, 16: over_eight}
+    assert club_events(motion, frames, 50.0, lagged=lagged)["address"] == pytest.approx(10.5)
+    # Lags beyond an eighth of the downswing are not looked at (ten frames here): in real
+    # time, a lag spans more than the club's first motion.
+    assert club_events(motion, frames, 50.0, lagged={16: over_eight})["address"] == 40.0
+    real_time = {"address": 40.0, "top": 62.0, "impact": 70.0, "finish": 100.0}
+    still = np.zeros(480)
+    over_two = np.where((t >= 36) & (t < 90), 0.03, 0.0)
+    assert club_events(still, real_time, 30.0, lagged={2: over_two})["address"] == 40.0
+    wide = club_events(still, real_time, 30.0, lagged={2: over_two}, lag_share=0.25)
+    assert wide["address"] == pytest.approx(35.5)
+
+
+def test_the_change_over_several_frames_is_counted_from_that_many_frames_before():
+    blank = np.full((90, 160, 3), 100, dtype=np.uint8)
+    lit = blank.copy()
+    lit[30:60, 60:100] = 200
+    counter = ChangeCounter(lags=(4,))
+    for k in range(20):
+        counter.add(lit if k >= 10 else blank)
+    changed = counter.grids.sum(axis=(1, 2)) > 0
+    assert np.flatnonzero(changed).tolist() == [10]
+    over_four = counter.lagged_grids(4).sum(axis=(1, 2)) > 0
+    assert np.flatnonzero(over_four).tolist() == [10, 11, 12, 13]
+    # Before the fourth frame, the change is counted from the first.
+    early = ChangeCounter(lags=(4,))
+    for k in range(6):
+        early.add(lit if k >= 2 else blank)
+    assert np.flatnonzero(early.lagged_grids(4).sum(axis=(1, 2)) > 0).tolist() == [2, 3, 4, 5]
+    with pytest.raises(KeyError, match="lags counted"):
+        counter.lagged_grids(2)
+
+
 def test_the_club_turns_at_the_top_only_where_the_hands_are_high():
     # Hands that rise from address (22) to a flat top (44 to 50), then come down to impact
     # (58). Outside the body's box nothing changes at frames 34-37, where the club passes in

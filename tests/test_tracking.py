@@ -207,6 +207,11 @@ def test_silhouettes_cut_in_a_second_process_track_to_the_same_bits(
         for name in ("joints", "confidence", "keyframe", "keyframe_distance", "motion",
                      "club_motion", "repeated"):  # fmt: skip
             assert np.array_equal(getattr(alone, name), getattr(split, name), equal_nan=True), name
+        assert alone.lagged_motion is not None
+        assert split.lagged_motion is not None
+        assert sorted(alone.lagged_motion) == sorted(split.lagged_motion) == [2, 4, 8, 16]
+        for lag, motion in alone.lagged_motion.items():
+            assert np.array_equal(motion, split.lagged_motion[lag]), lag
 
 
 def test_an_error_in_the_second_process_reaches_the_caller_typed(
