@@ -119,12 +119,7 @@ def motion_from_document(document: Any, source: str | Path) -> Motion:
     repeated = document.get("repeated_frames")
     # The picture's change per frame: the event logic leaves it out where its length differs.
     motion, club = document.get("motion"), document.get("club_motion")
-    lagged = document.get("lagged_motion")
-    if lagged is not None and not isinstance(lagged, dict):
-        raise CoachError(
-            f"{source}: lagged_motion must map lags in frames to per-frame changes",
-            field="joints",
-        )
+    lagged = _lagged_motion(document.get("lagged_motion"), n, source)
     return Motion(
         joints=joints,
         fps=fps,
@@ -135,9 +130,7 @@ def motion_from_document(document: Any, source: str | Path) -> Motion:
         times=per_frame("times"),
         motion=None if motion is None else np.asarray(motion, dtype=float),
         club_motion=None if club is None else np.asarray(club, dtype=float),
-        lagged_motion=None
-        if lagged is None
-        else {_lag(key, source): np.asarray(v, dtype=float) for key, v in lagged.items()},
+        lagged_motion=lagged,
         repeated=None if repeated is None else _frame_mask(repeated, n),
     )
 
@@ -148,10 +141,37 @@ def _frame_mask(indices: list[int], n_frames: int) -> NDArray[np.bool_]:
     return mask
 
 
-def _lag(key: str, source: str | Path) -> int:
+def _lagged_motion(value: Any, n_frames: int, source: str | Path) -> dict[int, Any] | None:
+    """A document's ``lagged_motion``: lags (whole frames, 2 or more) to one change per frame."""
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise CoachError(
+            f"{source}: lagged_motion must map lags in frames to per-frame changes",
+            field="joints",
+        )
+    out: dict[int, Any] = {}
+    for key, values in value.items():
+        lag = _lag(key, source)
+        if lag in out:
+            raise CoachError(f"{source}: lagged_motion gives lag {lag} twice", field="joints")
+        try:
+            array = np.asarray(values, dtype=float)
+        except (TypeError, ValueError):
+            array = np.zeros(0)
+        if array.shape != (n_frames,):
+            raise CoachError(
+                f"{source}: lagged_motion[{key!r}] must be {n_frames} numbers, one per frame",
+                field="joints",
+            )
+        out[lag] = array
+    return out
+
+
+def _lag(key: Any, source: str | Path) -> int:
     try:
         lag = int(key)
-    except ValueError:
+    except (TypeError, ValueError):
         lag = 0
     if lag < 2:
         raise CoachError(

@@ -421,6 +421,7 @@ def detect_golf_events(
             # clip's frames. A copy here and there (25 to 30 fps conversion) stays: dropping it
             # would move the events by the fraction of a frame the copy stood in for.
             kept = np.flatnonzero(~repeats)
+            # The lagged changes count the clip's own frames, not the kept ones: left out.
             events = detect_golf_events(
                 j[kept],
                 fps * kept.size / j.shape[0],
@@ -724,8 +725,11 @@ def club_events(
     it comes more than ``agree`` before the hands' onset (the club head leaves first), but
     less than ``address_reach`` of the backswing (the hands' address to top) before it (in
     slow motion, where ``motion`` does not see the club leave, the same on the change over a
-    few frames, ``lagged``: the earliest that any lag up to ``lag_share`` of a downswing sees,
-    a frame at 30 fps in real time and eight in 8x slow motion); the finish when
+    few frames, ``lagged``: the earliest that any lag up to ``lag_share`` of a downswing sees:
+    none at 30 fps in real time, 2 at 60 fps, up to 8 in 8x slow motion at 50 fps; each lag's
+    start is put half a frame before the first frame it sees change, as the frame-to-frame
+    one's, which leans late by up to the lag when the club starts faster than it creeps); the
+    finish when
     it comes more than ``finish_agree`` before the hands settle (the held pose is
     reached before the hands come to rest), or more than ``agree`` but at most ``finish_late``
     after them (the club still moving once the hands have stopped) when the picture then stays

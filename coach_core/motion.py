@@ -44,7 +44,8 @@ class ChangeCounter:
         Grid cells along the frame's longer side.
     lags : tuple of int
         Also counted: the change from the frame this many frames before (from the first frame,
-        for the frames before that), per lag (:meth:`lagged_grids`).
+        for the frames before that), per lag (:meth:`lagged_grids`); lags under 2 are the
+        frame-to-frame change itself, counted anyway, and left out here.
     """
 
     def __init__(

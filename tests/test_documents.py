@@ -3,8 +3,9 @@ import json
 import numpy as np
 import pytest
 
-from coach_core.documents import motion_from_document, read_motion
+from coach_core.documents import joints_document, motion_from_document, read_motion
 from coach_core.errors import CoachError
+from coach_core.tracking import TrackResult
 
 
 def _document(n: int = 5) -> dict:
@@ -44,6 +45,10 @@ def test_a_joints_document_is_read_with_its_per_frame_arrays(tmp_path):
         ({"times": [0.0, 0.1]}, "times has 2 entries for 5 frames"),
         ({"lagged_motion": [0.0, 0.1]}, "lagged_motion must map lags"),
         ({"lagged_motion": {"one": [0.0] * 5}}, "a lag 'one'; lags are whole frames"),
+        ({"lagged_motion": {"8": None}}, r"lagged_motion\['8'\] must be 5 numbers"),
+        ({"lagged_motion": {"8": [0.0, "x", 0, 0, 0]}}, r"lagged_motion\['8'\] must be 5"),
+        ({"lagged_motion": {"8": [0.0] * 4}}, r"lagged_motion\['8'\] must be 5 numbers"),
+        ({"lagged_motion": {"8": [0.0] * 5, "08": [0.0] * 5}}, "gives lag 8 twice"),
     ],
 )
 def test_a_document_that_is_not_one_is_named_with_what_is_wrong(change, message):
@@ -52,6 +57,22 @@ def test_a_document_that_is_not_one_is_named_with_what_is_wrong(change, message)
         motion_from_document(document, "swing.json")
     assert "swing.json" in caught.value.message
     assert caught.value.field == "joints"
+
+
+def test_what_tracking_writes_is_read_back_with_its_lagged_motion():
+    n = 4
+    result = TrackResult(
+        joints=np.zeros((n, 15, 2)), confidence=np.ones((n, 15)),
+        undecidable=np.zeros((n, 15), bool), keyframe=np.zeros(n, np.intp),
+        keyframe_distance=np.zeros(n), quality=np.ones(n), fps=30.0, size=(64, 48),
+        motion=np.array([0.0, 0.01, 0.02, 0.0]),
+        lagged_motion={2: np.array([0.0, 0.01, 0.03, 0.02]), 4: np.array([0.0, 0.01, 0.03, 0.03])},
+    )  # fmt: skip
+    motion = motion_from_document(json.loads(json.dumps(joints_document(result))), "swing.json")
+    assert motion.lagged_motion is not None
+    assert sorted(motion.lagged_motion) == [2, 4]
+    assert motion.lagged_motion[2].tolist() == [0.0, 0.01, 0.03, 0.02]
+    assert motion.lagged_motion[4].tolist() == [0.0, 0.01, 0.03, 0.03]
 
 
 def test_a_missing_or_broken_file_is_said(tmp_path):

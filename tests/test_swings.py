@@ -210,6 +210,24 @@ def test_in_slow_motion_the_club_creeping_from_address_is_seen_over_several_fram
     assert wide["address"] == pytest.approx(35.5)
 
 
+def test_a_slow_motion_trial_is_assessed_with_its_lagged_change():
+    # A swing slowed 8x at 30 fps (a 60-frame downswing): lags up to 7.5 frames count.
+    slow = SwingParams(address_s=4.0, backswing_s=6.0, downswing_s=2.0, follow_s=3.6, hold_s=3.2)
+    clip, _ = render_clip("golf", swing=slow, fps=30.0, keep_frames=False)
+    address, finish = clip.events["address"] * 30.0, clip.events["finish"] * 30.0
+    t = np.arange(clip.joints.shape[0], dtype=float)
+    # The picture, frame to frame, sees motion only once the hands do; over four frames, the
+    # club head creeping away from 25 frames before.
+    motion = np.where((t > address + 2) & (t < finish), 0.02, 0.0)
+    over_four = np.where((t > address - 25) & (t < finish + 4), 0.03, 0.0)
+    hands = assess(Motion(clip.joints, 30.0, motion=motion)).events.frames["address"]
+    assert hands == pytest.approx(address, abs=0.5)
+    lagged = assess(Motion(clip.joints, 30.0, motion=motion, lagged_motion={4: over_four}))
+    assert lagged.events.frames["address"] == pytest.approx(address - 24.5)
+    too_long = assess(Motion(clip.joints, 30.0, motion=motion, lagged_motion={8: over_four}))
+    assert too_long.events.frames["address"] == hands
+
+
 def test_the_change_over_several_frames_is_counted_from_that_many_frames_before():
     blank = np.full((90, 160, 3), 100, dtype=np.uint8)
     lit = blank.copy()
