@@ -61,7 +61,6 @@ class ChangeCounter:
         self.lags = tuple(sorted({int(lag) for lag in lags if lag > 1}))
         self._lagged: dict[int, list[NDArray[np.float32]]] = {lag: [] for lag in self.lags}
         self._recent: deque[NDArray[np.int16]] = deque(maxlen=max(self.lags, default=1) + 1)
-        self._previous: NDArray[np.int16] | None = None
         self._previous_raw: NDArray[np.int16] | None = None
         self._grids: list[NDArray[np.float32]] = []
         self._raw: list[float] = []
@@ -96,15 +95,16 @@ class ChangeCounter:
                 max(round(self.cells * size[1] / longer), 1),
                 max(round(self.cells * size[0] / longer), 1),
             )
-        self._grids.append(self._changed(self._previous, grey, self._shape))
-        self._previous = grey
+        # The recent frames, this one last: the one before it for the change frame to frame,
+        # and those the lags reach back to.
         if self._recent and self._recent[-1].shape != grey.shape:
             self._recent.clear()
         self._recent.append(grey)
-        for lag in self.lags:
+        for lag in (1, *self.lags):
             past = self._recent[max(len(self._recent) - 1 - lag, 0)]
             before = None if past is grey else past
-            self._lagged[lag].append(self._changed(before, grey, self._shape))
+            counted = self._grids if lag == 1 else self._lagged[lag]
+            counted.append(self._changed(before, grey, self._shape))
 
     def _changed(
         self,
