@@ -87,9 +87,16 @@ def read_motion(path: str | Path) -> Motion:
 
 
 def motion_from_document(document: Any, source: str | Path) -> Motion:
-    """The Motion of a joints document read from ``source`` (named in errors)."""
+    """The Motion of a joints document read from ``source`` (named in errors): every field is
+    checked, and one that is not what :func:`joints_document` writes is named with what it must
+    be (:class:`CoachError`, field ``joints``)."""
     from .assess import Motion
 
+    if not isinstance(document, dict):
+        raise CoachError(
+            f"{source} is not a joints document: it must be a JSON object with joints and fps",
+            field="joints",
+        )
     try:
         joints = np.asarray(document["joints"], dtype=float)
         fps = float(document["fps"])
@@ -103,36 +110,93 @@ def motion_from_document(document: Any, source: str | Path) -> Motion:
         )
     n = joints.shape[0]
 
-    def per_frame(name: str, dtype: type = float) -> Any:
+    def per_frame(name: str, dtype: type = float, width: int | None = None) -> Any:
         values = document.get(name)
         if values is None:
             return None
-        array: NDArray[Any] = np.asarray(values, dtype=dtype)
+        each = "a number" if width is None else f"{width} numbers"
+        array = _numbers(values, dtype, f"{source}: {name} must give {each} per frame")
         if array.shape[:1] != (n,):
             raise CoachError(
                 f"{source}: {name} has {array.shape[0] if array.ndim else 0} entries for "
                 f"{n} frames",
                 field="joints",
             )
+        if array.shape[1:] != (() if width is None else (width,)):
+            raise CoachError(f"{source}: {name} must give {each} per frame", field="joints")
         return array
 
-    repeated = document.get("repeated_frames")
-    # The picture's change per frame: the event logic leaves it out where its length differs.
-    motion, club = document.get("motion"), document.get("club_motion")
-    lagged = _lagged_motion(document.get("lagged_motion"), n, source)
+    def changes(name: str) -> Any:
+        # The picture's change per frame: the event logic leaves it out where its length differs.
+        values = document.get(name)
+        if values is None:
+            return None
+        array = _numbers(values, float, f"{source}: {name} must be a list of numbers")
+        if array.ndim != 1:
+            raise CoachError(f"{source}: {name} must be a list of numbers", field="joints")
+        return array
+
     return Motion(
         joints=joints,
         fps=fps,
-        confidence=per_frame("confidence"),
+        confidence=per_frame("confidence", width=N_JOINTS),
         keyframe=per_frame("keyframe", np.intp),
-        reference_frames=document.get("reference_frames"),
-        events={k: float(v) for k, v in (document.get("events") or {}).items()},
+        reference_frames=_reference_frames(document.get("reference_frames"), source),
+        events=_events(document.get("events"), source),
         times=per_frame("times"),
-        motion=None if motion is None else np.asarray(motion, dtype=float),
-        club_motion=None if club is None else np.asarray(club, dtype=float),
-        lagged_motion=lagged,
-        repeated=None if repeated is None else _frame_mask(repeated, n),
+        motion=changes("motion"),
+        club_motion=changes("club_motion"),
+        lagged_motion=_lagged_motion(document.get("lagged_motion"), n, source),
+        repeated=_repeated(document.get("repeated_frames"), n, source),
     )
+
+
+def _numbers(values: Any, dtype: type, message: str) -> NDArray[Any]:
+    """``values`` as an array of ``dtype``; a :class:`CoachError` with ``message`` where they
+    are not numbers (text, objects, ragged lists)."""
+    try:
+        return np.asarray(values, dtype=dtype)
+    except (TypeError, ValueError, OverflowError):
+        raise CoachError(message, field="joints") from None
+
+
+def _reference_frames(value: Any, source: str | Path) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or value < 2:
+        raise CoachError(
+            f"{source}: reference_frames must be a whole number of frames, 2 or more "
+            f"(got {value!r})",
+            field="joints",
+        )
+    return value
+
+
+def _events(value: Any, source: str | Path) -> dict[str, float]:
+    if value is None:
+        return {}
+    message = f"{source}: events must map event names to frame numbers"
+    if not isinstance(value, dict):
+        raise CoachError(message, field="joints")
+    events = {}
+    for name, frame in value.items():
+        if isinstance(frame, bool) or not isinstance(frame, int | float) or not np.isfinite(frame):
+            raise CoachError(f"{message} (got {name!r}: {frame!r})", field="joints")
+        events[str(name)] = float(frame)
+    return events
+
+
+def _repeated(value: Any, n_frames: int, source: str | Path) -> NDArray[np.bool_] | None:
+    if value is None:
+        return None
+    if not isinstance(value, list) or any(
+        isinstance(i, bool) or not isinstance(i, int) for i in value
+    ):
+        raise CoachError(
+            f"{source}: repeated_frames must be a list of frame indices (whole numbers)",
+            field="joints",
+        )
+    return _frame_mask(value, n_frames)
 
 
 def _frame_mask(indices: list[int], n_frames: int) -> NDArray[np.bool_]:

@@ -49,6 +49,20 @@ def test_a_joints_document_is_read_with_its_per_frame_arrays(tmp_path):
         ({"lagged_motion": {"8": [0.0, "x", 0, 0, 0]}}, r"lagged_motion\['8'\] must be 5"),
         ({"lagged_motion": {"8": [0.0] * 4}}, r"lagged_motion\['8'\] must be 5 numbers"),
         ({"lagged_motion": {"8": [0.0] * 5, "08": [0.0] * 5}}, "gives lag 8 twice"),
+        ({"confidence": [["x"] * 15] * 5}, "confidence must give 15 numbers per frame"),
+        ({"confidence": [0.5] * 5}, "confidence must give 15 numbers per frame"),
+        ({"times": [[0.0], [0.1, 0.2], [0], [0], [0]]}, "times must give a number per frame"),
+        ({"keyframe": ["a"] * 5}, "keyframe must give a number per frame"),
+        ({"motion": ["a"] * 5}, "motion must be a list of numbers"),
+        ({"motion": [[0.1, 0.2]] * 5}, "motion must be a list of numbers"),
+        ({"club_motion": {"a": 1}}, "club_motion must be a list of numbers"),
+        ({"events": [1, 2]}, "events must map event names to frame numbers"),
+        ({"events": {"top": "x"}}, r"frame numbers \(got 'top': 'x'\)"),
+        ({"events": {"top": None}}, r"frame numbers \(got 'top': None\)"),
+        ({"repeated_frames": 5}, "repeated_frames must be a list of frame indices"),
+        ({"repeated_frames": ["x"]}, "repeated_frames must be a list of frame indices"),
+        ({"reference_frames": "x"}, "reference_frames must be a whole number of frames, 2 or"),
+        ({"reference_frames": 1}, "reference_frames must be a whole number of frames, 2 or"),
     ],
 )
 def test_a_document_that_is_not_one_is_named_with_what_is_wrong(change, message):
@@ -57,6 +71,12 @@ def test_a_document_that_is_not_one_is_named_with_what_is_wrong(change, message)
         motion_from_document(document, "swing.json")
     assert "swing.json" in caught.value.message
     assert caught.value.field == "joints"
+
+
+@pytest.mark.parametrize("document", [[1, 2, 3], "joints", None, 5])
+def test_a_document_that_is_no_json_object_is_refused_as_such(document):
+    with pytest.raises(CoachError, match="must be a JSON object with joints and fps"):
+        motion_from_document(document, "swing.json")
 
 
 def test_what_tracking_writes_is_read_back_with_its_lagged_motion():
