@@ -16,6 +16,7 @@ import os
 import queue
 import threading
 import time
+import zipfile
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import AbstractContextManager
@@ -761,56 +762,91 @@ def load_reference(
             f"{folder} is not a reference folder (no reference.json)", field="reference"
         )
     meta = _json_file(meta_path, "reference")
+    if not isinstance(meta, dict):
+        raise InvalidInputError(
+            f"{meta_path} is not a reference's description: it must be a JSON object",
+            field="reference",
+        )
     if meta.get("format") != FORMAT_VERSION:
         raise InvalidInputError(
             f"{meta_path} has unsupported format {meta.get('format')!r}", field="reference"
         )
-    data = np.load(folder / "keyframes.npz")
-    descriptors = {}
-    for frame in meta["keyframes"]:
-        values = data[f"{frame}_frame"]
-        silhouette = Silhouette(
-            points=data[f"{frame}_points"],
-            orientation=data[f"{frame}_orientation"],
-            centre=values[:2].copy(),
-            scale=float(values[2]),
-            quality=float(values[3]),
-            shift=(float(values[4]), float(values[5])),
-            # Folders written before the dense sample existed fit on the matching sample.
-            dense_points=data[f"{frame}_dense_points"] if f"{frame}_dense_points" in data else None,
-            dense_orientation=(
-                data[f"{frame}_dense_orientation"] if f"{frame}_dense_orientation" in data else None
-            ),
-        )
-        descriptors[int(frame)] = SilhouetteDescriptor.of(silhouette)
+    try:
+        keys, descriptors, size, fps, scale = _reference_files(folder, meta)
+    except (KeyError, IndexError, TypeError, ValueError, OSError, zipfile.BadZipFile) as error:
+        # The folder's files are written by save_reference: what does not read is damaged.
+        raise InvalidInputError(
+            f"{folder} holds a damaged reference ({type(error).__name__}: {error}); propose "
+            "its key frames again",
+            field="reference",
+        ) from None
     background = cv2.imread(str(folder / "background.png"), cv2.IMREAD_COLOR)
     if background is None:
         raise InvalidInputError(f"{folder} has no readable background.png", field="reference")
-    keys = KeyFrameSet(
-        indices=np.asarray(meta["keyframes"], dtype=np.intp),
-        association=np.asarray(meta["association"], dtype=np.intp),
-        strength=np.asarray(meta["strength"], dtype=np.intp),
-        distance=np.asarray([np.inf if d is None else d for d in meta["distance"]]),
-        gamma=float(meta["gamma"]),
-    )
-    size = (int(meta["size"][0]), int(meta["size"][1]))
     if labels is None and (folder / "labels.json").is_file():
         labels = _json_file(folder / "labels.json", "labels")
     parsed = parse_labels(labels, size=size, keyframes=keys.indices) if labels is not None else {}
     flow = None
     if (folder / "flow.npy").is_file():
-        frames = np.load(folder / "flow.npy", mmap_mode="r", allow_pickle=False)
-        flow = FlowClip(frames, frames.shape[2] / size[0])
+        try:
+            frames = np.load(folder / "flow.npy", mmap_mode="r", allow_pickle=False)
+            flow = FlowClip(frames, frames.shape[2] / size[0])
+        except (IndexError, ValueError, OSError) as error:
+            raise InvalidInputError(
+                f"{folder}/flow.npy is damaged ({error}); propose the key frames again",
+                field="reference",
+            ) from None
     return Reference(
-        fps=float(meta["fps"]),
+        fps=fps,
         size=size,
-        scale=float(meta["scale"]),
+        scale=scale,
         background=background,
         keyframes=keys,
         descriptors=descriptors,
         labels=parsed,
         flow=flow,
     )
+
+
+def _reference_files(
+    folder: Path, meta: dict[str, Any]
+) -> tuple[KeyFrameSet, dict[int, SilhouetteDescriptor], tuple[int, int], float, float]:
+    """What a reference folder's reference.json and keyframes.npz hold: its key frames with
+    their descriptors, size, frame rate and working scale."""
+    with np.load(folder / "keyframes.npz", allow_pickle=False) as data:
+        descriptors = {}
+        for frame in meta["keyframes"]:
+            values = data[f"{frame}_frame"]
+            silhouette = Silhouette(
+                points=data[f"{frame}_points"],
+                orientation=data[f"{frame}_orientation"],
+                centre=values[:2].copy(),
+                scale=float(values[2]),
+                quality=float(values[3]),
+                shift=(float(values[4]), float(values[5])),
+                # Folders written before the dense sample existed fit on the matching sample.
+                dense_points=data[f"{frame}_dense_points"]
+                if f"{frame}_dense_points" in data
+                else None,
+                dense_orientation=(
+                    data[f"{frame}_dense_orientation"]
+                    if f"{frame}_dense_orientation" in data
+                    else None
+                ),
+            )
+            descriptors[int(frame)] = SilhouetteDescriptor.of(silhouette)
+    keys = KeyFrameSet(
+        indices=np.asarray(meta["keyframes"], dtype=np.intp),
+        association=np.asarray(meta["association"], dtype=np.intp),
+        strength=np.asarray(meta["strength"], dtype=np.intp),
+        distance=np.asarray([np.inf if d is None else d for d in meta["distance"]], dtype=float),
+        gamma=float(meta["gamma"]),
+    )
+    size = (int(meta["size"][0]), int(meta["size"][1]))
+    fps, scale = float(meta["fps"]), float(meta["scale"])
+    if min(size) < 1 or not (fps > 0 and scale > 0):
+        raise ValueError(f"size {size}, fps {fps} and scale {scale} must be positive")
+    return keys, descriptors, size, fps, scale
 
 
 def _json_file(path: Path, field: str) -> Any:

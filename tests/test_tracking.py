@@ -357,3 +357,46 @@ def test_silhouettes_cut_in_threads_come_out_as_one_at_a_time(trial_clip: Render
     next(early)
     early.close()
     assert next(early, None) is None
+
+
+def _damage(folder: Path, damage: str) -> None:
+    meta_path = folder / "reference.json"
+    meta = json.loads(meta_path.read_text())
+    if damage == "not an object":
+        meta_path.write_text("[1, 2]")
+    elif damage == "fps as text":
+        meta_path.write_text(json.dumps({**meta, "fps": "fast"}))
+    elif damage == "no key frames":
+        meta_path.write_text(json.dumps({k: v for k, v in meta.items() if k != "keyframes"}))
+    elif damage == "a key frame not in the archive":
+        meta_path.write_text(json.dumps({**meta, "keyframes": [*meta["keyframes"], 99999]}))
+    elif damage == "size zero":
+        meta_path.write_text(json.dumps({**meta, "size": [0, 480]}))
+    elif damage == "archive":
+        (folder / "keyframes.npz").write_bytes(b"not an archive")
+    elif damage == "flow":
+        (folder / "flow.npy").write_bytes(b"not an array")
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        ("not an object", "is not a reference's description: it must be a JSON object"),
+        ("fps as text", "holds a damaged reference .*could not convert string to float"),
+        ("no key frames", "holds a damaged reference .*KeyError: 'keyframes'"),
+        ("a key frame not in the archive", "holds a damaged reference .*99999_frame"),
+        ("size zero", r"holds a damaged reference .*size \(0, 480\).* must be positive"),
+        ("archive", "holds a damaged reference"),
+        ("flow", r"flow\.npy is damaged"),
+    ],
+)
+def test_a_damaged_reference_folder_is_refused_with_what_is_damaged(
+    labelled_reference: Reference, tmp_path: Path, damage: str, message: str
+):
+    save_reference(labelled_reference, tmp_path)
+    if damage == "flow":
+        assert (tmp_path / "flow.npy").is_file()
+    _damage(tmp_path, damage)
+    with pytest.raises(InvalidInputError, match=message) as caught:
+        load_reference(tmp_path)
+    assert caught.value.field == "reference"
