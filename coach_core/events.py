@@ -299,6 +299,7 @@ def detect_golf_events(
     rest_speed: float = 0.03,
     pause_speed: float = 0.05,
     min_pause_s: float = 0.15,
+    plateau_share: float = 0.03,
     first_share: float = 0.8,
     rest_s: float = 0.1,
     turn_window_s: float = 0.05,
@@ -345,7 +346,14 @@ def detect_golf_events(
     pause_speed, min_pause_s : float
         The hands rest at the top when they move slower than ``pause_speed`` times their peak
         speed for at least ``min_pause_s`` seconds; the top is then the end of that rest.
-    first_share : float
+    plateau_share : float
+        Without such a rest, the hands may still hold the top's height while they go on across
+        the frame (down the line, they travel along the target line at the top): when their
+        height stays within this share of its range of the top's for ``min_pause_s`` or
+        longer, the top is the end of that plateau, where they drop into the downswing, as at
+        the end of a rest. Their highest point on it is tracking noise, and can lie anywhere
+        along it (6 frames before the club turned on a mirrored real clip).
+    first_share
         Without ``downswing``, the downswing timed is the first whose hands move at least this
         share of the clip's fastest (in a clip of several swings, the first whole one rather
         than whichever is a little faster).
@@ -396,7 +404,8 @@ def detect_golf_events(
     # Passed on whole where a part of the clip is timed on its own (floats and frame counts).
     tuning: dict[str, Any] = {
         "slowed_share": slowed_share, "rest_speed": rest_speed, "pause_speed": pause_speed,
-        "min_pause_s": min_pause_s, "first_share": first_share, "rest_s": rest_s,
+        "min_pause_s": min_pause_s,
+        "plateau_share": plateau_share, "first_share": first_share, "rest_s": rest_s,
         "turn_window_s": turn_window_s, "impact_window_s": impact_window_s,
         "takeaway_share": takeaway_share, "moving_change": moving_change,
         "smooth_window": smooth_window, "peak_slack": peak_slack, "top_search": top_search,
@@ -515,6 +524,20 @@ def detect_golf_events(
     if pause is not None and (pause[1] - pause[0]) / fps >= min_pause_s:
         top_pause = (float(pause[0]), float(pause[1]))
         top = float(pause[1])
+    else:
+        # The hands hold the top's height while still moving: no rest (top_pause stays None),
+        # but the downswing starts where they leave that height too.
+        drop = height[top_index] - height[: peak + 1]
+        plateau = _rest_around(drop, top_index, plateau_share * float(np.ptp(before)))
+        if plateau is not None and (plateau[1] - plateau[0]) / fps >= min_pause_s:
+            first, last = plateau
+            relative = (hands - j[:, TORSO].mean(axis=1)) / scale
+            away = np.linalg.norm(relative[first : last + 1] - relative[first], axis=1)
+            far = first + int(np.argmax(away))
+            # Out and back (a smooth top) the hands are farthest from where they reached the
+            # plateau at its apex, the top already found; going on across, at its end.
+            if far >= last - 1 and far - top_index > 1:
+                top = float(last)
     # Impact: the lowest hands between the top and the hands' rise into the follow-through.
     halfway = height[top_index] - rise_share * np.ptp(before)
     below = np.flatnonzero(height[peak:] < halfway)

@@ -267,6 +267,32 @@ def test_a_rest_at_the_top_puts_the_top_where_the_downswing_starts():
     assert events.frames["impact"] == pytest.approx(clip.events["impact"] * 30.0 + hold, abs=1.0)
 
 
+def test_hands_that_hold_the_tops_height_while_moving_on_put_the_top_where_they_drop():
+    # Down the line, the hands travel along the target line at the top's height before they
+    # drop: no rest, and the highest frame on that plateau is noise.
+    clip, _ = swing_clip(30.0, 1.0)
+    top = round(clip.events["top"] * 30.0)
+    plain = detect_golf_events(clip.joints, 30.0)
+    hold = 9  # 0.3 s at the top's height
+    joints = np.concatenate(
+        [clip.joints[: top + 1], np.repeat(clip.joints[top : top + 1], hold, axis=0),
+         clip.joints[top + 1 :]]
+    )  # fmt: skip
+    wrists = [JOINT_INDEX["right_wrist"], JOINT_INDEX["left_wrist"]]
+    hands = clip.joints[:, wrists].mean(axis=1)
+    step = 0.3 * float(np.linalg.norm(np.diff(hands, axis=0), axis=1).max())
+    joints[top + 1 : top + 1 + hold, wrists, 0] += step * np.arange(1, hold + 1)[:, None]
+    joints[top + 1 + hold :, wrists, 0] += step * hold  # across, then down from there
+    joints[top + 2, wrists, 1] -= 0.004 * float(np.ptp(hands[:, 1]))  # highest: early on it
+    events = detect_golf_events(joints, 30.0)
+    assert events.top_pause is None  # the hands never rest
+    assert events.frames["top"] == pytest.approx(top + hold, abs=1.0)
+    assert events.frames["impact"] == pytest.approx(plain.frames["impact"] + hold, abs=1.0)
+    assert events.frames["address"] == pytest.approx(plain.frames["address"], abs=0.5)
+    # A smooth top is no plateau: there the top stays where the hands turn.
+    assert plain.frames["top"] == pytest.approx(clip.events["top"] * 30.0, abs=0.5)
+
+
 def test_the_onset_of_a_motion_from_rest_is_exact_for_smooth_and_abrupt_starts():
     from coach_core.events import _onset
 
