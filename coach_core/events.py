@@ -253,6 +253,24 @@ def _rest_around(speed: FloatArray, index: int, limit: float) -> tuple[int, int]
     return start, end
 
 
+def _plateau_end(
+    height: FloatArray, held: FloatArray, index: int, peak: int, within: float, frames: float
+) -> int | None:
+    """Where the hands leave a plateau of ``height`` around its top ``index`` (within
+    ``within`` of it, ``frames`` long or more, no later than the downswing's ``peak``) that
+    they cross: the frame on it where they (``held``, relative to the torso) are farthest from
+    where they reached it, when that is more than a frame past ``index``. None without such a
+    plateau, and for a smooth top, where the hands go out and back and are farthest at its
+    apex."""
+    plateau = _rest_around(height[index] - height[: peak + 1], index, within)
+    if plateau is None or plateau[1] - plateau[0] < frames:
+        return None
+    start, end = plateau
+    away = np.linalg.norm(held[start : end + 1] - held[start], axis=1)
+    far = start + int(np.argmax(away))
+    return far if far - index > 1 else None
+
+
 def _rest_starts(still: NDArray[np.bool_], span: int) -> NDArray[np.intp]:
     """Frames that start ``span`` still frames in a row; none in a stretch shorter than that."""
     if still.size < span:
@@ -348,12 +366,14 @@ def detect_golf_events(
         speed for at least ``min_pause_s`` seconds; the top is then the end of that rest.
     plateau_share : float
         Without such a rest, the hands may still hold the top's height while they go on across
-        the frame (down the line, they travel along the target line at the top): when their
+        the frame (down the line, they travel along the target line at the top). When their
         height stays within this share of its range of the top's for ``min_pause_s`` or
-        longer, the top is the end of that plateau, where they drop into the downswing, as at
-        the end of a rest. Their highest point on it is tracking noise, and can lie anywhere
-        along it (6 frames before the club turned on a mirrored real clip).
-    first_share
+        longer, and they are farthest on that plateau from where they reached it more than a
+        frame after its highest point, the top is there, where they stop going on and drop
+        into the downswing, as at the end of a rest: their highest point on it is tracking
+        noise (6 frames before the club turned, on a mirrored real clip). On a smooth top
+        they go out and back, farthest at its apex, and the top stays where they turn.
+    first_share : float
         Without ``downswing``, the downswing timed is the first whose hands move at least this
         share of the clip's fastest (in a clip of several swings, the first whole one rather
         than whichever is a little faster).
@@ -527,17 +547,12 @@ def detect_golf_events(
     else:
         # The hands hold the top's height while still moving: no rest (top_pause stays None),
         # but the downswing starts where they leave that height too.
-        drop = height[top_index] - height[: peak + 1]
-        plateau = _rest_around(drop, top_index, plateau_share * float(np.ptp(before)))
-        if plateau is not None and (plateau[1] - plateau[0]) / fps >= min_pause_s:
-            first, last = plateau
-            relative = (hands - j[:, TORSO].mean(axis=1)) / scale
-            away = np.linalg.norm(relative[first : last + 1] - relative[first], axis=1)
-            far = first + int(np.argmax(away))
-            # Out and back (a smooth top) the hands are farthest from where they reached the
-            # plateau at its apex, the top already found; going on across, at its end.
-            if far >= last - 1 and far - top_index > 1:
-                top = float(last)
+        end = _plateau_end(
+            height, hands - j[:, TORSO].mean(axis=1), top_index, peak,
+            plateau_share * float(np.ptp(before)), min_pause_s * fps,
+        )  # fmt: skip
+        if end is not None:
+            top = float(end)
     # Impact: the lowest hands between the top and the hands' rise into the follow-through.
     halfway = height[top_index] - rise_share * np.ptp(before)
     below = np.flatnonzero(height[peak:] < halfway)

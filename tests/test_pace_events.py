@@ -267,12 +267,16 @@ def test_a_rest_at_the_top_puts_the_top_where_the_downswing_starts():
     assert events.frames["impact"] == pytest.approx(clip.events["impact"] * 30.0 + hold, abs=1.0)
 
 
-def test_hands_that_hold_the_tops_height_while_moving_on_put_the_top_where_they_drop():
+@pytest.mark.parametrize("tempo", [1.0, 2.0])
+def test_hands_that_hold_the_tops_height_while_moving_on_put_the_top_where_they_drop(tempo):
     # Down the line, the hands travel along the target line at the top's height before they
     # drop: no rest, and the highest frame on that plateau is noise.
-    clip, _ = swing_clip(30.0, 1.0)
+    clip, _ = swing_clip(30.0, tempo)
     top = round(clip.events["top"] * 30.0)
     plain = detect_golf_events(clip.joints, 30.0)
+    # A smooth top is no plateau crossed (at tempo 2 it holds within 3% for 0.3 s, out and
+    # back): there the top stays where the hands turn.
+    assert plain.frames["top"] == pytest.approx(clip.events["top"] * 30.0, abs=0.5)
     hold = 9  # 0.3 s at the top's height
     joints = np.concatenate(
         [clip.joints[: top + 1], np.repeat(clip.joints[top : top + 1], hold, axis=0),
@@ -286,11 +290,9 @@ def test_hands_that_hold_the_tops_height_while_moving_on_put_the_top_where_they_
     joints[top + 2, wrists, 1] -= 0.004 * float(np.ptp(hands[:, 1]))  # highest: early on it
     events = detect_golf_events(joints, 30.0)
     assert events.top_pause is None  # the hands never rest
-    assert events.frames["top"] == pytest.approx(top + hold, abs=1.0)
-    assert events.frames["impact"] == pytest.approx(plain.frames["impact"] + hold, abs=1.0)
+    assert events.frames["top"] == top + hold  # the last frame they went on across
+    assert events.frames["impact"] == pytest.approx(plain.frames["impact"] + hold, abs=0.5)
     assert events.frames["address"] == pytest.approx(plain.frames["address"], abs=0.5)
-    # A smooth top is no plateau: there the top stays where the hands turn.
-    assert plain.frames["top"] == pytest.approx(clip.events["top"] * 30.0, abs=0.5)
 
 
 def test_the_onset_of_a_motion_from_rest_is_exact_for_smooth_and_abrupt_starts():
