@@ -8,6 +8,7 @@ way. Labels and reference folders have theirs in :mod:`coach_core.reference`.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -102,10 +103,10 @@ def motion_from_document(document: Any, source: str | Path) -> Motion:
         fps = float(document["fps"])
     except (KeyError, TypeError, ValueError) as error:
         raise CoachError(f"{source} is not a joints document ({error})", field="joints") from None
-    if joints.ndim != 3 or joints.shape[1:] != (N_JOINTS, 2) or not fps > 0:
+    if joints.ndim != 3 or joints.shape[1:] != (N_JOINTS, 2) or not 0 < fps < np.inf:
         raise CoachError(
             f"{source} is not a joints document: joints must be frames x {N_JOINTS} x 2 "
-            f"(got {joints.shape}) and fps positive (got {fps})",
+            f"(got {joints.shape}) and fps positive and finite (got {fps})",
             field="joints",
         )
     n = joints.shape[0]
@@ -140,7 +141,9 @@ def motion_from_document(document: Any, source: str | Path) -> Motion:
         joints=joints,
         fps=fps,
         confidence=per_frame("confidence", width=N_JOINTS),
-        keyframe=per_frame("keyframe", np.intp),
+        keyframe=_whole(
+            per_frame("keyframe"), f"{source}: keyframe must give a frame number per frame"
+        ),
         reference_frames=_reference_frames(document.get("reference_frames"), source),
         events=_events(document.get("events"), source),
         times=per_frame("times"),
@@ -158,6 +161,16 @@ def _numbers(values: Any, dtype: type, message: str) -> NDArray[Any]:
         return np.asarray(values, dtype=dtype)
     except (TypeError, ValueError, OverflowError):
         raise CoachError(message, field="joints") from None
+
+
+def _whole(values: NDArray[Any] | None, message: str) -> NDArray[np.intp] | None:
+    """Frame numbers read as floats, as whole numbers; a :class:`CoachError` with ``message``
+    where one is not."""
+    if values is None:
+        return None
+    if not np.all(np.isfinite(values) & (values == np.round(values))):
+        raise CoachError(message, field="joints")
+    return values.astype(np.intp)
 
 
 def _reference_frames(value: Any, source: str | Path) -> int | None:
@@ -180,9 +193,13 @@ def _events(value: Any, source: str | Path) -> dict[str, float]:
         raise CoachError(message, field="joints")
     events = {}
     for name, frame in value.items():
-        if isinstance(frame, bool) or not isinstance(frame, int | float) or not np.isfinite(frame):
+        try:
+            value = float(frame) if not isinstance(frame, bool) else math.nan
+        except (TypeError, ValueError, OverflowError):
+            value = math.nan
+        if not isinstance(frame, int | float) or not math.isfinite(value):
             raise CoachError(f"{message} (got {name!r}: {frame!r})", field="joints")
-        events[str(name)] = float(frame)
+        events[str(name)] = value
     return events
 
 

@@ -775,9 +775,9 @@ def load_reference(
         keys, descriptors, size, fps, scale = _reference_files(folder, meta)
     except (KeyError, IndexError, TypeError, ValueError, OSError, zipfile.BadZipFile) as error:
         # The folder's files are written by save_reference: what does not read is damaged.
+        what = f"{error.args[0]} is missing" if isinstance(error, KeyError) else str(error)
         raise InvalidInputError(
-            f"{folder} holds a damaged reference ({type(error).__name__}: {error}); propose "
-            "its key frames again",
+            f"{folder} holds a damaged reference ({what}); propose its key frames again",
             field="reference",
         ) from None
     background = cv2.imread(str(folder / "background.png"), cv2.IMREAD_COLOR)
@@ -791,9 +791,10 @@ def load_reference(
         try:
             frames = np.load(folder / "flow.npy", mmap_mode="r", allow_pickle=False)
             flow = FlowClip(frames, frames.shape[2] / size[0])
-        except (IndexError, ValueError, OSError) as error:
+        except (IndexError, ValueError, OSError):
             raise InvalidInputError(
-                f"{folder}/flow.npy is damaged ({error}); propose the key frames again",
+                f"{folder}/flow.npy is damaged (not the frames this reference was saved with); "
+                "propose the key frames again",
                 field="reference",
             ) from None
     return Reference(
@@ -813,9 +814,32 @@ def _reference_files(
 ) -> tuple[KeyFrameSet, dict[int, SilhouetteDescriptor], tuple[int, int], float, float]:
     """What a reference folder's reference.json and keyframes.npz hold: its key frames with
     their descriptors, size, frame rate and working scale."""
-    with np.load(folder / "keyframes.npz", allow_pickle=False) as data:
+    keys = KeyFrameSet(
+        indices=np.asarray(meta["keyframes"], dtype=np.intp),
+        association=np.asarray(meta["association"], dtype=np.intp),
+        strength=np.asarray(meta["strength"], dtype=np.intp),
+        distance=np.asarray([np.inf if d is None else d for d in meta["distance"]], dtype=float),
+        gamma=float(meta["gamma"]),
+    )
+    n_frames = keys.association.size
+    if not (keys.strength.size == keys.distance.size == n_frames) or keys.association.ndim != 1:
+        raise ValueError("association, strength and distance must give one value per frame")
+    if keys.indices.size == 0 or keys.indices.min() < 0 or keys.indices.max() >= n_frames:
+        raise ValueError(f"keyframes must be frames of the clip (0 to {n_frames - 1})")
+    if len(meta["size"]) != 2:
+        raise ValueError(f"size must be [width, height], got {meta['size']!r}")
+    size = (int(meta["size"][0]), int(meta["size"][1]))
+    fps, scale = float(meta["fps"]), float(meta["scale"])
+    if min(size) < 1 or not (0 < fps < np.inf and 0 < scale < np.inf):
+        raise ValueError(f"size {size}, fps {fps} and scale {scale} must be positive and finite")
+    archive = folder / "keyframes.npz"
+    if not zipfile.is_zipfile(archive):
+        raise ValueError("keyframes.npz is not a NumPy archive")
+    with np.load(archive, allow_pickle=False) as data:
         descriptors = {}
-        for frame in meta["keyframes"]:
+        for frame in keys.indices.tolist():
+            if f"{frame}_frame" not in data:
+                raise ValueError(f"keyframes.npz holds nothing of key frame {frame}")
             values = data[f"{frame}_frame"]
             silhouette = Silhouette(
                 points=data[f"{frame}_points"],
@@ -834,18 +858,7 @@ def _reference_files(
                     else None
                 ),
             )
-            descriptors[int(frame)] = SilhouetteDescriptor.of(silhouette)
-    keys = KeyFrameSet(
-        indices=np.asarray(meta["keyframes"], dtype=np.intp),
-        association=np.asarray(meta["association"], dtype=np.intp),
-        strength=np.asarray(meta["strength"], dtype=np.intp),
-        distance=np.asarray([np.inf if d is None else d for d in meta["distance"]], dtype=float),
-        gamma=float(meta["gamma"]),
-    )
-    size = (int(meta["size"][0]), int(meta["size"][1]))
-    fps, scale = float(meta["fps"]), float(meta["scale"])
-    if min(size) < 1 or not (fps > 0 and scale > 0):
-        raise ValueError(f"size {size}, fps {fps} and scale {scale} must be positive")
+            descriptors[frame] = SilhouetteDescriptor.of(silhouette)
     return keys, descriptors, size, fps, scale
 
 

@@ -369,9 +369,18 @@ def _damage(folder: Path, damage: str) -> None:
     elif damage == "no key frames":
         meta_path.write_text(json.dumps({k: v for k, v in meta.items() if k != "keyframes"}))
     elif damage == "a key frame not in the archive":
-        meta_path.write_text(json.dumps({**meta, "keyframes": [*meta["keyframes"], 99999]}))
+        other = min(set(range(len(meta["association"]))) - set(meta["keyframes"]))
+        meta_path.write_text(json.dumps({**meta, "keyframes": sorted([*meta["keyframes"], other])}))
     elif damage == "size zero":
         meta_path.write_text(json.dumps({**meta, "size": [0, 480]}))
+    elif damage == "size of three":
+        meta_path.write_text(json.dumps({**meta, "size": [640, 480, 3]}))
+    elif damage == "fps infinite":
+        meta_path.write_text(json.dumps({**meta, "fps": float("inf")}))
+    elif damage == "distance short":
+        meta_path.write_text(json.dumps({**meta, "distance": meta["distance"][:-1]}))
+    elif damage == "a key frame off the clip":
+        meta_path.write_text(json.dumps({**meta, "keyframes": [-1]}))
     elif damage == "archive":
         (folder / "keyframes.npz").write_bytes(b"not an archive")
     elif damage == "flow":
@@ -383,10 +392,14 @@ def _damage(folder: Path, damage: str) -> None:
     [
         ("not an object", "is not a reference's description: it must be a JSON object"),
         ("fps as text", "holds a damaged reference .*could not convert string to float"),
-        ("no key frames", "holds a damaged reference .*KeyError: 'keyframes'"),
-        ("a key frame not in the archive", "holds a damaged reference .*99999_frame"),
+        ("no key frames", r"holds a damaged reference \(keyframes is missing\)"),
+        ("a key frame not in the archive", r"keyframes\.npz holds nothing of key frame \d+"),
         ("size zero", r"holds a damaged reference .*size \(0, 480\).* must be positive"),
-        ("archive", "holds a damaged reference"),
+        ("size of three", r"size must be \[width, height\], got \[640, 480, 3\]"),
+        ("fps infinite", "fps inf and scale .* must be positive and finite"),
+        ("distance short", "association, strength and distance must give one value per frame"),
+        ("a key frame off the clip", r"keyframes must be frames of the clip \(0 to \d+\)"),
+        ("archive", r"holds a damaged reference \(keyframes\.npz is not a NumPy archive\)"),
         ("flow", r"flow\.npy is damaged"),
     ],
 )
