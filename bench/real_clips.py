@@ -55,6 +55,7 @@ from coach_core.motion import (  # noqa: E402
     ChangeCounter,
     athlete_motion,
     club_motion,
+    lagged_athlete_motion,
     repeated_frames,
 )
 from coach_core.postprocess import fill_gaps  # noqa: E402
@@ -210,10 +211,7 @@ def change_counts(video: Path, shifts: list | None = None) -> ChangeCounter:
 
 def lagged_motion(counts: ChangeCounter, joints: np.ndarray, size: tuple) -> dict[str, list]:
     """The change around the athlete over each counted lag, as a joints document holds it."""
-    return {
-        str(lag): athlete_motion(counts.lagged_grids(lag), joints, size).tolist()
-        for lag in counts.lags
-    }
+    return {str(lag): m.tolist() for lag, m in lagged_athlete_motion(counts, joints, size).items()}
 
 
 def mirrored(video: Path, folder: Path) -> Path:

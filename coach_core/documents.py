@@ -193,13 +193,15 @@ def _events(value: Any, source: str | Path) -> dict[str, float]:
         raise CoachError(message, field="joints")
     events = {}
     for name, frame in value.items():
-        try:
-            value = float(frame) if not isinstance(frame, bool) else math.nan
-        except (TypeError, ValueError, OverflowError):
-            value = math.nan
-        if not isinstance(frame, int | float) or not math.isfinite(value):
+        number = math.nan
+        if isinstance(frame, int | float) and not isinstance(frame, bool):
+            try:
+                number = float(frame)
+            except OverflowError:  # an integer beyond any float
+                pass
+        if not math.isfinite(number):
             raise CoachError(f"{message} (got {name!r}: {frame!r})", field="joints")
-        events[str(name)] = value
+        events[str(name)] = number
     return events
 
 
@@ -236,15 +238,10 @@ def _lagged_motion(value: Any, n_frames: int, source: str | Path) -> dict[int, A
         lag = _lag(key, source)
         if lag in out:
             raise CoachError(f"{source}: lagged_motion gives lag {lag} twice", field="joints")
-        try:
-            array = np.asarray(values, dtype=float)
-        except (TypeError, ValueError):
-            array = np.zeros(0)
+        message = f"{source}: lagged_motion[{key!r}] must be {n_frames} numbers, one per frame"
+        array = _numbers(values, float, message)
         if array.shape != (n_frames,):
-            raise CoachError(
-                f"{source}: lagged_motion[{key!r}] must be {n_frames} numbers, one per frame",
-                field="joints",
-            )
+            raise CoachError(message, field="joints")
         out[lag] = array
     return out
 

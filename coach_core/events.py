@@ -477,6 +477,7 @@ def detect_golf_events(
                 top_pause=None if pause is None else (back(pause[0]), back(pause[1])),
             )
     hands = j[:, WRISTS].mean(axis=1)
+    held = hands - j[:, TORSO].mean(axis=1)  # relative to the torso
     scale = body_height(j)
     raw_height = hand_height(j, centre="torso", window=1)
     height = smooth(raw_height, smooth_window)
@@ -548,8 +549,8 @@ def detect_golf_events(
         # The hands hold the top's height while still moving: no rest (top_pause stays None),
         # but the downswing starts where they leave that height too.
         end = _plateau_end(
-            height, hands - j[:, TORSO].mean(axis=1), top_index, peak,
-            plateau_share * float(np.ptp(before)), min_pause_s * fps,
+            height, held, top_index, peak, plateau_share * float(np.ptp(before)),
+            min_pause_s * fps,
         )  # fmt: skip
         if end is not None:
             top = float(end)
@@ -577,9 +578,8 @@ def detect_golf_events(
     takeaway_by = int(rising[0]) if rising.size else top_index
     # A clip that starts with the hands already on their way has no rest before the takeaway.
     rests = _rest_starts(still[:takeaway_by], span)
-    # The onsets are timed on the hands relative to the torso, which a shaking camera moves
-    # with them.
-    held = hands - j[:, TORSO].mean(axis=1)
+    # The onsets are timed on the hands relative to the torso (held), which a shaking camera
+    # moves with them.
     if rests.size:
         first = _start_of_last_run(rests)
         start = np.median(held[first : int(rests[-1]) + span], axis=0)
@@ -603,11 +603,7 @@ def detect_golf_events(
         if club_motion is not None and np.size(club_motion) == j.shape[0]:
             club = _bridge(np.asarray(club_motion, dtype=np.float64), repeats)
         picture = _bridge(np.asarray(motion, dtype=np.float64), repeats)
-        lagged = {
-            lag: np.asarray(m, dtype=np.float64)
-            for lag, m in (lagged_motion or {}).items()
-            if np.size(m) == j.shape[0]
-        }
+        lagged = {lag: m for lag, m in (lagged_motion or {}).items() if np.size(m) == j.shape[0]}
         frames = club_events(picture, frames, fps, club=club, hands=height, lagged=lagged)
     return SwingEvents(frames, fps, top_pause=top_pause)
 

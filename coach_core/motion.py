@@ -112,10 +112,11 @@ class ChangeCounter:
         grey: NDArray[np.int16],
         shape: tuple[int, int],
     ) -> NDArray[np.float32]:
-        """Per-cell share (``shape`` cells) of the pixels that changed from ``before`` to
-        ``grey`` (none without a ``before`` of the same size)."""
+        """Per-cell share (``shape`` cells) of the pixels that changed from ``before`` (of the
+        same size: :meth:`add` forgets the frames before a change of size) to ``grey``; none
+        without a ``before``."""
         rows, cols = shape
-        if before is None or before.shape != grey.shape:
+        if before is None:
             return np.zeros(shape, dtype=np.float32)
         changed = (np.abs(grey - before) > self.threshold).astype(np.float32)
         cells: NDArray[np.float32] = cv2.resize(
@@ -187,6 +188,14 @@ def athlete_motion(
         return np.asarray(grids[:n].mean(axis=(1, 2)), dtype=np.float64)
     x0, x1, y0, y1 = region
     return np.asarray(grids[:n, y0:y1, x0:x1].mean(axis=(1, 2)), dtype=np.float64)
+
+
+def lagged_athlete_motion(
+    counts: ChangeCounter, joints: FloatArray, size: tuple[int, int]
+) -> dict[int, FloatArray]:
+    """:func:`athlete_motion` of each lag that ``counts`` counted
+    (:meth:`ChangeCounter.lagged_grids`)."""
+    return {lag: athlete_motion(counts.lagged_grids(lag), joints, size) for lag in counts.lags}
 
 
 def repeated_frames(

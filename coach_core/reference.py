@@ -33,7 +33,13 @@ from .background import abs_diff_max, estimate_background
 from .errors import InvalidInputError, LabelError
 from .flow import FlowClip
 from .keyframes import KeyFrameOptions, KeyFrameSet, association_strength
-from .motion import ChangeCounter, athlete_motion, club_motion, repeated_frames
+from .motion import (
+    ChangeCounter,
+    athlete_motion,
+    club_motion,
+    lagged_athlete_motion,
+    repeated_frames,
+)
 from .producer import DescribingProcess, Estimated, FrameSource, Plate
 from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
@@ -397,10 +403,7 @@ def _track_frames(
         motion = athlete_motion(grids, result.joints, size)
         club = club_motion(grids, result.joints, size)
         repeated = repeated_frames(changes.raw)
-        lagged = {
-            lag: athlete_motion(changes.lagged_grids(lag), result.joints, size)
-            for lag in changes.lags
-        }
+        lagged = lagged_athlete_motion(changes, result.joints, size)
     return dataclasses.replace(
         result, motion=motion, club_motion=club, repeated=repeated, lagged_motion=lagged
     )
