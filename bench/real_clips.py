@@ -71,6 +71,7 @@ class Outcome:
     """What one assessment (tracked or MediaPipe's joints) gave against the labels."""
 
     events: dict[str, float] = field(default_factory=dict)
+    shown: dict[str, int] = field(default_factory=dict)
     tempo: float | None = None
     view: str | None = None
     handed: str | None = None
@@ -110,6 +111,7 @@ def run_assessment(motion: Motion) -> Outcome:
     swings = getattr(assessment, "swings", None)
     return Outcome(
         events=dict(ev.frames),
+        shown=dict(ev.shown),
         tempo=ev.tempo.ratio,
         view=assessment.view.view,
         handed=assessment.view.handed,
@@ -132,16 +134,20 @@ def label_tempo_band(label: dict[str, Any]) -> tuple[float, float, float]:
     return (t - a) / (i - t), min(ratios), max(ratios)
 
 
-def score(outcome: Outcome, label: dict[str, Any] | None) -> dict[str, Any]:
-    """Errors against the labels (frames), hits and tempo error."""
+def score(
+    outcome: Outcome, label: dict[str, Any] | None, sub_frame: bool = False
+) -> dict[str, Any]:
+    """Errors against the labels (frames), hits and tempo error: of the frames shown as the
+    events (GolfDB's labels and its scoring are of frames), or of the ``sub_frame`` times."""
     row: dict[str, Any] = {}
     if label is None or outcome.error is not None:
         return row
     tolerance = max(round((label["impact"] - label["address"]) / 30), 1)
     row["tolerance"] = tolerance
+    events = outcome.events if sub_frame else outcome.shown
     for name in ("address", "top", "impact", "finish"):
-        if label.get(name) is not None and name in outcome.events:
-            row[name] = outcome.events[name] - label[name]
+        if label.get(name) is not None and name in events:
+            row[name] = events[name] - label[name]
     row["top_hit"] = abs(row["top"]) <= tolerance if "top" in row else False
     row["impact_hit"] = abs(row["impact"]) <= tolerance if "impact" in row else False
     ratio, low, high = label_tempo_band(label)
@@ -346,6 +352,10 @@ def main() -> None:
             score(tracked, label),
             score(on_mediapipe, label),
         )
+        row["tracked_sub_frame"], row["mediapipe_sub_frame"] = (
+            score(tracked, label, sub_frame=True),
+            score(on_mediapipe, label, sub_frame=True),
+        )
         rows.append(row)
         for name, outcome, sc in (
             ("tracked", tracked, row["tracked_score"]),
@@ -354,13 +364,13 @@ def main() -> None:
             if outcome.error:
                 print(f"  {name:<9} {outcome.error}")
                 continue
-            ev = ", ".join(f"{k} {v:.1f}" for k, v in outcome.events.items())
+            ev = ", ".join(f"{k} {v:.1f} ({outcome.shown[k]})" for k, v in outcome.events.items())
             print(
                 f"  {name:<9} {ev}; tempo {outcome.tempo:.2f}; {outcome.view}, {outcome.handed}"
                 + (f"; swings {outcome.swings}" if outcome.swings is not None else "")
             )
             if sc:
-                print(f"  {'':<9} errors: address {fmt(sc.get('address'))}, top {fmt(sc.get('top'))}"
+                print(f"  {'':<9} errors of the frames shown: address {fmt(sc.get('address'))}, top {fmt(sc.get('top'))}"
                       f" ({'hit' if sc['top_hit'] else 'miss'}), impact {fmt(sc.get('impact'))}"
                       f" ({'hit' if sc['impact_hit'] else 'miss'}), finish {fmt(sc.get('finish'))}"
                       f", tolerance {sc['tolerance']}; tempo {fmt(100 * sc['tempo_error'] if 'tempo_error' in sc else None, 0)}%"
@@ -394,8 +404,14 @@ def main() -> None:
               f"{mtempo:>6}{state}")  # fmt: skip
 
     labelled = [r for r in rows if r["label"] is not None]
-    for name in ("tracked", "mediapipe"):
-        scores = [r[f"{name}_score"] for r in labelled]
+    # The frames shown first (as GolfDB scores a detector), then the sub-frame times: tempo,
+    # view and refusals are the same in both.
+    for name, scored in (
+        ("tracked", "tracked_score"), ("mediapipe", "mediapipe_score"),
+        ("tracked, sub-frame", "tracked_sub_frame"), ("mediapipe, sub-frame", "mediapipe_sub_frame"),
+    ):  # fmt: skip
+        scores = [r[scored] for r in labelled]
+        source = name.split(",")[0]
         n = len(labelled)
 
         def count(key: str, scores: list[dict[str, Any]] = scores) -> int:
@@ -403,8 +419,10 @@ def main() -> None:
 
         address = [abs(s["address"]) for s in scores if "address" in s]
         finish = [abs(s["finish"]) for s in scores if "finish" in s]
-        errors = sum(r[name].error is not None for r in labelled)
-        tracebacks = sum(r[name].error is not None and "TRACEBACK" in r[name].error for r in rows)
+        errors = sum(r[source].error is not None for r in labelled)
+        tracebacks = sum(
+            r[source].error is not None and "TRACEBACK" in r[source].error for r in rows
+        )
         print(
             f"{name:<9}: top {count('top_hit')}/{n}, impact {count('impact_hit')}/{n}, "
             f"tempo {count('tempo_hit')}/{n}, view+handed "

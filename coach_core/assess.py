@@ -120,6 +120,7 @@ class Assessment:
             "events": {
                 "method": self.events.method,
                 "frames": {k: r(v, 2) for k, v in self.events.frames.items()},
+                "shown": dict(self.events.shown),
                 "seconds": {k: r(v, 4) for k, v in self.events.seconds.items()},
                 "top_pause_s": r(self.events.top_pause_s, 4),
             },

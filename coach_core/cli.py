@@ -291,8 +291,9 @@ def _print_assessment(assessment: Assessment, warnings: list[str]) -> None:
     ev = assessment.events
     for warning in warnings + list(assessment.warnings):
         print(f"warning: {warning}")
-    print("events (frame, s): " + ", ".join(
-        f"{n} {f:.2f} ({ev.seconds[n]:.3f})" for n, f in ev.frames.items()))  # fmt: skip
+    print("events (frame shown, sub-frame, s): " + ", ".join(
+        f"{n} {ev.shown[n]} ({f:.2f}, {ev.seconds[n]:.3f})"
+        for n, f in ev.frames.items()))  # fmt: skip
     if ev.top_pause is not None:
         print(f"the hands rest at the top from frame {ev.top_pause[0]:.0f} to "
               f"{ev.top_pause[1]:.0f} ({ev.top_pause_s:.3f} s); the top is its end")  # fmt: skip

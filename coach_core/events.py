@@ -92,6 +92,17 @@ class SwingEvents:
         return {name: self.time_of(frame) for name, frame in self.frames.items()}
 
     @property
+    def shown(self) -> dict[str, int]:
+        """The clip's frame nearest each event, the one a coach is shown as that event (GolfDB
+        marks its events on frames, and scores a detector's frames). Tempo keeps the
+        sub-frame times: at 30 fps a frame is 12% of a downswing.
+
+        An event half-way between two frames was timed by the change between them (the club
+        leaving address, coming to rest in the finish): the earlier is shown, the last still
+        frame before the takeaway, or the first of the held finish."""
+        return {name: int(np.ceil(frame - 0.5)) for name, frame in self.frames.items()}
+
+    @property
     def tempo(self) -> Tempo:
         t = self.seconds
         return Tempo(t["top"] - t["address"], t["impact"] - t["top"])
@@ -759,7 +770,8 @@ def club_events(
     it comes more than ``agree`` before the hands' onset (the club head leaves first), but
     less than ``address_reach`` of the backswing (the hands' address to top) before it (in
     slow motion, where ``motion`` does not see the club leave, the same on the change over a
-    few frames, ``lagged``: the earliest that any lag up to ``lag_share`` of a downswing sees:
+    few frames, ``lagged``: the earliest that any lag up to ``lag_share`` of the club's downswing
+    (from the top found above) sees:
     none at 30 fps in real time, 2 at 60 fps, up to 8 in 8x slow motion at 50 fps; each lag's
     start is put half a frame before the first frame it sees change, as the frame-to-frame
     one's, which leans late by up to the lag when the club starts faster than it creeps); the
@@ -815,10 +827,14 @@ def club_events(
             out["top"] = top + weight * (turn - top)
     # Address: where the change frame to frame, or over a few frames in slow motion, sees the
     # club leave; the earliest, as each lag sees a slow start only once it has changed pixels.
+    # How slow the playback is, the lags it needs, is told by the club's downswing: where the
+    # hands held still at the top after the club had turned (a long pause in slow motion),
+    # theirs is the shorter.
+    club_downswing = impact - out["top"]
     pictures = [motion] + [
         np.asarray(values, dtype=np.float64)
         for lag, values in sorted((lagged or {}).items())
-        if lag <= lag_share * downswing
+        if lag <= lag_share * club_downswing
     ]
     leaving = functools.partial(
         _picture_address, address=address, top=top, downswing=downswing,

@@ -210,7 +210,14 @@ class EventsOut(_Document):
     frames: dict[str, float | None] = Field(
         description="address, top, impact, finish: sub-frame indices of the clip."
     )
-    seconds: dict[str, float | None] = Field(description="The same, in seconds from the start.")
+    shown: dict[str, int] | None = Field(
+        None,
+        description="The clip's frame nearest each event (0-based, in decoded order): the one "
+        "shown as that event, as GolfDB marks events.",
+    )
+    seconds: dict[str, float | None] = Field(
+        description="The sub-frame times, in seconds from the start."
+    )
     top_pause_s: float | None = Field(None, description="How long the hands rest at the top.")
 
 

@@ -231,6 +231,16 @@ def test_pose_at_interpolates_between_frames():
     np.testing.assert_allclose(pose_at(joints, 5.0), 3.0)
 
 
+def test_the_frame_shown_as_an_event_is_the_nearest_and_the_earlier_of_two_as_near():
+    from coach_core.events import SwingEvents
+
+    # A half-frame time is the change between two frames: the still one of them is the earlier
+    # (the last before the takeaway, the first of the held finish).
+    events = SwingEvents({"address": 16.5, "top": 40.4, "impact": 48.6, "finish": 70.5}, 30.0)
+    assert events.shown == {"address": 16, "top": 40, "impact": 49, "finish": 70}
+    assert SwingEvents({"top": 3.49999, "impact": 3.50001}, 30.0).shown == {"top": 3, "impact": 4}
+
+
 def test_the_turning_point_of_an_asymmetric_peak_is_exact():
     # Slow arrival, three times faster departure: a single parabola would put the top early.
     from coach_core.events import _parabola_peak, turning_point

@@ -202,6 +202,15 @@ def test_in_slow_motion_the_club_creeping_from_address_is_seen_over_several_fram
     # Lags beyond an eighth of the downswing are not looked at (ten frames here): in real
     # time, a lag spans more than the club's first motion.
     assert club_events(motion, frames, 50.0, lagged={16: over_eight})["address"] == 40.0
+    # The lags a slow playback needs are told by the club's downswing, not the hands': hands
+    # that hold still at the top for 20 frames after the club turned (a long pause in slow
+    # motion) make a 60-frame downswing of the club's 80, whose eighth leaves out lag 8.
+    turned = motion.copy()
+    turned[247:254] = 0.002  # the club reversing at 250
+    paused = {**frames, "top": 270.0}
+    found = club_events(turned, paused, 50.0, lagged={4: over_four, 8: over_eight})
+    assert found["top"] == pytest.approx(250.0)
+    assert found["address"] == pytest.approx(10.5)
     real_time = {"address": 40.0, "top": 62.0, "impact": 70.0, "finish": 100.0}
     still = np.zeros(480)
     over_two = np.where((t >= 36) & (t < 90), 0.03, 0.0)

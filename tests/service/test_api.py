@@ -98,6 +98,10 @@ def test_reference_and_trial_workflow_end_to_end(client: TestClient, coach_heade
     for name in ("top", "impact"):
         # Small clip, background estimated: the engine's timing is measured in bench/.
         assert abs(events[name] - clips["trial"].events[name]) < 4.0 / 30
+    # The frame shown as each event is the one nearest its sub-frame time.
+    marked = results["assessment"]["events"]
+    for name, frame in marked["frames"].items():
+        assert marked["shown"][name] == pytest.approx(frame, abs=0.5)
     assert results["assessment"]["similarity"]["ranking"][0]["reference"] == reference["id"]
     joints = client.get(f"/v1/trials/{trial['id']}/joints", headers=coach_headers).json()
     assert np.asarray(joints["joints"]).shape == clips["trial"].joints.shape
