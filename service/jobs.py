@@ -128,6 +128,11 @@ def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
             return JobState.FAILED
         except Exception as error:
             message = error.message if isinstance(error, CoachError) else repr(error)
+            if _deleted(database, identifier):
+                # Its trial or reference was deleted while it ran, and the job with it (the
+                # files it read went too): nothing failed and nothing is left to mark.
+                log.info("job %s: stopped, what it worked on was deleted (%s)", identifier, message)
+                return "missing"
             log.error("job %s failed: %s", identifier, message, exc_info=True)
             fail_job(database, identifier, message, traceback.format_exc())
             return JobState.FAILED
@@ -142,6 +147,12 @@ def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
         return JobState.DONE
     finally:
         database.engine.dispose()
+
+
+def _deleted(database: Database, job_id: uuid.UUID) -> bool:
+    """Whether the job is gone from the database (deleted with its trial or reference)."""
+    with database.session_scope() as session:
+        return repo.job(session, job_id) is None
 
 
 def requeue_job(

@@ -21,9 +21,11 @@ import pytest
 import sqlalchemy as sa
 from fastapi.testclient import TestClient
 
+from service import jobs
 from service.jobs import CeleryDispatcher, InProcessDispatcher, run_job, sweep
 from service.models import Job, Trial, now
 from service.settings import Settings
+from service.states import JobKind
 
 from .test_api import athlete_and_session, ready_reference, upload_trial
 
@@ -76,6 +78,28 @@ def test_an_upload_whose_hand_off_fails_is_kept_and_delivered_by_the_sweep(
     assert working.states[-1] == "done"
     assert client.get(trial_url, headers=coach_headers).json()["status"] == "done"
     assert sweep(database, working, settings) == 0  # nothing left to hand over
+
+
+def test_a_trial_deleted_while_its_analysis_runs_stops_it_quietly(
+    client: TestClient, coach_headers, clips, settings, monkeypatch, caplog
+):
+    accepted, _ = queued_trial_with_the_broker_down(client, coach_headers, clips, settings)
+    trial_url = f"/v1/trials/{accepted['trial']['id']}"
+    analyse = jobs.HANDLERS[JobKind.ANALYSE_TRIAL]
+
+    def deleted_meanwhile(*args: Any) -> None:
+        # The coach deletes the trial (its row, its job, its video) once the job has started.
+        assert client.delete(trial_url, headers=coach_headers).status_code == 204
+        analyse(*args)
+
+    monkeypatch.setitem(jobs.HANDLERS, JobKind.ANALYSE_TRIAL, deleted_meanwhile)
+    with caplog.at_level("INFO", logger=jobs.log.name):
+        state = run_job(accepted["job"]["id"], settings.model_dump())
+    assert state == "missing"
+    assert "what it worked on was deleted" in caplog.text
+    assert not [r for r in caplog.records if r.levelname == "ERROR"]  # no failure logged
+    assert client.get(trial_url, headers=coach_headers).status_code == 404
+    assert client.get(accepted["job"]["url"], headers=coach_headers).status_code == 404
 
 
 @pytest.mark.slow
