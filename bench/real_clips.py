@@ -71,7 +71,7 @@ class Outcome:
     """What one assessment (tracked or MediaPipe's joints) gave against the labels."""
 
     events: dict[str, float] = field(default_factory=dict)
-    shown: dict[str, int] = field(default_factory=dict)
+    shown: dict[str, int | None] = field(default_factory=dict)
     tempo: float | None = None
     view: str | None = None
     handed: str | None = None
@@ -146,7 +146,7 @@ def score(
     row["tolerance"] = tolerance
     events = outcome.events if sub_frame else outcome.shown
     for name in ("address", "top", "impact", "finish"):
-        if label.get(name) is not None and name in events:
+        if label.get(name) is not None and events.get(name) is not None:
             row[name] = events[name] - label[name]
     row["top_hit"] = abs(row["top"]) <= tolerance if "top" in row else False
     row["impact_hit"] = abs(row["impact"]) <= tolerance if "impact" in row else False

@@ -92,7 +92,7 @@ class SwingEvents:
         return {name: self.time_of(frame) for name, frame in self.frames.items()}
 
     @property
-    def shown(self) -> dict[str, int]:
+    def shown(self) -> dict[str, int | None]:
         """The clip's frame nearest each event, the one a coach is shown as that event (GolfDB
         marks its events on frames, and scores a detector's frames). Tempo keeps the
         sub-frame times: at 30 fps a frame is 12% of a downswing.
@@ -100,7 +100,10 @@ class SwingEvents:
         An event half-way between two frames was timed by the change between them (the club
         leaving address, coming to rest in the finish): the earlier is shown, the last still
         frame before the takeaway, or the first of the held finish."""
-        return {name: int(np.ceil(frame - 0.5)) for name, frame in self.frames.items()}
+        return {
+            name: int(np.ceil(frame - 0.5)) if np.isfinite(frame) else None
+            for name, frame in self.frames.items()
+        }
 
     @property
     def tempo(self) -> Tempo:

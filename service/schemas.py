@@ -210,7 +210,7 @@ class EventsOut(_Document):
     frames: dict[str, float | None] = Field(
         description="address, top, impact, finish: sub-frame indices of the clip."
     )
-    shown: dict[str, int] | None = Field(
+    shown: dict[str, int | None] | None = Field(
         None,
         description="The clip's frame nearest each event (0-based, in decoded order): the one "
         "shown as that event, as GolfDB marks events.",

@@ -239,6 +239,7 @@ def test_the_frame_shown_as_an_event_is_the_nearest_and_the_earlier_of_two_as_ne
     events = SwingEvents({"address": 16.5, "top": 40.4, "impact": 48.6, "finish": 70.5}, 30.0)
     assert events.shown == {"address": 16, "top": 40, "impact": 49, "finish": 70}
     assert SwingEvents({"top": 3.49999, "impact": 3.50001}, 30.0).shown == {"top": 3, "impact": 4}
+    assert SwingEvents({"top": float("nan")}, 30.0).shown == {"top": None}
 
 
 def test_the_turning_point_of_an_asymmetric_peak_is_exact():
