@@ -150,9 +150,14 @@ def run_job(job_id: str, settings_values: dict[str, Any] | None = None) -> str:
 
 
 def _deleted(database: Database, job_id: uuid.UUID) -> bool:
-    """Whether the job is gone from the database (deleted with its trial or reference)."""
-    with database.session_scope() as session:
-        return repo.job(session, job_id) is None
+    """Whether the job is gone from the database (deleted with its trial or reference); not
+    when the database cannot say (the failure is then recorded as usual, when it can be)."""
+    try:
+        with database.session_scope() as session:
+            return repo.job(session, job_id) is None
+    except Exception:
+        log.warning("job %s: could not tell whether it was deleted", job_id, exc_info=True)
+        return False
 
 
 def requeue_job(
