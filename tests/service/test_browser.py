@@ -384,7 +384,7 @@ def test_a_coach_labels_a_reference_by_touch_on_a_tablet(tmp_path: Path, swing_f
                         continue
                     page.wait_for_timeout(350)  # a coach's pace: taps apart, not a double tap
                     page.tap(f'#joints li[data-joint="{name}"]')
-                    page.wait_for_function(f"JOINTS[joint] === '{name}'", timeout=5_000)
+                    page.wait_for_function(f"() => JOINTS[joint] === '{name}'", timeout=5_000)
                     if point is None:
                         page.touchscreen.tap(*on_screen(page, truth[frame, j]))
                     else:
