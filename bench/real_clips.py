@@ -406,12 +406,12 @@ def main() -> None:
     labelled = [r for r in rows if r["label"] is not None]
     # The frames shown first (as GolfDB scores a detector), then the sub-frame times: tempo,
     # view and refusals are the same in both.
-    for name, scored in (
-        ("tracked", "tracked_score"), ("mediapipe", "mediapipe_score"),
-        ("tracked, sub-frame", "tracked_sub_frame"), ("mediapipe, sub-frame", "mediapipe_sub_frame"),
+    for source, times in (
+        ("tracked", "score"), ("mediapipe", "score"),
+        ("tracked", "sub_frame"), ("mediapipe", "sub_frame"),
     ):  # fmt: skip
-        scores = [r[scored] for r in labelled]
-        source = name.split(",")[0]
+        scores = [r[f"{source}_{times}"] for r in labelled]
+        name = source if times == "score" else f"{source}, sub-frame"
         n = len(labelled)
 
         def count(key: str, scores: list[dict[str, Any]] = scores) -> int:
