@@ -99,16 +99,19 @@ class SwingEvents:
 
         An event half-way between two frames was timed by the change between them (the club
         leaving address, coming to rest in the finish): the earlier is shown, the last still
-        frame before the takeaway, or the first of the held finish."""
-        return {
-            name: int(np.ceil(frame - 0.5)) if np.isfinite(frame) else None
-            for name, frame in self.frames.items()
-        }
+        frame before the takeaway, or the first of the held finish (:func:`shown_frame`)."""
+        return {name: shown_frame(frame) for name, frame in self.frames.items()}
 
     @property
     def tempo(self) -> Tempo:
         t = self.seconds
         return Tempo(t["top"] - t["address"], t["impact"] - t["top"])
+
+
+def shown_frame(frame: float) -> int | None:
+    """The clip's frame shown for an event at the sub-frame ``frame``: the nearest, and of
+    two as near the earlier (:attr:`SwingEvents.shown`); None for a time that is not finite."""
+    return int(np.ceil(frame - 0.5)) if np.isfinite(frame) else None
 
 
 def _parabola_peak(values: FloatArray, index: int, half_window: int = 1) -> float:
@@ -438,8 +441,8 @@ def detect_golf_events(
     # Passed on whole where a part of the clip is timed on its own (floats and frame counts).
     tuning: dict[str, Any] = {
         "slowed_share": slowed_share, "rest_speed": rest_speed, "pause_speed": pause_speed,
-        "min_pause_s": min_pause_s,
-        "plateau_share": plateau_share, "first_share": first_share, "rest_s": rest_s,
+        "min_pause_s": min_pause_s, "plateau_share": plateau_share, "first_share": first_share,
+        "rest_s": rest_s,
         "turn_window_s": turn_window_s, "impact_window_s": impact_window_s,
         "takeaway_share": takeaway_share, "moving_change": moving_change,
         "smooth_window": smooth_window, "peak_slack": peak_slack, "top_search": top_search,

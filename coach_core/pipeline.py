@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from .assess import Assessment, Motion, assess
 from .documents import joints_document
 from .errors import CoachError
+from .events import shown_frame
 from .reference import Pipeline, Reference, track_video
 from .tracking import TrackResult
 from .video import WORKING_SIZE
@@ -243,7 +244,9 @@ def write_stills(
         path: str | os.PathLike[str], marks: Mapping[str, float], joints: FloatArray | None,
         who: str,
     ) -> NDArray[np.uint8] | None:  # fmt: skip
-        wanted = {name: round(float(marks[name])) for name in STILL_EVENTS if name in marks}
+        # The frames the trial page gives for the events.
+        shown = {name: shown_frame(float(marks[name])) for name in STILL_EVENTS if name in marks}
+        wanted = {name: frame for name, frame in shown.items() if frame is not None}
         if len(wanted) < len(STILL_EVENTS):
             return None
         needed = sorted(set(wanted.values()))

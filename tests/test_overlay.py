@@ -64,3 +64,13 @@ def test_stills_show_the_trial_above_the_reference_at_each_event(tmp_path):
     assert write_stills(tmp_path / "trial.mp4", result, events, out, height=200)
     assert cv2.imread(str(out)).shape[0] == 200
     assert not write_stills(tmp_path / "trial.mp4", result, {"top": 10.0}, out)
+    # The stills are the frames the results show for the events: half-way between two frames,
+    # the earlier (on odd frames, where rounding half to even would take the later).
+    odd = {name: float(int(frame) | 1) for name, frame in events.items()}
+    halfway = {name: frame + 0.5 for name, frame in odd.items()}
+    assert write_stills(tmp_path / "trial.mp4", result, odd, out, height=200)
+    on_frames = cv2.imread(str(out))
+    assert write_stills(tmp_path / "trial.mp4", result, halfway, out, height=200)
+    assert np.array_equal(cv2.imread(str(out)), on_frames)
+    # An event without a time has no still: no picture, and no error.
+    assert not write_stills(tmp_path / "trial.mp4", result, {**events, "top": np.nan}, out)

@@ -176,6 +176,13 @@ def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, sw
             assert trial_ids[0] not in title
             measured = httpx.get(f"{base}/v1/trials/{trial_ids[0]}", headers=headers).json()
             height = measured["results"]["assessment"]["metrics"]["backswing_height"]
+            # Each event's row gives its time and the frame shown for it, as the API has them.
+            events = measured["results"]["assessment"]["events"]
+            rows = page.locator("#events tr").all_inner_texts()[1:]
+            assert [r.split("\t") for r in rows] == [
+                [name.capitalize(), f"{events['seconds'][name]:.2f} s", str(frame)]
+                for name, frame in events["shown"].items()
+            ]
             spread = httpx.get(f"{base}/v1/athletes/{athlete}/metrics", headers=headers).json()
             row = page.locator('tr[data-metric="backswing_height"]')
             assert row.locator("td").first.inner_text() == "Backswing height"
