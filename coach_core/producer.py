@@ -34,7 +34,7 @@ from .motion import ChangeCounter
 from .shape_matching import SilhouetteDescriptor
 from .silhouettes import BackgroundModel
 from .tracking import KeyFrameTracker, RefitJob, StageTimes
-from .video import iter_frames
+from .video import SpooledFrames, iter_frames
 
 Image = NDArray[np.uint8]
 
@@ -42,12 +42,17 @@ Image = NDArray[np.uint8]
 @dataclass(frozen=True)
 class FrameSource:
     """A clip's frames as :func:`coach_core.video.iter_frames` decodes them, read afresh at
-    each call: what another process can open by itself."""
+    each call: what another process can open by itself. With ``spooled``, the same frames
+    kept when the clip was probed (:func:`coach_core.video.probe_and_spool`), read from there
+    instead of decoded again."""
 
     path: str
     max_side: int | None = None
+    spooled: SpooledFrames | None = None
 
     def __call__(self) -> Iterator[Image]:
+        if self.spooled is not None:
+            return self.spooled()
         return iter_frames(self.path, max_side=self.max_side)
 
 

@@ -54,9 +54,7 @@ from .tracking import (
 )
 from .video import (
     WORKING_SIZE,
-    iter_frames,
-    probe_and_sample,
-    probe_video,
+    probe_and_spool,
     read_video,
     working_scale,
 )
@@ -505,39 +503,44 @@ def track_video(
     background_frames: int = 24,
     pipeline: Pipeline = False,
     tracker_options: TrackerOptions | None = None,
+    spool_bytes: int = 1 << 30,
 ) -> TrackResult:
     """Track a trial video, streaming its frames (``tracker_options`` as :func:`track_frames`).
 
-    The video is read twice: once to probe it (and, without a background plate, to take
-    ``background_frames`` frames spread over the clip for the background estimate; a third
-    time when its header's frame count is wrong), then every frame for tracking. ``timings``
-    gets that first pass as ``probe``.
+    The video is decoded once: probed, with every frame kept at the working size in a
+    temporary file of at most ``spool_bytes`` (:func:`coach_core.video.probe_and_spool`) and,
+    without a background plate, ``background_frames`` frames spread over the clip taken for the
+    background estimate; the frames are then tracked from that file, which is removed after.
+    A clip too long for the file is decoded again for tracking (and a third time for the
+    samples, when its header's frame count is wrong). ``timings`` gets the first pass as
+    ``probe``.
     """
     clock = timings if timings is not None else StageTimes()
     with clock.measure("probe"):
-        if background is None:
-            info, samples = probe_and_sample(
-                path, background_frames, max_side=max_side, max_duration_s=max_duration_s
-            )
-        else:
-            info, samples = probe_video(path, max_duration_s=max_duration_s), []
-    scale = working_scale(info.width, info.height, max_side)
-    report = None if progress is None else (lambda done: progress(done, info.n_frames))
-    result = track_frames(
-        reference,
-        FrameSource(os.fspath(path), max_side)
-        if pipeline == "process"
-        else iter_frames(path, max_side=max_side),
-        fps=info.fps,
-        size=(info.width, info.height),
-        scale=scale,
-        background=background,
-        background_samples=None if background is not None else samples,
-        progress=report,
-        timings=clock,
-        pipeline=pipeline,
-        tracker_options=tracker_options,
-    )
+        info, samples, spooled = probe_and_spool(
+            path, background_frames if background is None else 0, max_side=max_side,
+            max_duration_s=max_duration_s, max_bytes=spool_bytes,
+        )  # fmt: skip
+    try:
+        scale = working_scale(info.width, info.height, max_side)
+        report = None if progress is None else (lambda done: progress(done, info.n_frames))
+        source = FrameSource(os.fspath(path), max_side, spooled)
+        result = track_frames(
+            reference,
+            source if pipeline == "process" else source(),
+            fps=info.fps,
+            size=(info.width, info.height),
+            scale=scale,
+            background=background,
+            background_samples=None if background is not None else samples,
+            progress=report,
+            timings=clock,
+            pipeline=pipeline,
+            tracker_options=tracker_options,
+        )
+    finally:
+        if spooled is not None:
+            spooled.remove()
     n = result.joints.shape[0]
     times = np.asarray(info.times[:n], dtype=np.float64) if info.variable_rate else None
     return dataclasses.replace(result, times=times, warnings=info.warnings)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import os
 import sys
+import tempfile
 from collections.abc import Callable, Container, Iterator
 from dataclasses import dataclass
 from fractions import Fraction
@@ -346,11 +347,141 @@ def probe_and_sample(
         source, max_duration_s=max_duration_s, max_side=max_side,
         keep=lambda declared: set(sample_indices(declared, count)),
     )  # fmt: skip
+    return info, _samples(source, info, frames, count, max_side)
+
+
+def _samples(
+    source: Path,
+    info: VideoInfo,
+    frames: dict[int, NDArray[np.uint8]],
+    count: int,
+    max_side: int | None,
+) -> list[NDArray[np.uint8]]:
+    """The ``count`` frames spread over the clip, from ``frames`` (taken by the header's
+    count) where they are the right ones, else read again."""
     wanted = sample_indices(info.n_frames, count)
     if not set(wanted) <= set(frames):
         again = iter_frames(source, max_side=max_side, only=wanted)
         frames = dict(zip(wanted, again, strict=False))
-    return info, [frames[i] for i in wanted if i in frames]
+    return [frames[i] for i in wanted if i in frames]
+
+
+def probe_and_spool(
+    path: str | os.PathLike[str],
+    count: int,
+    *,
+    max_side: int | None = None,
+    max_duration_s: float | None = None,
+    max_bytes: int = 1 << 30,
+    directory: str | os.PathLike[str] | None = None,
+) -> tuple[VideoInfo, list[NDArray[np.uint8]], SpooledFrames | None]:
+    """:func:`probe_and_sample` that also keeps every frame, as :func:`iter_frames` gives
+    them, in a file of their raw pixels for one more reading (:class:`SpooledFrames`): a clip
+    tracked this way is decoded once, where probing it and then streaming it decodes it twice
+    (the larger the source, the more that costs; a 4K frame takes longer to decode than to
+    track).
+
+    The file (in ``directory``, the system's temporary folder by default) holds at most
+    ``max_bytes``: for a longer clip, or one whose frames change size, None is returned in
+    place of the spool, which is removed, and the frames are streamed from the video as
+    before. ``count`` may be 0 (no samples). The caller removes the spool
+    (:meth:`SpooledFrames.remove`) once read.
+    """
+    if count < 0:
+        raise InvalidInputError(f"count must be at least 0, got {count}", field="count")
+    source = Path(path)
+    spool = FrameSpool(max_bytes, directory)
+    try:
+        info, frames = _scan(
+            source, max_duration_s=max_duration_s, max_side=max_side, spool=spool,
+            keep=lambda declared: set(sample_indices(declared, count)),
+        )  # fmt: skip
+        spooled = spool.finish()
+    except BaseException:
+        spool.discard()
+        raise
+    if spooled is None:
+        return info, _samples(source, info, frames, count, max_side), None
+    wanted = [i for i in sample_indices(info.n_frames, count) if i < spooled.count]
+    return info, spooled.read(wanted), spooled
+
+
+class FrameSpool:
+    """Frames of one size written one after another to a temporary file, up to
+    ``max_bytes`` (:func:`probe_and_spool`); :meth:`finish` gives them for reading."""
+
+    def __init__(self, max_bytes: int, directory: str | os.PathLike[str] | None = None) -> None:
+        handle, name = tempfile.mkstemp(prefix="coach-frames-", suffix=".raw", dir=directory)
+        self.path = name
+        self._file: Any = os.fdopen(handle, "wb")
+        self._max_bytes = max_bytes
+        self._shape: tuple[int, ...] | None = None
+        self._count = 0
+        self._usable = True
+
+    def add(self, image: NDArray[np.uint8]) -> bool:
+        """Write ``image``; False (and nothing kept from then on) once the frames would exceed
+        the limit or change size."""
+        if not self._usable:
+            return False
+        if self._shape is None:
+            self._shape = image.shape
+        if image.shape != self._shape or (self._count + 1) * image.nbytes > self._max_bytes:
+            self._usable = False
+            self._file.truncate(0)
+            return False
+        self._file.write(np.ascontiguousarray(image, dtype=np.uint8).data)
+        self._count += 1
+        return True
+
+    def finish(self) -> SpooledFrames | None:
+        """The frames written, to read; None (the file removed) where they could not all be
+        kept."""
+        self._file.close()
+        if not self._usable or self._shape is None:
+            self.discard()
+            return None
+        return SpooledFrames(self.path, self._shape, self._count)
+
+    def discard(self) -> None:
+        self._file.close()
+        Path(self.path).unlink(missing_ok=True)
+
+
+@dataclass(frozen=True)
+class SpooledFrames:
+    """Frames kept by a :class:`FrameSpool`: ``count`` images of ``shape`` (uint8) in the file
+    at ``path``. Calling it reads them in order; it pickles as its path, so that another
+    process can read them too."""
+
+    path: str
+    shape: tuple[int, ...]
+    count: int
+
+    def __call__(self) -> Iterator[NDArray[np.uint8]]:
+        size = int(np.prod(self.shape))
+        with open(self.path, "rb") as file:
+            for _ in range(self.count):
+                data = bytearray(size)
+                if file.readinto(data) != size:
+                    return
+                yield np.frombuffer(data, dtype=np.uint8).reshape(self.shape)
+
+    def read(self, indices: list[int]) -> list[NDArray[np.uint8]]:
+        """The frames at ``indices`` (each under ``count``)."""
+        size = int(np.prod(self.shape))
+        out = []
+        with open(self.path, "rb") as file:
+            for index in indices:
+                file.seek(index * size)
+                data = bytearray(size)
+                if file.readinto(data) != size:
+                    break
+                out.append(np.frombuffer(data, dtype=np.uint8).reshape(self.shape))
+        return out
+
+    def remove(self) -> None:
+        Path(self.path).unlink(missing_ok=True)
 
 
 def _too_large(source: Path, width: int, height: int, max_pixels: int) -> VideoTooLargeError:
@@ -377,10 +508,12 @@ def _scan(
     max_frames: int | None = None,
     keep: Callable[[int], Container[int]] | None = None,
     max_side: int | None = None,
+    spool: FrameSpool | None = None,
 ) -> tuple[VideoInfo, dict[int, NDArray[np.uint8]]]:
     """One decoding pass over a video: what it is (:class:`VideoInfo`), and the frames whose
     index is in ``keep(the header's frame count)``, brought to ``max_side`` (the others are
-    decoded, not converted)."""
+    decoded, not converted unless a ``spool`` takes every frame, as :func:`iter_frames` gives
+    them)."""
     decoder = _Decoder(source)
     kept: dict[int, NDArray[np.uint8]] = {}
     try:
@@ -413,13 +546,18 @@ def _scan(
             frame_limit = by_time if frame_limit is None else min(frame_limit, by_time)
         # Counted by decoding, never taken from the header: phones and editors often write a
         # wrong frame count or duration, and the frames that decode are what there is.
+        spooling = spool is not None
         for index, frame in enumerate(itertools.chain([first], frames)):
-            if index in wanted:
+            if index in wanted or spooling:
                 picture = decoder.picture(frame, max_side)
-                if picture is not None:
-                    kept[index] = picture
-                else:  # counted as the probe counts it; no frame kept after it, as iter_frames
-                    wanted = ()
+                if picture is None:
+                    # Counted as the probe counts it; no frame kept after it, as iter_frames.
+                    wanted, spooling = (), False
+                else:
+                    if index in wanted:
+                        kept[index] = picture
+                    if spooling:
+                        spooling = spool.add(picture)  # type: ignore[union-attr]
             stamps.append(_stamp_ms(frame))
             if frame_limit is not None and len(stamps) > frame_limit:
                 raise VideoTooLongError(

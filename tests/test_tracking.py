@@ -1,6 +1,7 @@
 import dataclasses
 import inspect
 import json
+import tempfile
 from pathlib import Path
 from typing import Any
 from unittest import mock
@@ -212,6 +213,40 @@ def test_silhouettes_cut_in_a_second_process_track_to_the_same_bits(
         assert sorted(alone.lagged_motion) == sorted(split.lagged_motion) == [2, 4, 8, 16]
         for lag, motion in alone.lagged_motion.items():
             assert np.array_equal(motion, split.lagged_motion[lag]), lag
+
+
+def test_a_trial_tracked_from_its_spooled_frames_is_decoded_once_to_the_same_bits(
+    labelled_reference: Reference, trial_clip: Rendered, tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+):  # fmt: skip
+    import coach_core.video as video
+
+    path = tmp_path / "trial.mp4"
+    write_video(path, iter(trial_clip.frames), trial_clip.clip.fps)
+    spools = tmp_path / "spools"
+    spools.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(spools))
+    opened = 0
+    open_decoder = video._Decoder.__init__
+
+    def counted(self: Any, source: Path) -> None:
+        nonlocal opened
+        opened += 1
+        open_decoder(self, source)
+
+    monkeypatch.setattr(video._Decoder, "__init__", counted)
+    decoded_again = track_video(path, labelled_reference, spool_bytes=0)
+    assert opened == 2  # probed, then streamed
+    opened = 0
+    spooled = track_video(path, labelled_reference)
+    assert opened == 1
+    in_process = track_video(path, labelled_reference, pipeline="process")
+    for result in (spooled, in_process):
+        for name in ("joints", "confidence", "keyframe", "motion", "club_motion", "repeated"):
+            assert np.array_equal(
+                getattr(decoded_again, name), getattr(result, name), equal_nan=True
+            ), name
+    assert list(spools.iterdir()) == []  # each spool removed once tracked
 
 
 def test_an_error_in_the_second_process_reaches_the_caller_typed(

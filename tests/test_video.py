@@ -1,3 +1,4 @@
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ from coach_core.synthetic import render_clip, write_clip
 from coach_core.video import (
     iter_frames,
     probe_and_sample,
+    probe_and_spool,
     probe_video,
     read_video,
     sample_indices,
@@ -165,6 +167,55 @@ def test_samples_taken_while_probing_are_the_frames_spread_over_the_clip(
         probe_and_sample(clip_path, 0)
 
 
+def test_a_spooled_probe_keeps_every_frame_as_streamed_without_decoding_again(
+    clip_path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    import coach_core.video as video
+
+    reread: list[Path] = []
+
+    def counted(path: Path, **options: Any) -> Any:
+        reread.append(Path(path))
+        return iter_frames(path, **options)
+
+    whole = tmp_path / "whole.mp4"
+    _write_with_times(whole, np.arange(60) / 30.0)
+    cut = tmp_path / "cut.mp4"  # its header overstates the frame count
+    cut.write_bytes(whole.read_bytes()[: len(whole.read_bytes()) // 2])
+    spools = tmp_path / "spools"
+    spools.mkdir()
+    for path in (clip_path, whole, cut):
+        streamed = list(iter_frames(path, max_side=80))
+        monkeypatch.setattr(video, "iter_frames", counted)
+        info, samples, spooled = probe_and_spool(path, 6, max_side=80, directory=spools)
+        monkeypatch.undo()
+        assert reread == []  # one decoding pass, even where the header is wrong
+        assert info == probe_video(path)
+        assert spooled is not None
+        assert spooled.count == len(streamed) == info.n_frames
+        for kept in (spooled, pickle.loads(pickle.dumps(spooled))):  # as another process has it
+            frames = list(kept())
+            assert len(frames) == len(streamed)
+            assert all(np.array_equal(a, b) for a, b in zip(frames, streamed, strict=True))
+        wanted = sample_indices(info.n_frames, 6)
+        assert len(samples) == 6
+        assert all(np.array_equal(streamed[i], s) for i, s in zip(wanted, samples, strict=True))
+        spooled.remove()
+        assert list(spools.iterdir()) == []
+    # Over the limit (five frames of 80x60 here): no spool, no file, the same samples.
+    info, samples, spooled = probe_and_spool(
+        clip_path, 6, max_side=80, max_bytes=5 * 80 * 60 * 3, directory=spools
+    )
+    assert spooled is None
+    assert list(spools.iterdir()) == []
+    expected = list(iter_frames(clip_path, max_side=80, only=sample_indices(25, 6)))
+    assert all(np.array_equal(a, b) for a, b in zip(samples, expected, strict=True))
+    # An error while probing leaves no file either.
+    with pytest.raises(VideoTooLongError):
+        probe_and_spool(clip_path, 6, max_duration_s=0.5, directory=spools)
+    assert list(spools.iterdir()) == []
+
+
 def test_a_frame_without_a_picture_ends_the_frames_not_the_count(
     clip_path: Path, monkeypatch: pytest.MonkeyPatch
 ):
@@ -191,6 +242,14 @@ def test_a_frame_without_a_picture_ends_the_frames_not_the_count(
     assert info == whole
     assert len(samples) == 2  # frames 0 and 5 of 0, 5, 10, 14, 19 and 24
     assert 14 not in converted  # nothing is converted after the lost picture
+    # Spooled, the frames stop where iter_frames stops.
+    info, samples, spooled = probe_and_spool(clip_path, 6)
+    assert info == whole
+    assert spooled is not None
+    assert spooled.count == 10
+    assert len(samples) == 2
+    assert all(np.array_equal(a, b) for a, b in zip(spooled(), streamed, strict=True))
+    spooled.remove()
 
 
 def test_variable_frame_rate_frames_are_timed_by_their_timestamps(tmp_path: Path):
