@@ -258,6 +258,8 @@ def shrink(image: NDArray[Any], size: tuple[int, int]) -> NDArray[Any]:
     boxed = cv2.resize(
         image[: rows * factor, : cols * factor], (cols, rows), interpolation=cv2.INTER_AREA
     )
+    if (cols * factor, rows * factor) == (width, height) and (cols, rows) == size:
+        return np.asarray(boxed)  # a whole factor: the warp below would copy it pixel for pixel
     # Block j covers source pixels factor * j to factor * j + factor - 1 (centre factor * j +
     # (factor - 1) / 2); output pixel x has its centre at (x + 0.5) / scale - 0.5 in the source.
     sx, sy = size[0] / width, size[1] / height
