@@ -1,12 +1,13 @@
 """From a trial's upload to its results, on the embedded default or on Celery, on loopback.
 
     .venv/bin/python bench/latency.py [--repeats 5] [--max-side 640] [--against DIR]
-                                      [--mode embedded|celery]
+                                      [--mode embedded|celery] [--trial-size 1080x1920]
 
 Starts the service in a temporary folder: by default the embedded one (SQLite, local storage,
 in-process pool); with ``--mode celery`` production's (a scratch database on the machine's
 PostgreSQL, Redis as the broker, one Celery worker beside the API). Makes a labelled synthetic
-reference, then uploads a 10 s 30 fps synthetic trial ``--repeats`` times,
+reference, then uploads a 10 s 30 fps synthetic trial (360x480, or ``--trial-size``; H.264, as
+phones write it) ``--repeats`` times,
 one after the other, and prints the median (and range) of the seconds from the end of the
 upload to: its results (the trial ``done``: events, tempo, metrics, pace, similarity), and to
 its drawn plots and videos (the job ``done``).
@@ -34,7 +35,8 @@ import httpx
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from coach_core.synthetic import write_clip  # noqa: E402
+from coach_core.synthetic import render_clip, write_clip  # noqa: E402
+from coach_core.video import write_video  # noqa: E402
 from tests.service.test_processes import (  # noqa: E402
     deployment_env,
     make_reference,
@@ -100,17 +102,36 @@ def time_trial(
             time.sleep(0.05)
 
 
+def size(text: str) -> tuple[int, int]:
+    """A frame size argument, ``WxH`` in pixels."""
+    try:
+        width, height = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be WIDTHxHEIGHT, such as 1080x1920, got {text!r}"
+        ) from None
+    if width < 16 or height < 16:
+        raise argparse.ArgumentTypeError(f"must be at least 16x16 pixels, got {text!r}")
+    return width, height
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--max-side", type=int, default=640)
     parser.add_argument("--against", type=Path, help="a baseline checkout, served beside this one")
     parser.add_argument("--mode", choices=("embedded", "celery"), default="embedded")
+    parser.add_argument(
+        "--trial-size", type=size, default=(360, 480), metavar="WxH",
+        help="the trial's frame size (default 360x480; phones film 1080x1920 and larger)",
+    )  # fmt: skip
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="coach-latency-"))
     reference = write_clip(work / "reference.mp4", motion="golf", width=360, height=480, seed=1)
-    write_clip(work / "trial.mp4", motion="golf", width=360, height=480, seed=2, duration_s=10.0,
-               loop=True)  # fmt: skip
+    width, height = args.trial_size
+    _, frames = render_clip("golf", width=width, height=height, seed=2, duration_s=10.0,
+                            loop=True, keep_frames=False)  # fmt: skip
+    write_video(work / "trial.mp4", frames, reference.fps)
     trees = {"this tree": HERE.parent}
     if args.against is not None:
         trees["baseline"] = args.against.resolve()
@@ -145,8 +166,9 @@ def main() -> None:
             seconds = [v[k] for v in values]
             medians[(name, what)] = statistics.median(seconds)
             print(f"{name:<9} upload to {what:<7}: median {medians[(name, what)]:.2f} s "
-                  f"(range {min(seconds):.2f}-{max(seconds):.2f}, {len(seconds)} trials of 10 s, "
-                  f"working size {args.max_side} px, {args.mode})")  # fmt: skip
+                  f"(range {min(seconds):.2f}-{max(seconds):.2f}, {len(seconds)} trials of 10 s "
+                  f"at {width}x{height}, working size {args.max_side} px, "
+                  f"{args.mode})")  # fmt: skip
     if args.against is not None:
         for what in ("results", "videos"):
             ratio = medians[("this tree", what)] / medians[("baseline", what)]
