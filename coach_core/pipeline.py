@@ -168,17 +168,39 @@ def analyse_trial(
     return TrialAnalysis(tracked, assessed)
 
 
+#: Longest side of the videos drawn for the coach (pixels): a phone's 1080x1920 trial is
+#: drawn at 720x1280, which a phone, a tablet or a dashboard's panel shows whole, for about a
+#: quarter of the cost of encoding it at its own size (20 ms a frame on two cores).
+VIDEO_SIZE = 1280
+
+
+def _trial_frames(video: str | os.PathLike[str], result: TrackResult, max_side: int | None) -> Any:
+    """(index, frame, joints in that frame's pixels) of the tracked frames, each frame brought
+    to ``max_side`` (None: as decoded)."""
+    from .video import iter_frames
+
+    width = result.size[0]
+    for i, frame in enumerate(iter_frames(video, max_side=max_side)):
+        if i >= result.joints.shape[0]:
+            return
+        yield i, frame, result.joints[i] * (frame.shape[1] / width if width else 1.0)
+
+
 def write_overlay(
-    video: str | os.PathLike[str], result: TrackResult, out: str | os.PathLike[str]
+    video: str | os.PathLike[str],
+    result: TrackResult,
+    out: str | os.PathLike[str],
+    *,
+    max_side: int | None = VIDEO_SIZE,
 ) -> int:
-    """The trial's frames with its tracked skeleton drawn, as H.264 MP4; returns the frames."""
+    """The trial's frames with its tracked skeleton drawn, as H.264 MP4, their longer side
+    brought to ``max_side`` (None: as decoded); returns the frames."""
     from .overlay import draw_skeleton
-    from .video import iter_frames, write_video
+    from .video import write_video
 
     frames = (
-        draw_skeleton(frame, result.joints[i], result.confidence[i])
-        for i, frame in enumerate(iter_frames(video))
-        if i < result.joints.shape[0]
+        draw_skeleton(frame, joints, result.confidence[i])
+        for i, frame, joints in _trial_frames(video, result, max_side)
     )
     return write_video(out, frames, result.fps)
 
@@ -190,10 +212,13 @@ def write_side_by_side(
     reference_time: FloatArray,
     out: str | os.PathLike[str],
     reference_joints: FloatArray | None = None,
+    *,
+    max_side: int | None = VIDEO_SIZE,
 ) -> int:
     """Trial and reference side by side, the reference played at the trial's pace (its frame
-    nearest ``reference_time`` for each trial frame), each with its skeleton and captioned.
-    Returns the frames written (0 when the reference clip yields none)."""
+    nearest ``reference_time`` for each trial frame), each with its skeleton and captioned, at
+    the height of the trial's frames brought to ``max_side`` (None: as decoded). Returns the
+    frames written (0 when the reference clip yields none)."""
     from .overlay import side_by_side
     from .video import iter_frames, write_video
 
@@ -205,14 +230,14 @@ def write_side_by_side(
     last = max(frames)
 
     def pairs() -> Any:
-        for i, frame in enumerate(iter_frames(video)):
+        for i, frame, joints in _trial_frames(video, result, max_side):
             if i >= wanted.size:
                 return
             at = int(wanted[i]) if int(wanted[i]) in frames else last
             theirs = None
             if reference_joints is not None and at < reference_joints.shape[0]:
                 theirs = reference_joints[at]
-            yield side_by_side(frame, frames[at], result.joints[i], theirs)
+            yield side_by_side(frame, frames[at], joints, theirs)
 
     return write_video(out, pairs(), result.fps)
 
@@ -284,17 +309,19 @@ def write_videos(
     reference_video: str | os.PathLike[str] | None = None,
     assessment: Assessment | None = None,
     reference_joints: FloatArray | None = None,
+    max_side: int | None = VIDEO_SIZE,
 ) -> list[str]:
     """``overlay.mp4`` in ``folder`` and, when the assessment aligned the trial with its
-    reference, ``side_by_side.mp4``; returns the names written."""
+    reference, ``side_by_side.mp4``, their longer side at most ``max_side`` (the side-by-side's
+    height); returns the names written."""
     out = Path(folder)
-    write_overlay(video, result, out / "overlay.mp4")
+    write_overlay(video, result, out / "overlay.mp4", max_side=max_side)
     written = ["overlay"]
     alignment = None if assessment is None else assessment.alignment
     if reference_video is not None and alignment is not None:
         if write_side_by_side(
             video, result, reference_video, alignment.reference_time, out / "side_by_side.mp4",
-            reference_joints,
+            reference_joints, max_side=max_side,
         ):  # fmt: skip
             written.append("side_by_side")
     return written

@@ -74,3 +74,43 @@ def test_stills_show_the_trial_above_the_reference_at_each_event(tmp_path):
     assert np.array_equal(cv2.imread(str(out)), on_frames)
     # An event without a time has no still: no picture, and no error.
     assert not write_stills(tmp_path / "trial.mp4", result, {**events, "top": np.nan}, out)
+
+
+def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_are(tmp_path):
+    from coach_core.assess import Motion, assess
+    from coach_core.pipeline import write_videos
+    from coach_core.synthetic import write_clip
+    from coach_core.tracking import TrackResult
+    from coach_core.video import iter_frames, probe_video
+
+    trial = write_clip(tmp_path / "trial.mp4", motion="golf", seed=3)
+    reference = write_clip(tmp_path / "reference.mp4", motion="golf", seed=4)
+    n = trial.joints.shape[0]
+    result = TrackResult(
+        joints=trial.joints, confidence=np.ones((n, 15)), undecidable=np.zeros((n, 15), bool),
+        keyframe=np.zeros(n, np.intp), keyframe_distance=np.zeros(n), quality=np.ones(n),
+        fps=trial.fps, size=trial.size,
+    )  # fmt: skip
+    assessment = assess(
+        Motion(trial.joints, trial.fps), {"reference": Motion(reference.joints, reference.fps)}
+    )
+    width, height = trial.size
+    side = max(width, height) // 2
+    written = write_videos(
+        tmp_path / "trial.mp4", result, tmp_path, reference_video=tmp_path / "reference.mp4",
+        assessment=assessment, reference_joints=reference.joints, max_side=side,
+    )  # fmt: skip
+    assert written == ["overlay", "side_by_side"]
+    small = (round(width * side / max(width, height)), round(height * side / max(width, height)))
+    overlay = probe_video(tmp_path / "overlay.mp4")
+    assert (overlay.width, overlay.height) == (small[0] + small[0] % 2, small[1] + small[1] % 2)
+    assert overlay.n_frames == n
+    assert probe_video(tmp_path / "side_by_side.mp4").height == small[1] + small[1] % 2
+    # The joints are drawn where they are in the smaller frame: green dots (confidence 1).
+    scale = small[0] / width
+    for k, frame in enumerate(iter_frames(tmp_path / "overlay.mp4")):
+        if k % 10:
+            continue
+        for x, y in np.round(trial.joints[k] * scale).astype(int):
+            b, g, r = frame[y, x].astype(int)
+            assert g > 150 and r < 110, (k, x, y, (b, g, r))
