@@ -14,6 +14,7 @@ references to compare with from the tracked joints.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -219,27 +220,45 @@ def write_side_by_side(
     nearest ``reference_time`` for each trial frame), each with its skeleton and captioned, at
     the height of the trial's frames brought to ``max_side`` (None: as decoded). Returns the
     frames written (0 when the reference clip yields none)."""
+    from .video import write_video
+
+    pair = _pairing(reference_video, reference_time, reference_joints)
+    if pair is None:
+        return 0
+    frames = (
+        pair(i, frame, joints)
+        for i, frame, joints in _trial_frames(video, result, max_side)
+        if i < reference_time.size
+    )
+    return write_video(out, frames, result.fps)
+
+
+def _pairing(
+    reference_video: str | os.PathLike[str],
+    reference_time: FloatArray,
+    reference_joints: FloatArray | None,
+) -> Callable[[int, NDArray[np.uint8], FloatArray], NDArray[np.uint8]] | None:
+    """What draws trial frame ``i`` (with its joints) beside the reference's frame nearest
+    ``reference_time[i]``: the reference's frames needed, decoded once; None when its clip
+    yields none."""
     from .overlay import side_by_side
-    from .video import iter_frames, write_video
+    from .video import iter_frames
 
     wanted = np.clip(np.round(reference_time).astype(int), 0, None)
     needed = sorted(set(wanted.tolist()))
     frames = dict(zip(needed, iter_frames(reference_video, only=needed), strict=False))
     if not frames:
-        return 0
+        return None
     last = max(frames)
 
-    def pairs() -> Any:
-        for i, frame, joints in _trial_frames(video, result, max_side):
-            if i >= wanted.size:
-                return
-            at = int(wanted[i]) if int(wanted[i]) in frames else last
-            theirs = None
-            if reference_joints is not None and at < reference_joints.shape[0]:
-                theirs = reference_joints[at]
-            yield side_by_side(frame, frames[at], joints, theirs)
+    def pair(i: int, frame: NDArray[np.uint8], joints: FloatArray) -> NDArray[np.uint8]:
+        at = int(wanted[i]) if int(wanted[i]) in frames else last
+        theirs = None
+        if reference_joints is not None and at < reference_joints.shape[0]:
+            theirs = reference_joints[at]
+        return side_by_side(frame, frames[at], joints, theirs)
 
-    return write_video(out, pairs(), result.fps)
+    return pair
 
 
 #: The events a still is drawn at, in the order shown.
@@ -313,15 +332,23 @@ def write_videos(
 ) -> list[str]:
     """``overlay.mp4`` in ``folder`` and, when the assessment aligned the trial with its
     reference, ``side_by_side.mp4``, their longer side at most ``max_side`` (the side-by-side's
-    height); returns the names written."""
+    height); returns the names written. The trial is decoded once for both."""
+    from .overlay import draw_skeleton
+    from .video import VideoWriter
+
     out = Path(folder)
-    write_overlay(video, result, out / "overlay.mp4", max_side=max_side)
-    written = ["overlay"]
     alignment = None if assessment is None else assessment.alignment
+    pair, paired = None, 0
     if reference_video is not None and alignment is not None:
-        if write_side_by_side(
-            video, result, reference_video, alignment.reference_time, out / "side_by_side.mp4",
-            reference_joints, max_side=max_side,
-        ):  # fmt: skip
-            written.append("side_by_side")
-    return written
+        pair = _pairing(reference_video, alignment.reference_time, reference_joints)
+        paired = alignment.reference_time.size
+    with contextlib.ExitStack() as stack:
+        overlay = stack.enter_context(VideoWriter(out / "overlay.mp4", result.fps))
+        beside = None
+        if pair is not None:
+            beside = stack.enter_context(VideoWriter(out / "side_by_side.mp4", result.fps))
+        for i, frame, joints in _trial_frames(video, result, max_side):
+            overlay.add(draw_skeleton(frame, joints, result.confidence[i]))
+            if beside is not None and pair is not None and i < paired:
+                beside.add(pair(i, frame, joints))
+    return ["overlay"] + (["side_by_side"] if beside is not None and beside.count else [])

@@ -660,30 +660,53 @@ def write_video(
         return _write_mp4v(path, frames, fps)
     if codec != "h264":
         raise InvalidInputError(f"codec must be 'h264' or 'mp4v', got {codec!r}", field="codec")
-    count = 0
-    container = av.open(str(path), mode="w", options={"movflags": "faststart"})
-    try:
-        stream: Any = None
+    with VideoWriter(path, fps, crf=crf) as writer:
         for frame in frames:
-            if stream is None:
-                height, width = frame.shape[:2]
-                stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
-                stream.width, stream.height = width + width % 2, height + height % 2
-                stream.pix_fmt = "yuv420p"
-                stream.options = {"crf": str(crf), "preset": "veryfast"}
-            if frame.shape[0] % 2 or frame.shape[1] % 2:
-                frame = cv2.copyMakeBorder(
-                    frame, 0, frame.shape[0] % 2, 0, frame.shape[1] % 2, cv2.BORDER_CONSTANT
-                )
-            for packet in stream.encode(av.VideoFrame.from_ndarray(frame, format="bgr24")):
-                container.mux(packet)
-            count += 1
-        if stream is not None:
-            for packet in stream.encode():
-                container.mux(packet)
-    finally:
-        container.close()
-    return count
+            writer.add(frame)
+    return writer.count
+
+
+class VideoWriter:
+    """BGR frames written one at a time to an H.264 MP4 file, as :func:`write_video` writes
+    them: for several videos drawn from one pass over a clip. The file is complete once
+    closed (on leaving a ``with`` block); ``count`` is the frames written."""
+
+    def __init__(self, path: str | os.PathLike[str], fps: float, *, crf: int = 23) -> None:
+        self._container: Any = av.open(str(path), mode="w", options={"movflags": "faststart"})
+        self._rate = Fraction(fps).limit_denominator(1001)
+        self._crf = crf
+        self._stream: Any = None
+        self.count = 0
+
+    def add(self, frame: NDArray[np.uint8]) -> None:
+        if self._stream is None:
+            height, width = frame.shape[:2]
+            self._stream = self._container.add_stream("libx264", rate=self._rate)
+            self._stream.width, self._stream.height = width + width % 2, height + height % 2
+            self._stream.pix_fmt = "yuv420p"
+            self._stream.options = {"crf": str(self._crf), "preset": "veryfast"}
+        if frame.shape[0] % 2 or frame.shape[1] % 2:
+            frame = cv2.copyMakeBorder(
+                frame, 0, frame.shape[0] % 2, 0, frame.shape[1] % 2, cv2.BORDER_CONSTANT
+            )
+        for packet in self._stream.encode(av.VideoFrame.from_ndarray(frame, format="bgr24")):
+            self._container.mux(packet)
+        self.count += 1
+
+    def close(self) -> None:
+        try:
+            if self._stream is not None:
+                for packet in self._stream.encode():
+                    self._container.mux(packet)
+        finally:
+            self._stream = None
+            self._container.close()
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def _write_mp4v(

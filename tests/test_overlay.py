@@ -78,7 +78,7 @@ def test_stills_show_the_trial_above_the_reference_at_each_event(tmp_path):
 
 def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_are(tmp_path):
     from coach_core.assess import Motion, assess
-    from coach_core.pipeline import write_videos
+    from coach_core.pipeline import write_overlay, write_side_by_side, write_videos
     from coach_core.synthetic import write_clip
     from coach_core.tracking import TrackResult
     from coach_core.video import iter_frames, probe_video
@@ -106,6 +106,20 @@ def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_
     assert (overlay.width, overlay.height) == (small[0] + small[0] % 2, small[1] + small[1] % 2)
     assert overlay.n_frames == n
     assert probe_video(tmp_path / "side_by_side.mp4").height == small[1] + small[1] % 2
+    # Both from one decoding of the trial: the videos each writer draws on its own, to the bit.
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    assert write_overlay(tmp_path / "trial.mp4", result, alone / "overlay.mp4", max_side=side) == n
+    assert write_side_by_side(
+        tmp_path / "trial.mp4", result, tmp_path / "reference.mp4",
+        assessment.alignment.reference_time, alone / "side_by_side.mp4", reference.joints,
+        max_side=side,
+    ) == n  # fmt: skip
+    for name in ("overlay.mp4", "side_by_side.mp4"):
+        both = list(iter_frames(tmp_path / name))
+        one = list(iter_frames(alone / name))
+        assert len(both) == len(one) == n
+        assert all(np.array_equal(a, b) for a, b in zip(both, one, strict=True)), name
     # The joints are drawn where they are in the smaller frame: green dots (confidence 1).
     scale = small[0] / width
     for k, frame in enumerate(iter_frames(tmp_path / "overlay.mp4")):
@@ -113,4 +127,5 @@ def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_
             continue
         for x, y in np.round(trial.joints[k] * scale).astype(int):
             b, g, r = frame[y, x].astype(int)
-            assert g > 150 and r < 110, (k, x, y, (b, g, r))
+            assert g > 150, (k, x, y, (b, g, r))
+            assert r < 110, (k, x, y, (b, g, r))
