@@ -408,12 +408,36 @@ def probe_and_spool(
     return info, spooled.read(wanted), spooled
 
 
+#: The name a spool's file starts with, in the temporary folder.
+SPOOL_PREFIX = "coach-frames-"
+
+
+def remove_stale_spools(
+    max_age_s: float = 3600.0, directory: str | os.PathLike[str] | None = None
+) -> int:
+    """Remove the spools (:class:`FrameSpool`) in ``directory`` (the system's temporary folder
+    by default) last written over ``max_age_s`` ago: those of a process killed while it
+    tracked (a spool lives while its clip is tracked, seconds to minutes). Returns how many."""
+    import time
+
+    folder = Path(directory if directory is not None else tempfile.gettempdir())
+    removed = 0
+    for path in folder.glob(f"{SPOOL_PREFIX}*.raw"):
+        try:
+            if time.time() - path.stat().st_mtime > max_age_s:
+                path.unlink()
+                removed += 1
+        except OSError:  # removed meanwhile, or not ours to remove
+            continue
+    return removed
+
+
 class FrameSpool:
     """Frames of one size written one after another to a temporary file, up to
     ``max_bytes`` (:func:`probe_and_spool`); :meth:`finish` gives them for reading."""
 
     def __init__(self, max_bytes: int, directory: str | os.PathLike[str] | None = None) -> None:
-        handle, name = tempfile.mkstemp(prefix="coach-frames-", suffix=".raw", dir=directory)
+        handle, name = tempfile.mkstemp(prefix=SPOOL_PREFIX, suffix=".raw", dir=directory)
         self.path = name
         self._file: Any = os.fdopen(handle, "wb")
         self._max_bytes = max_bytes

@@ -13,6 +13,7 @@ from typing import Any
 from celery import Celery, signals
 
 from coach_core.producer import warm_up
+from coach_core.video import remove_stale_spools
 
 from .jobs import lower_priority, run_job
 from .settings import get_settings
@@ -38,8 +39,10 @@ def _lower_priority(**_: Any) -> None:
 
 @signals.worker_process_init.connect
 def _prepare_pool_process(**_: Any) -> None:
-    """Each pool process has its silhouettes' server ready before its first trial."""
+    """Each pool process has its silhouettes' server ready before its first trial, and the
+    decoded frames a killed worker left in the temporary folder are removed."""
     warm_up()
+    remove_stale_spools()
 
 
 @app.task(name="virtual_coach.run_job")

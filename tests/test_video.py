@@ -20,6 +20,7 @@ from coach_core.video import (
     probe_and_spool,
     probe_video,
     read_video,
+    remove_stale_spools,
     sample_indices,
     shrink,
 )
@@ -214,6 +215,23 @@ def test_a_spooled_probe_keeps_every_frame_as_streamed_without_decoding_again(
     with pytest.raises(VideoTooLongError):
         probe_and_spool(clip_path, 6, max_duration_s=0.5, directory=spools)
     assert list(spools.iterdir()) == []
+
+
+def test_spools_a_killed_process_left_are_removed_once_old_and_only_those(tmp_path: Path):
+    import os
+    import time
+
+    old, young = tmp_path / "coach-frames-old.raw", tmp_path / "coach-frames-young.raw"
+    other = tmp_path / "someone-elses.raw"
+    for path in (old, young, other):
+        path.write_bytes(b"\0" * 16)
+    two_hours_ago = time.time() - 7200
+    for path in (old, other):
+        os.utime(path, (two_hours_ago, two_hours_ago))
+    assert remove_stale_spools(3600, tmp_path) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "coach-frames-young.raw", "someone-elses.raw"
+    ]  # fmt: skip
 
 
 def test_a_frame_without_a_picture_ends_the_frames_not_the_count(
