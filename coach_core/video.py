@@ -444,14 +444,23 @@ class FrameSpool:
         self._shape: tuple[int, ...] | None = None
         self._count = 0
         self._usable = True
+        self._expected = 0
+
+    def expect(self, frames: int) -> None:
+        """The frames the clip's header declares: where they would not fit, nothing is
+        written (rather than the limit's worth, then given up)."""
+        self._expected = max(int(frames), 0)
 
     def add(self, image: NDArray[np.uint8]) -> bool:
         """Write ``image``; False (and nothing kept from then on) once the frames would exceed
-        the limit or change size."""
+        the limit (or the frames expected would) or change size."""
         if not self._usable:
             return False
         if self._shape is None:
             self._shape = image.shape
+            if self._expected * image.nbytes > self._max_bytes:
+                self._usable = False
+                return False
         if image.shape != self._shape or (self._count + 1) * image.nbytes > self._max_bytes:
             self._usable = False
             self._file.truncate(0)
@@ -573,6 +582,8 @@ def _scan(
         # Counted by decoding, never taken from the header: phones and editors often write a
         # wrong frame count or duration, and the frames that decode are what there is.
         spooling = spool is not None
+        if spool is not None:
+            spool.expect(declared)
         for index, frame in enumerate(itertools.chain([first], frames)):
             if index in wanted or spooling:
                 picture = decoder.picture(frame, max_side)

@@ -203,11 +203,22 @@ def test_a_spooled_probe_keeps_every_frame_as_streamed_without_decoding_again(
         assert all(np.array_equal(streamed[i], s) for i, s in zip(wanted, samples, strict=True))
         spooled.remove()
         assert list(spools.iterdir()) == []
-    # Over the limit (five frames of 80x60 here): no spool, no file, the same samples.
+    # Over the limit (five frames of 80x60 here): no spool, no file, the same samples; the
+    # header's 25 frames tell it before any is written.
+    written: list[bool] = []
+    add = video.FrameSpool.add
+
+    def counted_add(self: Any, image: Any) -> bool:
+        written.append(add(self, image))
+        return written[-1]
+
+    monkeypatch.setattr(video.FrameSpool, "add", counted_add)
     info, samples, spooled = probe_and_spool(
         clip_path, 6, max_side=80, max_bytes=5 * 80 * 60 * 3, directory=spools
     )
+    monkeypatch.undo()
     assert spooled is None
+    assert written == [False]
     assert list(spools.iterdir()) == []
     expected = list(iter_frames(clip_path, max_side=80, only=sample_indices(25, 6)))
     assert all(np.array_equal(a, b) for a, b in zip(samples, expected, strict=True))
@@ -215,6 +226,29 @@ def test_a_spooled_probe_keeps_every_frame_as_streamed_without_decoding_again(
     with pytest.raises(VideoTooLongError):
         probe_and_spool(clip_path, 6, max_duration_s=0.5, directory=spools)
     assert list(spools.iterdir()) == []
+
+
+def test_a_spool_that_outgrows_its_limit_keeps_nothing(tmp_path: Path):
+    from coach_core.video import FrameSpool
+
+    frame = np.full((6, 8, 3), 7, np.uint8)
+    spool = FrameSpool(3 * frame.nbytes, tmp_path)  # a header that understates the frames
+    assert [spool.add(frame) for _ in range(5)] == [True, True, True, False, False]
+    assert spool.finish() is None
+    assert list(tmp_path.iterdir()) == []
+    spool = FrameSpool(3 * frame.nbytes, tmp_path)  # frames that change size
+    assert spool.add(frame)
+    assert not spool.add(np.zeros((8, 6, 3), np.uint8))
+    assert spool.finish() is None
+    assert list(tmp_path.iterdir()) == []
+    spool = FrameSpool(3 * frame.nbytes, tmp_path)
+    assert spool.add(frame)
+    kept = spool.finish()
+    assert kept is not None
+    assert kept.count == 1
+    assert np.array_equal(next(kept()), frame)
+    kept.remove()
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_spools_a_killed_process_left_are_removed_once_old_and_only_those(tmp_path: Path):
