@@ -392,15 +392,19 @@ def probe_and_spool(
     if count < 0:
         raise InvalidInputError(f"count must be at least 0, got {count}", field="count")
     source = Path(path)
-    spool = FrameSpool(max_bytes, directory)
+    try:
+        spool: FrameSpool | None = FrameSpool(max_bytes, directory)
+    except OSError:  # no temporary folder to write to: the clip is streamed again
+        spool = None
     try:
         info, frames = _scan(
             source, max_duration_s=max_duration_s, max_side=max_side, spool=spool,
             keep=lambda declared: set(sample_indices(declared, count)),
         )  # fmt: skip
-        spooled = spool.finish()
+        spooled = None if spool is None else spool.finish()
     except BaseException:
-        spool.discard()
+        if spool is not None:
+            spool.discard()
         raise
     if spooled is None:
         return info, _samples(source, info, frames, count, max_side), None
@@ -462,25 +466,39 @@ class FrameSpool:
                 self._usable = False
                 return False
         if image.shape != self._shape or (self._count + 1) * image.nbytes > self._max_bytes:
-            self._usable = False
-            self._file.truncate(0)
-            return False
-        self._file.write(np.ascontiguousarray(image, dtype=np.uint8).data)
+            return self._give_up()
+        try:
+            self._file.write(np.ascontiguousarray(image, dtype=np.uint8).data)
+        except OSError:  # the disk is full: the clip is streamed again instead
+            return self._give_up()
         self._count += 1
         return True
+
+    def _give_up(self) -> bool:
+        self._usable = False
+        try:
+            self._file.truncate(0)
+        except OSError:
+            pass
+        return False
 
     def finish(self) -> SpooledFrames | None:
         """The frames written, to read; None (the file removed) where they could not all be
         kept."""
-        self._file.close()
+        try:
+            self._file.close()
+        except OSError:  # what was buffered could not be written
+            self._usable = False
         if not self._usable or self._shape is None:
             self.discard()
             return None
         return SpooledFrames(self.path, self._shape, self._count)
 
     def discard(self) -> None:
-        self._file.close()
-        Path(self.path).unlink(missing_ok=True)
+        try:
+            self._file.close()
+        finally:
+            Path(self.path).unlink(missing_ok=True)
 
 
 @dataclass(frozen=True)
@@ -496,10 +514,10 @@ class SpooledFrames:
     def __call__(self) -> Iterator[NDArray[np.uint8]]:
         size = int(np.prod(self.shape))
         with open(self.path, "rb") as file:
-            for _ in range(self.count):
+            for index in range(self.count):
                 data = bytearray(size)
                 if file.readinto(data) != size:
-                    return
+                    raise OSError(f"{self.path} ends at frame {index} of {self.count}")
                 yield np.frombuffer(data, dtype=np.uint8).reshape(self.shape)
 
     def read(self, indices: list[int]) -> list[NDArray[np.uint8]]:
@@ -511,7 +529,7 @@ class SpooledFrames:
                 file.seek(index * size)
                 data = bytearray(size)
                 if file.readinto(data) != size:
-                    break
+                    raise OSError(f"{self.path} ends before frame {index} of {self.count}")
                 out.append(np.frombuffer(data, dtype=np.uint8).reshape(self.shape))
         return out
 

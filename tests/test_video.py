@@ -251,6 +251,48 @@ def test_a_spool_that_outgrows_its_limit_keeps_nothing(tmp_path: Path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_full_disk_or_no_temporary_folder_streams_the_clip_again(
+    clip_path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    import errno
+
+    import coach_core.video as video
+
+    expected = list(iter_frames(clip_path, max_side=80, only=sample_indices(25, 6)))
+    # No folder to write the spool to.
+    info, samples, spooled = probe_and_spool(clip_path, 6, max_side=80, directory=tmp_path / "no")
+    assert spooled is None
+    assert info == probe_video(clip_path)
+    assert all(np.array_equal(a, b) for a, b in zip(samples, expected, strict=True))
+
+    # The disk fills up after two frames.
+    class Filling:
+        def __init__(self, file: Any) -> None:
+            self.file, self.frames = file, 0
+
+        def write(self, data: Any) -> int:
+            self.frames += 1
+            if self.frames > 2:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return int(self.file.write(data))
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.file, name)
+
+    start = video.FrameSpool.__init__
+
+    def filling(self: Any, *args: Any) -> None:
+        start(self, *args)
+        self._file = Filling(self._file)
+
+    monkeypatch.setattr(video.FrameSpool, "__init__", filling)
+    info, samples, spooled = probe_and_spool(clip_path, 6, max_side=80, directory=tmp_path)
+    monkeypatch.undo()
+    assert spooled is None
+    assert list(tmp_path.iterdir()) == []
+    assert all(np.array_equal(a, b) for a, b in zip(samples, expected, strict=True))
+
+
 def test_spools_a_killed_process_left_are_removed_once_old_and_only_those(tmp_path: Path):
     import os
     import time
