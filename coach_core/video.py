@@ -122,6 +122,14 @@ def _looks_like_container(path: Path) -> bool:
     return any(head[offset : offset + len(sig)] == sig for offset, sig in _CONTAINER_SIGNATURES)
 
 
+#: Frames of more pixels than 2560x1440 (4K phones, 8.3 million) are converted to colour at the
+#: working size in FFmpeg's scaler (area averaging), where the frame converted whole and
+#: shrunk costs twice as much (4.95 against 2.28 ms for a 3840x2160 frame); smaller ones are
+#: converted whole, as the development set of real clips was measured on (the two differ by
+#: about a grey level and a half on average).
+SCALER_PIXELS = 2560 * 1440
+
+
 class _Decoder:
     """One decoding pass over a file's video stream, with FFmpeg's decoders (PyAV), their frame
     threads on: the same decoder and colour conversion as OpenCV's capture, to the bit, for
@@ -130,9 +138,11 @@ class _Decoder:
 
     Converting each picture straight to the working size in FFmpeg's scaler would halve the
     cost of a 1080p frame again, but its pixels differ from these by about a grey level, and
-    ``bench/real_clips.py`` moved by more than its noise on them; so frames are converted
-    whole and shrunk (:func:`shrink`). The stream's display rotation is applied after the
-    shrink, so frames come upright.
+    ``bench/real_clips.py`` moved by more than its noise on them (its 962x1710 slowed copy
+    kept 35 key frames instead of 38, and read its tempo 12% off the original's); so frames
+    are converted whole and shrunk (:func:`shrink`), but for those over
+    :data:`SCALER_PIXELS`. The stream's display rotation is applied after the shrink, so
+    frames come upright.
     """
 
     def __init__(self, path: Path) -> None:
@@ -187,15 +197,22 @@ class _Decoder:
 
     def picture(self, frame: Any, max_side: int | None) -> NDArray[np.uint8] | None:
         """``frame`` as an upright BGR image, its longer side brought to ``max_side``
-        (:func:`shrink`); None when it carries no picture that converts."""
+        (:func:`shrink`; in FFmpeg's scaler, for a frame of over :data:`SCALER_PIXELS`);
+        None when it carries no picture that converts."""
+        width, height = int(frame.width), int(frame.height)
+        scale = working_scale(width, height, max_side)
+        size = (round(width * scale), round(height * scale))
         try:
-            image: NDArray[np.uint8] = frame.to_ndarray(format="bgr24")
+            if scale != 1.0 and width * height > SCALER_PIXELS:
+                image: NDArray[np.uint8] = frame.reformat(
+                    width=size[0], height=size[1], format="bgr24", interpolation="AREA"
+                ).to_ndarray()
+            else:
+                image = frame.to_ndarray(format="bgr24")
+                if scale != 1.0:
+                    image = shrink(image, size)
         except (av.error.FFmpegError, ValueError):
             return None
-        height, width = image.shape[:2]
-        scale = working_scale(width, height, max_side)
-        if scale != 1.0:
-            image = shrink(image, (round(width * scale), round(height * scale)))
         turns = _quarter_turns(frame)
         return np.ascontiguousarray(np.rot90(image, turns)) if turns else image
 

@@ -393,6 +393,19 @@ def test_a_4k_clip_is_scaled_to_the_working_size_as_it_is_decoded(tmp_path: Path
     frames = list(iter_frames(path, max_side=640))
     assert len(frames) == 3
     assert all(f.shape == (360, 640, 3) for f in frames)
+    # Brought to that size in FFmpeg's scaler: where the whole frame, shrunk, has its
+    # rectangle, within about a grey level and a half.
+    whole = [shrink(f, (640, 360)) for f in iter_frames(path)]
+    for small, shrunk in zip(frames, whole, strict=True):
+        assert np.abs(small.astype(int) - shrunk.astype(int)).mean() < 1.5
+    assert not all(np.array_equal(a, b) for a, b in zip(frames, whole, strict=True))
+    box = frames[1][:, :, 0] > 80
+    rows, cols = np.flatnonzero(box.any(axis=1)), np.flatnonzero(box.any(axis=0))
+    # The rectangle spans source columns 1100-1500 and rows 500-1800: a sixth of that.
+    assert abs(cols[0] - 1100 / 6) <= 1
+    assert abs(cols[-1] - 1500 / 6) <= 1
+    assert abs(rows[0] - 500 / 6) <= 1
+    assert abs(rows[-1] - 1800 / 6) <= 1
 
 
 @pytest.mark.parametrize(
