@@ -1,3 +1,6 @@
+from pathlib import Path
+from typing import Any
+
 import numpy as np
 
 from coach_core.overlay import draw_skeleton, side_by_side
@@ -31,22 +34,30 @@ def test_side_by_side_scales_both_draws_both_skeletons_and_captions_them():
     assert not changed[:, width // 2 : width].any()
 
 
-def test_stills_show_the_trial_above_the_reference_at_each_event(tmp_path):
-    import cv2
-
-    from coach_core.events import detect_golf_events
-    from coach_core.pipeline import write_stills
+def _tracked_as_rendered(folder: Path) -> tuple[Any, Any, Any]:
+    """A trial and a reference clip written to ``folder`` (trial.mp4, reference.mp4), and the
+    trial's tracking result made of its true joints."""
     from coach_core.synthetic import write_clip
     from coach_core.tracking import TrackResult
 
-    trial = write_clip(tmp_path / "trial.mp4", motion="golf", seed=3)
-    reference = write_clip(tmp_path / "reference.mp4", motion="golf", seed=4)
+    trial = write_clip(folder / "trial.mp4", motion="golf", seed=3)
+    reference = write_clip(folder / "reference.mp4", motion="golf", seed=4)
     n = trial.joints.shape[0]
     result = TrackResult(
         joints=trial.joints, confidence=np.ones((n, 15)), undecidable=np.zeros((n, 15), bool),
         keyframe=np.zeros(n, np.intp), keyframe_distance=np.zeros(n), quality=np.ones(n),
         fps=trial.fps, size=trial.size,
     )  # fmt: skip
+    return trial, reference, result
+
+
+def test_stills_show_the_trial_above_the_reference_at_each_event(tmp_path):
+    import cv2
+
+    from coach_core.events import detect_golf_events
+    from coach_core.pipeline import write_stills
+
+    trial, reference, result = _tracked_as_rendered(tmp_path)
     events = detect_golf_events(trial.joints, trial.fps).frames
     marks = detect_golf_events(reference.joints, reference.fps).frames
     out = tmp_path / "stills.png"
@@ -79,18 +90,10 @@ def test_stills_show_the_trial_above_the_reference_at_each_event(tmp_path):
 def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_are(tmp_path):
     from coach_core.assess import Motion, assess
     from coach_core.pipeline import write_overlay, write_side_by_side, write_videos
-    from coach_core.synthetic import write_clip
-    from coach_core.tracking import TrackResult
     from coach_core.video import iter_frames, probe_video
 
-    trial = write_clip(tmp_path / "trial.mp4", motion="golf", seed=3)
-    reference = write_clip(tmp_path / "reference.mp4", motion="golf", seed=4)
+    trial, reference, result = _tracked_as_rendered(tmp_path)
     n = trial.joints.shape[0]
-    result = TrackResult(
-        joints=trial.joints, confidence=np.ones((n, 15)), undecidable=np.zeros((n, 15), bool),
-        keyframe=np.zeros(n, np.intp), keyframe_distance=np.zeros(n), quality=np.ones(n),
-        fps=trial.fps, size=trial.size,
-    )  # fmt: skip
     assessment = assess(
         Motion(trial.joints, trial.fps), {"reference": Motion(reference.joints, reference.fps)}
     )

@@ -135,9 +135,17 @@ def test_one_pass_gives_what_the_probe_and_the_frames_give(clip_path: Path):
     assert all(np.array_equal(a, b) for a, b in zip(frames, streamed, strict=True))
 
 
-def test_samples_taken_while_probing_are_the_frames_spread_over_the_clip(
-    clip_path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-):
+def _whole_and_cut(folder: Path) -> tuple[Path, Path]:
+    """A clip whose header is right, and its first half, whose header overstates its frames."""
+    whole = folder / "whole.mp4"
+    _write_with_times(whole, np.arange(60) / 30.0)
+    cut = folder / "cut.mp4"
+    cut.write_bytes(whole.read_bytes()[: len(whole.read_bytes()) // 2])
+    return whole, cut
+
+
+def _rereads(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
+    """The clips :mod:`coach_core.video` streams again with ``iter_frames``, from now on."""
     import coach_core.video as video
 
     reread: list[Path] = []
@@ -147,14 +155,18 @@ def test_samples_taken_while_probing_are_the_frames_spread_over_the_clip(
         return iter_frames(path, **options)
 
     monkeypatch.setattr(video, "iter_frames", counted)
+    return reread
+
+
+def test_samples_taken_while_probing_are_the_frames_spread_over_the_clip(
+    clip_path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    reread = _rereads(monkeypatch)
     assert sample_indices(25, 6) == [0, 5, 10, 14, 19, 24]
     assert sample_indices(3, 6) == [0, 1, 2]
     # A right header (the samples come from the probe's pass) and one that overstates the
     # frame count (the spread over 60 frames would miss the end: they are read again).
-    whole = tmp_path / "whole.mp4"
-    _write_with_times(whole, np.arange(60) / 30.0)
-    cut = tmp_path / "cut.mp4"
-    cut.write_bytes(whole.read_bytes()[: len(whole.read_bytes()) // 2])
+    whole, cut = _whole_and_cut(tmp_path)
     for path in (clip_path, whole, cut):
         info, samples = probe_and_sample(path, 6, max_side=80)
         assert info == probe_video(path)
@@ -173,21 +185,12 @@ def test_a_spooled_probe_keeps_every_frame_as_streamed_without_decoding_again(
 ):
     import coach_core.video as video
 
-    reread: list[Path] = []
-
-    def counted(path: Path, **options: Any) -> Any:
-        reread.append(Path(path))
-        return iter_frames(path, **options)
-
-    whole = tmp_path / "whole.mp4"
-    _write_with_times(whole, np.arange(60) / 30.0)
-    cut = tmp_path / "cut.mp4"  # its header overstates the frame count
-    cut.write_bytes(whole.read_bytes()[: len(whole.read_bytes()) // 2])
+    whole, cut = _whole_and_cut(tmp_path)
     spools = tmp_path / "spools"
     spools.mkdir()
     for path in (clip_path, whole, cut):
         streamed = list(iter_frames(path, max_side=80))
-        monkeypatch.setattr(video, "iter_frames", counted)
+        reread = _rereads(monkeypatch)
         info, samples, spooled = probe_and_spool(path, 6, max_side=80, directory=spools)
         monkeypatch.undo()
         assert reread == []  # one decoding pass, even where the header is wrong
