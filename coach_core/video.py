@@ -401,10 +401,10 @@ def probe_and_spool(
     track).
 
     The file (in ``directory``, the system's temporary folder by default) holds at most
-    ``max_bytes``: for a longer clip, or one whose frames change size, None is returned in
-    place of the spool, which is removed, and the frames are streamed from the video as
-    before. ``count`` may be 0 (no samples). The caller removes the spool
-    (:meth:`SpooledFrames.remove`) once read.
+    ``max_bytes``: for a longer clip, one whose frames change size, or where the file cannot
+    be written (no such folder, a full disk), None is returned in place of the spool, which is
+    removed, and the frames are streamed from the video as before. ``count`` may be 0 (no
+    samples). The caller removes the spool (:meth:`SpooledFrames.remove`) once read.
     """
     if count < 0:
         raise InvalidInputError(f"count must be at least 0, got {count}", field="count")
