@@ -331,8 +331,9 @@ def write_videos(
     max_side: int | None = VIDEO_SIZE,
 ) -> list[str]:
     """``overlay.mp4`` in ``folder`` and, when the assessment aligned the trial with its
-    reference, ``side_by_side.mp4``, their longer side at most ``max_side`` (the side-by-side's
-    height); returns the names written. The trial is decoded once for both."""
+    reference, ``side_by_side.mp4``: the trial's frames brought to ``max_side`` (the overlay's
+    longer side, the side-by-side's height); returns the names written. The trial is decoded
+    once for both."""
     from .overlay import draw_skeleton
     from .video import VideoWriter
 
