@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -175,16 +175,21 @@ def analyse_trial(
 VIDEO_SIZE = 1280
 
 
-def _trial_frames(video: str | os.PathLike[str], result: TrackResult, max_side: int | None) -> Any:
+def _trial_frames(
+    video: str | os.PathLike[str], result: TrackResult, max_side: int | None
+) -> Iterator[tuple[int, NDArray[np.uint8], FloatArray]]:
     """(index, frame, joints in that frame's pixels) of the tracked frames, each frame brought
     to ``max_side`` (None: as decoded)."""
     from .video import iter_frames
 
-    width = result.size[0]
+    width, height = result.size
     for i, frame in enumerate(iter_frames(video, max_side=max_side)):
         if i >= result.joints.shape[0]:
             return
-        yield i, frame, result.joints[i] * (frame.shape[1] / width if width else 1.0)
+        scale = np.array(
+            [frame.shape[1] / width if width else 1.0, frame.shape[0] / height if height else 1.0]
+        )
+        yield i, frame, result.joints[i] * scale
 
 
 def write_overlay(
@@ -331,9 +336,9 @@ def write_videos(
     max_side: int | None = VIDEO_SIZE,
 ) -> list[str]:
     """``overlay.mp4`` in ``folder`` and, when the assessment aligned the trial with its
-    reference, ``side_by_side.mp4``: the trial's frames brought to ``max_side`` (the overlay's
-    longer side, the side-by-side's height); returns the names written. The trial is decoded
-    once for both."""
+    reference, ``side_by_side.mp4``, both at the height of the trial's frames brought to
+    ``max_side`` (the side-by-side as wide as its two panels); returns the names written. The
+    trial is decoded once for both."""
     from .overlay import draw_skeleton
     from .video import VideoWriter
 
@@ -350,6 +355,6 @@ def write_videos(
             beside = stack.enter_context(VideoWriter(out / "side_by_side.mp4", result.fps))
         for i, frame, joints in _trial_frames(video, result, max_side):
             overlay.add(draw_skeleton(frame, joints, result.confidence[i]))
-            if beside is not None and pair is not None and i < paired:
+            if pair is not None and beside is not None and i < paired:
                 beside.add(pair(i, frame, joints))
     return ["overlay"] + (["side_by_side"] if beside is not None and beside.count else [])

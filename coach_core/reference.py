@@ -53,9 +53,11 @@ from .tracking import (
     track_descriptors,
 )
 from .video import (
+    SPOOL_BYTES,
     WORKING_SIZE,
     probe_and_spool,
     read_video,
+    remove_stale_spools,
     working_scale,
 )
 
@@ -503,7 +505,7 @@ def track_video(
     background_frames: int = 24,
     pipeline: Pipeline = False,
     tracker_options: TrackerOptions | None = None,
-    spool_bytes: int = 1 << 30,
+    spool_bytes: int = SPOOL_BYTES,
 ) -> TrackResult:
     """Track a trial video, streaming its frames (``tracker_options`` as :func:`track_frames`).
 
@@ -512,10 +514,11 @@ def track_video(
     without a background plate, ``background_frames`` frames spread over the clip taken for the
     background estimate; the frames are then tracked from that file, which is removed after.
     A clip too long for the file is decoded again for tracking (and a third time for the
-    samples, when its header's frame count is wrong). ``timings`` gets the first pass as
-    ``probe``.
+    samples, when its header's frame count is wrong). The spools of processes killed while
+    they tracked are removed first. ``timings`` gets the first pass as ``probe``.
     """
     clock = timings if timings is not None else StageTimes()
+    remove_stale_spools()  # those of a process killed while it tracked
     with clock.measure("probe"):
         info, samples, spooled = probe_and_spool(
             path, background_frames if background is None else 0, max_side=max_side,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import itertools
 import os
 import sys
@@ -385,13 +387,21 @@ def _samples(
     return [frames[i] for i in wanted if i in frames]
 
 
+#: The name a spool's file starts with, in the temporary folder.
+SPOOL_PREFIX = "coach-frames-"
+#: Most bytes a spool holds (:func:`probe_and_spool`): 51 s of 640x360 frames at 30 fps.
+SPOOL_BYTES = 1 << 30
+#: The spools this process holds, by path: the descriptor that keeps each one locked.
+_HELD: dict[str, int] = {}
+
+
 def probe_and_spool(
     path: str | os.PathLike[str],
     count: int,
     *,
     max_side: int | None = None,
     max_duration_s: float | None = None,
-    max_bytes: int = 1 << 30,
+    max_bytes: int = SPOOL_BYTES,
     directory: str | os.PathLike[str] | None = None,
 ) -> tuple[VideoInfo, list[NDArray[np.uint8]], SpooledFrames | None]:
     """:func:`probe_and_sample` that also keeps every frame, as :func:`iter_frames` gives
@@ -401,10 +411,12 @@ def probe_and_spool(
     track).
 
     The file (in ``directory``, the system's temporary folder by default) holds at most
-    ``max_bytes``: for a longer clip, one whose frames change size, or where the file cannot
-    be written (no such folder, a full disk), None is returned in place of the spool, which is
-    removed, and the frames are streamed from the video as before. ``count`` may be 0 (no
-    samples). The caller removes the spool (:meth:`SpooledFrames.remove`) once read.
+    ``max_bytes``: for a clip whose header declares more frames than that or whose frames
+    outgrow it, one whose frames change size or whose first frame has no picture, or where the
+    file cannot be written (no such folder, a full disk), None is returned in place of the
+    spool, which is removed, and the frames are streamed from the video as before. ``count``
+    may be 0 (no samples). The caller removes the spool (:meth:`SpooledFrames.remove`) once
+    read.
     """
     if count < 0:
         raise InvalidInputError(f"count must be at least 0, got {count}", field="count")
@@ -426,31 +438,44 @@ def probe_and_spool(
     if spooled is None:
         return info, _samples(source, info, frames, count, max_side), None
     wanted = [i for i in sample_indices(info.n_frames, count) if i < spooled.count]
-    return info, spooled.read(wanted), spooled
+    try:
+        return info, spooled.read(wanted), spooled
+    except BaseException:
+        spooled.remove()
+        raise
 
 
-#: The name a spool's file starts with, in the temporary folder.
-SPOOL_PREFIX = "coach-frames-"
-
-
-def remove_stale_spools(
-    max_age_s: float = 3600.0, directory: str | os.PathLike[str] | None = None
-) -> int:
+def remove_stale_spools(directory: str | os.PathLike[str] | None = None) -> int:
     """Remove the spools (:class:`FrameSpool`) in ``directory`` (the system's temporary folder
-    by default) last written over ``max_age_s`` ago: those of a process killed while it
-    tracked (a spool lives while its clip is tracked, seconds to minutes). Returns how many."""
-    import time
-
+    by default) that no process holds any more: those of a process killed while it tracked.
+    A spool is locked (``flock``) from its creation until it is removed, so a live one, in this
+    process or another, is left alone. Returns how many were removed."""
     folder = Path(directory if directory is not None else tempfile.gettempdir())
     removed = 0
     for path in folder.glob(f"{SPOOL_PREFIX}*.raw"):
-        try:
-            if time.time() - path.stat().st_mtime > max_age_s:
-                path.unlink()
-                removed += 1
-        except OSError:  # removed meanwhile, or not ours to remove
+        if str(path) in _HELD:
             continue
+        try:
+            handle = os.open(path, os.O_RDONLY)
+        except OSError:  # removed meanwhile, or not ours to read
+            continue
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            path.unlink()
+            removed += 1
+        except OSError:  # held by a live process (or not ours to remove)
+            continue
+        finally:
+            os.close(handle)
     return removed
+
+
+def _release(path: str) -> None:
+    """Remove the spool at ``path`` and let go of its lock."""
+    Path(path).unlink(missing_ok=True)
+    handle = _HELD.pop(path, None)
+    if handle is not None:
+        os.close(handle)
 
 
 class FrameSpool:
@@ -458,7 +483,18 @@ class FrameSpool:
     ``max_bytes`` (:func:`probe_and_spool`); :meth:`finish` gives them for reading."""
 
     def __init__(self, max_bytes: int, directory: str | os.PathLike[str] | None = None) -> None:
-        handle, name = tempfile.mkstemp(prefix=SPOOL_PREFIX, suffix=".raw", dir=directory)
+        # Locked before it takes a spool's name, so that no sweep (remove_stale_spools) ever
+        # sees it unlocked; the lock lives on in a copy of the descriptor once writing is done.
+        handle, partial = tempfile.mkstemp(prefix=".coach-spooling-", suffix=".raw", dir=directory)
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+            name = os.path.join(os.path.dirname(partial), SPOOL_PREFIX + partial.rsplit("-", 1)[1])
+            os.rename(partial, name)
+        except OSError:
+            os.close(handle)
+            Path(partial).unlink(missing_ok=True)
+            raise
+        _HELD[name] = os.dup(handle)
         self.path = name
         self._file: Any = os.fdopen(handle, "wb")
         self._max_bytes = max_bytes
@@ -512,10 +548,10 @@ class FrameSpool:
         return SpooledFrames(self.path, self._shape, self._count)
 
     def discard(self) -> None:
-        try:
+        """Remove the file, whatever it holds (a failed write is no reason to keep it)."""
+        with contextlib.suppress(OSError):
             self._file.close()
-        finally:
-            Path(self.path).unlink(missing_ok=True)
+        _release(self.path)
 
 
 @dataclass(frozen=True)
@@ -551,7 +587,8 @@ class SpooledFrames:
         return out
 
     def remove(self) -> None:
-        Path(self.path).unlink(missing_ok=True)
+        """Remove the file, once its frames are read."""
+        _release(self.path)
 
 
 def _too_large(source: Path, width: int, height: int, max_pixels: int) -> VideoTooLargeError:
@@ -628,8 +665,8 @@ def _scan(
                 else:
                     if index in wanted:
                         kept[index] = picture
-                    if spooling:
-                        spooling = spool.add(picture)  # type: ignore[union-attr]
+                    if spool is not None and spooling:
+                        spooling = spool.add(picture)
             stamps.append(_stamp_ms(frame))
             if frame_limit is not None and len(stamps) > frame_limit:
                 raise VideoTooLongError(
@@ -749,6 +786,7 @@ class VideoWriter:
         self.count = 0
 
     def add(self, frame: NDArray[np.uint8]) -> None:
+        """Encode ``frame`` (BGR; the first one fixes the video's size)."""
         if self._stream is None:
             height, width = frame.shape[:2]
             self._stream = self._container.add_stream("libx264", rate=self._rate)
@@ -764,6 +802,7 @@ class VideoWriter:
         self.count += 1
 
     def close(self) -> None:
+        """Flush the encoder and finish the file."""
         try:
             if self._stream is not None:
                 for packet in self._stream.encode():

@@ -36,7 +36,7 @@ from coach_core.pipeline import assess_trial, plot_trial, track_trial, write_sti
 from coach_core.producer import warm_up
 from coach_core.reference import build_reference_video, load_reference, save_reference
 from coach_core.similarity import vector_dissimilarities
-from coach_core.video import iter_frames, remove_stale_spools
+from coach_core.video import iter_frames
 
 from . import repository as repo
 from .db import Database
@@ -497,12 +497,9 @@ class Dispatcher:
 
 def prepare_worker(nice: int) -> None:
     """A job process's start: below the API's priority (:func:`lower_priority`), with the
-    process that cuts trials' silhouettes ready (:func:`coach_core.producer.warm_up`), and the
-    decoded frames a killed worker left in the temporary folder removed
-    (:func:`coach_core.video.remove_stale_spools`)."""
+    process that cuts trials' silhouettes ready (:func:`coach_core.producer.warm_up`)."""
     lower_priority(nice)
     warm_up()
-    remove_stale_spools()
 
 
 def lower_priority(nice: int) -> None:

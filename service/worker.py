@@ -13,7 +13,6 @@ from typing import Any
 from celery import Celery, signals
 
 from coach_core.producer import warm_up
-from coach_core.video import remove_stale_spools
 
 from .jobs import lower_priority, run_job
 from .settings import get_settings
@@ -39,10 +38,8 @@ def _lower_priority(**_: Any) -> None:
 
 @signals.worker_process_init.connect
 def _prepare_pool_process(**_: Any) -> None:
-    """Each pool process has its silhouettes' server ready before its first trial, and the
-    decoded frames a killed worker left in the temporary folder are removed."""
+    """Each pool process has its silhouettes' server ready before its first trial."""
     warm_up()
-    remove_stale_spools()
 
 
 @app.task(name="virtual_coach.run_job")

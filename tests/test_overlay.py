@@ -2,6 +2,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
 from coach_core.overlay import draw_skeleton, side_by_side
 from coach_core.synthetic import render_clip
@@ -87,7 +88,10 @@ def test_stills_show_the_trial_above_the_reference_at_each_event(tmp_path):
     assert not write_stills(tmp_path / "trial.mp4", result, {**events, "top": np.nan}, out)
 
 
-def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_are(tmp_path):
+@pytest.mark.parametrize("shrink", [2, 1.5])  # a whole factor and another
+def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_are(
+    tmp_path, shrink
+):
     from coach_core.assess import Motion, assess
     from coach_core.pipeline import write_overlay, write_side_by_side, write_videos
     from coach_core.video import iter_frames, probe_video
@@ -98,7 +102,7 @@ def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_
         Motion(trial.joints, trial.fps), {"reference": Motion(reference.joints, reference.fps)}
     )
     width, height = trial.size
-    side = max(width, height) // 2
+    side = round(max(width, height) / shrink)
     written = write_videos(
         tmp_path / "trial.mp4", result, tmp_path, reference_video=tmp_path / "reference.mp4",
         assessment=assessment, reference_joints=reference.joints, max_side=side,
@@ -124,11 +128,12 @@ def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_
         assert len(both) == len(one) == n
         assert all(np.array_equal(a, b) for a, b in zip(both, one, strict=True)), name
     # The joints are drawn where they are in the smaller frame: green dots (confidence 1).
-    scale = small[0] / width
+    scale = np.array([small[0] / width, small[1] / height])
     for k, frame in enumerate(iter_frames(tmp_path / "overlay.mp4")):
         if k % 10:
             continue
         for x, y in np.round(trial.joints[k] * scale).astype(int):
-            b, g, r = frame[y, x].astype(int)
-            assert g > 150, (k, x, y, (b, g, r))
-            assert r < 110, (k, x, y, (b, g, r))
+            # Within a pixel: a dot drawn after it (the other wrist) can ring its centre.
+            near = frame[y - 1 : y + 2, x - 1 : x + 2].reshape(-1, 3).astype(int)
+            green = (near[:, 1] > 150) & (near[:, 2] < 110)
+            assert green.any(), (k, x, y, near.tolist())

@@ -240,8 +240,19 @@ def test_a_trial_tracked_from_its_spooled_frames_is_decoded_once_to_the_same_bit
     opened = 0
     spooled = track_video(path, labelled_reference)
     assert opened == 1
-    in_process = track_video(path, labelled_reference, pipeline="process")
-    for result in (spooled, in_process):
+    # In a second process, which reads the spool: the video is gone once probed.
+    import coach_core.reference as reference
+
+    probe = reference.probe_and_spool
+
+    def probed_then_gone(*args: Any, **options: Any) -> Any:
+        out = probe(*args, **options)
+        path.rename(tmp_path / "gone.mp4")
+        return out
+
+    monkeypatch.setattr(reference, "probe_and_spool", probed_then_gone)
+    second_process = track_video(path, labelled_reference, pipeline="process")
+    for result in (spooled, second_process):
         for name in ("joints", "confidence", "keyframe", "motion", "club_motion", "repeated"):
             assert np.array_equal(
                 getattr(decoded_again, name), getattr(result, name), equal_nan=True

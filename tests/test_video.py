@@ -296,21 +296,44 @@ def test_a_full_disk_or_no_temporary_folder_streams_the_clip_again(
     assert all(np.array_equal(a, b) for a, b in zip(samples, expected, strict=True))
 
 
-def test_spools_a_killed_process_left_are_removed_once_old_and_only_those(tmp_path: Path):
+def test_spools_no_process_holds_are_removed_and_only_those(tmp_path: Path):
+    import fcntl
     import os
-    import time
+    import subprocess
+    import sys
 
-    old, young = tmp_path / "coach-frames-old.raw", tmp_path / "coach-frames-young.raw"
+    from coach_core.video import FrameSpool
+
+    # One left by a process killed while it tracked: nothing holds its lock any more.
+    code = (
+        "import os, sys; from coach_core.video import FrameSpool; "
+        "spool = FrameSpool(1 << 20, sys.argv[1]); print(spool.path, flush=True); "
+        "os.kill(os.getpid(), 9)"
+    )
+    killed = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True)
+    left = Path(killed.stdout.decode().strip())
+    assert killed.returncode == -9
+    assert left.exists()
+    # One another live process holds, one this process holds, and someone else's file.
+    held_elsewhere = tmp_path / "coach-frames-live.raw"
+    held_elsewhere.write_bytes(b"\0")
+    handle = os.open(held_elsewhere, os.O_RDONLY)
+    fcntl.flock(handle, fcntl.LOCK_EX)  # as another process's spool is held
+    ours = FrameSpool(1 << 20, tmp_path)
     other = tmp_path / "someone-elses.raw"
-    for path in (old, young, other):
-        path.write_bytes(b"\0" * 16)
-    two_hours_ago = time.time() - 7200
-    for path in (old, other):
-        os.utime(path, (two_hours_ago, two_hours_ago))
-    assert remove_stale_spools(3600, tmp_path) == 1
-    assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "coach-frames-young.raw", "someone-elses.raw"
-    ]  # fmt: skip
+    other.write_bytes(b"\0")
+    try:
+        assert remove_stale_spools(tmp_path) == 1
+        assert not left.exists()
+        assert held_elsewhere.exists()
+        assert Path(ours.path).exists()
+        assert other.exists()
+    finally:
+        os.close(handle)
+        ours.discard()
+    # Once let go of, the live one is stale too; this process's own is gone with its discard.
+    assert remove_stale_spools(tmp_path) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["someone-elses.raw"]
 
 
 def test_a_frame_without_a_picture_ends_the_frames_not_the_count(
