@@ -779,6 +779,7 @@ class VideoWriter:
     closed (on leaving a ``with`` block); ``count`` is the frames written."""
 
     def __init__(self, path: str | os.PathLike[str], fps: float, *, crf: int = 23) -> None:
+        self.path = Path(path)
         self._container: Any = av.open(str(path), mode="w", options={"movflags": "faststart"})
         self._rate = Fraction(fps).limit_denominator(1001)
         self._crf = crf

@@ -90,14 +90,22 @@ def test_stills_show_the_trial_above_the_reference_at_each_event(tmp_path):
 
 @pytest.mark.parametrize("shrink", [2, 1.5])  # a whole factor and another
 def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_are(
-    tmp_path, shrink
+    tmp_path, shrink, monkeypatch
 ):
     from coach_core.assess import Motion, assess
     from coach_core.pipeline import write_overlay, write_side_by_side, write_videos
-    from coach_core.video import iter_frames, probe_video
+    from coach_core.video import VideoWriter, iter_frames, probe_video
 
     trial, reference, result = _tracked_as_rendered(tmp_path)
     n = trial.joints.shape[0]
+    drawn: dict[Path, list[np.ndarray]] = {}
+    add = VideoWriter.add
+
+    def kept(writer: VideoWriter, frame: np.ndarray) -> None:
+        drawn.setdefault(writer.path, []).append(frame.copy())
+        add(writer, frame)
+
+    monkeypatch.setattr(VideoWriter, "add", kept)
     assessment = assess(
         Motion(trial.joints, trial.fps), {"reference": Motion(reference.joints, reference.fps)}
     )
@@ -113,7 +121,8 @@ def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_
     assert (overlay.width, overlay.height) == (small[0] + small[0] % 2, small[1] + small[1] % 2)
     assert overlay.n_frames == n
     assert probe_video(tmp_path / "side_by_side.mp4").height == small[1] + small[1] % 2
-    # Both from one decoding of the trial: the videos each writer draws on its own, to the bit.
+    # Both from one decoding of the trial: the frames each writer draws on its own, to the bit
+    # (as given to the encoder, whose threads need not give the same bits twice).
     alone = tmp_path / "alone"
     alone.mkdir()
     assert write_overlay(tmp_path / "trial.mp4", result, alone / "overlay.mp4", max_side=side) == n
@@ -123,8 +132,7 @@ def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_
         max_side=side,
     ) == n  # fmt: skip
     for name in ("overlay.mp4", "side_by_side.mp4"):
-        both = list(iter_frames(tmp_path / name))
-        one = list(iter_frames(alone / name))
+        both, one = drawn[tmp_path / name], drawn[alone / name]
         assert len(both) == len(one) == n
         assert all(np.array_equal(a, b) for a, b in zip(both, one, strict=True)), name
     # The joints are drawn where they are in the smaller frame: green dots (confidence 1).
