@@ -244,24 +244,50 @@ def _pairing(
     reference_joints: FloatArray | None,
 ) -> Callable[[int, NDArray[np.uint8], FloatArray], NDArray[np.uint8]] | None:
     """What draws trial frame ``i`` (with its joints) beside the reference's frame nearest
-    ``reference_time[i]``: the reference's frames needed, decoded once; None when its clip
-    yields none."""
+    ``reference_time[i]``; None when its clip yields none.
+
+    Where the reference's times only go forward, as an alignment's do, its frames are read
+    along with the trial's, one held at a time (past the clip's end, its last frame);
+    otherwise those needed are decoded first and held (a full-size frame of a 1080p reference
+    is 6 MB; past the end, the last of them).
+    """
     from .overlay import side_by_side
     from .video import iter_frames
 
     wanted = np.clip(np.round(reference_time).astype(int), 0, None)
-    needed = sorted(set(wanted.tolist()))
-    frames = dict(zip(needed, iter_frames(reference_video, only=needed), strict=False))
-    if not frames:
-        return None
-    last = max(frames)
+    if np.all(np.diff(wanted) >= 0):
+        stream = enumerate(iter_frames(reference_video))
+        current = next(stream, None)
+        if current is None:
+            return None
+
+        def frame_at(index: int) -> tuple[int, NDArray[np.uint8]]:
+            nonlocal current
+            assert current is not None
+            while current[0] < index:
+                ahead = next(stream, None)
+                if ahead is None:  # past the clip's end: its last frame
+                    break
+                current = ahead
+            return current
+
+    else:
+        needed = sorted(set(wanted.tolist()))
+        frames = dict(zip(needed, iter_frames(reference_video, only=needed), strict=False))
+        if not frames:
+            return None
+        last = max(frames)
+
+        def frame_at(index: int) -> tuple[int, NDArray[np.uint8]]:
+            at = index if index in frames else last
+            return at, frames[at]
 
     def pair(i: int, frame: NDArray[np.uint8], joints: FloatArray) -> NDArray[np.uint8]:
-        at = int(wanted[i]) if int(wanted[i]) in frames else last
+        at, theirs_frame = frame_at(int(wanted[i]))
         theirs = None
         if reference_joints is not None and at < reference_joints.shape[0]:
             theirs = reference_joints[at]
-        return side_by_side(frame, frames[at], joints, theirs)
+        return side_by_side(frame, theirs_frame, joints, theirs)
 
     return pair
 

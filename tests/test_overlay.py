@@ -145,3 +145,26 @@ def test_videos_are_drawn_at_most_their_size_with_the_skeleton_where_the_joints_
             near = frame[y - 1 : y + 2, x - 1 : x + 2].reshape(-1, 3).astype(int)
             green = (near[:, 1] > 150) & (near[:, 2] < 110)
             assert green.any(), (k, x, y, near.tolist())
+
+
+def test_the_reference_is_read_along_with_the_trial_where_its_times_go_forward(tmp_path):
+    from coach_core.pipeline import _pairing
+    from coach_core.synthetic import write_clip
+    from coach_core.video import iter_frames
+
+    reference = write_clip(tmp_path / "reference.mp4", motion="golf", seed=4)
+    frames = list(iter_frames(tmp_path / "reference.mp4"))
+    last = len(frames) - 1
+    trial = np.zeros_like(frames[0])
+    joints = reference.joints[0]
+    # On past the clip's end: its last frame.
+    forward = np.linspace(0.0, last + 5.0, 40)
+    # Decoded first, then held; past the end, the last of those frames.
+    back_and_forth = np.array([5.2, 3.0, 8.7, 2.4, last + 3.0])
+    for times, past_end in ((forward, last), (back_and_forth, 9)):
+        pair = _pairing(tmp_path / "reference.mp4", times, reference.joints)
+        assert pair is not None
+        for i, t in enumerate(times):
+            at = round(t) if round(t) <= last else past_end
+            expected = side_by_side(trial, frames[at], joints, reference.joints[at])
+            assert np.array_equal(pair(i, trial, joints), expected), (t, at)
