@@ -565,13 +565,9 @@ class SpooledFrames:
     count: int
 
     def __call__(self) -> Iterator[NDArray[np.uint8]]:
-        size = int(np.prod(self.shape))
         with open(self.path, "rb") as file:
             for index in range(self.count):
-                data = bytearray(size)
-                if file.readinto(data) != size:
-                    raise OSError(f"{self.path} ends at frame {index} of {self.count}")
-                yield np.frombuffer(data, dtype=np.uint8).reshape(self.shape)
+                yield self._next(file, index)
 
     def read(self, indices: list[int]) -> list[NDArray[np.uint8]]:
         """The frames at ``indices`` (each under ``count``)."""
@@ -580,11 +576,16 @@ class SpooledFrames:
         with open(self.path, "rb") as file:
             for index in indices:
                 file.seek(index * size)
-                data = bytearray(size)
-                if file.readinto(data) != size:
-                    raise OSError(f"{self.path} ends before frame {index} of {self.count}")
-                out.append(np.frombuffer(data, dtype=np.uint8).reshape(self.shape))
+                out.append(self._next(file, index))
         return out
+
+    def _next(self, file: Any, index: int) -> NDArray[np.uint8]:
+        """The frame at ``file``'s position, frame ``index`` (an error where the file is cut
+        short under its reader)."""
+        data = bytearray(int(np.prod(self.shape)))
+        if file.readinto(data) != len(data):
+            raise OSError(f"{self.path} ends before frame {index} of {self.count}")
+        return np.frombuffer(data, dtype=np.uint8).reshape(self.shape)
 
     def remove(self) -> None:
         """Remove the file, once its frames are read."""
