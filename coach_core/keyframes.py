@@ -207,7 +207,9 @@ def propose_keyframes(
     many frames that cover the clip's poses best (:func:`cover_keyframes`) instead, γ then being
     the largest distance of a frame to its key frame (every frame represented). A budget is
     fewer frames to label, at a cost in accuracy between them that ``bench/labelling_effort.py``
-    measures. Frames with a silhouette quality under ``min_quality`` never become key frames.
+    measures. Frames with a silhouette quality under ``min_quality`` never become key frames,
+    nor frames of another scene (:attr:`coach_core.silhouettes.Silhouette.scene`: a cut, a
+    fade, a phone's screen).
 
     Parameters
     ----------
@@ -238,7 +240,10 @@ def propose_keyframes(
         raise InvalidInputError(f"budget must be at least 1, got {budget}", field="budget")
     if gamma is not None and gamma <= 0:
         raise InvalidInputError(f"gamma must be positive, got {gamma}", field="gamma")
-    usable = [i for i, d in enumerate(descriptors) if d.silhouette.quality >= min_quality]
+    usable = [
+        i for i, d in enumerate(descriptors)
+        if d.silhouette.quality * d.silhouette.scene >= min_quality
+    ]  # fmt: skip
     if not usable:
         raise InvalidInputError(
             f"no frame has a silhouette of quality >= {min_quality}: is the athlete in view and "

@@ -46,6 +46,10 @@ class Silhouette:
     dense_points, dense_orientation : ndarray, optional
         A denser sample of the same edges (a few times ``points``), for fitting the skeleton to
         the frame (:mod:`.articulated`); None where only the matching sample was kept.
+    scene : float
+        In ``[0, 1]``: whether the frame shows the background's scene at all, 0 where most of
+        it differs from the background (another scene: no athlete to label there, so no key
+        frame; see ``other_scene`` of :func:`extract_silhouette`).
     """
 
     points: FloatArray
@@ -56,6 +60,7 @@ class Silhouette:
     shift: tuple[float, float] = (0.0, 0.0)
     dense_points: FloatArray | None = None
     dense_orientation: FloatArray | None = None
+    scene: float = 1.0
 
     @property
     def fit_points(self) -> tuple[FloatArray, FloatArray]:
@@ -153,6 +158,7 @@ def extract_silhouette(
     min_blob: int = 20,
     scale_quantiles: tuple[float, float] = (0.02, 0.98),
     min_scale: float = 8.0,
+    other_scene: tuple[float, float] = (0.3, 0.6),
 ) -> Silhouette:
     """Extract the silhouette of the athlete in ``frame``.
 
@@ -187,6 +193,12 @@ def extract_silhouette(
         feet do not count).
     min_scale : float
         Smallest scale, pixels: a sliver of foreground is no athlete's height.
+    other_scene : (float, float)
+        Shares of the frame unlike the background between which the frame is taken for another
+        scene (a cut, an overlay or a fade, a phone's screen over a recording): its ``scene``
+        falls from 1 at the first to 0 at the second. An athlete in view of a still camera
+        covers under a fifth of the frame (at most 0.19 over the real clips of
+        ``bench/real_clips.py``).
     """
     if frame.shape != background.image.shape:
         raise InvalidInputError(
@@ -200,6 +212,11 @@ def extract_silhouette(
         raise InvalidInputError(
             f"scale_quantiles must be two increasing shares in [0, 1], got {scale_quantiles}",
             field="scale_quantiles",
+        )
+    if not 0.0 <= other_scene[0] < other_scene[1] <= 1.0:
+        raise InvalidInputError(
+            f"other_scene must be two increasing shares in [0, 1], got {other_scene}",
+            field="other_scene",
         )
     shift = (0.0, 0.0)
     if stabilise:
@@ -227,7 +244,11 @@ def extract_silhouette(
         return empty
     member = np.zeros(n_blobs, dtype=np.uint8)
     member[keep] = 1
-    dominance = largest / float(areas[keep - 1].sum())
+    foreground_area = float(areas[keep - 1].sum())
+    dominance = largest / foreground_area
+    low_share, high_share = other_scene
+    share = foreground_area / float(mask.size)
+    same_scene = float(np.clip((high_share - share) / (high_share - low_share), 0.0, 1.0))
 
     # Everything after this point only concerns the athlete's bounding box (plus a margin).
     height, width = mask.shape
@@ -268,7 +289,15 @@ def extract_silhouette(
     quality = float(coverage * dominance)
     points = np.column_stack([xs + x0, ys + y0]).astype(np.float64)
     return Silhouette(
-        points, orientation, centre, scale, quality, shift, dense_points, dense_orientation
+        points,
+        orientation,
+        centre,
+        scale,
+        quality,
+        shift,
+        dense_points,
+        dense_orientation,
+        same_scene,
     )
 
 

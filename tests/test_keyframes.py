@@ -170,3 +170,30 @@ def test_the_scan_takes_the_thesis_rule_s_key_frames(proposal):
             if slow.nearest(i, chosen, 4)[1] > gamma:
                 chosen.append(i)
         assert keyframes.scan_keyframes(descriptors, usable, gamma, 1000) == (chosen, True)
+
+
+def test_frames_of_another_scene_are_not_proposed(reference_clip: Rendered):
+    # A clip that ends on a phone's screen (a screen recording stopped) and has a cut to
+    # another picture in the middle: the athlete is in none of those frames, so a coach
+    # would only mark every joint hidden there.
+    frames = [frame.copy() for frame in reference_clip.frames]
+    n = len(frames)
+    rng = np.random.default_rng(3)
+    screen = rng.integers(0, 255, size=(8, 8, 3), dtype=np.uint8)
+    screen = np.kron(
+        screen, np.ones((frames[0].shape[0] // 8 + 1, frames[0].shape[1] // 8 + 1, 1), np.uint8)
+    )
+    other = {n // 2, *range(n - 6, n)}
+    for i in other:
+        frames[i] = np.ascontiguousarray(screen[: frames[0].shape[0], : frames[0].shape[1]])
+    reference, descriptors = build_reference(
+        frames, fps=reference_clip.clip.fps, background=reference_clip.clip.background
+    )
+    for i, descriptor in enumerate(descriptors):
+        assert descriptor.silhouette.scene == (0.0 if i in other else 1.0), i
+    # Their silhouettes look well cut (the rule, not their quality, keeps them out) ...
+    assert min(descriptors[i].silhouette.quality for i in other) >= KeyFrameOptions().min_quality
+    # ... and unlike any pose of the swing, they would be key frames.
+    keys = set(reference.keyframes.indices.tolist())
+    assert not keys & other
+    assert all(reference.keyframes.association[i] != i for i in other)
