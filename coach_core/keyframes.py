@@ -209,7 +209,7 @@ def propose_keyframes(
     fewer frames to label, at a cost in accuracy between them that ``bench/labelling_effort.py``
     measures. Frames with a silhouette quality under ``min_quality`` never become key frames,
     nor frames of another scene (:attr:`coach_core.silhouettes.Silhouette.scene`: a cut, a
-    fade, a phone's screen).
+    fade, a phone's screen) where some frames show the background's.
 
     Parameters
     ----------
@@ -243,6 +243,10 @@ def propose_keyframes(
     usable = [
         i for i, d in enumerate(descriptors)
         if d.silhouette.quality * d.silhouette.scene >= min_quality
+    ] or [
+        # No frame at all shows the background's scene (a wrong plate, a camera that pans all
+        # along): then the rule has nothing to tell apart, and quality alone decides.
+        i for i, d in enumerate(descriptors) if d.silhouette.quality >= min_quality
     ]  # fmt: skip
     if not usable:
         raise InvalidInputError(

@@ -197,3 +197,20 @@ def test_frames_of_another_scene_are_not_proposed(reference_clip: Rendered):
     keys = set(reference.keyframes.indices.tolist())
     assert not keys & other
     assert all(reference.keyframes.association[i] != i for i in other)
+
+
+def test_a_clip_with_no_frame_of_its_background_s_scene_still_gets_key_frames(
+    reference_clip: Rendered,
+):
+    # A plate of another place altogether (a wrong upload): every frame differs from it over
+    # most of the picture. The rule then has nothing to tell apart, and quality decides alone.
+    plate = np.ascontiguousarray(255 - reference_clip.clip.background)
+    reference, descriptors = build_reference(
+        reference_clip.frames, fps=reference_clip.clip.fps, background=plate
+    )
+    assert max(d.silhouette.scene for d in descriptors) == 0.0
+    quality = KeyFrameOptions().min_quality
+    assert set(reference.keyframes.indices.tolist()) <= {
+        i for i, d in enumerate(descriptors) if d.silhouette.quality >= quality
+    }
+    assert reference.keyframes.indices.size >= 1
