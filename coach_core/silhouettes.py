@@ -289,16 +289,9 @@ def extract_silhouette(
     quality = float(coverage * dominance)
     points = np.column_stack([xs + x0, ys + y0]).astype(np.float64)
     return Silhouette(
-        points,
-        orientation,
-        centre,
-        scale,
-        quality,
-        shift,
-        dense_points,
-        dense_orientation,
-        same_scene,
-    )
+        points, orientation, centre, scale, quality, shift, dense_points, dense_orientation,
+        scene=same_scene,
+    )  # fmt: skip
 
 
 def _quantile(counts: NDArray[np.int64], q: float) -> float:

@@ -97,6 +97,16 @@ def test_silhouette_rejects_a_frame_of_another_size(trial_clip: Rendered):
         extract_silhouette(np.zeros((10, 10, 3), np.uint8), model)
 
 
+@pytest.mark.parametrize("shares", [(0.6, 0.3), (0.3, 0.3), (-0.1, 0.5), (0.3, 1.5)])
+def test_silhouette_names_shares_of_another_scene_that_are_no_range(
+    trial_clip: Rendered, shares: tuple[float, float]
+):
+    model = BackgroundModel(trial_clip.clip.background)
+    with pytest.raises(InvalidInputError, match="other_scene must be two increasing shares") as e:
+        extract_silhouette(trial_clip.frames[0], model, other_scene=shares)
+    assert e.value.field == "other_scene"
+
+
 @pytest.mark.parametrize("count", [3, 4, 7, 24, 25, 40])
 def test_the_temporal_median_is_numpy_s(count: int):
     from coach_core.background import temporal_median
