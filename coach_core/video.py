@@ -8,7 +8,9 @@ import itertools
 import os
 import sys
 import tempfile
+from collections import deque
 from collections.abc import Callable, Container, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -130,6 +132,9 @@ def _looks_like_container(path: Path) -> bool:
 #: converted whole, as the development set of real clips was measured on (the two differ by
 #: about a grey level and a half on average).
 SCALER_PIXELS = 2560 * 1440
+
+#: Frames a decoding pass hands to its converting thread before it takes the first back.
+_CONVERT_AHEAD = 4
 
 
 class _Decoder:
@@ -657,26 +662,44 @@ def _scan(
         spooling = spool is not None
         if spool is not None:
             spool.expect(declared)
-        for index, frame in enumerate(itertools.chain([first], frames)):
-            if index in wanted or spooling:
-                picture = decoder.picture(frame, max_side)
-                if picture is None:
-                    # Counted as the probe counts it; no frame kept after it, as iter_frames.
-                    wanted, spooling = (), False
-                else:
-                    if index in wanted:
-                        kept[index] = picture
-                    if spool is not None and spooling:
-                        spooling = spool.add(picture)
-            stamps.append(_stamp_ms(frame))
-            if frame_limit is not None and len(stamps) > frame_limit:
-                raise VideoTooLongError(
-                    f"{source.name} has more than {frame_limit} frames "
-                    f"({frame_limit / fps:.1f} s); the limit is "
-                    + (f"{max_duration_s:.1f} s" if max_duration_s is not None else "")
-                    + (f" / {max_frames} frames" if max_frames is not None else ""),
-                    field="video",
-                )
+
+        def take(index: int, converted: Future[NDArray[np.uint8] | None]) -> None:
+            nonlocal wanted, spooling
+            picture = converted.result()
+            if not (index in wanted or spooling):
+                return
+            if picture is None:
+                # Counted as the probe counts it; no frame kept after it, as iter_frames.
+                wanted, spooling = (), False
+                return
+            if index in wanted:
+                kept[index] = picture
+            if spool is not None and spooling:
+                spooling = spool.add(picture)
+
+        # Spooled, every picture is converted and shrunk in a second thread while this one
+        # decodes on (the scaler and OpenCV release the interpreter): a 1080p frame costs more
+        # to bring to the working size than to decode. The same pixels, taken in the same
+        # order. A few samples alone are converted here, each when it comes.
+        depth = _CONVERT_AHEAD if spooling else 0
+        with ThreadPoolExecutor(1, thread_name_prefix="coach-convert") as converter:
+            ahead: deque[tuple[int, Future[NDArray[np.uint8] | None]]] = deque()
+            for index, frame in enumerate(itertools.chain([first], frames)):
+                if index in wanted or spooling:
+                    ahead.append((index, converter.submit(decoder.picture, frame, max_side)))
+                    if len(ahead) > depth:
+                        take(*ahead.popleft())
+                stamps.append(_stamp_ms(frame))
+                if frame_limit is not None and len(stamps) > frame_limit:
+                    raise VideoTooLongError(
+                        f"{source.name} has more than {frame_limit} frames "
+                        f"({frame_limit / fps:.1f} s); the limit is "
+                        + (f"{max_duration_s:.1f} s" if max_duration_s is not None else "")
+                        + (f" / {max_frames} frames" if max_frames is not None else ""),
+                        field="video",
+                    )
+            while ahead:
+                take(*ahead.popleft())
     finally:
         decoder.close()
     count = len(stamps)
