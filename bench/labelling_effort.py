@@ -20,6 +20,10 @@ up; cached by ``bench/real_clips.py``) on the sample clip and on ``../shared/dat
 The key frames are the default proposal (the thesis's rule), or ``--budget N`` of them.
 Also printed:
 - the seconds the key-frame proposal took, per clip and per 10 s of video;
+- on the real clips, "a frame off": the clicks if each key frame (after the first, placed whole)
+  were proposed as MediaPipe's own landmarks one frame before it, by the same rule. It is what
+  the truth's motion over one frame, its noise and its visibility flicker leave to correct: no
+  proposal carried over several frames can be expected to cost much less;
 - no loss for it, on synthetic swings: PCK@0.2 of trials tracked against the coach's reference
   and against the same key frames labelled from the truth, side by side;
 - per budget (``--budgets``): the accuracy and the clicks on the synthetic swings; with
@@ -92,6 +96,18 @@ def corrections(proposed: np.ndarray, truth: np.ndarray, tolerance: float) -> np
     error = np.linalg.norm(np.where(seen[:, None], truth, 0) - np.nan_to_num(proposed), axis=1)
     close = seen & proposed_seen & (error <= tolerance)
     return ~close & (seen | proposed_seen)
+
+
+def one_frame_off(keys: list[int], truth: np.ndarray, *, tolerance: float = TOLERANCE) -> int:
+    """Clicks if the first key frame were placed whole and every other were proposed as the
+    truth of the frame before it (after it, for frame 0): what the truth's own motion over
+    one frame, and its noise and visibility from frame to frame, leave to correct."""
+    limit = tolerance * torso_length(truth)
+    clicks = int(np.isfinite(truth[keys[0]]).all(axis=1).sum()) if keys else 0
+    for k in keys[1:]:
+        near = k - 1 if k > 0 else min(k + 1, truth.shape[0] - 1)
+        clicks += int(corrections(truth[near], truth[k], limit).sum())
+    return clicks
 
 
 def play_coach(
@@ -203,8 +219,12 @@ def real(
     clips: list[Path], out_root: Path, budget: int | None, compare_flow: bool, without: list[int]
 ) -> list[int]:
     print("\n== real clips (truth: MediaPipe's landmarks, visibility >= 0.3) ==")
-    print(f"{'clip':<34} {'key':>4} {'clicks':>7} {'of':>5} {'propose':>8} {'per 10 s':>9}")
-    clicks = []
+    print(
+        f"{'clip':<34} {'key':>4} {'clicks':>7} {'of':>5} {'propose':>8} {'per 10 s':>9} "
+        f"{'a frame off':>12}"
+    )
+    clicks: list[int] = []
+    floors: list[int] = []
     for video in clips:
         mp, visibility = mediapipe_joints(video, out_root / video.stem / "mediapipe.json")
         truth = mp.copy()
@@ -219,6 +239,8 @@ def real(
         padded[:n] = truth[:n]
         _, session = play_coach(reference, padded)
         clicks.append(session.clicks)
+        floor = one_frame_off([int(k) for k in reference.keyframes.indices], padded)
+        floors.append(floor)
         alone = ""
         if compare_flow:
             _, plain = play_coach(dataclasses.replace(reference, flow=None), padded)
@@ -226,8 +248,14 @@ def real(
             alone = f"   without flow {plain.clicks} ({session.clicks / plain.clicks:.2f}x)"
         print(
             f"{video.name:<34} {session.frames:>4} {session.clicks:>7} {session.points:>5} "
-            f"{seconds:7.1f}s {10 * seconds / duration:8.1f}s{alone}",
+            f"{seconds:7.1f}s {10 * seconds / duration:8.1f}s {floor:>12}{alone}",
             flush=True,
+        )
+    if floors:
+        floor, cost = statistics.median(floors), statistics.median(clicks)
+        print(
+            "MediaPipe a frame off (each key frame proposed as its truth one frame before): "
+            f"median {floor:.0f} clicks, against {cost:.0f}"
         )
     return clicks
 
