@@ -1,7 +1,7 @@
 """The whole pipeline on real clips with hand-made event labels, as a user runs it.
 
     .venv/bin/python bench/real_clips.py [--data ../shared/data/real] [--clips NAME ...]
-                                         [--reuse] [--mirror] [--out bench/out/real]
+                                         [--reuse] [--mirror | --replay] [--out bench/out/real]
                                          [--background-frames N]
 
 For every clip of the development set (``labels.json`` beside the clips, GolfDB's event
@@ -22,6 +22,10 @@ of its torso length) on frames that are not key frames. ``--reuse`` re-assesses 
 earlier run tracked, to judge a change of the event logic alone. ``--mirror`` runs the same on
 mirrored copies of the clips (left-handed swings, re-encoded): a check of what the event logic
 and the tracking assume of a side, and of how near a tolerance's edge each event lies.
+``--replay`` runs the same on copies followed by their own replay at half
+speed (every frame shown twice, as a broadcast or a phone's slow-motion export shows a swing
+again): the clip then holds two swings, of which the one in real time is analysed, at the
+frames its labels name; a check that what follows a swing leaves its events where they were.
 ``--background-frames N`` tracks with N frames sampled for each trial's background estimate
 instead of ``track_video``'s default: a small change of the tracking, to see how far the events
 move with it (use another ``--out`` to keep the default run's joints).
@@ -30,6 +34,7 @@ move with it (use another ``--out`` to keep the default run's joints).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import statistics
 import sys
@@ -235,6 +240,23 @@ def mirrored(video: Path, folder: Path) -> Path:
     return out
 
 
+def with_replay(video: Path, folder: Path) -> Path:
+    """``video`` followed by its own replay at half speed, every frame shown twice, in
+    ``folder`` (made once): a broadcast's or a phone's slow-motion replay after the swing. The
+    swing in real time keeps the frames its labels name."""
+    out = folder / video.name
+    if out.exists():
+        return out
+    folder.mkdir(parents=True, exist_ok=True)
+    partial = out.with_suffix(".part.mp4")
+    slowed = (f for frame in iter_frames(video, max_side=None) for f in (frame, frame))
+    frames = itertools.chain(iter_frames(video, max_side=None), slowed)
+    if write_video(partial, frames, probe_video(video).fps, crf=18) == 0:
+        raise SystemExit(f"{video} has no frame to replay")
+    partial.rename(out)
+    return out
+
+
 def development_clips(
     data: Path, sample: Path, only: list[str] | None = None
 ) -> tuple[dict[str, Any], list[Path]]:
@@ -281,7 +303,14 @@ def main() -> None:
         help="frames sampled for each trial's background estimate (default: track_video's); "
         "how far the events move with a small change of the tracking",
     )  # fmt: skip
+    parser.add_argument(
+        "--replay", action="store_true",
+        help="run on copies followed by their own replay at half speed (every frame twice), "
+        "written with their results under OUT/replay: two swings, the first analysed",
+    )  # fmt: skip
     args = parser.parse_args()
+    if args.mirror and args.replay:
+        parser.error("--mirror and --replay are two runs: give one")
     tracking: dict[str, Any] = {}
     if args.background_frames is not None:
         tracking["background_frames"] = args.background_frames
@@ -293,6 +322,9 @@ def main() -> None:
         other = {"right": "left", "left": "right"}
         labels = {k: {**v, "handed": other.get(v.get("handed"), v.get("handed"))}
                   for k, v in labels.items()}  # fmt: skip
+    if args.replay:
+        out_root = out_root / "replay"
+        videos = [with_replay(v, out_root / "clips") for v in videos]
 
     rows = []
     for video in videos:
@@ -438,6 +470,16 @@ def main() -> None:
             f"agreement with MediaPipe off key frames: median {100 * statistics.median(pcks):.1f}%, "
             f"worst {100 * worst['pck']:.1f}% ({worst['clip']}); "
             f"clips at 90% or more: {sum(p >= 0.9 for p in pcks)}/{len(pcks)}"
+        )
+    if args.replay:
+        found = [r["tracked"].swings for r in labelled]
+        counts = ", ".join(
+            f"{n if n is not None else 'none'} on {found.count(n)}"
+            for n in sorted(set(found), key=lambda n: -1 if n is None else n)
+        )
+        print(
+            f"with a replay at half speed (two swings in each clip): swings found {counts} of "
+            f"{len(found)} clips; the events scored are those of the swing analysed"
         )
     keys = [r["keyframes"] for r in rows if "keyframes" in r]
     if keys:
