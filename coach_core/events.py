@@ -1038,6 +1038,8 @@ def find_swings(
     rest_band: float = 0.1,
     follow_rise: float = 0.3,
     follow_span: int = 3,
+    follow_slack: int = 2,
+    leave_share: float = 0.1,
     smooth_window: int = 5,
 ) -> list[Swing]:
     """Every full swing in a clip, in order: waggles, half swings and the relaxing after a
@@ -1057,7 +1059,11 @@ def find_swings(
     low point (a rest at address is flat). Its downswing is at least ``relative_speed`` times
     as fast on average as the clip's fastest (a slow-motion replay at up to about 3x is still
     listed; the hands lowered from a finish at the clip's end are not a swing). The finish
-    also lifts the hands, but they come down from it slowly, if at all, and stay down.
+    also lifts the hands, but they come down from it slowly, if at all, and stay down. Where
+    they drop from it fast (a cut to a replay of the swing), the finish is still no swing: its
+    rise starts at the swing's impact (within ``follow_slack`` frames), where a swing's rise
+    starts at an address; and the swing's part of the clip ends where the hands leave the
+    finish (by ``leave_share`` of that drop), so that its events are not timed across the cut.
 
     Parameters
     ----------
@@ -1078,7 +1084,7 @@ def find_swings(
         return []  # no athlete seen: nothing was measured, every joint stands in one place
     height = hand_height(j, centre="torso", window=smooth_window)
     peaks = [i for i in range(1, n - 1) if height[i] >= height[i - 1] and height[i] > height[i + 1]]
-    by_impact: dict[int, tuple[int, int, float, float]] = {}
+    by_impact: dict[int, tuple[int, int, float, float, int]] = {}
     lowest = float(height.min())
     for top in peaks:
         if height[top] - lowest < min_rise:
@@ -1105,7 +1111,20 @@ def find_swings(
             continue
         # Jitter on a slow rise makes several peaks before one downswing: the highest counts.
         if impact not in by_impact or by_impact[impact][2] < rise:
-            by_impact[impact] = (start, top, rise, down * fps)
+            by_impact[impact] = (start, top, rise, down * fps, low)
+    # A peak whose rise starts at another's impact is that swing's finish, not a swing of its
+    # own, however fast the hands then drop from it (a cut to a replay of the swing, the club
+    # let fall): a swing rises from an address. Dropped as fast as a swing comes down, the
+    # hands end that swing's part of the clip as they leave the finish (by ``leave_share`` of
+    # the drop); lowered slowly, they are the end of its finish.
+    finished: dict[int, tuple[int, float]] = {}
+    for impact, (_start, top, _rise, speed, low) in list(by_impact.items()):
+        earlier = [i for i in by_impact if i != impact and abs(i - low) <= follow_slack]
+        if earlier:
+            del by_impact[impact]
+            level = height[top] - leave_share * (height[top] - height[impact])
+            leave = top + int(np.argmax(height[top : impact + 1] < level))
+            finished[min(earlier)] = (leave, speed)
     if not by_impact:
         return []
     largest = max(c[2] for c in by_impact.values())
@@ -1114,13 +1133,16 @@ def find_swings(
     # downswing is at least ``relative_speed`` times as fast as the clip's fastest.
     kept = sorted(
         (start, top, impact, speed)
-        for impact, (start, top, rise, speed) in by_impact.items()
+        for impact, (start, top, rise, speed, _low) in by_impact.items()
         if rise >= relative_rise * largest and speed >= relative_speed * fastest
     )
     swings: list[Swing] = []
     for k, (_start, top, impact, speed) in enumerate(kept):
         begin = 0 if k == 0 else swings[-1].end
         end = n if k + 1 == len(kept) else max(impact + 1, (impact + kept[k + 1][0]) // 2)
+        leave, drop_speed = finished.get(impact, (n, 0.0))
+        if drop_speed >= relative_speed * fastest:
+            end = min(end, max(leave, impact + 1))
         swings.append(Swing(begin, end, top, impact, speed))
     return swings
 

@@ -79,6 +79,24 @@ def test_hands_lowered_slowly_from_the_finish_at_the_clips_end_are_no_second_swi
     assert swing.end == joints.shape[0]
 
 
+def test_a_cut_to_a_replay_of_the_swing_makes_no_swing_of_its_finish():
+    clip, _ = swing_clip(finish_angle=-200.0)
+    # The swing, then at once (a cut, no frame between) its replay at half speed.
+    replay = np.repeat(clip.joints, 2, axis=0)
+    joints = np.concatenate([clip.joints, replay])
+    cut = clip.joints.shape[0]
+    first, second = find_swings(joints, 30.0)
+    assert first.top == pytest.approx(clip.events["top"] * 30.0, abs=1.5)
+    assert second.top == pytest.approx(cut + 2 * clip.events["top"] * 30.0, abs=3.0)
+    # The first swing's part ends before the hands drop at the cut: the finish held is in it.
+    finish = clip.events["finish"] * 30.0
+    assert finish < first.end <= cut
+    result = assess(Motion(joints, 30.0))
+    assert [s["analysed"] for s in result.document()["swings"]] == [True, False]
+    for name, seconds in clip.events.items():
+        assert result.events.frames[name] == pytest.approx(seconds * 30.0, abs=1.5)
+
+
 def test_a_clip_without_a_full_swing_says_so():
     clip, _ = swing_clip()
     address = round(clip.events["address"] * 30.0)
