@@ -680,7 +680,8 @@ def _scan(
         # Spooled, every picture is converted and shrunk in a second thread while this one
         # decodes on (the scaler and OpenCV release the interpreter): a 1080p frame costs more
         # to bring to the working size than to decode. The same pixels, taken in the same
-        # order. A few samples alone are converted here, each when it comes.
+        # order. Samples alone (a few frames) are converted one at a time, each before
+        # decoding goes on.
         depth = _CONVERT_AHEAD if spooling else 0
         with ThreadPoolExecutor(1, thread_name_prefix="coach-convert") as converter:
             ahead: deque[tuple[int, Future[NDArray[np.uint8] | None]]] = deque()
