@@ -369,7 +369,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     assess_cmd.add_argument("--primary", help="reference to measure the pace against")
     assess_cmd.add_argument("--motion", choices=["golf", "other"], default="golf")
-    assess_cmd.add_argument("--out", default="assessment.json")
+    assess_cmd.add_argument(
+        "--out",
+        default="assessment.json",
+        help="assessment JSON to write (default: assessment.json in the working folder)",
+    )
     assess_cmd.add_argument("--plots", help="folder for hand_height.png and pace.png")
     assess_cmd.set_defaults(run=cmd_assess)
 
