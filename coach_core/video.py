@@ -677,17 +677,27 @@ def _scan(
             if spool is not None and spooling:
                 spooling = spool.add(picture)
 
+        def now(frame: Any) -> Future[NDArray[np.uint8] | None]:
+            done: Future[NDArray[np.uint8] | None] = Future()
+            done.set_result(decoder.picture(frame, max_side))
+            return done
+
         # Spooled, every picture is converted and shrunk in a second thread while this one
         # decodes on (the scaler and OpenCV release the interpreter): a 1080p frame costs more
         # to bring to the working size than to decode. The same pixels, taken in the same
-        # order. Samples alone (a few frames) are converted one at a time, each before
-        # decoding goes on.
-        depth = _CONVERT_AHEAD if spooling else 0
-        with ThreadPoolExecutor(1, thread_name_prefix="coach-convert") as converter:
+        # order. Otherwise (samples, or a clip read whole) each is converted here as it comes.
+        pool = ThreadPoolExecutor(1, thread_name_prefix="coach-convert") if spooling else None
+        depth = _CONVERT_AHEAD if pool is not None else 0
+        try:
             ahead: deque[tuple[int, Future[NDArray[np.uint8] | None]]] = deque()
             for index, frame in enumerate(itertools.chain([first], frames)):
                 if index in wanted or spooling:
-                    ahead.append((index, converter.submit(decoder.picture, frame, max_side)))
+                    converted = (
+                        now(frame)
+                        if pool is None
+                        else pool.submit(decoder.picture, frame, max_side)
+                    )
+                    ahead.append((index, converted))
                     if len(ahead) > depth:
                         take(*ahead.popleft())
                 stamps.append(_stamp_ms(frame))
@@ -701,6 +711,9 @@ def _scan(
                     )
             while ahead:
                 take(*ahead.popleft())
+        finally:
+            if pool is not None:
+                pool.shutdown()
     finally:
         decoder.close()
     count = len(stamps)
