@@ -40,6 +40,7 @@ import statistics
 import sys
 import time
 import traceback
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -225,36 +226,42 @@ def lagged_motion(counts: ChangeCounter, joints: np.ndarray, size: tuple) -> dic
     return {str(lag): m.tolist() for lag, m in lagged_athlete_motion(counts, joints, size).items()}
 
 
-def mirrored(video: Path, folder: Path) -> Path:
-    """A left-right mirrored copy of ``video`` in ``folder`` (made once): the same swing by a
-    golfer of the other hand, with the same decoded frames, re-encoded."""
+def _copy_once(
+    video: Path, folder: Path, frames: Callable[[], Iterator[np.ndarray]], **encoding: Any
+) -> Path:
+    """``frames`` (made from ``video``) written as ``video``'s name in ``folder``, once: a copy
+    already there is kept; one cut short (an interrupted run) never takes the name."""
     out = folder / video.name
     if out.exists():
         return out
     folder.mkdir(parents=True, exist_ok=True)
     partial = out.with_suffix(".part.mp4")
-    flipped = (cv2.flip(frame, 1) for frame in iter_frames(video, max_side=None))
-    if write_video(partial, flipped, probe_video(video).fps, codec="mp4v") == 0:
-        raise SystemExit(f"{video} has no frame to mirror")
+    if write_video(partial, frames(), probe_video(video).fps, **encoding) == 0:
+        raise SystemExit(f"{video} has no frame to copy")
     partial.rename(out)
     return out
+
+
+def mirrored(video: Path, folder: Path) -> Path:
+    """A left-right mirrored copy of ``video`` in ``folder`` (made once): the same swing by a
+    golfer of the other hand, with the same decoded frames, re-encoded."""
+
+    def flipped() -> Iterator[np.ndarray]:
+        return (cv2.flip(frame, 1) for frame in iter_frames(video, max_side=None))
+
+    return _copy_once(video, folder, flipped, codec="mp4v")
 
 
 def with_replay(video: Path, folder: Path) -> Path:
     """``video`` followed by its own replay at half speed, every frame shown twice, in
     ``folder`` (made once): a broadcast's or a phone's slow-motion replay after the swing. The
     swing in real time keeps the frames its labels name."""
-    out = folder / video.name
-    if out.exists():
-        return out
-    folder.mkdir(parents=True, exist_ok=True)
-    partial = out.with_suffix(".part.mp4")
-    slowed = (f for frame in iter_frames(video, max_side=None) for f in (frame, frame))
-    frames = itertools.chain(iter_frames(video, max_side=None), slowed)
-    if write_video(partial, frames, probe_video(video).fps, crf=18) == 0:
-        raise SystemExit(f"{video} has no frame to replay")
-    partial.rename(out)
-    return out
+
+    def replayed() -> Iterator[np.ndarray]:
+        slowed = (f for frame in iter_frames(video, max_side=None) for f in (frame, frame))
+        return itertools.chain(iter_frames(video, max_side=None), slowed)
+
+    return _copy_once(video, folder, replayed, crf=18)
 
 
 def development_clips(
@@ -473,12 +480,12 @@ def main() -> None:
         )
     if args.replay:
         found = [r["tracked"].swings for r in labelled]
-        counts = ", ".join(
+        tally = ", ".join(
             f"{n if n is not None else 'none'} on {found.count(n)}"
             for n in sorted(set(found), key=lambda n: -1 if n is None else n)
         )
         print(
-            f"with a replay at half speed (two swings in each clip): swings found {counts} of "
+            f"with a replay at half speed (two swings in each clip): swings found {tally} of "
             f"{len(found)} clips; the events scored are those of the swing analysed"
         )
     keys = [r["keyframes"] for r in rows if "keyframes" in r]
