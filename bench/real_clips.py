@@ -1,7 +1,8 @@
 """The whole pipeline on real clips with hand-made event labels, as a user runs it.
 
     .venv/bin/python bench/real_clips.py [--data ../shared/data/real] [--clips NAME ...]
-                                         [--reuse] [--mirror | --replay] [--out bench/out/real]
+                                         [--reuse] [--mirror | --replay | --replay-shot]
+                                         [--out bench/out/real]
                                          [--background-frames N]
 
 For every clip of the development set (``labels.json`` beside the clips, GolfDB's event
@@ -26,6 +27,10 @@ and the tracking assume of a side, and of how near a tolerance's edge each event
 speed (every frame shown twice, as a broadcast or a phone's slow-motion export shows a swing
 again): the clip then holds two swings, of which the one in real time is analysed, at the
 frames its labels name; a check that what follows a swing leaves its events where they were.
+``--replay-shot`` makes that replay another shot, as a broadcast cuts to another camera: the
+picture zoomed 1.3x about its centre. Each copy is tracked against the reference proposed on the
+clip alone (the plain run's, as a coach records a reference once), so that only the trial holds
+the cut.
 ``--background-frames N`` tracks with N frames sampled for each trial's background estimate
 instead of ``track_video``'s default: a small change of the tracking, to see how far the events
 move with it (use another ``--out`` to keep the default run's joints).
@@ -180,9 +185,11 @@ def agreement(joints: np.ndarray, mp: np.ndarray, keys: list[int]) -> float:
 
 def track_clip(
     video: Path, out: Path, mp: np.ndarray, vis: np.ndarray, reuse: bool,
-    options: dict[str, Any] | None = None,
+    options: dict[str, Any] | None = None, reference_from: Path | None = None,
 ) -> dict:  # fmt: skip
-    """Key frames, labels from MediaPipe, tracking: the joints document and what it cost."""
+    """Key frames, labels from MediaPipe, tracking: the joints document and what it cost. The
+    reference is proposed on ``reference_from`` when given (with the MediaPipe landmarks cached
+    in its output folder, ``out``'s namesake under the plain run's), on ``video`` otherwise."""
     joints_file = out / "joints.json"
     if reuse and joints_file.exists():
         document = json.loads(joints_file.read_text())
@@ -195,7 +202,12 @@ def track_clip(
         document["repeated_frames"] = np.flatnonzero(repeated_frames(counts.raw)).tolist()
         document["lagged_motion"] = lagged_motion(counts, joints, size)
         return document
-    reference, propose_s = mediapipe_reference(video, mp, vis, out)
+    if reference_from is None:
+        reference, propose_s = mediapipe_reference(video, mp, vis, out)
+    else:
+        plain = out.parents[1] / out.name
+        ref_mp, ref_vis = mediapipe_joints(reference_from, plain / "mediapipe.json")
+        reference, propose_s = mediapipe_reference(reference_from, ref_mp, ref_vis, out)
     keys = [int(k) for k in reference.keyframes.indices]
     start = time.perf_counter()
     result = track_video(video, reference, **(options or {}))
@@ -264,6 +276,25 @@ def with_replay(video: Path, folder: Path) -> Path:
     return _copy_once(video, folder, replayed, crf=18)
 
 
+def with_replay_shot(video: Path, folder: Path, zoom: float = 1.3) -> Path:
+    """``video`` followed by its own replay at half speed seen as another shot, the picture
+    zoomed ``zoom`` times about its centre, in ``folder`` (made once)."""
+
+    def zoomed(frame: np.ndarray) -> np.ndarray:
+        height, width = frame.shape[:2]
+        h, w = round(height / zoom), round(width / zoom)
+        y, x = (height - h) // 2, (width - w) // 2
+        return cv2.resize(
+            frame[y : y + h, x : x + w], (width, height), interpolation=cv2.INTER_LINEAR
+        )
+
+    def replayed() -> Iterator[np.ndarray]:
+        slowed = (f for frame in iter_frames(video, max_side=None) for f in (zoomed(frame),) * 2)
+        return itertools.chain(iter_frames(video, max_side=None), slowed)
+
+    return _copy_once(video, folder, replayed, crf=18)
+
+
 def development_clips(
     data: Path, sample: Path, only: list[str] | None = None
 ) -> tuple[dict[str, Any], list[Path]]:
@@ -315,9 +346,14 @@ def main() -> None:
         help="run on copies followed by their own replay at half speed (every frame twice), "
         "written with their results under OUT/replay: two swings, the first analysed",
     )  # fmt: skip
+    parser.add_argument(
+        "--replay-shot", action="store_true",
+        help="as --replay, the replay zoomed 1.3x (another shot), tracked against the clip's "
+        "own reference; written under OUT/replay-shot",
+    )  # fmt: skip
     args = parser.parse_args()
-    if args.mirror and args.replay:
-        parser.error("--mirror and --replay are two runs: give one")
+    if args.mirror + args.replay + args.replay_shot > 1:
+        parser.error("--mirror, --replay and --replay-shot are separate runs: give one")
     tracking: dict[str, Any] = {}
     if args.background_frames is not None:
         tracking["background_frames"] = args.background_frames
@@ -329,9 +365,14 @@ def main() -> None:
         other = {"right": "left", "left": "right"}
         labels = {k: {**v, "handed": other.get(v.get("handed"), v.get("handed"))}
                   for k, v in labels.items()}  # fmt: skip
+    originals: dict[str, Path] = {}
     if args.replay:
         out_root = out_root / "replay"
         videos = [with_replay(v, out_root / "clips") for v in videos]
+    if args.replay_shot:
+        out_root = out_root / "replay-shot"
+        originals = {v.name: v for v in videos}
+        videos = [with_replay_shot(v, out_root / "clips") for v in videos]
 
     rows = []
     for video in videos:
@@ -343,7 +384,9 @@ def main() -> None:
         row: dict[str, Any] = {"clip": video.name, "label": label}
         document = None
         try:
-            document = track_clip(video, out, mp, vis, args.reuse, tracking)
+            document = track_clip(
+                video, out, mp, vis, args.reuse, tracking, originals.get(video.name)
+            )
             tracked = run_assessment(motion_from_document(document, video.name))
             tracked.warnings = list(document.get("warnings", [])) + tracked.warnings
             row["keyframes"] = len(document["bench"]["keyframes"])
@@ -478,14 +521,15 @@ def main() -> None:
             f"worst {100 * worst['pck']:.1f}% ({worst['clip']}); "
             f"clips at 90% or more: {sum(p >= 0.9 for p in pcks)}/{len(pcks)}"
         )
-    if args.replay:
+    if args.replay or args.replay_shot:
         found = [r["tracked"].swings for r in labelled]
         tally = ", ".join(
             f"{n if n is not None else 'none'} on {found.count(n)}"
             for n in sorted(set(found), key=lambda n: -1 if n is None else n)
         )
+        shot = " zoomed 1.3x" if args.replay_shot else ""
         print(
-            f"with a replay at half speed (two swings in each clip): swings found {tally} of "
+            f"with a replay{shot} at half speed (two swings in each clip): swings found {tally} of "
             f"{len(found)} clips; the events scored are those of the swing analysed"
         )
     keys = [r["keyframes"] for r in rows if "keyframes" in r]

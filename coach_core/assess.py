@@ -195,8 +195,12 @@ def assess(
     )
     swings: list[Swing] = []
     if motion == "golf":
-        # First: a clip without a swing gets a message, not numbers measured on nothing.
-        swings = find_swings(joints, trial.fps)
+        # First: a clip without a swing gets a message, not numbers measured on nothing. Nor
+        # is a "swing" one where no joint was measured from its top to its impact: the joints
+        # there are filled in, not seen (a shot of another scene that nothing could be tracked
+        # in, a phone's control centre over a screen recording).
+        measured = confidence.max(axis=1) > 0
+        swings = [s for s in find_swings(joints, trial.fps) if measured[s.top : s.impact + 1].any()]
         if not swings:
             raise NoSwingError(
                 "no full swing in this clip: the hands never go up from address to a top and "

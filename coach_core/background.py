@@ -350,3 +350,110 @@ def _fill_holes(mask: NDArray[np.uint8]) -> NDArray[np.uint8]:
     cv2.floodFill(flood, None, (0, 0), 1)
     holes = flood[1:-1, 1:-1] == 0
     return np.where(holes, 1, mask).astype(np.uint8)
+
+
+def thumbnail(image: Image, side: int = 64) -> Image:
+    """``image`` shrunk (by area) so that its longer side is ``side`` pixels: what tells one shot
+    of a clip from another, at a few microseconds a frame."""
+    height, width = image.shape[:2]
+    factor = side / max(height, width)
+    size = (max(round(width * factor), 1), max(round(height * factor), 1))
+    small: Image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    return small
+
+
+def unlike_share(image: Image, other: Image, threshold: float = 30.0) -> float:
+    """Share of the pixels where ``image`` and ``other`` (of one shape) differ by more than
+    ``threshold`` grey levels in some channel."""
+    return float((abs_diff_max(image, other) > threshold).mean())
+
+
+class CutDetector:
+    """Where a clip cuts from one shot to another, found frame by frame: a frame whose thumbnail
+    differs from the one before over more than ``share`` of its pixels begins a new shot.
+
+    From one frame to the next an athlete's motion changes little of the picture (at most 0.06
+    over the real clips of ``bench/real_clips.py``, their fastest downswings included), where a
+    cut changes most of it (0.39 to 0.52 from a shot to the same one zoomed 1.3x, 0.8 to a
+    phone's control centre, 1.0 from a black frame). Only the last frame's thumbnail is kept.
+    """
+
+    def __init__(self, share: float = 0.2, threshold: float = 30.0, side: int = 64) -> None:
+        self.share, self.threshold, self.side = share, threshold, side
+        self.cuts: list[int] = []
+        self._last: Image | None = None
+
+    def add(self, index: int, frame: Image) -> None:
+        """Take frame ``index`` of the clip (the frames in order; one or two may be missing,
+        and a frame no larger than a thumbnail is taken as one)."""
+        small = frame if max(frame.shape[:2]) <= self.side else thumbnail(frame, self.side)
+        last, self._last = self._last, small
+        if last is not None and (
+            last.shape != small.shape or unlike_share(small, last, self.threshold) > self.share
+        ):
+            self.cuts.append(index)
+
+    def restart(self) -> None:
+        """Compare the next frame with none: its thumbnail is made another way (no cut there)."""
+        self._last = None
+
+
+def shot_of(index: int, cuts: Sequence[int]) -> int:
+    """The shot frame ``index`` is in, counted from 0, for a clip that cuts at ``cuts``
+    (the first frame of each new shot, in order)."""
+    return int(np.searchsorted(np.asarray(cuts, dtype=np.int64), index, side="right"))
+
+
+def shot_groups(
+    frames: Sequence[Image] | NDArray[np.uint8],
+    shots: Sequence[int],
+    *,
+    threshold: float = 30.0,
+    same_share: float = 0.15,
+    still_share: float = 0.3,
+    min_samples: int = 3,
+    side: int = 64,
+) -> list[list[int]]:
+    """The background samples ``frames`` of a clip grouped by the scene they show, when the
+    clip cuts between scenes that each hold enough samples for a background of their own; one
+    group of all of them otherwise.
+
+    A broadcast cuts from the swing to its replay from another camera (or the same one zoomed),
+    and either may hold most of the clip: a median over both is neither's scene. ``shots``
+    gives the shot of each sample (:func:`shot_of`, from a :class:`CutDetector`). Shots whose
+    samples' medians differ over less than ``same_share`` of their pixels show one scene (an
+    overlay shown and taken away) and are one group. A group is a scene of its own when it
+    holds ``min_samples`` samples or more, and when its samples differ from their median over
+    less than ``still_share`` of their pixels (their median): the samples of a camera that
+    pans all through a shot share no scene. The samples of no such group are left out. With
+    fewer than two such groups there is one group of all the samples, as for a clip of one
+    shot (:func:`estimate_background` then leaves out a minority of samples of another scene).
+    """
+    if len(shots) != len(frames):
+        raise InvalidInputError(
+            f"one shot per sample is needed: {len(shots)} shots for {len(frames)} samples",
+            field="shots",
+        )
+    thumbs = [thumbnail(np.asarray(frame), side) for frame in frames]
+    groups: list[list[int]] = []
+    medians: list[Image] = []
+    for shot in dict.fromkeys(shots):  # in order of their first sample
+        members = [i for i, s in enumerate(shots) if s == shot]
+        median = temporal_median(np.stack([thumbs[i] for i in members]))
+        same = [k for k, m in enumerate(medians) if unlike_share(median, m, threshold) < same_share]
+        if not same:
+            groups.append(members)
+            medians.append(median)
+            continue
+        groups[same[0]] = sorted(groups[same[0]] + members)
+        medians[same[0]] = temporal_median(np.stack([thumbs[i] for i in groups[same[0]]]))
+    scenes = [
+        group
+        for group, median in zip(groups, medians, strict=True)
+        if len(group) >= min_samples
+        and float(np.median([unlike_share(thumbs[i], median, threshold) for i in group]))
+        < still_share
+    ]
+    if len(scenes) < 2:
+        return [list(range(len(thumbs)))]
+    return scenes

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from .motion import ChangeCounter
 from .shape_matching import SilhouetteDescriptor
-from .silhouettes import BackgroundModel
+from .silhouettes import BackgroundModel, ShotModel
 from .tracking import KeyFrameTracker, RefitJob, StageTimes
 from .video import SpooledFrames, iter_frames
 
@@ -65,10 +65,12 @@ class Plate:
 
 @dataclass(frozen=True)
 class Estimated:
-    """A background model estimated from samples of the clip, and its static-scene mask."""
+    """A background model estimated from samples of the clip, and its static-scene mask; and,
+    in a clip that cuts between shots, those of its other shots (:class:`Shots`)."""
 
     model: BackgroundModel
     static: NDArray[np.bool_] | None
+    others: tuple[ShotModel, ...] = ()
 
 
 def _describe(

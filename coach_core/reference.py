@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
-from .background import abs_diff_max, estimate_background
+from .background import abs_diff_max, estimate_background, shot_groups, shot_of
 from .errors import InvalidInputError, LabelError
 from .flow import FlowClip
 from .keyframes import KeyFrameOptions, KeyFrameSet, association_strength
@@ -42,7 +42,7 @@ from .motion import (
 )
 from .producer import DescribingProcess, Estimated, FrameSource, Plate
 from .shape_matching import SilhouetteDescriptor
-from .silhouettes import BackgroundModel, Silhouette, extract_silhouette
+from .silhouettes import BackgroundModel, Shots, Silhouette, extract_silhouette
 from .skeleton import JOINT_INDEX, JOINT_NAMES, N_JOINTS
 from .tracking import (
     KeyFrame,
@@ -55,9 +55,12 @@ from .tracking import (
 from .video import (
     SPOOL_BYTES,
     WORKING_SIZE,
+    VideoInfo,
+    iter_frames,
     probe_and_spool,
     read_video,
     remove_stale_spools,
+    sample_indices,
     working_scale,
 )
 
@@ -147,7 +150,7 @@ _Cut = tuple[Silhouette, SilhouetteDescriptor, float, float]
 
 def describe_frames(
     frames: Iterable[Image],
-    background: BackgroundModel,
+    background: BackgroundModel | Shots,
     static_mask: NDArray[np.bool_] | None = None,
     *,
     n_points: int = 200,
@@ -161,15 +164,17 @@ def describe_frames(
     With ``workers`` over 1, that many threads cut the silhouettes and their descriptors, a
     few frames ahead of the one yielded (OpenCV's kernels let go of the interpreter, so the
     threads take what the caller leaves of the cores); the change counts stay in this thread,
-    in order. The descriptors are the same, in the same order.
+    in order. The descriptors are the same, in the same order. With :class:`Shots` for
+    ``background``, each frame is cut against its own shot's model and static mask
+    (``static_mask`` is not used).
     """
     clock = timings if timings is not None else StageTimes()
+    shots = background if isinstance(background, Shots) else Shots([(background, static_mask)])
 
     def cut(frame: Image) -> _Cut:
         start = time.perf_counter()
-        silhouette = extract_silhouette(
-            frame, background, n_points=n_points, static_mask=static_mask
-        )
+        model, mask = shots(frame)
+        silhouette = extract_silhouette(frame, model, n_points=n_points, static_mask=mask)
         middle = time.perf_counter()
         descriptor = SilhouetteDescriptor.of(silhouette)
         return silhouette, descriptor, middle - start, time.perf_counter() - middle
@@ -187,7 +192,8 @@ def describe_frames(
         for frame in frames:
             yield counted(frame, cut(frame))
         return
-    background.shift_estimator(static_mask)  # made once, before the threads read it
+    for model, mask in shots.plates:
+        model.shift_estimator(mask)  # made once, before the threads read it
     pool = ThreadPoolExecutor(workers)
     ahead: collections.deque[tuple[Image, Future[_Cut]]] = collections.deque()
     stream, ended = iter(frames), None
@@ -311,12 +317,18 @@ def track_frames(
     timings: StageTimes | None = None,
     pipeline: Pipeline = False,
     tracker_options: TrackerOptions | None = None,
+    sample_shots: Sequence[int] | None = None,
+    cuts: Sequence[int] = (),
 ) -> TrackResult:
     """Track frames (working resolution ``scale``) against a labelled reference, with the
     tracker tuned by ``tracker_options`` (:class:`coach_core.tracking.TrackerOptions`).
 
     The trial's background comes from ``background`` (a plate), else is estimated from
     ``background_samples`` (frames spread over the trial, or a function that reads them).
+    ``sample_shots``, where the trial's cuts are known, gives the shot each sample is from
+    (:func:`coach_core.background.shot_of`): a clip that cuts between scenes gets a background
+    for each (:func:`estimate_shots`). ``cuts``, the first frame of each shot after the first,
+    has the trajectories refined shot by shot (:func:`coach_core.tracking.track_descriptors`).
     ``timings``, when given, receives the seconds spent per stage. With ``pipeline`` (``True``
     or ``"thread"``), decoding and silhouette extraction run in a second thread, ahead of
     matching and transfer: on two cores about a fifth faster on the sample clip, once matrix
@@ -335,7 +347,7 @@ def track_frames(
                 reference, frames, producer, fps=fps, size=size, scale=scale,
                 background=background, background_samples=background_samples,
                 progress=progress, timings=timings, pipeline=bool(pipeline),
-                tracker_options=tracker_options,
+                tracker_options=tracker_options, sample_shots=sample_shots, cuts=cuts,
             )  # fmt: skip
     finally:
         if producer is not None:
@@ -371,12 +383,14 @@ def _track_frames(
     timings: StageTimes | None,
     pipeline: bool,
     tracker_options: TrackerOptions | None,
+    sample_shots: Sequence[int] | None,
+    cuts: Sequence[int],
 ) -> TrackResult:
     """:func:`track_frames`, its silhouettes cut by ``producer`` when there is one."""
     clock = timings if timings is not None else StageTimes()
     tracker = reference.tracker(tracker_options)
     changes = ChangeCounter()
-    setup = _background_setup(background, background_samples, clock)
+    setup = _background_setup(background, background_samples, clock, sample_shots)
     descriptors = (
         _described(
             frames() if isinstance(frames, FrameSource) else frames, setup, clock, changes,
@@ -395,6 +409,7 @@ def _track_frames(
         timings=clock,
         # The process, done with the silhouettes, takes half the second fits.
         refitter=None if producer is None else producer.refit,
+        cuts=cuts,
     )
     if producer is not None and producer.changes is not None:
         changes = producer.changes
@@ -413,23 +428,40 @@ def _background_setup(
     background: Image | None,
     background_samples: Sequence[Image] | Callable[[], Sequence[Image]] | None,
     clock: StageTimes,
+    sample_shots: Sequence[int] | None = None,
 ) -> Plate | Estimated:
-    """The trial's background: the plate given, or a model estimated from the samples."""
+    """The trial's background: the plate given, or a model estimated from the samples (one
+    per scene, where ``sample_shots`` says which shot each is from)."""
     if background is not None:
         return Plate(background)
     if background_samples is None:
         raise InvalidInputError("give a background plate or background samples", field="background")
     with clock.measure("background"):
         samples = background_samples() if callable(background_samples) else background_samples
-        return Estimated(*background_from_frames(list(samples)))
+        return estimate_shots(list(samples), sample_shots)
+
+
+def estimate_shots(samples: Sequence[Image], shots: Sequence[int] | None = None) -> Estimated:
+    """The background of a trial, from samples spread over it: one model
+    (:func:`background_from_frames`) or, in a clip that cuts between scenes, one per scene
+    (:func:`coach_core.background.shot_groups`; ``shots`` gives each sample's shot, and
+    without it the clip is taken for one shot)."""
+    if not shots or len(set(shots)) < 2:
+        return Estimated(*background_from_frames(samples))
+    groups = shot_groups(samples, shots)
+    plates = [background_from_frames([samples[i] for i in group]) for group in groups]
+    return Estimated(*plates[0], others=tuple(plates[1:]))
 
 
 def background_model(
     setup: Plate | Estimated, stream: Iterator[Image]
-) -> tuple[BackgroundModel, NDArray[np.bool_] | None, Iterator[Image]]:
-    """The model ``stream``'s frames are cut against, its static-scene mask, and the frames
-    (all of them): a plate is fitted to the size of the first frame, read here."""
+) -> tuple[BackgroundModel | Shots, NDArray[np.bool_] | None, Iterator[Image]]:
+    """The model ``stream``'s frames are cut against (a model per shot, for a clip that cuts
+    between them), its static-scene mask, and the frames (all of them): a plate is fitted to
+    the size of the first frame, read here."""
     if isinstance(setup, Estimated):
+        if setup.others:
+            return Shots([(setup.model, setup.static), *setup.others]), None, stream
         return setup.model, setup.static, stream
     first = next(stream, None)
     if first is None:
@@ -528,6 +560,11 @@ def track_video(
         scale = working_scale(info.width, info.height, max_side)
         report = None if progress is None else (lambda done: progress(done, info.n_frames))
         source = FrameSource(os.fspath(path), max_side, spooled)
+        shots = [shot_of(i, info.cuts) for i in sample_indices(info.n_frames, background_frames)]
+        shots = shots[: len(samples)]
+        if background is None and info.cuts:
+            with clock.measure("background"):
+                samples, shots = _samples_per_shot(source, info, samples, shots, background_frames)
         result = track_frames(
             reference,
             source if pipeline == "process" else source(),
@@ -540,6 +577,8 @@ def track_video(
             timings=clock,
             pipeline=pipeline,
             tracker_options=tracker_options,
+            sample_shots=shots,
+            cuts=info.cuts,
         )
     finally:
         if spooled is not None:
@@ -547,6 +586,48 @@ def track_video(
     n = result.joints.shape[0]
     times = np.asarray(info.times[:n], dtype=np.float64) if info.variable_rate else None
     return dataclasses.replace(result, times=times, warnings=info.warnings)
+
+
+def _samples_per_shot(
+    source: FrameSource,
+    info: VideoInfo,
+    samples: list[Image],
+    shots: list[int],
+    count: int,
+    min_samples: int = 3,
+) -> tuple[list[Image], list[int]]:
+    """Background samples for a clip that cuts between shots, and the shot of each. Where two
+    shots or more hold ``min_samples`` of the ``samples`` spread over the whole clip (an eighth
+    of it, for 24), each of those keeps its own; one with fewer than half of ``count`` gets
+    half of ``count`` spread over its own frames instead (a shot's few samples make a poorer
+    plate). Otherwise the samples are as they are."""
+    spread = sample_indices(info.n_frames, count)[: len(samples)]
+    taken = dict(zip(spread, samples, strict=True))
+    least = max(count // 2, min_samples)
+    wanted: list[int] = []
+    of_shot: list[int] = []
+    for shot, (start, end) in enumerate(itertools.pairwise([0, *info.cuts, info.n_frames])):
+        held = shots.count(shot)
+        if held < min_samples:
+            continue
+        own = (
+            [i for i, s in zip(spread, shots, strict=True) if s == shot]
+            if held >= least
+            else [start + i for i in sample_indices(end - start, least)]
+        )
+        wanted += own
+        of_shot += [shot] * len(own)
+    if len(set(of_shot)) < 2:
+        return samples, shots
+    missing = [i for i in wanted if i not in taken]
+    if source.spooled is not None:
+        missing = [i for i in missing if i < source.spooled.count]
+        taken.update(zip(missing, source.spooled.read(missing), strict=True))
+    else:
+        again = iter_frames(source.path, max_side=source.max_side, only=missing)
+        taken.update(zip(missing, again, strict=False))
+    kept = [(taken[i], shot) for i, shot in zip(wanted, of_shot, strict=True) if i in taken]
+    return [image for image, _ in kept], [shot for _, shot in kept]
 
 
 def add_keyframe(reference: Reference, frame: int, image: Image) -> Reference:

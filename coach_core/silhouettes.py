@@ -9,13 +9,14 @@ phase correlation against the background.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .background import ShiftEstimator, channel_max, shift_image
+from .background import ShiftEstimator, channel_max, shift_image, thumbnail, unlike_share
 from .errors import InvalidInputError
 
 FloatArray = NDArray[np.float64]
@@ -97,6 +98,31 @@ class BackgroundModel:
             # dilated by a pixel), so a coarse scale serves.
             self._shift = (id(static_mask), ShiftEstimator(self.image, static_mask, max_side=160))
         return self._shift[1]
+
+
+#: A background model and the mask of its static scene (None where none is known).
+ShotModel = tuple[BackgroundModel, NDArray[np.bool_] | None]
+
+
+class Shots:
+    """The background models of a clip that cuts between shots, one per shot
+    (:func:`coach_core.background.shot_groups`): each frame is cut against the model of the shot
+    it shows, the one whose plate its thumbnail differs from over the least of its pixels."""
+
+    def __init__(self, plates: Sequence[ShotModel], *, threshold: float = 30.0) -> None:
+        if not plates:
+            raise InvalidInputError("at least one background is needed", field="background")
+        self.plates = list(plates)
+        self.threshold = threshold
+        self._thumbs = [thumbnail(model.image) for model, _ in self.plates]
+
+    def __call__(self, frame: Image) -> ShotModel:
+        """The model and static mask that ``frame`` is cut against."""
+        if len(self.plates) == 1:
+            return self.plates[0]
+        small = thumbnail(frame)
+        shares = [unlike_share(small, thumb, self.threshold) for thumb in self._thumbs]
+        return self.plates[int(np.argmin(shares))]
 
 
 def colour_canny(image: Image, low: float, high: float) -> NDArray[np.uint8]:

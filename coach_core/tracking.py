@@ -10,6 +10,7 @@ number of key frames.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -372,6 +373,28 @@ RefitJob = tuple[FloatArray, int, NDArray[np.float32], NDArray[np.float16], floa
 Refitter = Callable[[KeyFrameTracker, list[RefitJob]], list[tuple[FloatArray, float]]]
 
 
+def _shots(
+    cuts: Sequence[int], joints: FloatArray, confidence: FloatArray, min_frames: int
+) -> list[tuple[int, int]]:
+    """The ``(start, end)`` frames of each shot of a clip that ``cuts`` at those frames; a
+    shot with fewer than ``min_frames`` frames with a joint tracked joins the one before it
+    (the first, the one after it)."""
+    n = joints.shape[0]
+    tracked: NDArray[np.bool_] = np.asarray(
+        (np.isfinite(joints).all(axis=2) & (confidence > 0)).any(axis=1)
+    )
+    bounds = [0, *sorted(c for c in set(cuts) if 0 < c < n), n]
+    shots: list[tuple[int, int]] = []
+    for start, end in itertools.pairwise(bounds):
+        if shots and tracked[start:end].sum() < min_frames:
+            shots[-1] = (shots[-1][0], end)
+        elif shots and tracked[slice(*shots[-1])].sum() < min_frames:
+            shots[-1] = (shots[-1][0], end)
+        else:
+            shots.append((start, end))
+    return shots
+
+
 def track_descriptors(
     tracker: KeyFrameTracker,
     descriptors: Iterable[SilhouetteDescriptor],
@@ -387,6 +410,9 @@ def track_descriptors(
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
     refitter: Refitter | None = None,
+    cuts: Sequence[int] = (),
+    min_shot_frames: int = 10,
+    min_shot_tracked: float = 0.5,
 ) -> TrackResult:
     """Track a stream of frame descriptors and refine the trajectories.
 
@@ -399,6 +425,12 @@ def track_descriptors(
     silhouette height of the frames whose silhouette quality is over ``scale_quality``.
     ``refitter`` runs the second fits (:meth:`KeyFrameTracker.refit` of each job, in order) where
     the caller has a better place for them than this thread (a process that is idle by then).
+    A clip that ``cuts`` to other shots (the first frame of each) is judged and refined shot by
+    shot: the matches and fits against each shot's own typical ones, the trajectories with the
+    athlete's size in that shot, none smoothed or filled across a cut, nor bounded by the limbs
+    of another shot's zoom. A shot with fewer than ``min_shot_frames`` frames
+    tracked (a black frame, a close-up of the ball) is refined with the one before it; of a
+    shot with a joint tracked in under ``min_shot_tracked`` of its frames, none is.
     """
     joints, confidence, keys, distances, quality, scales = [], [], [], [], [], []
     shifts: list[tuple[float, float]] = []
@@ -423,17 +455,43 @@ def track_descriptors(
         distances.append(result.distance)
         quality.append(descriptor.silhouette.quality)
         shifts.append(descriptor.silhouette.shift)
-        if descriptor.silhouette.quality > scale_quality:
-            scales.append(descriptor.silhouette.scale)
+        scales.append(
+            descriptor.silhouette.scale
+            if descriptor.silhouette.quality > scale_quality
+            else float("nan")
+        )
         if progress is not None:
             progress(i + 1)
     if not joints:
         raise InvalidInputError("the trial has no frame to track", field="video")
     raw = np.stack(joints)
-    conf = np.stack(confidence) * _relative_match(np.asarray(distances), relative_distance)
-    scale = float(np.median(scales)) if scales else float(size[1])
+    shots = _shots(cuts, raw, np.stack(confidence), min_shot_frames)
+
+    def by_shot(trust: Callable[[FloatArray], FloatArray], values: FloatArray) -> FloatArray:
+        """``trust`` of each shot's ``values`` against that shot's own (the trial's, with no
+        cut)."""
+        return np.concatenate([trust(values[start:end]) for start, end in shots])
+
+    conf = np.stack(confidence) * by_shot(
+        lambda d: _relative_match(d, relative_distance), np.asarray(distances)
+    )
+    sizes = np.asarray(scales)
+    whole = float(np.nanmedian(sizes)) if np.isfinite(sizes).any() else float(size[1])
+
+    def refined_by_shot(
+        poses: FloatArray, weights: FloatArray
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        out, filled = np.empty_like(poses), np.zeros(weights.shape, bool)
+        for start, end in shots:
+            part = sizes[start:end]
+            scale = float(np.nanmedian(part)) if np.isfinite(part).any() else whole
+            out[start:end], filled[start:end] = refine_trajectories(
+                poses[start:end], weights[start:end], scale, smooth_window=smooth_window
+            )
+        return out, filled
+
     with clock.measure("refine trajectories"):
-        refined, filled = refine_trajectories(raw, conf, scale, smooth_window=smooth_window)
+        refined, filled = refined_by_shot(raw, conf)
     if edges:
         # Fit every frame again, now starting from the trajectory its neighbours agree on: a
         # frame whose own start fell into the wrong pose comes back to its edges from there.
@@ -453,9 +511,16 @@ def track_descriptors(
         # The second fit is judged by how well it explains its own frame, no longer by how far
         # the frame's silhouette was from its key frame's: an impact between two key frames that
         # the fit has found is kept; one the fit could not explain is filled from its neighbours.
-        conf = np.stack(confidence) * _supported(np.asarray([s for _, s in fits]), min_support)
+        conf = np.stack(confidence) * by_shot(
+            lambda support: _supported(support, min_support), np.asarray([s for _, s in fits])
+        )
         with clock.measure("refine trajectories"):
-            refined, filled = refine_trajectories(again, conf, scale, smooth_window=smooth_window)
+            refined, filled = refined_by_shot(again, conf)
+    for start, end in shots if len(shots) > 1 else ():
+        if (~filled[start:end]).any(axis=1).mean() < min_shot_tracked:
+            # Another scene, with no athlete to be seen (a phone's control centre over a
+            # screen recording): not tracked, as a shot cut against the wrong plate is not.
+            filled[start:end] = True
     conf = np.where(filled, 0.0, conf)
     return TrackResult(
         joints=refined * to_output,

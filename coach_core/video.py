@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import itertools
 import os
@@ -26,6 +27,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from .background import CutDetector
 from .errors import (
     CorruptVideoError,
     EmptyVideoError,
@@ -74,6 +76,10 @@ class VideoInfo:
     warnings : tuple of str
         What was wrong with the file and was worked around (a header's wrong frame count, unusable
         timestamps), in words for the user.
+    cuts : tuple of int
+        The first frame of each shot after the first, where the clip cuts to another
+        (:class:`coach_core.background.CutDetector`); looked for by :func:`probe_and_spool`
+        only, empty otherwise.
     """
 
     path: str
@@ -86,6 +92,7 @@ class VideoInfo:
     times: tuple[float, ...] = ()
     variable_rate: bool = False
     warnings: tuple[str, ...] = ()
+    cuts: tuple[int, ...] = ()
 
     @property
     def duration_s(self) -> float:
@@ -222,6 +229,19 @@ class _Decoder:
             return None
         turns = _quarter_turns(frame)
         return np.ascontiguousarray(np.rot90(image, turns)) if turns else image
+
+    def thumbnail(self, frame: Any, side: int) -> NDArray[np.uint8]:
+        """``frame`` as a BGR picture whose longer side is ``side`` pixels, scaled by area in
+        the decoder (a fraction of a millisecond for a 1080p frame), as it is stored: what
+        tells one shot from another, whatever the rotation."""
+        width, height = int(frame.width), int(frame.height)
+        factor = side / max(width, height)
+        small = frame.reformat(
+            width=max(round(width * factor), 1), height=max(round(height * factor), 1),
+            format="bgr24", interpolation="AREA",
+        )  # fmt: skip
+        picture: NDArray[np.uint8] = small.to_ndarray()
+        return picture
 
     def close(self) -> None:
         self.container.close()
@@ -421,7 +441,7 @@ def probe_and_spool(
     file cannot be written (no such folder, a full disk), None is returned in place of the
     spool, which is removed, and the frames are streamed from the video as before. ``count``
     may be 0 (no samples). The caller removes the spool (:meth:`SpooledFrames.remove`) once
-    read.
+    read. The info's ``cuts`` say where the clip cuts to another shot.
     """
     if count < 0:
         raise InvalidInputError(f"count must be at least 0, got {count}", field="count")
@@ -430,16 +450,18 @@ def probe_and_spool(
         spool: FrameSpool | None = FrameSpool(max_bytes, directory)
     except OSError:  # no temporary folder to write to: the clip is streamed again
         spool = None
+    cuts = CutDetector()
     try:
         info, frames = _scan(
             source, max_duration_s=max_duration_s, max_side=max_side, spool=spool,
-            keep=lambda declared: set(sample_indices(declared, count)),
+            keep=lambda declared: set(sample_indices(declared, count)), cuts=cuts,
         )  # fmt: skip
         spooled = None if spool is None else spool.finish()
     except BaseException:
         if spool is not None:
             spool.discard()
         raise
+    info = dataclasses.replace(info, cuts=tuple(cuts.cuts))
     if spooled is None:
         return info, _samples(source, info, frames, count, max_side), None
     wanted = [i for i in sample_indices(info.n_frames, count) if i < spooled.count]
@@ -622,11 +644,12 @@ def _scan(
     keep: Callable[[int], Container[int]] | None = None,
     max_side: int | None = None,
     spool: FrameSpool | None = None,
+    cuts: CutDetector | None = None,
 ) -> tuple[VideoInfo, dict[int, NDArray[np.uint8]]]:
     """One decoding pass over a video: what it is (:class:`VideoInfo`), and the frames whose
     index is in ``keep(the header's frame count)``, brought to ``max_side`` (the others are
     decoded, not converted unless a ``spool`` takes every frame, as :func:`iter_frames` gives
-    them)."""
+    them). ``cuts`` is handed every frame: the pictures the spool takes, else thumbnails."""
     decoder = _Decoder(source)
     kept: dict[int, NDArray[np.uint8]] = {}
     try:
@@ -675,6 +698,8 @@ def _scan(
             if index in wanted:
                 kept[index] = picture
             if spool is not None and spooling:
+                if cuts is not None:
+                    cuts.add(index, picture)
                 spooling = spool.add(picture)
 
         def now(frame: Any) -> Future[NDArray[np.uint8] | None]:
@@ -690,6 +715,7 @@ def _scan(
         depth = _CONVERT_AHEAD if pool is not None else 0
         try:
             ahead: deque[tuple[int, Future[NDArray[np.uint8] | None]]] = deque()
+            thumbnails = False  # the cuts looked for in thumbnails decoded as such
             for index, frame in enumerate(itertools.chain([first], frames)):
                 if index in wanted or spooling:
                     converted = (
@@ -700,6 +726,15 @@ def _scan(
                     ahead.append((index, converted))
                     if len(ahead) > depth:
                         take(*ahead.popleft())
+                elif cuts is not None:
+                    # No picture of this frame: a thumbnail, scaled by the decoder itself,
+                    # after the frames before it (a spool that gave up takes no more).
+                    while ahead:
+                        take(*ahead.popleft())
+                    if not thumbnails:
+                        cuts.restart()
+                        thumbnails = True
+                    cuts.add(index, decoder.thumbnail(frame, cuts.side))
                 stamps.append(_stamp_ms(frame))
                 if frame_limit is not None and len(stamps) > frame_limit:
                     raise VideoTooLongError(

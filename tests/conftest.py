@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -45,6 +46,23 @@ def write_mp4(path: Path, frames: Sequence[np.ndarray], times: Sequence[float]) 
 def render(**kwargs: object) -> Rendered:
     clip, frames = render_clip(**kwargs)  # type: ignore[arg-type]
     return Rendered(clip, list(frames))
+
+
+def another_shot(rendered: Rendered, zoom: float = 1.25) -> tuple[list[np.ndarray], np.ndarray]:
+    """``rendered`` (drawn without camera shake) as another camera shows it: the athlete before
+    another scene (the plate upside down: sky below, grass above), the picture zoomed ``zoom``
+    times about its centre; and the joints where that shot shows them."""
+    plate = rendered.clip.background
+    height, width = plate.shape[:2]
+    scene = cv2.flip(plate, 0)
+    warp = np.array([[zoom, 0.0, (1 - zoom) * width / 2], [0.0, zoom, (1 - zoom) * height / 2]])
+    frames = []
+    for frame in rendered.frames:
+        athlete = np.abs(frame.astype(np.int16) - plate).max(axis=2) > 12
+        composed = np.where(athlete[..., None], frame, scene).astype(np.uint8)
+        frames.append(cv2.warpAffine(composed, warp, (width, height), flags=cv2.INTER_LINEAR))
+    joints = (rendered.clip.joints - [width / 2, height / 2]) * zoom + [width / 2, height / 2]
+    return frames, joints
 
 
 @pytest.fixture(scope="session")

@@ -1,12 +1,19 @@
 import numpy as np
 import pytest
 
-from coach_core.background import estimate_background, estimate_shift, shift_image
+from coach_core.background import (
+    CutDetector,
+    estimate_background,
+    estimate_shift,
+    shift_image,
+    shot_groups,
+    shot_of,
+)
 from coach_core.errors import InvalidInputError
 from coach_core.silhouettes import BackgroundModel, extract_silhouette
 from coach_core.skeleton import LIMBS
 
-from .conftest import Rendered, render
+from .conftest import Rendered, another_shot, render
 
 
 @pytest.mark.parametrize(("dx", "dy"), [(3.0, -2.0), (-1.5, 0.5), (0.0, 4.25)])
@@ -118,3 +125,82 @@ def test_the_temporal_median_is_numpy_s(count: int):
     stack[: count // 2, 2] = 7
     expected = np.median(stack, axis=0).astype(np.uint8)
     assert np.array_equal(temporal_median(stack), expected)
+
+
+@pytest.fixture(scope="module")
+def still_camera() -> Rendered:
+    return render(motion="golf", noise=2.0, seed=2)
+
+
+def another_shot_plate(rendered: Rendered) -> np.ndarray:
+    """The empty scene of :func:`another_shot`."""
+    frames, _ = another_shot(Rendered(rendered.clip, [rendered.clip.background]))
+    return frames[0]
+
+
+def test_a_cut_is_found_where_a_clip_changes_shot_and_nowhere_else(still_camera: Rendered):
+    replay, _ = another_shot(still_camera)
+    black = np.zeros_like(still_camera.frames[0])
+    detector = CutDetector()
+    for index, frame in enumerate([black, *still_camera.frames, *replay]):
+        detector.add(index, frame)
+    # From the black first frame to the swing, and from the swing to its replay; the swing's
+    # own frames, fast downswing and all, change far less of the picture.
+    assert detector.cuts == [1, 1 + len(still_camera.frames)]
+    assert [
+        shot_of(i, detector.cuts)
+        for i in (0, 1, len(still_camera.frames), 1 + len(still_camera.frames))
+    ] == [0, 1, 1, 2]
+
+
+def test_the_samples_of_one_shot_are_one_group(trial_clip: Rendered):
+    samples = trial_clip.frames[::8]
+    assert shot_groups(samples, [0] * len(samples)) == [list(range(len(samples)))]
+
+
+def test_a_cut_to_another_shot_gives_each_shot_its_group(still_camera: Rendered):
+    replay, _ = another_shot(still_camera)
+    # The swing, then its replay at half speed from another camera: 2/3 of the samples.
+    samples = still_camera.frames[::8] + replay[::4]
+    first = len(still_camera.frames[::8])
+    shots = [0] * first + [1] * (len(samples) - first)
+    groups = shot_groups(samples, shots)
+    assert groups == [list(range(first)), list(range(first, len(samples)))]
+    # Either shot's plate is the scene it shows. One plate of all the samples is the
+    # majority's scene, and the first shot's frames would be cut against that.
+    truths = (still_camera.clip.background, another_shot_plate(still_camera))
+
+    def wrong(plate: np.ndarray, truth: np.ndarray) -> float:
+        return float(np.mean(np.abs(plate.astype(int) - truth).max(axis=2) > 40))
+
+    for group, truth in zip(groups, truths, strict=True):
+        plate, _ = estimate_background([samples[i] for i in group])
+        assert wrong(plate, truth) < 0.1
+    blend, _ = estimate_background(samples)
+    assert wrong(blend, truths[0]) > 0.5
+
+
+def test_shots_of_one_scene_are_one_group(still_camera: Rendered):
+    # The swing, an overlay over it for a while (another scene), then the swing's scene again.
+    overlay, _ = another_shot(still_camera, zoom=1.0)
+    frames = still_camera.frames
+    samples = frames[:20:4] + overlay[20:40:4] + frames[40::4]
+    shots = [0] * 5 + [1] * 5 + [2] * (len(samples) - 10)
+    groups = shot_groups(samples, shots)
+    assert groups == [[*range(5), *range(10, len(samples))], list(range(5, 10))]
+
+
+def test_a_panning_camera_or_a_few_samples_are_no_scene_of_their_own(still_camera: Rendered):
+    still = still_camera.frames[::6]
+    # After a cut, a camera that tilts up all through its shot (after the ball): each sample
+    # shows the scene 30 px lower than the one before, so none shares the scene of another.
+    pan = [shift_image(still_camera.frames[-1], 0.0, 30.0 * (k + 1)) for k in range(8)]
+    samples = still + pan
+    shots = [0] * len(still) + [1] * len(pan)
+    assert shot_groups(samples, shots) == [list(range(len(samples)))]
+    # Two samples of another shot are too few for a scene.
+    replay, _ = another_shot(still_camera)
+    samples = still + replay[:2]
+    assert shot_groups(samples, [0] * len(still) + [1, 1]) == [list(range(len(samples)))]
+    with pytest.raises(InvalidInputError, match="one shot per sample"):
+        shot_groups(samples, [0])

@@ -97,6 +97,24 @@ def test_a_cut_to_a_replay_of_the_swing_makes_no_swing_of_its_finish():
         assert result.events.frames[name] == pytest.approx(seconds * 30.0, abs=1.5)
 
 
+def test_a_swing_where_nothing_was_measured_is_no_swing():
+    clip, _ = swing_clip(finish_angle=-200.0)
+    replay = np.repeat(clip.joints, 2, axis=0)
+    joints = np.concatenate([clip.joints, replay])
+    cut = clip.joints.shape[0]
+    confidence = np.ones(joints.shape[:2])
+    # Nothing measured after the cut (a shot that nothing could be tracked in): the joints
+    # there are filled in, and the "swing" they draw is none that was seen.
+    confidence[cut:] = 0.0
+    result = assess(Motion(joints, 30.0, confidence=confidence))
+    assert [s["analysed"] for s in result.document()["swings"]] == [True]
+    assert any(f"frames {cut} to " in note for note in result.warnings)
+    assert len(find_swings(joints, 30.0)) == 2  # as the joints alone have it
+    confidence[:] = 0.0
+    with pytest.raises(NoSwingError, match="no full swing"):
+        assess(Motion(joints, 30.0, confidence=confidence))
+
+
 def test_a_clip_without_a_full_swing_says_so():
     clip, _ = swing_clip()
     address = round(clip.events["address"] * 30.0)

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 from unittest import mock
 
+import cv2
 import numpy as np
 import pytest
 
@@ -26,7 +27,7 @@ from coach_core.skeleton import JOINT_NAMES, N_JOINTS
 from coach_core.tracking import KeyFrameTracker, TrackerOptions
 from coach_core.video import iter_frames, write_video
 
-from .conftest import Rendered, pck
+from .conftest import Rendered, another_shot, pck, render
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +48,70 @@ def test_tracking_meets_the_accuracy_floor(tracked, trial_clip: Rendered):
     wrists = [JOINT_NAMES.index("right_wrist"), JOINT_NAMES.index("left_wrist")]
     assert pck(tracked.joints, truth, 0.2, joints=wrists) >= 0.9
     assert pck(tracked.joints, truth, 0.1) >= 0.85
+
+
+def test_a_replay_from_another_camera_leaves_the_swing_tracked(
+    labelled_reference: Reference, tmp_path: Path
+):
+    from coach_core.assess import Motion, assess
+
+    swing = render(motion="golf", noise=2.0, seed=2)
+    replay, replay_joints = another_shot(swing)
+    # The swing, then a cut to its replay at half speed from another camera, zoomed in: the
+    # replay holds 2/3 of the clip, and of the samples its background is estimated from.
+    path = tmp_path / "with_replay.mp4"
+    frames = swing.frames + [frame for frame in replay for _ in range(2)]
+    write_video(path, iter(frames), swing.clip.fps)
+    tracked = track_video(path, labelled_reference)
+    alone = tmp_path / "alone.mp4"
+    write_video(alone, iter(swing.frames), swing.clip.fps)
+    n = len(swing.frames)
+    # Each shot's frames are cut against that shot's own scene, estimated as for a clip of that
+    # shot alone: the swing is tracked as well as without the replay. (One plate for both
+    # was the replay's scene, and the swing was tracked at 85%, its top 27 frames late.)
+    without = pck(track_video(alone, labelled_reference).joints, swing.clip.joints, 0.2)
+    assert without >= 0.9
+    assert pck(tracked.joints[:n], swing.clip.joints, 0.2) >= without - 0.01
+    # The replay is tracked too, where it shows the athlete (the zoom cuts the hands off
+    # at the top of the swing).
+    assert pck(tracked.joints[n:], np.repeat(replay_joints, 2, axis=0), 0.2) >= 0.65
+    motion = Motion(
+        tracked.joints, swing.clip.fps, motion=tracked.motion, club_motion=tracked.club_motion,
+        repeated=tracked.repeated, lagged_motion=tracked.lagged_motion,
+    )  # fmt: skip
+    result = assess(motion)
+    assert [s["analysed"] for s in result.document()["swings"]] == [True, False]
+    for name in ("top", "impact"):
+        assert result.events.frames[name] == pytest.approx(
+            swing.clip.events[name] * swing.clip.fps, abs=1.5
+        )
+
+
+def test_a_cut_to_a_panel_over_the_swing_is_not_tracked(
+    labelled_reference: Reference, tmp_path: Path
+):
+    from coach_core.assess import Motion, assess
+
+    swing = render(motion="golf", noise=2.0, seed=2)
+    # The swing, then the swing again under a panel that lets a fifth of it through (a phone's
+    # control centre pulled over a screen recording): a shot of its own, with a background of
+    # its own, against which a faint athlete is cut in about a quarter of the frames. Too
+    # few for a shot that shows the athlete: none of it is tracked.
+    panel = np.full_like(swing.frames[0], 90)
+    for x in range(0, panel.shape[1], 60):
+        cv2.rectangle(panel, (x + 8, 100), (x + 50, 140), (200, 200, 200), -1)
+    under = [cv2.addWeighted(frame, 0.2, panel, 0.8, 0) for frame in swing.frames]
+    path = tmp_path / "with_panel.mp4"
+    write_video(path, iter(swing.frames + under), swing.clip.fps)
+    tracked = track_video(path, labelled_reference)
+    n = len(swing.frames)
+    assert np.all(tracked.confidence[n:] == 0)
+    assert np.all(tracked.undecidable[n:])
+    assert pck(tracked.joints[:n], swing.clip.joints, 0.2) >= 0.9
+    motion = Motion(tracked.joints, swing.clip.fps, confidence=tracked.confidence)
+    result = assess(motion)
+    assert len(result.document()["swings"]) == 1
+    assert any(f"frames {n} to {2 * n - 1} could not be tracked" in w for w in result.warnings)
 
 
 def test_tracking_outputs_are_consistent(tracked, labelled_reference: Reference, trial_clip):

@@ -1,3 +1,4 @@
+import dataclasses
 import pickle
 from pathlib import Path
 from typing import Any
@@ -23,9 +24,10 @@ from coach_core.video import (
     remove_stale_spools,
     sample_indices,
     shrink,
+    write_video,
 )
 
-from .conftest import write_mp4
+from .conftest import another_shot, render, write_mp4
 
 
 @pytest.fixture(scope="module")
@@ -194,7 +196,9 @@ def test_a_spooled_probe_keeps_every_frame_as_streamed_without_decoding_again(
         info, samples, spooled = probe_and_spool(path, 6, max_side=80, directory=spools)
         monkeypatch.undo()
         assert reread == []  # one decoding pass, even where the header is wrong
-        assert info == probe_video(path)
+        # The same, and where the picture changes at once (its grey wraps from white to
+        # black), a cut.
+        assert dataclasses.replace(info, cuts=()) == probe_video(path)
         assert spooled is not None
         assert spooled.count == len(streamed) == info.n_frames
         for kept in (spooled, pickle.loads(pickle.dumps(spooled))):  # as another process has it
@@ -229,6 +233,40 @@ def test_a_spooled_probe_keeps_every_frame_as_streamed_without_decoding_again(
     with pytest.raises(VideoTooLongError):
         probe_and_spool(clip_path, 6, max_duration_s=0.5, directory=spools)
     assert list(spools.iterdir()) == []
+
+
+def test_the_probe_finds_a_cut_to_another_shot_spooled_or_not(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    import coach_core.video as video
+
+    swing = render(motion="golf", noise=2.0, width=120, height=160, seed=4)
+    replay, _ = another_shot(swing)
+    path = tmp_path / "cut.mp4"
+    write_video(path, iter(swing.frames + replay), swing.clip.fps)
+    n = len(swing.frames)
+    assert probe_video(path).cuts == ()  # not looked for
+    spools = tmp_path / "spools"
+    spools.mkdir()
+    info, _, spooled = probe_and_spool(path, 6, directory=spools)
+    assert spooled is not None
+    spooled.remove()
+    assert info.cuts == (n,)
+    # Without a spool (no folder for it, or a clip too large for it), from the decoder's own
+    # thumbnails; and from both, where the spool gives up on the way (a header that
+    # understates the frames), before the cut or after it.
+    assert probe_and_spool(path, 6, directory=tmp_path / "no")[0].cuts == (n,)
+    frame_bytes = 120 * 160 * 3
+    for limit in (frame_bytes, (n // 2) * frame_bytes, (n + 5) * frame_bytes):
+        monkeypatch.setattr(video.FrameSpool, "expect", lambda *_: None)
+        info, _, spooled = probe_and_spool(path, 6, max_bytes=limit, directory=spools)
+        monkeypatch.undo()
+        assert spooled is None
+        assert info.cuts == (n,)
+    # A clip of one shot has none.
+    one = tmp_path / "one.mp4"
+    write_video(one, iter(swing.frames), swing.clip.fps)
+    assert probe_and_spool(one, 6, directory=tmp_path / "no")[0].cuts == ()
 
 
 def test_a_spool_that_outgrows_its_limit_keeps_nothing(tmp_path: Path):
