@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .background import CutDetector
+from .background import CutDetector, thumbnail
 from .errors import (
     CorruptVideoError,
     EmptyVideoError,
@@ -635,6 +635,11 @@ def _stamp_ms(frame: Any) -> float:
     return float(pts * frame.time_base) * 1000.0
 
 
+#: A frame brought to the working size (None where it has no picture), and its thumbnail for
+#: the cuts where they are looked for.
+_Converted = tuple[NDArray[np.uint8] | None, NDArray[np.uint8] | None]
+
+
 def _scan(
     source: Path,
     *,
@@ -686,9 +691,9 @@ def _scan(
         if spool is not None:
             spool.expect(declared)
 
-        def take(index: int, converted: Future[NDArray[np.uint8] | None]) -> None:
+        def take(index: int, converted: Future[_Converted]) -> None:
             nonlocal wanted, spooling
-            picture = converted.result()
+            picture, small = converted.result()
             if not (index in wanted or spooling):
                 return
             if picture is None:
@@ -698,31 +703,34 @@ def _scan(
             if index in wanted:
                 kept[index] = picture
             if spool is not None and spooling:
-                if cuts is not None:
-                    cuts.add(index, picture)
+                if cuts is not None and small is not None:
+                    cuts.add(index, small)
                 spooling = spool.add(picture)
 
-        def now(frame: Any) -> Future[NDArray[np.uint8] | None]:
-            done: Future[NDArray[np.uint8] | None] = Future()
-            done.set_result(decoder.picture(frame, max_side))
+        def convert(frame: Any) -> _Converted:
+            picture = decoder.picture(frame, max_side)
+            if cuts is None or picture is None:
+                return picture, None
+            return picture, thumbnail(picture, cuts.side)
+
+        def now(frame: Any) -> Future[_Converted]:
+            done: Future[_Converted] = Future()
+            done.set_result(convert(frame))
             return done
 
         # Spooled, every picture is converted and shrunk in a second thread while this one
         # decodes on (the scaler and OpenCV release the interpreter): a 1080p frame costs more
         # to bring to the working size than to decode. The same pixels, taken in the same
-        # order. Otherwise (samples, or a clip read whole) each is converted here as it comes.
+        # order; so is the thumbnail the cuts are looked for in. Otherwise (samples, or a clip
+        # read whole) each is converted here as it comes.
         pool = ThreadPoolExecutor(1, thread_name_prefix="coach-convert") if spooling else None
         depth = _CONVERT_AHEAD if pool is not None else 0
         try:
-            ahead: deque[tuple[int, Future[NDArray[np.uint8] | None]]] = deque()
+            ahead: deque[tuple[int, Future[_Converted]]] = deque()
             thumbnails = False  # the cuts looked for in thumbnails decoded as such
             for index, frame in enumerate(itertools.chain([first], frames)):
                 if index in wanted or spooling:
-                    converted = (
-                        now(frame)
-                        if pool is None
-                        else pool.submit(decoder.picture, frame, max_side)
-                    )
+                    converted = now(frame) if pool is None else pool.submit(convert, frame)
                     ahead.append((index, converted))
                     if len(ahead) > depth:
                         take(*ahead.popleft())
