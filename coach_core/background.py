@@ -357,7 +357,7 @@ def thumbnail(image: Image, side: int = 64) -> Image:
     of a clip from another. Halved first while it is four times as large or more (OpenCV
     averages whole halves about twice as fast as it spreads an uneven factor), then brought to
     size: a tenth of a millisecond for a 640x360 frame."""
-    while max(image.shape[:2]) >= 4 * side:
+    while min(image.shape[:2]) >= 2 and max(image.shape[:2]) >= 4 * side:
         image = cv2.resize(
             image, (image.shape[1] // 2, image.shape[0] // 2), interpolation=cv2.INTER_AREA
         )
@@ -381,7 +381,9 @@ class CutDetector:
     From one frame to the next an athlete's motion changes little of the picture (at most 0.06
     over the real clips of ``bench/real_clips.py``, their fastest downswings included), where a
     cut changes most of it (0.39 to 0.52 from a shot to the same one zoomed 1.3x, 0.8 to a
-    phone's control centre, 1.0 from a black frame). Only the last frame's thumbnail is kept.
+    phone's control centre, 1.0 from a black frame). Only the last frame's thumbnail is kept;
+    a thumbnail made another way, a pixel wider or narrower, is brought to the first one's
+    size.
     """
 
     def __init__(self, share: float = 0.2, threshold: float = 30.0, side: int = 64) -> None:
@@ -394,14 +396,13 @@ class CutDetector:
         and a frame no larger than a thumbnail is taken as one)."""
         small = frame if max(frame.shape[:2]) <= self.side else thumbnail(frame, self.side)
         last, self._last = self._last, small
-        if last is not None and (
-            last.shape != small.shape or unlike_share(small, last, self.threshold) > self.share
-        ):
+        if last is None:
+            return
+        if small.shape != last.shape:
+            small = cv2.resize(small, (last.shape[1], last.shape[0]), interpolation=cv2.INTER_AREA)
+            self._last = small
+        if unlike_share(small, last, self.threshold) > self.share:
             self.cuts.append(index)
-
-    def restart(self) -> None:
-        """Compare the next frame with none: its thumbnail is made another way (no cut there)."""
-        self._last = None
 
 
 def shot_of(index: int, cuts: Sequence[int]) -> int:

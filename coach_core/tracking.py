@@ -429,8 +429,9 @@ def track_descriptors(
     shot: the matches and fits against each shot's own typical ones, the trajectories with the
     athlete's size in that shot, none smoothed or filled across a cut, nor bounded by the limbs
     of another shot's zoom. A shot with fewer than ``min_shot_frames`` frames
-    tracked (a black frame, a close-up of the ball) is refined with the one before it; of a
-    shot with a joint tracked in under ``min_shot_tracked`` of its frames, none is.
+    tracked (a black frame, a close-up of the ball) is refined with the one before it (the
+    first shot, with the one after it); of a shot with a joint tracked in under
+    ``min_shot_tracked`` of its frames, none is.
     """
     joints, confidence, keys, distances, quality, scales = [], [], [], [], [], []
     shifts: list[tuple[float, float]] = []

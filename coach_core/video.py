@@ -230,18 +230,24 @@ class _Decoder:
         turns = _quarter_turns(frame)
         return np.ascontiguousarray(np.rot90(image, turns)) if turns else image
 
-    def thumbnail(self, frame: Any, side: int) -> NDArray[np.uint8]:
-        """``frame`` as a BGR picture whose longer side is ``side`` pixels, scaled by area in
-        the decoder (a fraction of a millisecond for a 1080p frame), as it is stored: what
-        tells one shot from another, whatever the rotation."""
+    def thumbnail(self, frame: Any, side: int) -> NDArray[np.uint8] | None:
+        """``frame`` as a BGR picture whose longer side is ``side`` pixels, upright, scaled by
+        area in the decoder (a fraction of a millisecond for a 1080p frame); None where it
+        has no picture."""
         width, height = int(frame.width), int(frame.height)
         factor = side / max(width, height)
-        small = frame.reformat(
-            width=max(round(width * factor), 1), height=max(round(height * factor), 1),
-            format="bgr24", interpolation="AREA",
-        )  # fmt: skip
-        picture: NDArray[np.uint8] = small.to_ndarray()
-        return picture
+        try:
+            small = frame.reformat(
+                width=max(round(width * factor), 1), height=max(round(height * factor), 1),
+                format="bgr24", interpolation="AREA",
+            ).to_ndarray()  # fmt: skip
+        except (av.error.FFmpegError, ValueError):
+            return None
+        turns = _quarter_turns(frame)
+        if turns:
+            small = np.ascontiguousarray(np.rot90(small, turns))
+        upright: NDArray[np.uint8] = small
+        return upright
 
     def close(self) -> None:
         self.container.close()
@@ -654,7 +660,8 @@ def _scan(
     """One decoding pass over a video: what it is (:class:`VideoInfo`), and the frames whose
     index is in ``keep(the header's frame count)``, brought to ``max_side`` (the others are
     decoded, not converted unless a ``spool`` takes every frame, as :func:`iter_frames` gives
-    them). ``cuts`` is handed every frame: the pictures the spool takes, else thumbnails."""
+    them). ``cuts`` is handed every frame's thumbnail, in order: made from the picture of a frame
+    the spool takes, else by the decoder."""
     decoder = _Decoder(source)
     kept: dict[int, NDArray[np.uint8]] = {}
     try:
@@ -694,6 +701,8 @@ def _scan(
         def take(index: int, converted: Future[_Converted]) -> None:
             nonlocal wanted, spooling
             picture, small = converted.result()
+            if cuts is not None and small is not None:
+                cuts.add(index, small)
             if not (index in wanted or spooling):
                 return
             if picture is None:
@@ -703,19 +712,17 @@ def _scan(
             if index in wanted:
                 kept[index] = picture
             if spool is not None and spooling:
-                if cuts is not None and small is not None:
-                    cuts.add(index, small)
                 spooling = spool.add(picture)
 
-        def convert(frame: Any) -> _Converted:
+        def convert(frame: Any, small: bool) -> _Converted:
             picture = decoder.picture(frame, max_side)
-            if cuts is None or picture is None:
+            if cuts is None or picture is None or not small:
                 return picture, None
             return picture, thumbnail(picture, cuts.side)
 
-        def now(frame: Any) -> Future[_Converted]:
+        def now(frame: Any, small: bool) -> Future[_Converted]:
             done: Future[_Converted] = Future()
-            done.set_result(convert(frame))
+            done.set_result(convert(frame, small))
             return done
 
         # Spooled, every picture is converted and shrunk in a second thread while this one
@@ -727,22 +734,26 @@ def _scan(
         depth = _CONVERT_AHEAD if pool is not None else 0
         try:
             ahead: deque[tuple[int, Future[_Converted]]] = deque()
-            thumbnails = False  # the cuts looked for in thumbnails decoded as such
             for index, frame in enumerate(itertools.chain([first], frames)):
+                # A spooled frame's thumbnail comes with its picture; any other frame's is
+                # scaled by the decoder itself, after those before it (a spool that gave up
+                # takes no more).
+                spooled = spooling
+                if cuts is not None and not spooled:
+                    while ahead:
+                        take(*ahead.popleft())
+                    small = decoder.thumbnail(frame, cuts.side)
+                    if small is not None:
+                        cuts.add(index, small)
                 if index in wanted or spooling:
-                    converted = now(frame) if pool is None else pool.submit(convert, frame)
+                    converted = (
+                        now(frame, spooled)
+                        if pool is None
+                        else pool.submit(convert, frame, spooled)
+                    )
                     ahead.append((index, converted))
                     if len(ahead) > depth:
                         take(*ahead.popleft())
-                elif cuts is not None:
-                    # No picture of this frame: a thumbnail, scaled by the decoder itself,
-                    # after the frames before it (a spool that gave up takes no more).
-                    while ahead:
-                        take(*ahead.popleft())
-                    if not thumbnails:
-                        cuts.restart()
-                        thumbnails = True
-                    cuts.add(index, decoder.thumbnail(frame, cuts.side))
                 stamps.append(_stamp_ms(frame))
                 if frame_limit is not None and len(stamps) > frame_limit:
                     raise VideoTooLongError(

@@ -197,8 +197,9 @@ def test_a_spooled_probe_keeps_every_frame_as_streamed_without_decoding_again(
         monkeypatch.undo()
         assert reread == []  # one decoding pass, even where the header is wrong
         # The same, and where the picture changes at once (its grey wraps from white to
-        # black), a cut.
+        # black at frame 37 of the whole clip; its first half ends before), a cut.
         assert dataclasses.replace(info, cuts=()) == probe_video(path)
+        assert info.cuts == ((37,) if path == whole else ())
         assert spooled is not None
         assert spooled.count == len(streamed) == info.n_frames
         for kept in (spooled, pickle.loads(pickle.dumps(spooled))):  # as another process has it
@@ -245,24 +246,28 @@ def test_the_probe_finds_a_cut_to_another_shot_spooled_or_not(
     path = tmp_path / "cut.mp4"
     write_video(path, iter(swing.frames + replay), swing.clip.fps)
     n = len(swing.frames)
+    assert n in sample_indices(2 * n, 3)  # the cut falls on a sample
     assert probe_video(path).cuts == ()  # not looked for
     spools = tmp_path / "spools"
     spools.mkdir()
-    info, _, spooled = probe_and_spool(path, 6, directory=spools)
+    info, _, spooled = probe_and_spool(path, 3, directory=spools)
     assert spooled is not None
     spooled.remove()
     assert info.cuts == (n,)
     # Without a spool (no folder for it, or a clip too large for it), from the decoder's own
-    # thumbnails; and from both, where the spool gives up on the way (a header that
-    # understates the frames), before the cut or after it.
-    assert probe_and_spool(path, 6, directory=tmp_path / "no")[0].cuts == (n,)
+    # thumbnails, the samples' too; and from both, where the spool gives up on the way (a
+    # header that understates the frames): long before the cut, just before it, just after,
+    # well after.
+    assert probe_and_spool(path, 3, directory=tmp_path / "no")[0].cuts == (n,)
     frame_bytes = 120 * 160 * 3
-    for limit in (frame_bytes, (n // 2) * frame_bytes, (n + 5) * frame_bytes):
+    for frames in (1, n // 2, n - 3, n - 2, n - 1, n, n + 1, n + 2, n + 5):
         monkeypatch.setattr(video.FrameSpool, "expect", lambda *_: None)
-        info, _, spooled = probe_and_spool(path, 6, max_bytes=limit, directory=spools)
+        info, _, spooled = probe_and_spool(
+            path, 3, max_bytes=frames * frame_bytes, directory=spools
+        )
         monkeypatch.undo()
         assert spooled is None
-        assert info.cuts == (n,)
+        assert info.cuts == (n,), frames
     # A clip of one shot has none.
     one = tmp_path / "one.mp4"
     write_video(one, iter(swing.frames), swing.clip.fps)
