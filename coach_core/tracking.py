@@ -386,9 +386,7 @@ def _shots(
     bounds = [0, *sorted(c for c in set(cuts) if 0 < c < n), n]
     shots: list[tuple[int, int]] = []
     for start, end in itertools.pairwise(bounds):
-        if shots and tracked[start:end].sum() < min_frames:
-            shots[-1] = (shots[-1][0], end)
-        elif shots and tracked[slice(*shots[-1])].sum() < min_frames:
+        if shots and min(tracked[start:end].sum(), tracked[slice(*shots[-1])].sum()) < min_frames:
             shots[-1] = (shots[-1][0], end)
         else:
             shots.append((start, end))
@@ -428,10 +426,10 @@ def track_descriptors(
     A clip that ``cuts`` to other shots (the first frame of each) is judged and refined shot by
     shot: the matches and fits against each shot's own typical ones, the trajectories with the
     athlete's size in that shot, none smoothed or filled across a cut, nor bounded by the limbs
-    of another shot's zoom. A shot with fewer than ``min_shot_frames`` frames
-    tracked (a black frame, a close-up of the ball) is refined with the one before it (the
-    first shot, with the one after it); of a shot with a joint tracked in under
-    ``min_shot_tracked`` of its frames, none is.
+    of another shot's zoom. A shot with fewer than ``min_shot_frames`` frames tracked (a black
+    frame, a close-up of the ball) is refined with the one before it (the first shot, with the
+    one after it); of a shot with a joint tracked in under ``min_shot_tracked`` of its frames,
+    none is.
     """
     joints, confidence, keys, distances, quality, scales = [], [], [], [], [], []
     shifts: list[tuple[float, float]] = []
@@ -466,16 +464,15 @@ def track_descriptors(
     if not joints:
         raise InvalidInputError("the trial has no frame to track", field="video")
     raw = np.stack(joints)
-    shots = _shots(cuts, raw, np.stack(confidence), min_shot_frames)
+    matched = np.stack(confidence)
+    shots = _shots(cuts, raw, matched, min_shot_frames)
 
     def by_shot(trust: Callable[[FloatArray], FloatArray], values: FloatArray) -> FloatArray:
         """``trust`` of each shot's ``values`` against that shot's own (the trial's, with no
         cut)."""
         return np.concatenate([trust(values[start:end]) for start, end in shots])
 
-    conf = np.stack(confidence) * by_shot(
-        lambda d: _relative_match(d, relative_distance), np.asarray(distances)
-    )
+    conf = matched * by_shot(lambda d: _relative_match(d, relative_distance), np.asarray(distances))
     sizes = np.asarray(scales)
     whole = float(np.nanmedian(sizes)) if np.isfinite(sizes).any() else float(size[1])
 
@@ -512,7 +509,7 @@ def track_descriptors(
         # The second fit is judged by how well it explains its own frame, no longer by how far
         # the frame's silhouette was from its key frame's: an impact between two key frames that
         # the fit has found is kept; one the fit could not explain is filled from its neighbours.
-        conf = np.stack(confidence) * by_shot(
+        conf = matched * by_shot(
             lambda support: _supported(support, min_support), np.asarray([s for _, s in fits])
         )
         with clock.measure("refine trajectories"):
