@@ -12,7 +12,7 @@ import pytest
 
 from coach_core import tracking
 from coach_core.errors import InvalidInputError, LabelError, VideoError
-from coach_core.producer import FrameSource
+from coach_core.producer import FrameSource, warm_up
 from coach_core.reference import (
     Reference,
     labels_document,
@@ -290,6 +290,9 @@ def test_a_trial_tracked_from_its_spooled_frames_is_decoded_once_to_the_same_bit
     write_video(path, iter(trial_clip.frames), trial_clip.clip.fps)
     spools = tmp_path / "spools"
     spools.mkdir()
+    # The second process's server is started first, where it always is: its socket lives in
+    # the temporary folder, and one this deep is too long a path for a socket.
+    warm_up()
     monkeypatch.setattr(tempfile, "tempdir", str(spools))
     opened = 0
     open_decoder = video._Decoder.__init__
