@@ -32,6 +32,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from _trees import run_in
@@ -60,14 +61,15 @@ def mediapipe_python() -> Path:
     return python
 
 
-def run_mediapipe(video: Path, repeats: int) -> dict:
+def run_mediapipe(video: Path, repeats: int) -> dict[str, Any]:
     completed = subprocess.run(
         [str(mediapipe_python()), str(HERE / "_mediapipe_pose.py"), str(video), str(repeats)],
         check=True,
         capture_output=True,
         text=True,
     )
-    return json.loads(completed.stdout.strip().splitlines()[-1])
+    result: dict[str, Any] = json.loads(completed.stdout.strip().splitlines()[-1])
+    return result
 
 
 def mediapipe_labels(

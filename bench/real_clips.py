@@ -186,13 +186,13 @@ def agreement(joints: np.ndarray, mp: np.ndarray, keys: list[int]) -> float:
 def track_clip(
     video: Path, out: Path, mp: np.ndarray, vis: np.ndarray, reuse: bool,
     options: dict[str, Any] | None = None, reference_from: Path | None = None,
-) -> dict:  # fmt: skip
+) -> dict[str, Any]:  # fmt: skip
     """Key frames, labels from MediaPipe, tracking: the joints document and what it cost. The
     reference is proposed on ``reference_from`` when given (with the MediaPipe landmarks cached
     in its output folder, ``out``'s namesake under the plain run's), on ``video`` otherwise."""
     joints_file = out / "joints.json"
     if reuse and joints_file.exists():
-        document = json.loads(joints_file.read_text())
+        document: dict[str, Any] = json.loads(joints_file.read_text())
         # The image evidence again, as the tracker now counts it.
         joints = np.asarray(document["joints"], dtype=float)
         counts = change_counts(video, document.get("camera_shift"))
@@ -221,7 +221,7 @@ def track_clip(
     return document
 
 
-def change_counts(video: Path, shifts: list | None = None) -> ChangeCounter:
+def change_counts(video: Path, shifts: list[list[float]] | None = None) -> ChangeCounter:
     """The frame changes the tracker counts, for joints tracked elsewhere, with the camera
     drift the tracker measured (full-resolution pixels) undone."""
     info = probe_video(video)
@@ -233,7 +233,9 @@ def change_counts(video: Path, shifts: list | None = None) -> ChangeCounter:
     return counter
 
 
-def lagged_motion(counts: ChangeCounter, joints: np.ndarray, size: tuple) -> dict[str, list]:
+def lagged_motion(
+    counts: ChangeCounter, joints: np.ndarray, size: tuple[int, int]
+) -> dict[str, list[float]]:
     """The change around the athlete over each counted lag, as a joints document holds it."""
     return {str(lag): m.tolist() for lag, m in lagged_athlete_motion(counts, joints, size).items()}
 
@@ -284,9 +286,10 @@ def with_replay_shot(video: Path, folder: Path, zoom: float = 1.3) -> Path:
         height, width = frame.shape[:2]
         h, w = round(height / zoom), round(width / zoom)
         y, x = (height - h) // 2, (width - w) // 2
-        return cv2.resize(
+        enlarged: np.ndarray = cv2.resize(
             frame[y : y + h, x : x + w], (width, height), interpolation=cv2.INTER_LINEAR
         )
+        return enlarged
 
     def replayed() -> Iterator[np.ndarray]:
         slowed = (f for frame in iter_frames(video, max_side=None) for f in (zoomed(frame),) * 2)
