@@ -227,8 +227,7 @@ class _Decoder:
                     image = shrink(image, size)
         except (av.error.FFmpegError, ValueError):
             return None
-        turns = _quarter_turns(frame)
-        return np.ascontiguousarray(np.rot90(image, turns)) if turns else image
+        return _upright(image, frame)
 
     def thumbnail(self, frame: Any, side: int) -> NDArray[np.uint8] | None:
         """``frame`` as a BGR picture whose longer side is ``side`` pixels, upright, scaled by
@@ -243,11 +242,7 @@ class _Decoder:
             ).to_ndarray()  # fmt: skip
         except (av.error.FFmpegError, ValueError):
             return None
-        turns = _quarter_turns(frame)
-        if turns:
-            small = np.ascontiguousarray(np.rot90(small, turns))
-        upright: NDArray[np.uint8] = small
-        return upright
+        return _upright(small, frame)
 
     def close(self) -> None:
         self.container.close()
@@ -256,6 +251,12 @@ class _Decoder:
 def _quarter_turns(frame: Any) -> int:
     """Quarter turns anticlockwise that bring ``frame`` upright (its display matrix)."""
     return (int(frame.rotation or 0) // 90) % 4
+
+
+def _upright(image: NDArray[np.uint8], frame: Any) -> NDArray[np.uint8]:
+    """``image``, a picture of ``frame``, turned as the frame's display matrix says."""
+    turns = _quarter_turns(frame)
+    return np.ascontiguousarray(np.rot90(image, turns)) if turns else image
 
 
 def _unopenable(path: Path) -> VideoError:
