@@ -31,6 +31,9 @@ frames its labels name; a check that what follows a swing leaves its events wher
 picture zoomed 1.3x about its centre. Each copy is tracked against the reference proposed on the
 clip alone (the plain run's, as a coach records a reference once), so that only the trial holds
 the cut.
+Each clip of the one pair of one scene and one swing (``jpan05_testvideo1`` and its 2x slowed
+copy) is also tracked against the other's reference, as a coach's trials are tracked against a
+reference recorded once: agreement with MediaPipe on every frame, and the tempo.
 ``--background-frames N`` tracks with N frames sampled for each trial's background estimate
 instead of ``track_video``'s default: a small change of the tracking, to see how far the events
 move with it (use another ``--out`` to keep the default run's joints).
@@ -70,7 +73,7 @@ from coach_core.motion import (  # noqa: E402
     repeated_frames,
 )
 from coach_core.postprocess import fill_gaps  # noqa: E402
-from coach_core.reference import track_video  # noqa: E402
+from coach_core.reference import load_reference, track_video  # noqa: E402
 from coach_core.video import iter_frames, probe_video, write_video  # noqa: E402
 
 DATA = HERE.parent.parent / "shared" / "data"
@@ -219,6 +222,29 @@ def track_clip(
     }
     joints_file.write_text(json.dumps(document))
     return document
+
+
+def cross_track(
+    video: Path, out: Path, reference_dir: Path, reuse: bool, options: dict[str, Any]
+) -> str:
+    """``video`` tracked against another clip's reference (``reference_dir``, of the same
+    scene and athlete, as a coach's trials are tracked against a reference recorded once):
+    agreement with MediaPipe on every frame and the tempo assessed, as printed; the joints are
+    kept beside the clip's own, and re-assessed with ``reuse``."""
+    joints_file = out / f"joints-against-{reference_dir.parent.name}.json"
+    try:
+        if reuse and joints_file.exists():
+            document: dict[str, Any] = json.loads(joints_file.read_text())
+        else:
+            document = result_document(track_video(video, load_reference(reference_dir), **options))
+            joints_file.write_text(json.dumps(document))
+        outcome = run_assessment(motion_from_document(document, video.name))
+    except CoachError as error:
+        return f"refused: {type(error).__name__}: {error.message}"
+    mp, _ = mediapipe_joints(video, out / "mediapipe.json")
+    pck = agreement(np.asarray(document["joints"], dtype=float), mp, [])
+    tempo = "-" if outcome.tempo is None else f"{outcome.tempo:.2f}"
+    return f"{100 * pck:.1f}%, tempo {tempo}"
 
 
 def change_counts(video: Path, shifts: list[list[float]] | None = None) -> ChangeCounter:
@@ -549,6 +575,17 @@ def main() -> None:
                 print(
                     f"2x slowed copy, {name}: tempo {a:.2f} vs {b:.2f} ({100 * (b / a - 1):+.1f}%)"
                 )
+        videos_by_name = {v.name: v for v in videos}
+        for clip, theirs in (pair, pair[::-1]):
+            crossed = cross_track(
+                videos_by_name[clip], out_root / Path(clip).stem,
+                out_root / Path(theirs).stem / "reference", args.reuse, tracking,
+            )  # fmt: skip
+            own = by_name[clip]["tracked"].tempo
+            print(
+                f"{clip} against {theirs}'s reference (one scene, antheirs clip): agreement with "
+                f"MediaPipe {crossed}; against its own, tempo {'-' if own is None else f'{own:.2f}'}"
+            )
 
 
 if __name__ == "__main__":
