@@ -57,9 +57,10 @@ def run(count: int, out: Path, clips: list[str] | None, reuse: bool) -> str:
     if reuse:
         command.append("--reuse")
     done = subprocess.run(command, capture_output=True, text=True)
-    (out / "run.log").write_text(done.stdout + done.stderr)
+    log = out / ("reuse.log" if reuse else "run.log")  # a re-assessment keeps the run's own log
+    log.write_text(done.stdout + done.stderr)
     if done.returncode != 0:
-        raise SystemExit(f"real_clips.py with {count} samples failed; see {out / 'run.log'}")
+        raise SystemExit(f"real_clips.py with {count} samples failed; see {log}")
     return done.stdout.split("== summary ==", 1)[-1]
 
 
