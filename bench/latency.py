@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/latency.py [--repeats 5] [--max-side 640] [--against DIR]
                                       [--mode embedded|celery] [--trial-size 1080x1920]
+                                      [--poll S]
 
 Starts the service in a temporary folder: by default the embedded one (SQLite, local storage,
 in-process pool); with ``--mode celery`` production's (a scratch database on the machine's
@@ -10,7 +11,9 @@ reference, then uploads a 10 s 30 fps synthetic trial (360x480, or ``--trial-siz
 phones write it) ``--repeats`` times,
 one after the other, and prints the median (and range) of the seconds from the end of the
 upload to: its results (the trial ``done``: events, tempo, metrics, pace, similarity), and to
-its drawn plots and videos (the job ``done``).
+its drawn plots and videos (the job ``done``). The trial and then its job are read with
+``wait``, as an app waits for them; ``--poll S`` reads both every S seconds instead (a poll
+costs the API a few milliseconds of a core, which the analysis shares).
 
 ``--against DIR`` serves a second checkout of the project (a baseline, for example
 ``git worktree add /tmp/base <commit>``) beside this one, trial by trial alternately, and
@@ -37,6 +40,7 @@ sys.path.insert(0, str(HERE.parent))
 
 from coach_core.synthetic import render_clip, write_clip  # noqa: E402
 from coach_core.video import write_video  # noqa: E402
+from service.states import PENDING, UNFINISHED  # noqa: E402
 from tests.service.test_processes import (  # noqa: E402
     deployment_env,
     make_reference,
@@ -75,13 +79,16 @@ def prepared(base: str, clips: Path, truth: Any) -> tuple[dict[str, str], str, s
 
 
 def time_trial(
-    base: str, headers: dict[str, str], trial: Path, reference_id: str, athlete: str
-) -> tuple[float, float]:
+    base: str, headers: dict[str, str], trial: Path, reference_id: str, athlete: str,
+    poll: float | None = None,
+) -> tuple[float, float]:  # fmt: skip
     """Seconds from the end of one trial's upload to its results, and to its job's end.
 
-    Polled every 50 ms on one kept-alive connection, as an app would: a new client for each
-    request (``httpx.get``) costs this process about 40 ms of CPU (its TLS context), which at
-    this rate takes a core from the analysis being timed."""
+    As an app waits for them: the trial read with ``wait`` (answered once its results are
+    stored), then its job (once the videos are written); or, with ``poll``, both read every
+    ``poll`` seconds on one kept-alive connection (a new client for each request,
+    ``httpx.get``, costs this process about 40 ms of CPU, its TLS context, which at 50 ms
+    takes a core from the analysis being timed; the polls themselves cost the API too)."""
     with httpx.Client(headers=headers, timeout=120) as client:
         with trial.open("rb") as handle:
             accepted = client.post(
@@ -90,6 +97,14 @@ def time_trial(
             ).json()  # fmt: skip
         uploaded = time.perf_counter()
         trial_url = f"{base}/v1/trials/{accepted['trial']['id']}"
+        if poll is None:
+            while client.get(trial_url, params={"wait": 60}).json()["status"] in PENDING:
+                continue
+            stored = time.perf_counter()
+            job_url = accepted["job"]["url"]
+            while client.get(job_url, params={"wait": 60}).json()["state"] in UNFINISHED:
+                continue
+            return stored - uploaded, time.perf_counter() - uploaded
         results_at = None
         while True:
             if results_at is None:
@@ -99,7 +114,7 @@ def time_trial(
             if job["state"] in ("done", "failed"):
                 videos_at = time.perf_counter()
                 return (results_at or videos_at) - uploaded, videos_at - uploaded
-            time.sleep(0.05)
+            time.sleep(poll)
 
 
 def size(text: str) -> tuple[int, int]:
@@ -125,7 +140,14 @@ def main() -> None:
         "--trial-size", type=size, default=(360, 480), metavar="WxH",
         help="the trial's frame size (default 360x480; phones film 1080x1920 and larger)",
     )  # fmt: skip
+    parser.add_argument(
+        "--poll", type=float, metavar="S",
+        help="read the trial and its job every S seconds (0.05, say) instead of waiting for "
+        "them (the requests' wait parameter)",
+    )  # fmt: skip
     args = parser.parse_args()
+    if args.poll is not None and not 0 < args.poll <= 10:
+        parser.error(f"--poll must be over 0 and at most 10 seconds, got {args.poll}")
     work = Path(tempfile.mkdtemp(prefix="coach-latency-"))
     reference = write_clip(work / "reference.mp4", motion="golf", width=360, height=480, seed=1)
     width, height = args.trial_size
@@ -154,13 +176,15 @@ def main() -> None:
                 for name, processes in servers.items():
                     headers, reference_id, athlete = ready[name]
                     times[name].append(time_trial(
-                        processes[0][1], headers, work / "trial.mp4", reference_id, athlete
+                        processes[0][1], headers, work / "trial.mp4", reference_id, athlete,
+                        args.poll,
                     ))  # fmt: skip
         finally:
             for processes in servers.values():
                 for process, _ in processes[::-1]:
                     stop(process)
     medians: dict[tuple[str, str], float] = {}
+    reading = "read with wait" if args.poll is None else f"polled every {args.poll} s"
     for name, values in times.items():
         for k, what in enumerate(("results", "videos")):
             seconds = [v[k] for v in values]
@@ -168,7 +192,7 @@ def main() -> None:
             print(f"{name:<9} upload to {what:<7}: median {medians[(name, what)]:.2f} s "
                   f"(range {min(seconds):.2f}-{max(seconds):.2f}, {len(seconds)} trials of 10 s "
                   f"at {width}x{height}, working size {args.max_side} px, "
-                  f"{args.mode})")  # fmt: skip
+                  f"{args.mode}, {reading})")  # fmt: skip
     if args.against is not None:
         for what in ("results", "videos"):
             ratio = medians[("this tree", what)] / medians[("baseline", what)]

@@ -323,7 +323,7 @@ def _walk(seen: dict[str, dict[str, Any]], clean: _Anonymiser) -> dict[str, dict
                                   "upload_id": upload["id"]})  # fmt: skip
             t = accepted["trial"]["id"]
             job = accepted["job"]["id"]
-            call("GET", "/v1/trials/{trial_id}", f"/v1/trials/{t}", headers=auth)
+            call("GET", "/v1/trials/{trial_id}", f"/v1/trials/{t}?wait=30", headers=auth)
             call("GET", "/v1/trials", f"/v1/trials?athlete_id={a}&session_id={s}"
                  f"&reference_id={r}&status=done&since={since}&until={until}&limit=20&offset=0",
                  headers=auth)  # fmt: skip
@@ -332,7 +332,7 @@ def _walk(seen: dict[str, dict[str, Any]], clean: _Anonymiser) -> dict[str, dict
                  headers=auth)  # fmt: skip
             call("GET", "/v1/jobs", f"/v1/jobs?state=done&kind=analyse_trial&target_id={t}"
                  "&limit=20&offset=0", headers=auth)  # fmt: skip
-            call("GET", "/v1/jobs/{job_id}", f"/v1/jobs/{job}", headers=auth)
+            call("GET", "/v1/jobs/{job_id}", f"/v1/jobs/{job}?wait=30", headers=auth)
             call("POST", "/v1/trials/{trial_id}/reanalyse", f"/v1/trials/{t}/reanalyse",
                  headers=auth, json={"reference_id": r})  # fmt: skip
             with (root / "reference.mp4").open("rb") as video:

@@ -4,9 +4,11 @@ paging, the commit that hands a job over, and how jobs, references and videos ar
 from __future__ import annotations
 
 import logging
+import threading
+import time
 import uuid
-from collections.abc import Iterator
-from typing import Annotated, Any
+from collections.abc import Callable, Iterator
+from typing import Annotated, Any, TypeVar
 
 from fastapi import Depends, Query, Request, Response, UploadFile
 from fastapi.responses import FileResponse
@@ -21,6 +23,7 @@ from ..schemas import JobOut, KeyFrameOut, ReferenceOut
 from ..storage import StorageUnavailable
 
 log = logging.getLogger("virtual_coach.api")
+T = TypeVar("T")
 
 
 def get_session(request: Request) -> Iterator[Session]:
@@ -73,6 +76,47 @@ PageDep = Annotated[Page, Depends()]
 
 
 CoachDep = Annotated[Coach, Depends(get_coach)]
+
+#: Requests that may wait at once (``wait``): each holds a worker thread of the API while it
+#: waits, so beyond these a request answers at once, as it would without ``wait``.
+MAX_WAITING = 8
+_waiting = threading.BoundedSemaphore(MAX_WAITING)
+#: How often a waiting request reads its row again, seconds.
+WAIT_POLL_S = 0.1
+
+WaitDep = Annotated[
+    float,
+    Query(
+        ge=0, le=60,
+        description="Seconds (at most 60) to wait for the job or trial to finish (done or "
+        "failed) before answering: the answer comes as soon as it has finished, or with its "
+        "state at the end of the wait. Saves an app polling for its results; 0 answers at "
+        "once. A server already holding many waiting requests answers at once.",
+    ),
+]  # fmt: skip
+
+
+def wait_for(
+    session: Session, read: Callable[[], T], finished: Callable[[T], bool], seconds: float
+) -> T:
+    """``read()``, again every :data:`WAIT_POLL_S` until ``finished`` says so or ``seconds``
+    have passed. The request's transaction is ended before each pause, so that no read lock
+    is held while the worker writes the row."""
+    row = read()
+    if seconds <= 0 or finished(row) or not _waiting.acquire(blocking=False):
+        return row
+    try:
+        deadline = time.monotonic() + seconds
+        while (remaining := deadline - time.monotonic()) > 0:
+            session.rollback()  # nothing was written: this only ends the read transaction
+            time.sleep(min(WAIT_POLL_S, remaining))
+            session.expire_all()
+            row = read()
+            if finished(row):
+                break
+    finally:
+        _waiting.release()
+    return row
 
 
 def commit_and_enqueue(request: Request, session: Session, job: Job | None) -> None:

@@ -11,8 +11,16 @@ from .. import repository as repo
 from .. import services
 from ..models import Job
 from ..schemas import JobOut
-from ..states import JobKind, JobState
-from .deps import CoachDep, PageDep, SessionDep, commit_and_enqueue, job_out
+from ..states import UNFINISHED, JobKind, JobState
+from .deps import (
+    CoachDep,
+    PageDep,
+    SessionDep,
+    WaitDep,
+    commit_and_enqueue,
+    job_out,
+    wait_for,
+)
 
 router = APIRouter()
 
@@ -34,9 +42,16 @@ def list_jobs(
 
 
 @router.get("/jobs/{job_id}", response_model=JobOut, tags=["jobs"], name="get_job")
-def get_job(job_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep) -> Any:
-    """A job's state, attempts, progress (frames done of total) and error."""
-    return job_out(request, services.get_owned(session, Job, coach, job_id, "job"))
+def get_job(
+    job_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep, wait: WaitDep = 0.0
+) -> Any:
+    """A job's state, attempts, progress (frames done of total) and error. With ``wait``,
+    answered once it is ``done`` or ``failed``, or at the end of the wait."""
+    job = wait_for(
+        session, lambda: services.get_owned(session, Job, coach, job_id, "job"),
+        lambda job: job.state not in UNFINISHED, wait,
+    )  # fmt: skip
+    return job_out(request, job)
 
 
 @router.post("/jobs/{job_id}/retry", status_code=202, response_model=JobOut, tags=["jobs"])

@@ -24,19 +24,21 @@ from ..schemas import (
     TrialOut,
     TrialSummaryOut,
 )
-from ..states import TrialStatus
+from ..states import PENDING, TrialStatus
 from .deps import (
     UPLOAD_ID,
     VIDEO_FILE,
     CoachDep,
     PageDep,
     SessionDep,
+    WaitDep,
     commit_and_enqueue,
     erase,
     job_out,
     stored_file,
     used_up,
     video_source,
+    wait_for,
 )
 
 router = APIRouter()
@@ -100,10 +102,17 @@ def list_trials(
 
 
 @router.get("/trials/{trial_id}", response_model=TrialOut, tags=["trials"], name="get_trial")
-def get_trial(trial_id: uuid.UUID, session: SessionDep, coach: CoachDep) -> Any:
+def get_trial(
+    trial_id: uuid.UUID, session: SessionDep, coach: CoachDep, wait: WaitDep = 0.0
+) -> Any:
     """One trial with its results: tracking, events, tempo, metrics, pace, similarity,
-    warnings, and the plots and videos written."""
-    return services.get_owned(session, Trial, coach, trial_id, "trial")
+    warnings, and the plots and videos written. With ``wait``, answered once its results are
+    stored (``done``; the plots and videos follow, listed as they are written) or it has
+    ``failed``, or at the end of the wait."""
+    return wait_for(
+        session, lambda: services.get_owned(session, Trial, coach, trial_id, "trial"),
+        lambda trial: trial.status not in PENDING, wait,
+    )  # fmt: skip
 
 
 @router.delete("/trials/{trial_id}", status_code=204, tags=["trials"])
