@@ -298,7 +298,7 @@ def _walk(seen: dict[str, dict[str, Any]], clean: _Anonymiser) -> dict[str, dict
                 headers=auth,
                 json={"keyframes": labels(frames), "events": events},
             )
-            call("GET", "/v1/references/{reference_id}", path, headers=auth)
+            call("GET", "/v1/references/{reference_id}", f"{path}?wait=30", headers=auth)
             call("GET", "/v1/references", "/v1/references?status=ready&motion=golf&limit=20"
                  "&offset=0", headers=auth)  # fmt: skip
             video_bytes = (root / "trial.mp4").read_bytes()

@@ -47,3 +47,5 @@ class JobKind(StrEnum):
 UNFINISHED = (JobState.QUEUED, JobState.RUNNING)
 #: A trial still to be analysed.
 PENDING = (TrialStatus.QUEUED, TrialStatus.PROCESSING)
+#: A reference at work: its key frames being proposed, or its own clip being tracked.
+WORKING = (ReferenceStatus.PROCESSING, ReferenceStatus.TRACKING)

@@ -88,10 +88,11 @@ WaitDep = Annotated[
     float,
     Query(
         ge=0, le=60,
-        description="Seconds (at most 60) to wait for the job or trial to finish (done or "
-        "failed) before answering: the answer comes as soon as it has finished, or with its "
-        "state at the end of the wait. Saves an app polling for its results; 0 answers at "
-        "once. A server already holding many waiting requests answers at once.",
+        description="Seconds (at most 60) to wait before answering while what is read is at "
+        "work (a trial queued or processing, a job queued or running, a reference processing "
+        "or tracking): the answer comes as soon as that ends, or with its state at the end "
+        "of the wait. Saves an app polling; 0 answers at once. A server already holding many "
+        "waiting requests answers at once.",
     ),
 ]  # fmt: skip
 

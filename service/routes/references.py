@@ -14,13 +14,14 @@ from .. import services
 from ..errors import NotFound
 from ..models import Reference
 from ..schemas import KeyFrameIn, LabelProposalsOut, LabelsIn, Name, ReferenceAccepted, ReferenceOut
-from ..states import ReferenceStatus
+from ..states import WORKING, ReferenceStatus
 from .deps import (
     REFERENCE_FILE,
     UPLOAD_ID,
     CoachDep,
     PageDep,
     SessionDep,
+    WaitDep,
     commit_and_enqueue,
     erase,
     file_chunks,
@@ -29,6 +30,7 @@ from .deps import (
     stored_file,
     used_up,
     video_source,
+    wait_for,
 )
 
 router = APIRouter()
@@ -78,12 +80,17 @@ def list_references(
 
 @router.get("/references/{reference_id}", response_model=ReferenceOut, tags=["references"])
 def get_reference(
-    reference_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep
-) -> Any:
-    """One reference: status, key frames (labelled or not, with thumbnails), labels, events."""
-    return reference_out(
-        request, services.get_owned(session, Reference, coach, reference_id, "reference")
-    )
+    reference_id: uuid.UUID, request: Request, session: SessionDep, coach: CoachDep,
+    wait: WaitDep = 0.0,
+) -> Any:  # fmt: skip
+    """One reference: status, key frames (labelled or not, with thumbnails), labels, events.
+    With ``wait``, answered once its key frames are proposed (``labelling``), it is tracked
+    (``ready``) or it has ``failed``, or at the end of the wait."""
+    reference = wait_for(
+        session, lambda: services.get_owned(session, Reference, coach, reference_id, "reference"),
+        lambda row: row.status not in WORKING, wait,
+    )  # fmt: skip
+    return reference_out(request, reference)
 
 
 @router.delete("/references/{reference_id}", status_code=204, tags=["references"])

@@ -16,7 +16,7 @@ from service.app import create_app
 from service.jobs import Dispatcher, run_job
 from service.settings import Settings
 
-from .test_api import athlete_and_session, ready_reference, upload_trial
+from .test_api import athlete_and_session, ready_reference, upload_reference, upload_trial
 
 
 class LaterDispatcher(Dispatcher):
@@ -95,9 +95,23 @@ def test_a_wait_that_ends_first_answers_with_the_state_then(later, clips) -> Non
         assert time.monotonic() - start >= 0.3
 
 
+def test_a_reference_read_with_wait_answers_once_its_key_frames_are_proposed(later, clips) -> None:  # type: ignore[no-untyped-def]
+    client, dispatcher = later
+    key = client.post("/v1/coaches", json={"name": "A"}).json()["api_key"]
+    headers = {"Authorization": f"Bearer {key}"}
+    dispatcher.later, dispatcher.delay = True, 0.5
+    created = upload_reference(client, headers, clips)
+    url = f"/v1/references/{created['reference']['id']}"
+    assert client.get(url, headers=headers).json()["status"] == "processing"
+    reference = client.get(url, headers=headers, params={"wait": 60}).json()
+    assert reference["status"] == "labelling", reference
+    assert len(reference["keyframes"]) >= 3
+
+
 @pytest.mark.parametrize("wait", ["-1", "61", "soon"])
 def test_a_wait_out_of_range_is_422_naming_it(client: TestClient, coach_headers, wait) -> None:  # type: ignore[no-untyped-def]
-    for url in (f"/v1/trials/{uuid.uuid4()}", f"/v1/jobs/{uuid.uuid4()}"):
+    ids = uuid.uuid4()
+    for url in (f"/v1/trials/{ids}", f"/v1/jobs/{ids}", f"/v1/references/{ids}"):
         response = client.get(url, headers=coach_headers, params={"wait": wait})
         assert response.status_code == 422, response.text
         assert response.json()["field"] == "wait"
