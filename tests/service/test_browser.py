@@ -276,6 +276,56 @@ FRAME_SPREAD = """v => {
 }"""
 
 
+def test_a_trial_page_opened_before_its_results_fills_in_as_they_come(tmp_path: Path, swing_files):  # type: ignore[no-untyped-def]
+    """A coach opens a trial's page on a phone as soon as it is uploaded: the page says it is
+    at work, then, without a reload, shows the events and tempo once they are stored and the
+    drawn video once it is written, and the video plays."""
+    from playwright.sync_api import sync_playwright
+
+    ARTIFACTS.mkdir(exist_ok=True)
+    process, base = serve(embedded_env(tmp_path), tmp_path)
+    try:
+        headers, reference, athlete = coach_with_reference(base, swing_files)
+        key = headers["Authorization"].removeprefix("Bearer ")
+        with (swing_files["folder"] / "long.mp4").open("rb") as handle:  # 12 s: a few s of work
+            accepted = httpx.post(
+                f"{base}/v1/trials", headers=headers,
+                data={"athlete_id": athlete, "reference_id": reference},
+                files={"video": ("t.mp4", handle, "video/mp4")}, timeout=60,
+            ).json()  # fmt: skip
+        trial_id = accepted["trial"]["id"]
+        with sync_playwright() as p:
+            browser = launch(p)
+            page = signed_in(browser, f"{base}/pages/trials/{trial_id}", key, 390, 844)
+            first = page.inner_text("#trial-status")
+            assert "being analysed" in page.inner_text("#at-work")
+            page.screenshot(path=str(ARTIFACTS / "trial_page_at_work.png"), full_page=True)
+            page.wait_for_function(
+                "() => document.querySelector('#trial-status')?.textContent === 'done'"
+                " && document.querySelector('video')",
+                timeout=180_000,
+            )
+            trial = httpx.get(f"{base}/v1/trials/{trial_id}", headers=headers).json()
+            ratio = trial["results"]["assessment"]["tempo"]["ratio"]
+            assert f"ratio {ratio:.2f}:1" in page.inner_text("#tempo")
+            played = page.evaluate(
+                """async () => {
+                    const video = document.querySelector("video");
+                    await video.play();
+                    await new Promise((done) => setTimeout(done, 800));
+                    return video.currentTime;
+                }"""
+            )
+            assert played > 0.2
+            assert page.locator("#at-work").count() == 0
+            assert page.evaluate("document.documentElement.scrollWidth") <= 390
+            page.screenshot(path=str(ARTIFACTS / "trial_page_filled_in.png"), full_page=True)
+            browser.close()
+        assert first in ("queued", "processing"), first
+    finally:
+        stop(process)
+
+
 def touch_drag(page: Any, start: tuple[float, float], end: tuple[float, float]) -> None:
     """One finger from ``start`` to ``end`` (page pixels), as a touch screen sends it."""
     client = page.context.new_cdp_session(page)
