@@ -460,6 +460,11 @@ def test_a_coach_labels_a_reference_by_touch_on_a_tablet(tmp_path: Path, swing_f
                 page.wait_for_selector("body[data-ready=true]:not([data-busy])", timeout=30_000)
             else:
                 raise AssertionError("the page never said every key frame was confirmed")
+            # The page says when the reference is ready, without a reload.
+            page.wait_for_function(
+                "() => document.querySelector('#status').textContent.includes('is ready')",
+                timeout=120_000,
+            )
             page.screenshot(path=str(ARTIFACTS / "labelling_tablet_done.png"))
             browser.close()
         assert dragged > 0
