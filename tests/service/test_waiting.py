@@ -47,6 +47,12 @@ def later(settings: Settings) -> Iterator[tuple[TestClient, LaterDispatcher]]:
         timer.join(timeout=120)
 
 
+def new_coach(client: TestClient) -> dict[str, str]:
+    """The auth headers of a new coach."""
+    key = client.post("/v1/coaches", json={"name": "A"}).json()["api_key"]
+    return {"Authorization": f"Bearer {key}"}
+
+
 def started_trial(
     client: TestClient, dispatcher: LaterDispatcher, headers: dict[str, str], clips, delay
 ) -> dict:  # type: ignore[no-untyped-def]
@@ -61,9 +67,7 @@ def started_trial(
 
 def test_a_trial_read_with_wait_answers_once_its_results_are_stored(later, clips) -> None:  # type: ignore[no-untyped-def]
     client, dispatcher = later
-    headers = {
-        "Authorization": f"Bearer {client.post('/v1/coaches', json={'name': 'A'}).json()['api_key']}"
-    }
+    headers = new_coach(client)
     accepted = started_trial(client, dispatcher, headers, clips, delay=0.5)
     url = f"/v1/trials/{accepted['trial']['id']}"
     assert client.get(url, headers=headers).json()["status"] == "queued"
@@ -80,9 +84,7 @@ def test_a_trial_read_with_wait_answers_once_its_results_are_stored(later, clips
 
 def test_a_wait_that_ends_first_answers_with_the_state_then(later, clips) -> None:  # type: ignore[no-untyped-def]
     client, dispatcher = later
-    headers = {
-        "Authorization": f"Bearer {client.post('/v1/coaches', json={'name': 'A'}).json()['api_key']}"
-    }
+    headers = new_coach(client)
     accepted = started_trial(client, dispatcher, headers, clips, delay=None)  # never runs
     for url, field, state in (
         (f"/v1/trials/{accepted['trial']['id']}", "status", "queued"),
@@ -97,8 +99,7 @@ def test_a_wait_that_ends_first_answers_with_the_state_then(later, clips) -> Non
 
 def test_a_reference_read_with_wait_answers_once_its_key_frames_are_proposed(later, clips) -> None:  # type: ignore[no-untyped-def]
     client, dispatcher = later
-    key = client.post("/v1/coaches", json={"name": "A"}).json()["api_key"]
-    headers = {"Authorization": f"Bearer {key}"}
+    headers = new_coach(client)
     dispatcher.later, dispatcher.delay = True, 0.5
     created = upload_reference(client, headers, clips)
     url = f"/v1/references/{created['reference']['id']}"
