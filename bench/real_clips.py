@@ -583,7 +583,7 @@ def main() -> None:
             )  # fmt: skip
             own = by_name[clip]["tracked"].tempo
             print(
-                f"{clip} against {theirs}'s reference (one scene, antheirs clip): agreement with "
+                f"{clip} against {theirs}'s reference (the same scene, the other clip): agreement with "
                 f"MediaPipe {crossed}; against its own, tempo {'-' if own is None else f'{own:.2f}'}"
             )
 
