@@ -133,12 +133,16 @@ def _looks_like_container(path: Path) -> bool:
     return any(head[offset : offset + len(sig)] == sig for offset, sig in _CONTAINER_SIGNATURES)
 
 
-#: Frames of more pixels than 2560x1440 (4K phones, 8.3 million) are converted to colour at the
-#: working size in FFmpeg's scaler (area averaging), where the frame converted whole and
-#: shrunk costs twice as much (4.95 against 2.28 ms for a 3840x2160 frame); smaller ones are
-#: converted whole, as the development set of real clips was measured on (the two differ by
-#: about a grey level and a half on average).
-SCALER_PIXELS = 2560 * 1440
+#: Frames of more pixels than this (1440x1280) are converted to colour at the working size in
+#: FFmpeg's scaler (area averaging): from about there, the frame converted whole and shrunk
+#: (:func:`shrink`) costs more. Measured on real clips (ms a frame, whole and shrunk against
+#: the scaler): 1920x1080, 1.76 against 0.81; 962x1710, 0.73 against 0.64 (left whole: too
+#: little gain for a change of its pixels); 1280x720, 0.33 against 0.44. The two differ by
+#: about a grey level on average. The scaler is faster on frames shrunk by less than half too
+#: (866x1080: 2.17 against 1.47 ms), but on the 480x1040 screen recording of
+#: ``bench/real_clips.py`` its pictures cost 8 points of agreement with MediaPipe at every
+#: count of background samples: those stay with OpenCV's area filter.
+SCALER_PIXELS = 1440 * 1280
 
 #: Frames a decoding pass hands to its converting thread before it takes the first back.
 _CONVERT_AHEAD = 4
@@ -150,13 +154,9 @@ class _Decoder:
     less time a frame on large clips, and the frame size known from the header before any
     decoding.
 
-    Converting each picture straight to the working size in FFmpeg's scaler would halve the
-    cost of a 1080p frame again, but its pixels differ from these by about a grey level, and
-    ``bench/real_clips.py`` moved by more than its noise on them (its 962x1710 slowed copy
-    kept 35 key frames instead of 38, and read its tempo 12% off the original's); so frames
-    are converted whole and shrunk (:func:`shrink`), but for those over
-    :data:`SCALER_PIXELS`. The stream's display rotation is applied after the shrink, so
-    frames come upright.
+    Pictures are converted whole and shrunk (:func:`shrink`), or converted straight to the
+    working size in FFmpeg's scaler where that costs less (:data:`SCALER_PIXELS`). The
+    stream's display rotation is applied after the shrink, so frames come upright.
     """
 
     def __init__(self, path: Path) -> None:

@@ -555,10 +555,11 @@ def test_a_clip_with_rotation_metadata_comes_upright_as_other_players_show_it(tm
 def test_pictures_are_the_ones_opencv_decodes_shrunk_to_the_working_size(tmp_path: Path):
     import cv2
 
-    # A textured 1080p clip, and OpenCV's own capture (another reader of the same decoder):
-    # the pictures agree to the bit, so the engine's results do not depend on the reader.
+    # A textured 720p clip (shrunk by a whole factor of 2), and OpenCV's own capture (another
+    # reader of the same decoder): the pictures agree to the bit, so the engine's results do
+    # not depend on the reader.
     rng = np.random.default_rng(3)
-    base = cv2.resize(rng.integers(0, 256, (54, 96, 3), dtype=np.uint8), (1920, 1080))
+    base = cv2.resize(rng.integers(0, 256, (36, 64, 3), dtype=np.uint8), (1280, 720))
     frames = [np.roll(base, 8 * i, axis=1) for i in range(6)]
     path = tmp_path / "hd.mp4"
     write_mp4(path, frames, list(np.arange(6) / 30.0))
@@ -573,6 +574,28 @@ def test_pictures_are_the_ones_opencv_decodes_shrunk_to_the_working_size(tmp_pat
     assert len(ours) == len(theirs) == 6
     assert all(np.array_equal(a, b) for a, b in zip(ours, theirs, strict=True))
     assert ours[0].shape == (360, 640, 3)
+
+
+def test_a_1080p_frame_comes_from_the_scaler(tmp_path: Path):
+    import cv2
+
+    # Where converting the whole frame and shrinking it costs more than FFmpeg's scaler
+    # (1080p and larger), the scaler's pictures are taken: not the same to the bit, but
+    # within a few grey levels on this high-contrast texture (about one on real clips),
+    # where a picture a pixel off would differ by far more.
+    rng = np.random.default_rng(5)
+    size, working = (1920, 1080), (640, 360)
+    base = cv2.resize(rng.integers(0, 256, (27, 48, 3), dtype=np.uint8), size)
+    frames = [np.roll(base, 8 * i, axis=1) for i in range(4)]
+    path = tmp_path / "large.mp4"
+    write_mp4(path, frames, list(np.arange(4) / 30.0))
+    ours = list(iter_frames(path, max_side=640))
+    whole = [shrink(f, working) for f in iter_frames(path)]
+    assert len(ours) == len(whole) == 4
+    assert all(f.shape == (working[1], working[0], 3) for f in ours)
+    for small, shrunk in zip(ours, whole, strict=True):
+        assert np.abs(small.astype(int) - shrunk.astype(int)).mean() < 3.0
+    assert not all(np.array_equal(a, b) for a, b in zip(ours, whole, strict=True))
 
 
 def test_a_frame_over_the_pixel_limit_is_refused_from_the_header_before_any_decoding(
