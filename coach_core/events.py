@@ -1034,7 +1034,7 @@ def find_swings(
     relative_rise: float = 0.5,
     faster: float = 0.4,
     relative_speed: float = 0.3,
-    min_drop: float = 0.5,
+    min_drop: float = 0.45,
     rest_band: float = 0.1,
     follow_rise: float = 0.3,
     follow_span: int = 3,
@@ -1048,22 +1048,24 @@ def find_swings(
     A full swing lifts the hands from low to high and brings them back down faster than they
     went up: a peak of the hands' height (relative to the torso, in body heights) that rises at
     least ``min_rise`` above the low point before it, and at least ``relative_rise`` times the
-    clip's largest such rise, from which the hands come down at least ``min_drop`` times as
-    far, at least ``faster`` times as fast on average as they rose (a 3:1 tempo comes down
-    three times as fast; the default leaves room for a top that tracking smears: on a hand-held
-    clip whose silhouettes are poor, the tracked hands peak early and come down in a straight
-    line, at 0.49 times the speed they rose, while the hands lowered from a finish came down at
-    0.33 at most on the real clips), and rise
-    again into a follow-through (by ``follow_rise`` of the rise, within ``follow_span``
-    downswings). The rise is timed from the last frame within ``rest_band`` of it above the
-    low point (a rest at address is flat). Its downswing is at least ``relative_speed`` times
-    as fast on average as the clip's fastest (a slow-motion replay at up to about 3x is still
-    listed; the hands lowered from a finish at the clip's end are not a swing). The finish
-    also lifts the hands, but they come down from it slowly, if at all, and stay down. Where
-    they drop from it fast (a cut to a replay of the swing), the finish is still no swing: its
-    rise starts at the swing's impact (within ``follow_slack`` frames), where a swing's rise
-    starts at an address; and the swing's part of the clip ends where the hands leave the
-    finish (by ``leave_share`` of that drop), so that its events are not timed across the cut.
+    clip's largest such rise, from which the hands come down at least ``min_drop`` times as far
+    (0.45 leaves room for a bottom that tracking misses: where the frames at impact of a real
+    broadcast clip were not tracked, the hands filled in across them came down 0.49 times as far
+    as they rose), at least ``faster`` times as fast on average as they rose (a 3:1 tempo comes
+    down three times as fast; the default leaves room for a top that tracking smears: on a
+    hand-held clip whose silhouettes are poor, the tracked hands peak early and come down in a
+    straight line, at 0.49 times the speed they rose, while the hands lowered from a finish came
+    down at 0.33 at most on the real clips), and rise again into a follow-through (by
+    ``follow_rise`` of the rise, within ``follow_span`` downswings). The rise is timed from the
+    last frame within ``rest_band`` of it above the low point (a rest at address is flat). Its
+    downswing is at least ``relative_speed`` times as fast on average as the clip's fastest (a
+    slow-motion replay at up to about 3x is still listed; the hands lowered from a finish at the
+    clip's end are not a swing). The finish also lifts the hands, but they come down from it
+    slowly, if at all, and stay down. Where they drop from it fast (a cut to a replay of the
+    swing), the finish is still no swing: its rise starts at the swing's impact (within
+    ``follow_slack`` frames), where a swing's rise starts at an address; and the swing's part of
+    the clip ends where the hands leave the finish (by ``leave_share`` of that drop), so that
+    its events are not timed across the cut.
 
     Parameters
     ----------

@@ -68,6 +68,22 @@ def test_a_swing_whose_top_tracking_smears_is_still_a_swing():
     assert swing.impact == pytest.approx(impact, abs=1.5)
 
 
+def test_a_swing_whose_impact_tracking_misses_the_bottom_is_still_a_swing():
+    clip, _ = swing_clip()
+    impact = round(clip.events["impact"] * 30.0)
+    # The frames around impact poorly tracked (as where two were lost and filled in across):
+    # the hands drawn mostly on the straight line over them, so that they come down less than
+    # half as far from the top as they rose (0.48 here).
+    joints = clip.joints.copy()
+    start, end = impact - 3, impact + 3
+    u = np.linspace(0.0, 1.0, end - start + 1)[:, None, None]
+    line = (1 - u) * clip.joints[start] + u * clip.joints[end]
+    joints[start : end + 1] = 0.2 * clip.joints[start : end + 1] + 0.8 * line
+    (swing,) = find_swings(joints, 30.0)
+    assert swing.top == pytest.approx(clip.events["top"] * 30.0, abs=1.5)
+    assert swing.impact == pytest.approx(impact, abs=1.5)
+
+
 def test_hands_lowered_slowly_from_the_finish_at_the_clips_end_are_no_second_swing():
     clip, _ = swing_clip(finish_angle=-200.0)
     # After the held finish the golfer lowers the club over a second, and the clip ends.
