@@ -137,11 +137,13 @@ def _looks_like_container(path: Path) -> bool:
 #: FFmpeg's scaler (area averaging): from about there, the frame converted whole and shrunk
 #: (:func:`shrink`) costs more. Measured on real clips (ms a frame, whole and shrunk against
 #: the scaler): 1920x1080, 1.76 against 0.81; 962x1710, 0.73 against 0.64 (left whole: too
-#: little gain for a change of its pixels); 1280x720, 0.33 against 0.44. The two differ by
-#: about a grey level on average. The scaler is faster on frames shrunk by less than half too
-#: (866x1080: 2.17 against 1.47 ms), but on the 480x1040 screen recording of
-#: ``bench/real_clips.py`` its pictures cost 8 points of agreement with MediaPipe at every
-#: count of background samples: those stay with OpenCV's area filter.
+#: little gain for a change of its pixels, which once moved ``bench/real_clips.py``'s slowed
+#: copy from 38 key frames to 35 and its tempo 12% off the original's); 1280x720, 0.33 against
+#: 0.44. The two differ by about a grey level on average. The scaler is faster on frames
+#: shrunk by less than half too (866x1080: 2.17 against 1.47 ms), but on the 480x1040 screen
+#: recording of ``bench/real_clips.py`` its pictures cost 4 to 10 points of agreement with
+#: MediaPipe at each count of background samples where that clip tracked well: those stay
+#: with OpenCV's area filter.
 SCALER_PIXELS = 1440 * 1280
 
 #: Frames a decoding pass hands to its converting thread before it takes the first back.
