@@ -114,7 +114,7 @@ def test_silhouette_names_shares_of_another_scene_that_are_no_range(
     assert e.value.field == "other_scene"
 
 
-@pytest.mark.parametrize("count", [3, 4, 7, 24, 25, 40])
+@pytest.mark.parametrize("count", [1, 2, 3, 4, 7, 20, 24, 25, 32, 40, 48])
 def test_the_temporal_median_is_numpy_s(count: int):
     from coach_core.background import temporal_median
 
@@ -125,6 +125,8 @@ def test_the_temporal_median_is_numpy_s(count: int):
     stack[: count // 2, 2] = 7
     expected = np.median(stack, axis=0).astype(np.uint8)
     assert np.array_equal(temporal_median(stack), expected)
+    # Taken a few pixels at a time, the last piece shorter than the others.
+    assert np.array_equal(temporal_median(stack, chunk=100), expected)
 
 
 @pytest.fixture(scope="module")
