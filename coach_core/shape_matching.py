@@ -174,19 +174,24 @@ def point_costs(
     All three terms reduce to matrix products (the orientation term through
     ``cos 2(x - y) = cos 2x cos 2y + sin 2x sin 2y``), so one comparison costs a few BLAS calls.
     """
-    shape = 1.0 - a.context @ b.context.T
-    squared = (
-        (a.normalised**2).sum(axis=1)[:, None]
-        + (b.normalised**2).sum(axis=1)[None, :]
-        - 2.0 * (a.normalised @ b.normalised.T)
-    )
-    position = np.sqrt(np.maximum(squared, 0.0))
+    # In place, with the operations and their order of the plain expression
+    # ``shape * (1 - C) + position * sqrt(max(|p|^2 + |q|^2 - 2 p.q, 0)) + orientation / 2 *
+    # (1 - A)``, so the same costs to the bit, for less time on arrays this small.
+    costs: FloatArray = a.context @ b.context.T
+    np.subtract(1.0, costs, out=costs)
+    costs *= weights.shape
+    position = (a.normalised**2).sum(axis=1)[:, None] + (b.normalised**2).sum(axis=1)[None, :]
+    products = a.normalised @ b.normalised.T
+    products *= 2.0
+    position -= products
+    np.maximum(position, 0.0, out=position)
+    np.sqrt(position, out=position)
+    position *= weights.position
+    costs += position
     parallel = a.doubled_angle @ b.doubled_angle.T
-    costs: FloatArray = (
-        weights.shape * shape
-        + weights.position * position
-        + (0.5 * weights.orientation) * (1.0 - parallel)
-    )
+    np.subtract(1.0, parallel, out=parallel)
+    parallel *= 0.5 * weights.orientation
+    costs += parallel
     return costs
 
 
@@ -197,10 +202,12 @@ def greedy_match(costs: FloatArray, threshold: float) -> tuple[IntArray, IntArra
     and strike out row ``r`` and column ``c``, until the smallest remaining cost exceeds
     ``threshold``.
 
-    Implemented in rounds: every pair whose cost is the smallest of both its row and its column
-    among what remains is one the sequential procedure takes too (nothing it conflicts with is
-    smaller), so a round takes all of them at once. With distinct costs the pairs are exactly
-    the sequential procedure's; they are returned in its order (ascending cost).
+    Implemented in rounds over the costs within ``threshold`` only (a few hundredths of a
+    silhouette pair's), sorted once: every pair whose cost is the smallest of both its row
+    and its column among what remains is one the sequential procedure takes too (nothing it
+    conflicts with is smaller), so a round takes all of them at once. The pairs are exactly
+    the sequential procedure's (ties broken, as it breaks them, in row-major order); they are
+    returned in its order (ascending cost; equal costs by round, then by row).
 
     Parameters
     ----------
@@ -212,44 +219,41 @@ def greedy_match(costs: FloatArray, threshold: float) -> tuple[IntArray, IntArra
     rows, cols : ndarray of shape (k,)
         Matched index pairs, in the order the sequential procedure takes them.
     """
-    d = np.array(costs, dtype=np.float64)
+    d = np.asarray(costs, dtype=np.float64)
     if d.ndim != 2:
         raise InvalidInputError(f"costs must be 2-D, got ndim={d.ndim}", field="costs")
-    d[~(d <= threshold)] = np.inf  # also strikes out NaN
     n_rows, n_cols = d.shape
+    within = np.flatnonzero(d <= threshold)  # also leaves NaN out
+    # Ascending cost; equal costs in row-major order, as the sequential procedure meets them.
+    within = within[np.argsort(d.ravel()[within], kind="stable")]
+    rows, cols = np.divmod(within, max(n_cols, 1))
+    first_of_row = np.empty(n_rows, dtype=np.intp)
+    first_of_col = np.empty(n_cols, dtype=np.intp)
     rows_out: list[IntArray] = []
     cols_out: list[IntArray] = []
-    if n_rows == 0 or n_cols == 0:
-        empty = np.zeros(0, dtype=np.intp)
-        return empty, empty
-    live_rows = np.arange(n_rows)
-    row_taken = np.zeros(n_rows, dtype=bool)
-    while live_rows.size:
-        sub = d[live_rows]
-        best_col = np.argmin(sub, axis=1)
-        best = sub[np.arange(live_rows.size), best_col]
-        finite = np.isfinite(best)
-        if not finite.any():
-            break
-        live_rows, best_col, best = live_rows[finite], best_col[finite], best[finite]
-        # Each column's smallest remaining cost, over the rows still live.
-        col_best_row = np.argmin(d[live_rows][:, best_col], axis=0)
-        mutual = col_best_row == np.arange(live_rows.size)
-        taken_rows, taken_cols = live_rows[mutual], best_col[mutual]
-        # A column is mutual for one row only: argmin over the column picks a single row.
-        rows_out.append(taken_rows)
-        cols_out.append(taken_cols)
-        d[:, taken_cols] = np.inf
-        d[taken_rows] = np.inf
+    while rows.size:
+        position = np.arange(rows.size)
+        # Each row's (column's) first remaining pair: written last to first, the first stays.
+        first_of_row[rows[::-1]] = position[::-1]
+        first_of_col[cols[::-1]] = position[::-1]
+        mutual = (first_of_row[rows] == position) & (first_of_col[cols] == position)
+        taken_rows, taken_cols = rows[mutual], cols[mutual]
+        by_row = np.argsort(taken_rows, kind="stable")
+        rows_out.append(taken_rows[by_row])
+        cols_out.append(taken_cols[by_row])
+        row_taken = np.zeros(n_rows, dtype=bool)
+        col_taken = np.zeros(n_cols, dtype=bool)
         row_taken[taken_rows] = True
-        live_rows = live_rows[~row_taken[live_rows]]
+        col_taken[taken_cols] = True
+        left = ~(row_taken[rows] | col_taken[cols])
+        rows, cols = rows[left], cols[left]
     if not rows_out:
         empty = np.zeros(0, dtype=np.intp)
         return empty, empty
-    rows = np.concatenate(rows_out)
-    cols = np.concatenate(cols_out)
-    order = np.argsort(np.asarray(costs, dtype=np.float64)[rows, cols], kind="stable")
-    return rows[order].astype(np.intp), cols[order].astype(np.intp)
+    matched_rows = np.concatenate(rows_out)
+    matched_cols = np.concatenate(cols_out)
+    order = np.argsort(d[matched_rows, matched_cols], kind="stable")
+    return matched_rows[order].astype(np.intp), matched_cols[order].astype(np.intp)
 
 
 @dataclass(frozen=True)

@@ -55,6 +55,21 @@ def test_greedy_match_agrees_with_the_literal_procedure(seed: int, shape: tuple[
     )
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_greedy_match_takes_the_literal_procedure_s_pairs_when_costs_tie(seed: int):
+    # Costs in quarters, some missing: many ties, which the procedure breaks in row-major
+    # order; the pairs are the same, whatever order equal costs come in.
+    rng = np.random.default_rng(seed)
+    for _ in range(50):
+        costs = rng.integers(0, 5, size=tuple(rng.integers(1, 15, size=2))) / 4.0
+        costs[rng.random(costs.shape) < 0.2] = np.nan
+        threshold = float(rng.uniform(0.0, 1.2))
+        rows, cols = greedy_match(costs, threshold)
+        literal = greedy_match_slow(np.where(np.isnan(costs), np.inf, costs), threshold)
+        assert sorted(zip(rows.tolist(), cols.tolist(), strict=True)) == sorted(literal)
+        assert np.all(np.diff(costs[rows, cols]) >= 0)
+
+
 def test_eq72_hand_computed():
     p = np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 5.0]])
     q = np.array([[0.0, 1.0], [1.0, 0.5], [9.0, 9.0], [8.0, 8.0]])
