@@ -76,6 +76,7 @@ class _Distances:
         self.descriptors = descriptors
         self.threshold, self.weights, self.alpha_offset = threshold, weights, alpha_offset
         self.known: dict[tuple[int, int], float] = {}
+        self._coarse: tuple[tuple[int, ...], FloatArray] | None = None
 
     def __call__(self, frame: int, key: int) -> float:
         pair = (frame, key)
@@ -89,7 +90,11 @@ class _Distances:
     def shortlisted(self, frame: int, keys: Sequence[int], shortlist: int) -> list[int]:
         """Positions in ``keys`` of the ``shortlist`` key frames closest to ``frame`` by the
         coarse descriptor, closest first."""
-        coarse = np.stack([self.descriptors[k].coarse for k in keys])
+        # The same key frames for many frames in a row (all of the association's): stacked once.
+        chosen = tuple(keys)
+        if self._coarse is None or self._coarse[0] != chosen:
+            self._coarse = (chosen, np.stack([self.descriptors[k].coarse for k in chosen]))
+        coarse = self._coarse[1]
         prefilter = np.linalg.norm(coarse - self.descriptors[frame].coarse, axis=1)
         return [int(p) for p in np.argsort(prefilter, kind="stable")[:shortlist]]
 
