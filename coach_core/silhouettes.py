@@ -155,10 +155,16 @@ def _grid_sample(
     # Edges are curves (often doubled by the three channels): a cell of this size leaves a few
     # times n_points occupied cells; one pixel is kept per cell, then an even subset of those.
     cell = max(count / (oversample * n_points), 1.0)
+    order = np.arange(count)
     while True:
-        # Row and column of the cell in one key (the multiplier exceeds any column).
-        keys = (ys // cell).astype(np.int64) * 100_003 + (xs // cell).astype(np.int64)
-        _, first = np.unique(keys, return_index=True)
+        # Each crossed cell's first edge pixel, the cells in row-major order: written last to
+        # first into a table of the cells, so the first stays (a sort of the pixels would
+        # find the same, in more time).
+        row, col = (ys // cell).astype(np.int64), (xs // cell).astype(np.int64)
+        cells = row * (int(col.max()) + 1) + col
+        table = np.full(int(cells.max()) + 1, count, dtype=np.int64)
+        table[cells[::-1]] = order[::-1]
+        first = table[table < count]
         if first.size >= n_points or cell <= 1.0:
             break
         cell = max(cell / shrink, 1.0)

@@ -206,3 +206,33 @@ def test_a_panning_camera_or_a_few_samples_are_no_scene_of_their_own(still_camer
     assert shot_groups(samples, [0] * len(still) + [1, 1]) == [list(range(len(samples)))]
     with pytest.raises(InvalidInputError, match="one shot per sample"):
         shot_groups(samples, [0])
+
+
+def _grid_sample_slow(xs: np.ndarray, ys: np.ndarray, n_points: int) -> np.ndarray:
+    """The edge sampling rule, literally: the first edge pixel of every crossed cell, the cells
+    in row-major order, with cells shrunk by 1.5 until enough are crossed; then an even subset."""
+    if xs.size <= n_points:
+        return np.arange(xs.size)
+    cell = max(xs.size / (3.0 * n_points), 1.0)
+    while True:
+        firsts: dict[tuple[int, int], int] = {}
+        for i, (x, y) in enumerate(zip(xs.tolist(), ys.tolist(), strict=True)):
+            firsts.setdefault((int(y // cell), int(x // cell)), i)
+        first = np.array([firsts[key] for key in sorted(firsts)])
+        if first.size >= n_points or cell <= 1.0:
+            break
+        cell = max(cell / 1.5, 1.0)
+    if first.size > n_points:
+        first = first[np.linspace(0, first.size - 1, n_points).round().astype(np.intp)]
+    return np.sort(first)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_edge_points_are_sampled_one_per_cell_as_the_rule_says(seed: int):
+    from coach_core.silhouettes import _grid_sample
+
+    rng = np.random.default_rng(seed)
+    edges = rng.random((rng.integers(20, 200), rng.integers(20, 200))) < rng.uniform(0.02, 0.3)
+    ys, xs = np.nonzero(edges)
+    for n_points in (8, 50, 200):
+        assert np.array_equal(_grid_sample(xs, ys, n_points), _grid_sample_slow(xs, ys, n_points))
