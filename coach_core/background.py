@@ -33,9 +33,9 @@ def channel_max(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
 
 def abs_diff_max(stack: NDArray[np.uint8], reference: NDArray[np.uint8]) -> NDArray[np.uint8]:
     """Per pixel, the largest absolute channel difference between ``stack`` (one image of
-    shape (height, width, 3) or several, (n, height, width, 3)) and the image ``reference``:
-    of shape (height, width) or (n, height, width). One image at a time, so that no
-    difference of the whole stack is held at once."""
+    shape (height, width, 3) or several, (n, height, width, 3)) and the image ``reference``,
+    of shape (height, width) or (n, height, width) as ``stack`` is. Taken one image at a time,
+    so that no difference of the whole stack is held at once."""
     images = np.ascontiguousarray(stack).reshape((-1, *reference.shape))
     reference = np.ascontiguousarray(reference)
     largest = np.empty(images.shape[:-1], np.uint8)

@@ -227,15 +227,15 @@ def greedy_match(costs: FloatArray, threshold: float) -> tuple[IntArray, IntArra
     # Ascending cost; equal costs in row-major order, as the sequential procedure meets them.
     within = within[np.argsort(d.ravel()[within], kind="stable")]
     rows, cols = np.divmod(within, max(n_cols, 1))
-    first_of_row = np.empty(n_rows, dtype=np.intp)
-    first_of_col = np.empty(n_cols, dtype=np.intp)
     rows_out: list[IntArray] = []
     cols_out: list[IntArray] = []
     while rows.size:
         position = np.arange(rows.size)
-        # Each row's (column's) first remaining pair: written last to first, the first stays.
-        first_of_row[rows[::-1]] = position[::-1]
-        first_of_col[cols[::-1]] = position[::-1]
+        # Each row's (column's) first remaining pair, in that order.
+        first_of_row = np.full(n_rows, rows.size, dtype=np.intp)
+        first_of_col = np.full(n_cols, rows.size, dtype=np.intp)
+        np.minimum.at(first_of_row, rows, position)
+        np.minimum.at(first_of_col, cols, position)
         mutual = (first_of_row[rows] == position) & (first_of_col[cols] == position)
         taken_rows, taken_cols = rows[mutual], cols[mutual]
         by_row = np.argsort(taken_rows, kind="stable")

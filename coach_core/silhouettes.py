@@ -157,13 +157,12 @@ def _grid_sample(
     cell = max(count / (oversample * n_points), 1.0)
     order = np.arange(count)
     while True:
-        # Each crossed cell's first edge pixel, the cells in row-major order: written last to
-        # first into a table of the cells, so the first stays (a sort of the pixels would
-        # find the same, in more time).
+        # Each crossed cell's first edge pixel, the cells in row-major order, from a table of
+        # the cells (a sort of the pixels would find the same, in more time).
         row, col = (ys // cell).astype(np.int64), (xs // cell).astype(np.int64)
         cells = row * (int(col.max()) + 1) + col
         table = np.full(int(cells.max()) + 1, count, dtype=np.int64)
-        table[cells[::-1]] = order[::-1]
+        np.minimum.at(table, cells, order)
         first = table[table < count]
         if first.size >= n_points or cell <= 1.0:
             break
