@@ -210,8 +210,10 @@ def estimate_background(
             field="legs_percentiles",
         )
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
-    stack, median = _of_the_scene(stack, motion_threshold, foreign_share)
-    median, moving = _median_and_motion(stack, motion_threshold, min_motion_frames, kernel, median)
+    stack, known = _of_the_scene(stack, motion_threshold, foreign_share)
+    median, diff, moving = _median_and_motion(
+        stack, motion_threshold, min_motion_frames, kernel, known
+    )
     if stabilise:
         # Register every sample onto the rough median through the static scene, then redo.
         # A shift beyond drift is no drift (a scene change, or the correlation locked onto the
@@ -223,9 +225,10 @@ def estimate_background(
         stack = np.stack(
             [shift_image(f, dx, dy) for f, (dx, dy) in zip(stack, shifts, strict=True)]
         )
-        median, moving = _median_and_motion(stack, motion_threshold, min_motion_frames, kernel)
+        median, diff, moving = _median_and_motion(
+            stack, motion_threshold, min_motion_frames, kernel
+        )
     height, width = median.shape[:2]
-    diff = abs_diff_max(stack, median)
     # The athlete is the largest moving blob (with any blob of comparable size); small blobs
     # are compression flicker and camera jitter on high-contrast scenery.
     n_blobs, blobs, stats, _ = cv2.connectedComponentsWithStats(moving, connectivity=8)
@@ -383,29 +386,36 @@ def _selection_network(n: int, ranks: tuple[int, ...]) -> tuple[list[tuple[int, 
     return steps, [wires[rank + below] for rank in ranks]
 
 
+_Known = tuple[NDArray[np.uint8], NDArray[np.uint8]]
+
+
 def _of_the_scene(
     stack: NDArray[np.uint8], threshold: float, share: float
-) -> tuple[NDArray[np.uint8], NDArray[np.uint8] | None]:
+) -> tuple[NDArray[np.uint8], _Known | None]:
     """The samples that show the scene: those not differing from the median almost everywhere;
-    and their median, when they are all the samples (None when some were left out)."""
+    and, when they are all the samples, their median and the samples' differences from it
+    (:func:`abs_diff_max`; None when some were left out)."""
     median = temporal_median(stack)
-    foreign = (abs_diff_max(stack, median) > threshold).mean(axis=(1, 2)) > share
+    diff = abs_diff_max(stack, median)
+    foreign = (diff > threshold).mean(axis=(1, 2)) > share
     if foreign.any() and (~foreign).sum() >= max(3, foreign.sum()):
         scene: NDArray[np.uint8] = stack[~foreign]
         return scene, None
-    return stack, median
+    return stack, (median, diff)
 
 
 def _median_and_motion(
     stack: NDArray[np.uint8], threshold: float, min_frames: int, kernel: NDArray[np.uint8],
-    median: NDArray[np.uint8] | None = None,
-) -> tuple[Image, NDArray[np.uint8]]:  # fmt: skip
-    """The stack's median (``median``, when it is known already) and where it moves."""
-    if median is None:
+    known: _Known | None = None,
+) -> tuple[Image, NDArray[np.uint8], NDArray[np.uint8]]:  # fmt: skip
+    """The stack's median, the samples' differences from it and where it moves (the median
+    and differences ``known`` already, when given)."""
+    if known is None:
         median = temporal_median(stack)
-    diff = abs_diff_max(stack, median)
+        known = median, abs_diff_max(stack, median)
+    median, diff = known
     moving = ((diff > threshold).sum(axis=0) >= min_frames).astype(np.uint8)
-    return median, cv2.morphologyEx(moving, cv2.MORPH_OPEN, kernel)
+    return median, diff, cv2.morphologyEx(moving, cv2.MORPH_OPEN, kernel)
 
 
 def _fill_holes(mask: NDArray[np.uint8]) -> NDArray[np.uint8]:

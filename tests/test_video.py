@@ -464,10 +464,7 @@ def test_a_4k_clip_is_scaled_to_the_working_size_as_it_is_decoded(tmp_path: Path
     assert all(f.shape == (360, 640, 3) for f in frames)
     # Brought to that size in FFmpeg's scaler: where the whole frame, shrunk, has its
     # rectangle, within about a grey level and a half.
-    whole = [shrink(f, (640, 360)) for f in iter_frames(path)]
-    for small, shrunk in zip(frames, whole, strict=True):
-        assert np.abs(small.astype(int) - shrunk.astype(int)).mean() < 1.5
-    assert not all(np.array_equal(a, b) for a, b in zip(frames, whole, strict=True))
+    _assert_from_the_scaler(frames, path, (640, 360), 1.5)
     box = frames[1][:, :, 0] > 80
     rows, cols = np.flatnonzero(box.any(axis=1)), np.flatnonzero(box.any(axis=0))
     # The rectangle spans source columns 1100-1500 and rows 500-1800: a sixth of that.
@@ -590,12 +587,21 @@ def test_a_1080p_frame_comes_from_the_scaler(tmp_path: Path):
     path = tmp_path / "large.mp4"
     write_mp4(path, frames, list(np.arange(4) / 30.0))
     ours = list(iter_frames(path, max_side=640))
-    whole = [shrink(f, working) for f in iter_frames(path)]
-    assert len(ours) == len(whole) == 4
+    assert len(ours) == 4
     assert all(f.shape == (working[1], working[0], 3) for f in ours)
-    for small, shrunk in zip(ours, whole, strict=True):
-        assert np.abs(small.astype(int) - shrunk.astype(int)).mean() < 3.0
-    assert not all(np.array_equal(a, b) for a, b in zip(ours, whole, strict=True))
+    _assert_from_the_scaler(ours, path, working, 3.0)
+
+
+def _assert_from_the_scaler(
+    frames: list[np.ndarray], path: Path, working: tuple[int, int], grey_levels: float
+) -> None:
+    """``frames``, decoded from ``path`` at the working size, are within ``grey_levels`` on
+    average of the whole frames shrunk (:func:`shrink`), and not those pictures to the bit."""
+    whole = [shrink(f, working) for f in iter_frames(path)]
+    assert len(whole) == len(frames)
+    for small, shrunk in zip(frames, whole, strict=True):
+        assert np.abs(small.astype(int) - shrunk.astype(int)).mean() < grey_levels
+    assert not all(np.array_equal(a, b) for a, b in zip(frames, whole, strict=True))
 
 
 def test_a_frame_over_the_pixel_limit_is_refused_from_the_header_before_any_decoding(
