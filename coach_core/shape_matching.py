@@ -174,24 +174,19 @@ def point_costs(
     All three terms reduce to matrix products (the orientation term through
     ``cos 2(x - y) = cos 2x cos 2y + sin 2x sin 2y``), so one comparison costs a few BLAS calls.
     """
-    # In place, with the operations and their order of the plain expression
-    # ``shape * (1 - C) + position * sqrt(max(|p|^2 + |q|^2 - 2 p.q, 0)) + orientation / 2 *
-    # (1 - A)``, so the same costs to the bit, for less time on arrays this small.
-    costs: FloatArray = a.context @ b.context.T
-    np.subtract(1.0, costs, out=costs)
-    costs *= weights.shape
-    position = (a.normalised**2).sum(axis=1)[:, None] + (b.normalised**2).sum(axis=1)[None, :]
-    products = a.normalised @ b.normalised.T
-    products *= 2.0
-    position -= products
-    np.maximum(position, 0.0, out=position)
-    np.sqrt(position, out=position)
-    position *= weights.position
-    costs += position
+    shape = 1.0 - a.context @ b.context.T
+    squared = (
+        (a.normalised**2).sum(axis=1)[:, None]
+        + (b.normalised**2).sum(axis=1)[None, :]
+        - 2.0 * (a.normalised @ b.normalised.T)
+    )
+    position = np.sqrt(np.maximum(squared, 0.0))
     parallel = a.doubled_angle @ b.doubled_angle.T
-    np.subtract(1.0, parallel, out=parallel)
-    parallel *= 0.5 * weights.orientation
-    costs += parallel
+    costs: FloatArray = (
+        weights.shape * shape
+        + weights.position * position
+        + (0.5 * weights.orientation) * (1.0 - parallel)
+    )
     return costs
 
 
