@@ -8,7 +8,9 @@ from typing import Literal
 
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.transforms import Bbox
 
 from .assess import Assessment
 
@@ -22,11 +24,39 @@ def plain(text: str) -> str:
 _COLOURS = {"address": "#4c72b0", "top": "#dd8452", "impact": "#c44e52", "finish": "#55a868"}
 
 
+#: The ``gid`` of the events' captions, which :func:`_unclash` places once the layout is done.
+EVENT_CAPTION = "event-caption"
+
+
 def _mark_events(axis: Axes, assessment: Assessment, fps: float) -> None:
-    for name, frame in assessment.events.frames.items():
-        axis.axvline(frame / fps, color=_COLOURS.get(name, "grey"), lw=1, ls="--")
+    # Backed in white, to be legible where a curve passes behind.
+    backing = {"facecolor": "white", "edgecolor": "none", "alpha": 0.75, "pad": 0.5}
+    for name, frame in sorted(assessment.events.frames.items(), key=lambda item: item[1]):
+        colour = _COLOURS.get(name, "grey")
+        axis.axvline(frame / fps, color=colour, lw=1, ls="--")
         axis.text(frame / fps, 1.0, f" {name}", transform=axis.get_xaxis_transform(),
-                  rotation=90, va="top", fontsize=8, color=_COLOURS.get(name, "grey"))  # fmt: skip
+                  rotation=90, va="top", fontsize=8, color=colour, gid=EVENT_CAPTION,
+                  bbox=backing)  # fmt: skip
+
+
+def _unclash(figure: Figure, axis: Axes, gap: float = 6.0) -> None:
+    """Move each event's caption down its line, below the captions before it that it would
+    overlap or come within ``gap`` pixels of (events a few frames apart, such as impact and a
+    finish soon after), and below the legend: each is read whole and apart, from left to
+    right."""
+    FigureCanvasAgg(figure)  # the canvas the extents are measured on, and the file drawn by
+    to_axis = axis.transAxes.inverted()
+    legend = axis.get_legend()
+    placed: list[Bbox] = [] if legend is None else [legend.get_window_extent()]
+    for caption in (t for t in axis.texts if t.get_gid() == EVENT_CAPTION):
+        box = caption.get_window_extent()
+        for other in sorted(placed, key=lambda b: -b.y1):
+            beside = box.x0 < other.x1 + gap and other.x0 < box.x1 + gap
+            if beside and box.y0 < other.y1 + gap and other.y0 < box.y1 + gap:
+                top = other.y0 - gap
+                caption.set_y(float(to_axis.transform((0.0, top))[1]))
+                box = Bbox.from_extents(box.x0, top - box.height, box.x1, top)
+        placed.append(box)
 
 
 def write_plots(
@@ -97,5 +127,6 @@ def _save(
     axis.legend(loc=legend, fontsize=8)
     axis.grid(alpha=0.3)
     figure.tight_layout()
+    _unclash(figure, axis)
     figure.savefig(path)
     return path
