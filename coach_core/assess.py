@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .backswing import Metric, backswing_metrics, pose_at
-from .body import check_joints
+from .body import WRISTS, check_joints
 from .errors import InvalidInputError, NoSwingError
 from .events import (
     Swing,
@@ -240,6 +240,7 @@ def assess(
             if trial.lagged_motion is None
             else {lag: np.asarray(m)[span] for lag, m in trial.lagged_motion.items()},
             downswing=(main.top - main.start, main.impact - main.start),
+            hands_seen=np.all(confidence[span][:, WRISTS] > 0, axis=1),
         )
         events = _shifted(found, main.start)
         if len(swings) > 1:

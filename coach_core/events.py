@@ -330,6 +330,7 @@ def detect_golf_events(
     repeated: NDArray[np.bool_] | None = None,
     lagged_motion: dict[int, FloatArray] | None = None,
     downswing: tuple[int, int] | None = None,
+    hands_seen: NDArray[np.bool_] | None = None,
     slowed_share: float = 0.3,
     rest_speed: float = 0.03,
     pause_speed: float = 0.05,
@@ -373,6 +374,14 @@ def detect_golf_events(
     downswing : (int, int), optional
         Rough frames of the top and of impact (:func:`find_swings`): the swing is timed there,
         whatever faster jolt of tracking lies elsewhere in the clip.
+    hands_seen : ndarray of shape (n_frames,), bool, optional
+        Frames whose wrists were measured, not filled in (tracking's ``undecidable``, thesis
+        2.5): the hands' rest after the follow-through is looked for where they were seen.
+        Hands lost in the follow-through and filled in from the frames around move little
+        or not at all, which reads as a rest: on the sample clip they were filled in from 3
+        frames after impact and stalled there for half a second, which put the finish 0.2 s
+        after impact; seen again, they rose on into the finish, 1.4 s after impact in
+        MediaPipe's joints.
     slowed_share : float
         Playback counts as slowed by repeated frames when at least this share of the frames in
         motion are copies; they are then dropped before timing.
@@ -451,6 +460,11 @@ def detect_golf_events(
     }  # fmt: skip
     if body_height(j) <= 1e-6:
         raise NoSwingError("no swing found: no athlete was seen", field="joints")
+    seen = (
+        np.asarray(hands_seen, dtype=bool)
+        if hands_seen is not None and np.size(hands_seen) == j.shape[0]
+        else None
+    )
     repeats = np.zeros(j.shape[0], dtype=bool)
     if motion is not None and np.size(motion) == j.shape[0]:
         repeats = (
@@ -480,6 +494,7 @@ def detect_golf_events(
                     int(np.searchsorted(kept, downswing[0])),
                     int(np.searchsorted(kept, downswing[1])),
                 ),
+                hands_seen=None if seen is None else seen[kept],
                 **tuning,
             )
             index = np.arange(kept.size)
@@ -532,6 +547,7 @@ def detect_golf_events(
             downswing=None
             if downswing is None
             else (max(downswing[0] - origin, 0), max(downswing[1] - origin, 1)),
+            hands_seen=None if seen is None else seen[origin:],
             **tuning,
         )
         pause = events.top_pause
@@ -582,7 +598,12 @@ def detect_golf_events(
     impact = _parabola_peak(raw_height, impact_index, half_window)
     # The hands at rest after the swing: the first still stretch (a tenth of a second) once they
     # have risen into the follow-through, or the stillest frame, in a clip that stops first.
-    settled = _rest_starts(still[rise:], span)
+    settled = np.zeros(0, dtype=np.intp)
+    if seen is not None:
+        # Where the hands were seen still, not where they were filled in unmoving.
+        settled = _rest_starts((still & seen)[rise:], span)
+    if not settled.size:
+        settled = _rest_starts(still[rise:], span)
     rest_index = rise + (int(settled[0]) if settled.size else int(np.argmin(speed[rise:])))
     # Address: the hands leave their last rest before the takeaway (a forward press or a
     # waggle before it moves them to another rest, from which the takeaway starts). Rests once

@@ -80,6 +80,32 @@ def test_events_and_tempo_on_synthetic_swings():
             assert events.tempo.ratio == pytest.approx(true_ratio, rel=0.05)
 
 
+def test_hands_filled_in_unmoving_after_impact_are_no_rest_for_the_finish():
+    clip, _ = swing_clip()
+    fps, n = clip.fps, clip.joints.shape[0]
+    impact = round(clip.events["impact"] * fps)
+    # The arms lost 4 frames after impact and filled in where they were lost, for 8 frames
+    # (a stall as tracking's filling can leave), then seen again rising into the finish.
+    lost = slice(impact + 4, impact + 12)
+    joints = clip.joints.copy()
+    arms = [
+        JOINT_INDEX[f"{side}_{part}"] for side in ("left", "right") for part in ("elbow", "wrist")
+    ]
+    joints[lost, arms] = joints[lost.start, arms]
+    seen = np.ones(n, dtype=bool)
+    seen[lost] = False
+    truth = clip.events["finish"] * fps
+    assert lost.stop < truth
+    # Taken for a rest, the stall is the finish, many frames early...
+    assert detect_golf_events(joints, fps).frames["finish"] < truth - 5
+    # ... but not where the hands were not seen; the other events do not move.
+    found = detect_golf_events(joints, fps, hands_seen=seen).frames
+    assert found["finish"] == pytest.approx(truth, abs=2.5)
+    plain = detect_golf_events(joints, fps).frames
+    for name in ("address", "top", "impact"):
+        assert found[name] == plain[name]
+
+
 def test_the_top_is_not_confused_with_a_higher_finish():
     # A short backswing and the hands straight up at the finish.
     clip, _ = swing_clip(top_angle=130.0, finish_angle=-180.0)
