@@ -8,7 +8,9 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 
 def run_in(tree: Path, script: Path, *args: str) -> dict[str, Any]:
@@ -28,3 +30,22 @@ def run_in(tree: Path, script: Path, *args: str) -> dict[str, Any]:
     if tree not in engine.parents:
         raise SystemExit(f"the run meant for {tree} imported the engine at {engine}")
     return result
+
+
+def checkouts(against: Path | None) -> list[tuple[str, Path]]:
+    """The checkouts a side-by-side bench runs: this one (``"this"``) and, when given, the
+    one at ``against`` (``"against"``), which must hold an engine."""
+    trees = [("this", Path(__file__).resolve().parent.parent)]
+    if against is not None:
+        tree = against.resolve()
+        if not (tree / "coach_core").is_dir():
+            raise SystemExit(f"--against {against}: no coach_core there")
+        trees.append(("against", tree))
+    return trees
+
+
+def in_turn(trees: list[T], run: int) -> list[T]:
+    """``trees`` in the order of run number ``run``: each goes first in turn (the first run of
+    a round reads the input from disk, and the machine's speed drifts)."""
+    start = run % max(len(trees), 1)
+    return trees[start:] + trees[:start]

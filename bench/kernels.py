@@ -36,7 +36,7 @@ from typing import Any
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _trees import run_in  # noqa: E402
+from _trees import checkouts, in_turn, run_in  # noqa: E402
 
 DEFAULT_VIDEO = HERE.parent.parent / "shared" / "data" / "golf_swing_dtl_30fps.mp4"
 KERNELS = [
@@ -118,19 +118,13 @@ def main() -> None:
     if args.worker is not None:
         worker(args.worker)
         return
-    trees = [("this", HERE.parent.resolve())]
-    if args.against:
-        against = args.against.resolve()
-        if not (against / "coach_core").is_dir():
-            raise SystemExit(f"--against {args.against}: no coach_core there")
-        trees.append(("against", against))
+    trees = checkouts(args.against)
     with tempfile.TemporaryDirectory() as folder:
         data_path = Path(folder) / "inputs.pickle"
         data_path.write_bytes(pickle.dumps(inputs(Path(args.video))))
         runs: dict[str, list[dict[str, Any]]] = {name: [] for name, _ in trees}
         for run in range(args.repeats):
-            order = trees if run % 2 == 0 else trees[::-1]
-            for name, tree in order:
+            for name, tree in in_turn(trees, run):
                 runs[name].append(run_in(tree, Path(__file__), "--worker", str(data_path)))
     print(f"clip: {args.video}; ms per call, median of {args.repeats} runs (each of 5 timings)")
     header = f"{'kernel':<22} {'this':>9}"

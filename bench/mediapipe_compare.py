@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _trees import run_in
+from _trees import in_turn, run_in
 
 from coach_core.documents import joints_document as result_document
 from coach_core.pipeline import write_overlay
@@ -124,8 +124,7 @@ def side_by_side(baseline: Path, reference_dir: Path, video: Path, repeats: int,
     trees = {"this tree": HERE.parent, "baseline": baseline.resolve()}
     rates: dict[str, list[float]] = {name: [] for name in trees}
     for run in range(repeats):
-        order = list(trees) if run % 2 == 0 else list(trees)[::-1]
-        for name in order:
+        for name in in_turn(list(trees), run):
             rates[name].append(track_in(trees[name], reference_dir, video))
     print(f"\n== side by side, one process, fresh process per run ({repeats} runs each) ==")
     for name, values in rates.items():

@@ -24,7 +24,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _trees import run_in  # noqa: E402
+from _trees import checkouts, in_turn, run_in  # noqa: E402
 
 DATA = HERE.parent.parent / "shared" / "data"
 
@@ -68,12 +68,7 @@ def main() -> None:
     from real_clips import development_clips
 
     _, videos = development_clips(Path(args.data), Path(args.sample), args.clips)
-    trees = [("this", HERE.parent.resolve())]
-    if args.against:
-        against = args.against.resolve()
-        if not (against / "coach_core").is_dir():
-            raise SystemExit(f"--against {args.against}: no coach_core there")
-        trees.append(("against", against))
+    trees = checkouts(args.against)
     header = f"{'clip':<34} {'video':>6} {'this':>7} {'per 10 s':>9}"
     if args.against:
         header += f" {'against':>8} {'per 10 s':>9} {'ratio':>6}  same keys"
@@ -84,7 +79,7 @@ def main() -> None:
         runs: dict[str, list[dict[str, object]]] = {name: [] for name, _ in trees}
         for repeat in range(args.repeats):
             # Each tree goes first in turn (the first run of a clip reads it from disk).
-            for name, tree in trees[repeat % len(trees) :] + trees[: repeat % len(trees)]:
+            for name, tree in in_turn(trees, repeat):
                 runs[name].append(run_once(tree, video))
         duration = float(runs["this"][0]["duration"])  # type: ignore[arg-type]
         medians = {
