@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -20,6 +21,18 @@ from numpy.typing import NDArray
 from .errors import InvalidInputError
 
 Image = NDArray[np.uint8]
+
+
+class SceneEstimate(NamedTuple):
+    """What :func:`estimate_scene` makes of a clip's samples."""
+
+    #: The samples' temporal median (after registration): the scene, with whatever of the
+    #: athlete stood still through the samples.
+    median: Image
+    #: The median with the athlete standing still in it filled in from the scene around.
+    plate: Image
+    #: The pixels filled in.
+    still_athlete: NDArray[np.bool_]
 
 
 def channel_max(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
@@ -118,6 +131,16 @@ def shift_image(image: Image, dx: float, dy: float) -> Image:
 
 
 def estimate_background(
+    frames: Sequence[Image] | NDArray[np.uint8], **options: Any
+) -> tuple[Image, NDArray[np.bool_]]:
+    """The empty scene behind an athlete, and the pixels of the athlete standing still that
+    were filled in: :func:`estimate_scene`'s plate and ``still_athlete`` (``options`` as
+    there)."""
+    estimate = estimate_scene(frames, **options)
+    return estimate.plate, estimate.still_athlete
+
+
+def estimate_scene(
     frames: Sequence[Image] | NDArray[np.uint8],
     *,
     motion_threshold: float = 30.0,
@@ -136,7 +159,7 @@ def estimate_background(
     legs_pad: float = 0.25,
     rare_bins: int = 8,
     min_scene_pixels: int = 500,
-) -> tuple[Image, NDArray[np.bool_]]:
+) -> SceneEstimate:
     """Estimate the empty scene behind an athlete from frames of the clip.
 
     Parameters
@@ -189,9 +212,9 @@ def estimate_background(
 
     Returns
     -------
-    background : ndarray of shape (height, width, 3), uint8
-    static_person : ndarray of shape (height, width), bool
-        Pixels of the median judged to be the motionless athlete, replaced by inpainting.
+    SceneEstimate
+        The median, the plate (the median with the motionless athlete replaced by
+        inpainting) and the pixels replaced.
     """
     stack = np.asarray(frames)
     if stack.ndim != 4 or stack.shape[-1] != 3:
@@ -234,7 +257,7 @@ def estimate_background(
     n_blobs, blobs, stats, _ = cv2.connectedComponentsWithStats(moving, connectivity=8)
     areas = stats[1:, cv2.CC_STAT_AREA]
     if n_blobs <= 1 or areas.max() < min_moving_share * height * width:
-        return median, np.zeros((height, width), bool)
+        return SceneEstimate(median, median, np.zeros((height, width), bool))
     keep = 1 + np.flatnonzero(areas >= blob_share * areas.max())
     moving = np.isin(blobs, keep).astype(np.uint8)
 
@@ -293,11 +316,46 @@ def estimate_background(
     touching = np.unique(labels[(cv2.dilate(moving, kernel) > 0) & (candidate > 0)])
     static_person = np.isin(labels, touching[touching > 0])
     if not static_person.any():
-        return median, static_person
+        return SceneEstimate(median, median, static_person)
     fill = cv2.dilate(static_person.astype(np.uint8), kernel, iterations=2)
     fill = _fill_holes(fill)
     background = cv2.inpaint(median, fill, inpaint_radius, cv2.INPAINT_TELEA)
-    return background, fill.astype(bool)
+    return SceneEstimate(median, background, fill.astype(bool))
+
+
+def plate_like(
+    own: SceneEstimate,
+    plate: Image,
+    median: Image,
+    *,
+    change: float = 12.0,
+    same_scene: float = 0.8,
+) -> Image:
+    """``own``'s plate, made consistent with another clip's of the same scene (a reference
+    filmed from the same camera): that clip's ``plate`` wherever the two clips' medians show
+    the same, ``own``'s elsewhere; ``own``'s plate whole when the medians agree on less than
+    ``same_scene`` of the pixels (another scene, other light, another framing).
+
+    Both clips' athletes stand still for most of them, at address, so both medians keep
+    whatever of them does not move: the head and the torso, and the legs where the motion
+    and colour evidence does not find them. Which of those parts are filled in depends on
+    the samples, and a silhouette is cut against the plate, so two estimates of one scene can
+    cut one pose two ways: the legs of one clip's key frames and not of the other's frames.
+    Where the medians agree (within ``change`` grey levels in every channel, well under the
+    difference a silhouette is cut at), the scene there and the athlete still in it are the
+    same, and one plate serves both, filled in alike. (Two estimates of one clip's scene agree
+    so on 98% of the pixels or more on the real clips of ``bench/real_clips.py``, and a clip
+    and its copy slowed down on 99.8%; synthetic scenes drawn from other seeds, on under
+    half.)
+    Where they differ, something moved between the clips (the athlete stands elsewhere, a
+    bag was put down): the clip's own median there says what its frames show.
+    """
+    if plate.shape != own.plate.shape or median.shape != own.median.shape:
+        return own.plate
+    same = channel_max(cv2.absdiff(own.median, median)) <= change
+    if same.mean() < same_scene:
+        return own.plate
+    return np.where(same[..., None], plate, own.plate)
 
 
 def temporal_median(stack: NDArray[np.uint8], chunk: int = 1 << 17) -> NDArray[np.uint8]:

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
-from .background import abs_diff_max, estimate_background, shot_groups, shot_of
+from .background import abs_diff_max, estimate_scene, plate_like, shot_groups, shot_of
 from .errors import InvalidInputError, LabelError
 from .flow import FlowClip
 from .keyframes import KeyFrameOptions, KeyFrameSet, association_strength
@@ -108,6 +108,12 @@ class Reference:
     flow : FlowClip, optional
         The clip's frames, small and grey, that labels are carried through between key frames
         (:mod:`coach_core.labelling`); absent from folders written before it was kept.
+    median : ndarray of shape (h, w, 3), optional
+        The temporal median the plate was made from, with the athlete that stood still in it
+        (:func:`coach_core.background.estimate_scene`); a trial's plate takes the reference's
+        wherever the trial's median shows the same (:func:`coach_core.background.plate_like`).
+        None for a plate given whole, and in folders written before it was kept, where the
+        plate stands for it.
     """
 
     fps: float
@@ -118,6 +124,14 @@ class Reference:
     descriptors: dict[int, SilhouetteDescriptor]
     labels: dict[int, FloatArray]
     flow: FlowClip | None = None
+    median: Image | None = None
+
+    @property
+    def scene(self) -> tuple[Image, Image]:
+        """The plate and the median it was made from (the plate itself, where none is kept):
+        what a trial's estimated plate is made consistent with, where the trial's median
+        shows the same (:func:`coach_core.background.plate_like`)."""
+        return self.background, self.background if self.median is None else self.median
 
     def tracker(self, options: TrackerOptions | None = None) -> KeyFrameTracker:
         """A tracker over the labelled key frames, tuned by ``options`` (the defaults when
@@ -133,15 +147,29 @@ class Reference:
 
 
 def background_from_frames(
-    frames: Sequence[Image], *, change: int = 30, max_changed: int = 2
+    frames: Sequence[Image],
+    *,
+    change: int = 30,
+    max_changed: int = 2,
+    like: tuple[Image, Image] | None = None,
 ) -> tuple[BackgroundModel, NDArray[np.bool_]]:
     """Background model estimated from sampled frames, and the mask of the static scene: the
     pixels that differ from the model by more than ``change`` grey levels (0-255, in any
-    channel) in fewer than ``max_changed`` of the frames."""
-    image, _ = estimate_background(frames)
-    diff = abs_diff_max(np.asarray(frames), image)
+    channel) in fewer than ``max_changed`` of the frames. With ``like``, the plate and the
+    median of a reference of the same scene, the plate is made consistent with that one
+    (:func:`coach_core.background.plate_like`)."""
+    estimate = estimate_scene(frames)
+    plate = estimate.plate if like is None else plate_like(estimate, *like)
+    return _modelled(frames, plate, change, max_changed)
+
+
+def _modelled(
+    frames: Sequence[Image], plate: Image, change: int = 30, max_changed: int = 2
+) -> tuple[BackgroundModel, NDArray[np.bool_]]:
+    """The model of ``plate`` and the mask of the static scene (:func:`background_from_frames`)."""
+    diff = abs_diff_max(np.asarray(frames), plate)
     static = (diff > change).sum(axis=0) < max_changed
-    return BackgroundModel(image), static
+    return BackgroundModel(plate), static
 
 
 #: A frame's silhouette and descriptor, and the seconds each took.
@@ -253,9 +281,13 @@ def build_reference(
         raise InvalidInputError("a reference needs at least 3 frames", field="video")
     plate = _plate(background, frames[0].shape)
     with _one_blas_thread():
+        median = None
         if plate is None:
             step = max(len(frames) // 40, 1)
-            model, static = background_from_frames(list(frames[::step]))
+            samples = list(frames[::step])
+            estimate = estimate_scene(samples)
+            model, static = _modelled(samples, estimate.plate)
+            median = estimate.median
         else:
             model, static = BackgroundModel(plate), None
         descriptors = []
@@ -280,6 +312,7 @@ def build_reference(
         descriptors={int(k): descriptors[int(k)] for k in keys.indices},
         labels={},
         flow=FlowClip.of(frames, len(frames), round(width / scale)),
+        median=median,
     )
     return reference, descriptors
 
@@ -390,7 +423,9 @@ def _track_frames(
     clock = timings if timings is not None else StageTimes()
     tracker = reference.tracker(tracker_options)
     changes = ChangeCounter()
-    setup = _background_setup(background, background_samples, clock, sample_shots)
+    setup = _background_setup(
+        background, background_samples, clock, sample_shots, like=reference.scene
+    )
     descriptors = (
         _described(
             frames() if isinstance(frames, FrameSource) else frames, setup, clock, changes,
@@ -429,27 +464,35 @@ def _background_setup(
     background_samples: Sequence[Image] | Callable[[], Sequence[Image]] | None,
     clock: StageTimes,
     sample_shots: Sequence[int] | None = None,
+    like: tuple[Image, Image] | None = None,
 ) -> Plate | Estimated:
     """The trial's background: the plate given, or a model estimated from the samples (one
-    per scene, where ``sample_shots`` says which shot each is from)."""
+    per scene, where ``sample_shots`` says which shot each is from), each made consistent
+    with the reference's plate and median, ``like``, where it is of the same scene."""
     if background is not None:
         return Plate(background)
     if background_samples is None:
         raise InvalidInputError("give a background plate or background samples", field="background")
     with clock.measure("background"):
         samples = background_samples() if callable(background_samples) else background_samples
-        return estimate_shots(list(samples), sample_shots)
+        return estimate_shots(list(samples), sample_shots, like=like)
 
 
-def estimate_shots(samples: Sequence[Image], shots: Sequence[int] | None = None) -> Estimated:
+def estimate_shots(
+    samples: Sequence[Image],
+    shots: Sequence[int] | None = None,
+    *,
+    like: tuple[Image, Image] | None = None,
+) -> Estimated:
     """The background of a trial, from samples spread over it: one model
     (:func:`background_from_frames`) or, in a clip that cuts between scenes, one per scene
     (:func:`coach_core.background.shot_groups`; ``shots`` gives each sample's shot, and
-    without it the clip is taken for one shot)."""
+    without it the clip is taken for one shot); each made consistent with a reference's
+    plate and median, ``like``, where it shows the same scene."""
     if not shots or len(set(shots)) < 2:
-        return Estimated(*background_from_frames(samples))
+        return Estimated(*background_from_frames(samples, like=like))
     groups = shot_groups(samples, shots)
-    plates = [background_from_frames([samples[i] for i in group]) for group in groups]
+    plates = [background_from_frames([samples[i] for i in group], like=like) for group in groups]
     return Estimated(*plates[0], others=tuple(plates[1:]))
 
 
@@ -794,7 +837,8 @@ def labels_document(labels: Mapping[int, FloatArray]) -> dict[str, Any]:
 
 def save_reference(reference: Reference, directory: str | os.PathLike[str]) -> Path:
     """Write a reference to a folder: reference.json, keyframes.npz, background.png, and
-    flow.npy (the clip's frames for carrying labels) when the reference keeps them."""
+    flow.npy (the clip's frames for carrying labels) and median.png (the median its plate
+    was made from) when the reference keeps them."""
     folder = Path(directory)
     folder.mkdir(parents=True, exist_ok=True)
     keys = reference.keyframes
@@ -821,6 +865,8 @@ def save_reference(reference: Reference, directory: str | os.PathLike[str]) -> P
             arrays[f"{frame}_dense_orientation"] = s.dense_orientation
     np.savez_compressed(folder / "keyframes.npz", allow_pickle=False, **arrays)
     cv2.imwrite(str(folder / "background.png"), reference.background)
+    if reference.median is not None:
+        cv2.imwrite(str(folder / "median.png"), reference.median)
     if reference.flow is not None:
         _save_flow(reference.flow, folder / "flow.npy")
     if reference.labels:
@@ -873,6 +919,15 @@ def load_reference(
     background = cv2.imread(str(folder / "background.png"), cv2.IMREAD_COLOR)
     if background is None:
         raise InvalidInputError(f"{folder} has no readable background.png", field="reference")
+    median = None
+    if (folder / "median.png").is_file():
+        median = cv2.imread(str(folder / "median.png"), cv2.IMREAD_COLOR)
+        if median is None or median.shape != background.shape:
+            raise InvalidInputError(
+                f"{folder}/median.png is damaged (not the size of background.png); propose the "
+                "key frames again",
+                field="reference",
+            )
     if labels is None and (folder / "labels.json").is_file():
         labels = _json_file(folder / "labels.json", "labels")
     parsed = parse_labels(labels, size=size, keyframes=keys.indices) if labels is not None else {}
@@ -896,6 +951,7 @@ def load_reference(
         descriptors=descriptors,
         labels=parsed,
         flow=flow,
+        median=median,
     )
 
 

@@ -3,8 +3,12 @@ import pytest
 
 from coach_core.background import (
     CutDetector,
+    SceneEstimate,
+    channel_max,
     estimate_background,
+    estimate_scene,
     estimate_shift,
+    plate_like,
     shift_image,
     shot_groups,
     shot_of,
@@ -39,6 +43,41 @@ def test_the_motionless_legs_are_removed_from_the_estimate(trial_clip: Rendered)
     # Elsewhere it stays the scene (sharp scenery edges move with the camera shake).
     scene = median_error <= 40
     assert np.mean(error[scene] > 40) < 0.08
+
+
+def test_a_trial_s_plate_is_its_reference_s_where_their_medians_show_the_same(
+    reference_clip: Rendered, trial_clip: Rendered
+):
+    # Reference and trial of one scene: the same clip, sampled at other frames. The trial's
+    # own evidence is taken to have missed the still legs (its plate is its median), as
+    # another set of samples can on a real clip, while the reference's filled them in.
+    reference = estimate_scene(reference_clip.frames[::2])
+    assert reference.still_athlete.sum() > 2000
+    own = estimate_scene(reference_clip.frames[1::3])
+    missed = SceneEstimate(own.median, own.median, np.zeros_like(own.still_athlete))
+    # Something moved between the two: a bag put down in the trial, away from the athlete.
+    bag = (slice(10, 40), slice(10, 50))
+    missed.median[bag] = missed.plate[bag] = (20, 200, 240)
+    plate = plate_like(missed, reference.plate, reference.median)
+    same = channel_max(np.abs(own.median.astype(int) - reference.median).astype(np.uint8)) <= 12
+    same[bag] = False
+    assert same.mean() > 0.9
+    np.testing.assert_array_equal(plate[same], reference.plate[same])
+    np.testing.assert_array_equal(plate[~same], missed.plate[~same])
+    # So the legs are gone from the trial's plate as from the reference's, and the bag stays.
+    truth = reference_clip.clip.background.astype(int)
+    legs = reference.still_athlete & same
+    assert legs.sum() > 1500
+    assert np.mean(np.abs(missed.plate[legs] - truth[legs]).max(axis=1) > 40) > 0.5
+    assert np.mean(np.abs(plate[legs] - truth[legs]).max(axis=1) > 40) < 0.1
+    assert np.all(plate[bag] == (20, 200, 240))
+    # Another scene (the trial clip's, another seed) keeps its own plate whole.
+    other = estimate_scene(trial_clip.frames[::2])
+    np.testing.assert_array_equal(plate_like(other, reference.plate, reference.median), other.plate)
+    # As does a plate of another size.
+    np.testing.assert_array_equal(
+        plate_like(missed, reference.plate[:-2], reference.median[:-2]), missed.plate
+    )
 
 
 def test_a_motionless_frame_stack_is_its_own_background():

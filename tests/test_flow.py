@@ -4,6 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
+from coach_core.errors import InvalidInputError
 from coach_core.flow import MAX_PIXELS, SIDE, FlowClip
 from coach_core.labelling import propose_labels
 from coach_core.reference import build_reference, load_reference, save_reference
@@ -112,6 +113,31 @@ def test_the_clip_is_kept_with_the_reference_and_read_back_lazily(
     # Folders written before the clip was kept still load, without it.
     (tmp_path / "flow.npy").unlink()
     assert load_reference(tmp_path).flow is None
+
+
+def test_an_estimated_plate_is_kept_with_the_median_it_was_made_from(
+    reference_clip: Rendered, tmp_path
+):
+    reference, _ = build_reference(reference_clip.frames, fps=reference_clip.clip.fps)
+    assert reference.median is not None
+    # The median keeps the still legs that the plate has filled in.
+    assert np.abs(reference.median.astype(int) - reference.background).max(axis=2).max() > 40
+    save_reference(reference, tmp_path)
+    loaded = load_reference(tmp_path)
+    np.testing.assert_array_equal(loaded.median, reference.median)
+    np.testing.assert_array_equal(loaded.background, reference.background)
+    # A damaged one is named; folders written before it was kept load without it.
+    (tmp_path / "median.png").write_bytes(b"not a picture")
+    with pytest.raises(InvalidInputError, match=r"median\.png is damaged"):
+        load_reference(tmp_path)
+    (tmp_path / "median.png").unlink()
+    assert load_reference(tmp_path).median is None
+    # A plate given whole has no median of its own.
+    given, _ = build_reference(
+        reference_clip.frames, fps=reference_clip.clip.fps,
+        background=reference_clip.clip.background,
+    )  # fmt: skip
+    assert given.median is None
 
 
 def test_flow_brings_proposals_closer_to_the_truth(reference_clip: Rendered):

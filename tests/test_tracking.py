@@ -527,3 +527,44 @@ def test_a_damaged_reference_folder_is_refused_with_what_is_damaged(
     with pytest.raises(InvalidInputError, match=message) as caught:
         load_reference(tmp_path)
     assert caught.value.field == "reference"
+
+
+def test_a_trial_of_the_reference_s_scene_is_cut_against_the_reference_s_plate(
+    reference_clip: Rendered,
+):
+    from coach_core import reference as reference_module
+    from coach_core.reference import build_reference, estimate_shots
+    from coach_core.synthetic import SwingParams
+
+    reference, _ = build_reference(reference_clip.frames, fps=reference_clip.clip.fps)
+    reference.labels = {
+        int(k): reference_clip.clip.joints[int(k)] for k in reference.keyframes.indices
+    }
+    # Another swing, slower, filmed in the same scene (the renderer's scene is its seed's).
+    trial = render(motion="golf", swing=SwingParams(backswing_s=1.0), noise=2.0, seed=1)
+    samples = trial.frames[::3]
+    own = estimate_shots(samples)
+    like = estimate_shots(samples, like=reference.scene)
+    same = np.all(like.model.image == reference.background, axis=2)
+    assert same.mean() > 0.95
+    assert np.all(own.model.image == reference.background, axis=2).mean() < 0.5
+    # A trial of another scene keeps its own plate.
+    other = render(motion="golf", noise=2.0, seed=2).frames[::3]
+    np.testing.assert_array_equal(
+        estimate_shots(other, like=reference.scene).model.image, estimate_shots(other).model.image
+    )
+    # Tracking hands the reference's plate and median to the trial's estimate.
+    seen: list[Any] = []
+    real = reference_module.estimate_shots
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        seen.append(kwargs.get("like"))
+        return real(*args, **kwargs)
+
+    with mock.patch.object(reference_module, "estimate_shots", spy):
+        track_frames(
+            reference, trial.frames, fps=trial.clip.fps, size=trial.clip.size,
+            background_samples=samples,
+        )  # fmt: skip
+    assert len(seen) == 1 and seen[0] is not None
+    assert seen[0][0] is reference.background and seen[0][1] is reference.median
