@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -131,12 +131,11 @@ def shift_image(image: Image, dx: float, dy: float) -> Image:
 
 
 def estimate_background(
-    frames: Sequence[Image] | NDArray[np.uint8], **options: Any
+    frames: Sequence[Image] | NDArray[np.uint8],
 ) -> tuple[Image, NDArray[np.bool_]]:
     """The empty scene behind an athlete, and the pixels of the athlete standing still that
-    were filled in: :func:`estimate_scene`'s plate and ``still_athlete`` (``options`` as
-    there)."""
-    estimate = estimate_scene(frames, **options)
+    were filled in: :func:`estimate_scene`'s plate and ``still_athlete``, with its defaults."""
+    estimate = estimate_scene(frames)
     return estimate.plate, estimate.still_athlete
 
 
