@@ -566,5 +566,7 @@ def test_a_trial_of_the_reference_s_scene_is_cut_against_the_reference_s_plate(
             reference, trial.frames, fps=trial.clip.fps, size=trial.clip.size,
             background_samples=samples,
         )  # fmt: skip
-    assert len(seen) == 1 and seen[0] is not None
-    assert seen[0][0] is reference.background and seen[0][1] is reference.median
+    assert len(seen) == 1
+    assert seen[0] is not None
+    assert seen[0][0] is reference.background
+    assert seen[0][1] is reference.median
