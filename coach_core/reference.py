@@ -158,18 +158,24 @@ def background_from_frames(
     channel) in fewer than ``max_changed`` of the frames. With ``like``, the plate and the
     median of a reference of the same scene, the plate is made consistent with that one
     (:func:`coach_core.background.plate_like`)."""
+    model, static, _ = _scene_model(frames, change=change, max_changed=max_changed, like=like)
+    return model, static
+
+
+def _scene_model(
+    frames: Sequence[Image],
+    *,
+    change: int = 30,
+    max_changed: int = 2,
+    like: tuple[Image, Image] | None = None,
+) -> tuple[BackgroundModel, NDArray[np.bool_], Image]:
+    """:func:`background_from_frames`'s model and static mask, and the median the plate was
+    made from (which a reference keeps)."""
     estimate = estimate_scene(frames)
     plate = estimate.plate if like is None else plate_like(estimate, *like)
-    return _modelled(frames, plate, change, max_changed)
-
-
-def _modelled(
-    frames: Sequence[Image], plate: Image, change: int = 30, max_changed: int = 2
-) -> tuple[BackgroundModel, NDArray[np.bool_]]:
-    """The model of ``plate`` and the mask of the static scene (:func:`background_from_frames`)."""
     diff = abs_diff_max(np.asarray(frames), plate)
     static = (diff > change).sum(axis=0) < max_changed
-    return BackgroundModel(plate), static
+    return BackgroundModel(plate), static, estimate.median
 
 
 #: A frame's silhouette and descriptor, and the seconds each took.
@@ -284,10 +290,7 @@ def build_reference(
         median = None
         if plate is None:
             step = max(len(frames) // 40, 1)
-            samples = list(frames[::step])
-            estimate = estimate_scene(samples)
-            model, static = _modelled(samples, estimate.plate)
-            median = estimate.median
+            model, static, median = _scene_model(list(frames[::step]))
         else:
             model, static = BackgroundModel(plate), None
         descriptors = []
