@@ -732,8 +732,8 @@ def club_events(
     lag_share: float = 0.125,
     top_high: float = 0.3,
     top_agree: tuple[float, float] = (0.05, 0.15),
-    finish_agree: float = 0.5,
     finish_late: float = 1.0,
+    finish_within: float = 1.0,
     late_hold: float = 1.5,
     min_late_hold: int = 8,
     agree: float = 0.3,
@@ -802,12 +802,13 @@ def club_events(
     none at 30 fps in real time, 2 at 60 fps, up to 8 in 8x slow motion at 50 fps; each lag's
     start is put half a frame before the first frame it sees change, as the frame-to-frame
     one's, which leans late by up to the lag when the club starts faster than it creeps); the
-    finish when
-    it comes more than ``finish_agree`` before the hands settle (the held pose is
-    reached before the hands come to rest), or more than ``agree`` but at most ``finish_late``
-    after them (the club still moving once the hands have stopped) when the picture then stays
-    that still for ``late_hold`` of a downswing (``min_late_hold`` frames at least). Elsewhere
-    the hands' sub-frame timing is kept.
+    finish when it comes before the hands settle (the held pose is reached before the hands
+    come to rest: they drift on as the athlete relaxes, and tracked hands settle slowly), or at
+    most ``finish_late`` after them (the club still moving once the hands have stopped) when the
+    picture then stays that still for ``late_hold`` of a downswing (``min_late_hold`` frames at
+    least), or up to the clip's end. Elsewhere, and where the two agree within
+    ``finish_within`` frames (the picture's own resolution), the hands' sub-frame timing is
+    kept.
     """
     keep, take = top_agree
     if not 0 <= keep <= take:
@@ -885,27 +886,25 @@ def club_events(
             settle = int(impact) + peak_at + int(still[0])
             held_level = settled + hold_band * (level - settled)
 
-            def still_for(frames: int, *, within: bool = False) -> bool:
-                """The picture stays quiet for ``frames`` from the settle (all of them in the
-                clip, ``within``)."""
-                seen = motion[settle : settle + frames]
-                return (seen.size == frames or not within) and float(seen.max()) <= held_level
+            def still_for(frames: int) -> bool:
+                """The picture stays quiet for ``frames`` from the settle, or to the clip's end."""
+                return float(motion[settle : settle + frames].max()) <= held_level
 
             finish = settle - 0.5
             # Held still, as a finish is: not a lull in a camera's zoom or pan, or in a shake.
             steady = still_for(max(min_hold, round(hold_window * downswing)))
-            # The held pose is often reached before the hands come to rest (they drift on as
-            # the athlete relaxes); but a club still drooping or wrapping round the body once
-            # the hands have stopped settles after them, within a downswing or so. That later
-            # stop is taken only on longer evidence, a picture held still for ``late_hold``
-            # downswings (``min_late_hold`` frames at least) within the clip: a lull in a
-            # shaking camera's noise is shorter.
-            early = frames["finish"] - finish
-            late = -early
-            settled_late = still_for(max(min_late_hold, round(late_hold * downswing)), within=True)
-            if steady and (
-                early > finish_agree * downswing
-                or (settled_late and agree * downswing < late <= finish_late * downswing)
+            # The held pose is reached before the hands come to rest (they drift on as the
+            # athlete relaxes); a club still drooping or wrapping round the body once the hands
+            # have stopped settles after them, within a downswing or so. That later stop is
+            # taken only on longer evidence, a picture held still for ``late_hold`` downswings
+            # (``min_late_hold`` frames at least) or to the clip's end, where clips of a held
+            # finish stop: a lull in a shaking camera's noise is shorter.
+            late = finish - frames["finish"]
+            settled_late = still_for(max(min_late_hold, round(late_hold * downswing)))
+            if (
+                steady
+                and abs(late) > finish_within
+                and (late < 0 or (settled_late and late <= finish_late * downswing))
             ):
                 out["finish"] = finish
     return out

@@ -216,6 +216,12 @@ def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
     lull = motion.copy()
     lull[85:95] = 0.01
     assert club_events(lull, {**agreeing, "finish": 76.0}, 30.0)["finish"] == 76.0
+    # A clip that ends in the held finish holds it to its end, however short that is.
+    ends = motion[:86]
+    assert club_events(ends, {**agreeing, "finish": 76.0}, 30.0)["finish"] == 79.5
+    # Hands that settle after the picture, by any more than a frame, give way to it.
+    for hands, taken in ((80.5, 80.5), (81.5, 79.5), (90.0, 79.5)):
+        assert club_events(motion, {**agreeing, "finish": hands}, 30.0)["finish"] == taken
     # Hands that turn two frames after the club reversed (tracked hands late at the
     # transition) give way to the picture, as hands that turn too early do.
     vertex = 46 - 0.0075 / (2 * 0.0485)
