@@ -25,7 +25,7 @@ from .errors import InvalidInputError
 from .joint_transfer import transfer_joints
 from .postprocess import refine_trajectories
 from .shape_matching import MatchWeights, SilhouetteDescriptor, match_silhouettes
-from .skeleton import JOINT_INDEX, N_JOINTS
+from .skeleton import N_JOINTS
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -353,59 +353,18 @@ def _relative_match(distances: FloatArray, factor: float) -> FloatArray:
     return weights
 
 
-def _supported(
-    support: FloatArray,
-    low: float,
-    speed: FloatArray | None = None,
-    *,
-    window: int = 1,
-    knee: float = 0.9,
-    floor: float = 0.75,
-    fast: float = 0.5,
-) -> FloatArray:
+def _supported(support: FloatArray, low: float) -> FloatArray:
     """Per-frame trust in a fit from its support, against the trial's own median support.
 
     1 at the median support and above, falling as a square to 0 at ``low`` times the median;
     frames without a fit (support 0) are left out of the median.
-
-    A fast frame is judged against the frames around it as well: motion blur smears the edges
-    of a swinging arm and club, and a right fit explains less of them, as its fast neighbours'
-    do. Where the median support of the ``window`` frames around is under ``knee`` times the
-    trial's (a run of such frames, not one fit that went wrong among good ones), the bar is
-    lowered with it, to ``floor`` times at most; in full where the hands (``speed``, their
-    largest step to the frame before or after) move at ``fast`` times the trial's 95th
-    percentile of speed or more, in proportion below, not at all at rest.
     """
-    fitted = support > 0
-    typical = float(np.median(support[fitted])) if fitted.any() else 0.0
+    fitted = support[support > 0]
+    typical = float(np.median(fitted)) if fitted.size else 0.0
     if typical <= 0:
         return np.zeros((support.size, 1))
-    ratio = support / typical
-    level = np.ones(support.size)
-    moving = speed[fitted & np.isfinite(speed)] if speed is not None else np.empty(0)
-    peak = float(np.percentile(moving, 95)) if moving.size else 0.0
-    if speed is not None and window > 1 and peak > 0:
-        half = window // 2
-        padded = np.pad(np.where(fitted, ratio, np.nan), half, constant_values=np.nan)
-        around = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)
-        seen = np.isfinite(around).any(axis=1)
-        local = np.ones(support.size)
-        local[seen] = np.nanmedian(around[seen], axis=1)
-        blurred = np.clip(np.nan_to_num(speed) / (fast * peak), 0.0, 1.0)
-        level = 1.0 - blurred * (1.0 - np.clip(local / knee, floor, 1.0))
-    share = np.clip((ratio / level - low) / (1.0 - low), 0.0, 1.0)
+    share = np.clip((support / typical - low) / (1.0 - low), 0.0, 1.0)
     return (share**2)[:, None]
-
-
-def _hand_speed(joints: FloatArray) -> FloatArray:
-    """Per frame, the largest step of either wrist to the frame before or after (pixels)."""
-    hands = joints[:, [JOINT_INDEX["right_wrist"], JOINT_INDEX["left_wrist"]]]
-    step = np.linalg.norm(np.diff(hands, axis=0), axis=2).max(axis=1)
-    speed = np.zeros(joints.shape[0])
-    if step.size:
-        speed[1:] = step
-        speed[:-1] = np.fmax(speed[:-1], step)
-    return speed
 
 
 #: One frame's second fit: the arguments of :meth:`KeyFrameTracker.refit`.
@@ -445,7 +404,6 @@ def track_descriptors(
     relative_distance: float = 2.0,
     refit: bool = True,
     min_support: float = 0.7,
-    blur_window: float = 0.3,
     scale_quality: float = 0.2,
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
@@ -460,9 +418,7 @@ def track_descriptors(
     ``refit`` (and a tracker that fits the skeleton), every frame is fitted a second time from
     the refined trajectory, which keeps each frame's edge points until the end (about 3 kB a
     frame); a second fit whose support is under ``min_support`` times the trial's median
-    support is not trusted, and the joints there are filled from the frames around; a fast
-    frame's support is judged against the frames within about ``blur_window`` seconds around
-    it too, where motion blur lowers it for all of them (:func:`_supported`). The
+    support is not trusted, and the joints there are filled from the frames around. The
     athlete's size in the trial (which bounds the trajectories' outliers) is the median
     silhouette height of the frames whose silhouette quality is over ``scale_quality``.
     ``refitter`` runs the second fits (:meth:`KeyFrameTracker.refit` of each job, in order) where
@@ -553,13 +509,8 @@ def track_descriptors(
         # The second fit is judged by how well it explains its own frame, no longer by how far
         # the frame's silhouette was from its key frame's: an impact between two key frames that
         # the fit has found is kept; one the fit could not explain is filled from its neighbours.
-        window = 2 * round(blur_window * fps / 2) + 1
-
-        def trusted(both: FloatArray) -> FloatArray:
-            return _supported(both[:, 0], min_support, both[:, 1], window=window)
-
         conf = matched * by_shot(
-            trusted, np.column_stack([[s for _, s in fits], _hand_speed(refined)])
+            lambda support: _supported(support, min_support), np.asarray([s for _, s in fits])
         )
         with clock.measure("refine trajectories"):
             refined, filled = refined_by_shot(again, conf)

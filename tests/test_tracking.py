@@ -223,44 +223,6 @@ def test_a_match_far_worse_than_the_trials_typical_one_loses_trust():
     assert _relative_match(np.array([np.inf, np.inf]), 2.0)[:, 0] == pytest.approx([1.0, 1.0])
 
 
-def test_a_fit_is_trusted_against_the_trials_support_and_fast_ones_against_their_neighbours():
-    from coach_core.tracking import _hand_speed, _supported
-
-    # 30 frames at support 0.5 (the median), a run of seven blurred ones at 0.8 of it (frames
-    # 10-16), one fit gone wrong at 0.8 of it among good ones (frame 24), one frame not fitted.
-    support = np.full(30, 0.5)
-    support[10:17] = 0.4
-    support[24] = 0.4
-    support[28] = 0.0
-    alone = ((0.8 - 0.7) / 0.3) ** 2
-    assert _supported(support, 0.7)[:, 0] == pytest.approx(
-        np.where(np.isclose(support, 0.4), alone, np.where(support > 0, 1.0, 0.0))
-    )
-    # Fast hands through the run and at frame 24: the run is judged against its own level,
-    # 0.8 of the trial's (0.8 / 0.9 of the bar, within its floor of 0.75), the lone dip is not.
-    speed = np.full(30, 1.0)
-    speed[8:26] = 10.0
-    trust = _supported(support, 0.7, speed, window=9)[:, 0]
-    within = ((0.8 / (0.8 / 0.9) - 0.7) / 0.3) ** 2
-    assert trust[12] == pytest.approx(within)
-    assert trust[24] == pytest.approx(alone)
-    # Hands at rest through the run while others move: no blur, judged as without speed; half
-    # as fast as the bar's full drop needs, half as far.
-    still = np.full(30, 10.0)
-    still[10:17] = 0.0
-    assert _supported(support, 0.7, still, window=9)[10:17, 0] == pytest.approx(alone)
-    half = speed.copy()
-    half[12] = 0.25 * np.percentile(speed[support > 0], 95)
-    bar = 1.0 - 0.5 * (1.0 - 0.8 / 0.9)
-    assert _supported(support, 0.7, half, window=9)[12, 0] == pytest.approx(
-        ((0.8 / bar - 0.7) / 0.3) ** 2
-    )
-    # The hands' speed: either wrist's largest step to the frame before or after.
-    joints = np.zeros((4, N_JOINTS, 2))
-    joints[2, JOINT_NAMES.index("left_wrist")] = (3.0, 4.0)
-    assert _hand_speed(joints) == pytest.approx([0.0, 5.0, 5.0, 5.0])
-
-
 def test_tracker_options_are_the_trackers_own_parameters_and_reach_it(
     labelled_reference: Reference,
 ):
