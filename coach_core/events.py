@@ -715,7 +715,9 @@ def _picture_address(
     )
     # The club head leaves before the hands visibly do, never after them.
     earlier = address - onset
-    bound = address_reach * (top - address)
+    # Within ``address_reach`` of the backswing from that start: the hands' own is shorter by
+    # however late they were tracked leaving.
+    bound = address_reach * (top - onset)
     if at_rest and first > earliest and agree * downswing < earlier < bound:
         return float(onset)
     return None
@@ -731,6 +733,7 @@ def club_events(
     lagged: dict[int, FloatArray] | None = None,
     lag_share: float = 0.125,
     top_high: float = 0.3,
+    top_lag: float = 0.5,
     top_agree: tuple[float, float] = (0.05, 0.15),
     finish_late: float = 1.0,
     finish_within: float = 1.0,
@@ -763,10 +766,13 @@ def club_events(
     - top: the lowest ``club`` (the change outside the body's box, where the club is at the
       top; ``motion`` without it) within ``top_reach`` of a downswing of the hands' turn, on
       either side, on frames where the ``hands`` (their height, when given) are high: within
-      ``top_high`` of their rise from address below the top (the club turns with the hands
-      up; earlier in the backswing the club can pass inside the body's box, where no change
-      outside it is counted): the middle of the run of frames within ``low_band`` of the way
-      from that low to the backswing's level, or a parabola's vertex at a single low frame;
+      ``top_high`` of their rise from address below the top before their turn (the club turns
+      with the hands up; earlier in the backswing the club can pass inside the body's box,
+      where no change outside it is counted), within ``top_lag`` after it (the club lags the
+      hands: it goes on turning as they start down, and hands hidden behind the head at the
+      top are tracked early and low): the middle of the run of frames within ``low_band`` of
+      the way from that low to the backswing's level, or a parabola's vertex at a single low
+      frame;
     - address: the first frame of the last climb from the rest level (the rest's
       ``rest_percentile``, its lowest decile by default, plus ``start_share`` of the way to the
       backswing's median), less half a frame (the onset lies between it and the frame
@@ -795,7 +801,8 @@ def club_events(
     jumps by the whole disagreement when a frame's change tips it, as the same swing slowed
     down or encoded again can (the slowed pair of ``bench/real_clips.py``); the address when
     it comes more than ``agree`` before the hands' onset (the club head leaves first), but
-    less than ``address_reach`` of the backswing (the hands' address to top) before it (in
+    less than ``address_reach`` of the backswing from it (its start to the hands' top) before
+    it, so that hands tracked late do not shorten the reach they are judged by (in
     slow motion, where ``motion`` does not see the club leave, the same on the change over a
     few frames, ``lagged``: the earliest that any lag up to ``lag_share`` of the club's downswing
     (from the top found above) sees:
@@ -836,7 +843,9 @@ def club_events(
         peak = float(hands[round(top)])
         rise = peak - float(hands[round(address)])
         if rise > 0:
-            candidates[np.asarray(hands) < peak - top_high * rise] = np.inf
+            drop = (peak - np.asarray(hands, dtype=np.float64)) / rise
+            after = np.arange(n) > top
+            candidates[np.where(after, drop > top_lag, drop > top_high)] = np.inf
     if hi - lo >= 2 and club_backswing > 0 and np.isfinite(candidates[lo : hi + 1]).any():
         low_index = lo + int(np.argmin(candidates[lo : hi + 1]))
         lowest = float(candidates[low_index])

@@ -207,6 +207,12 @@ def test_the_picture_moves_address_top_and_finish_to_where_the_club_moves():
     # within a frame at address and two at the finish, leaves their sub-frame timing.
     agreeing = {"address": 19.8, "top": 46.1, "impact": 52.0, "finish": 79.0}
     assert club_events(motion, agreeing, 30.0) == agreeing
+    # Hands tracked leaving late (frame 30) give way to the club's start 10.5 frames before
+    # them: the reach is half the backswing from that start (13.3 frames to the top at 46.1),
+    # not from theirs (8.05), which their lateness shortens. From 34, 14.5 frames after the
+    # club, they are not moved.
+    for hands, taken in ((30.0, 19.5), (34.0, 34.0)):
+        assert club_events(motion, {**agreeing, "address": hands}, 30.0)["address"] == taken
     # Hands that stop before the club does (it droops on into the held pose) give way to the
     # picture's finish within a downswing (5.9 frames here) after them, not beyond; and only
     # when the picture then stays still for a downswing and a half: a lull of five frames in a
@@ -333,6 +339,24 @@ def test_the_club_turns_at_the_top_only_where_the_hands_are_high():
     assert top == pytest.approx(47.0, abs=0.5)
     # Within ``top_high`` of the top (0.4 of the rise below it), frame 37 counts again.
     assert club_events(motion, frames, 30.0, club=club, hands=hands, top_high=0.4)["top"] < 40
+
+
+def test_the_club_may_turn_after_the_hands_have_started_down():
+    # Hands that rise from address (22) to a sharp turn at 44 and come down to impact (58):
+    # the club lags them and reverses (least change) at frame 49, with the hands 0.36 of their
+    # rise below the top. After their turn that is within ``top_lag`` (half their rise).
+    frames = {"address": 22.0, "top": 44.0, "impact": 58.0, "finish": 85.0}
+    t = np.arange(120, dtype=float)
+    hands = np.interp(t, [0, 22, 44, 58, 70, 119], [0.0, 0.0, 1.0, 0.0, 0.8, 0.8])
+    motion = np.where((t > 22) & (t < 80), 0.03, 0.0005)
+    club = motion.copy()
+    club[49] = 0.004
+    assert 1.0 - hands[49] == pytest.approx(0.357, abs=0.001)
+    top = club_events(motion, frames, 30.0, club=club, hands=hands)["top"]
+    assert top == pytest.approx(49.0, abs=0.5)
+    # Held to ``top_high`` on both sides of the turn, the low is not a candidate: the hands'
+    # turn stands.
+    assert club_events(motion, frames, 30.0, club=club, hands=hands, top_lag=0.3)["top"] == 44.0
 
 
 def test_seconds_come_from_the_frames_timestamps():
