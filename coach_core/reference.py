@@ -426,6 +426,13 @@ def _track_frames(
     clock = timings if timings is not None else StageTimes()
     tracker = reference.tracker(tracker_options)
     changes = ChangeCounter()
+
+    def counted() -> ChangeCounter:
+        """The frames' change counts: the process's, where it cut the silhouettes."""
+        if producer is not None and producer.changes is not None:
+            return producer.changes
+        return changes
+
     setup = _background_setup(
         background, background_samples, clock, sample_shots, like=reference.scene
     )
@@ -448,9 +455,9 @@ def _track_frames(
         # The process, done with the silhouettes, takes half the second fits.
         refitter=None if producer is None else producer.refit,
         cuts=cuts,
+        motion_of=lambda joints: athlete_motion(counted().grids, joints, size),
     )
-    if producer is not None and producer.changes is not None:
-        changes = producer.changes
+    changes = counted()
     with clock.measure("motion"):
         grids = changes.grids
         motion = athlete_motion(grids, result.joints, size)

@@ -353,17 +353,49 @@ def _relative_match(distances: FloatArray, factor: float) -> FloatArray:
     return weights
 
 
-def _supported(support: FloatArray, low: float) -> FloatArray:
+def _supported(
+    support: FloatArray,
+    low: float,
+    motion: FloatArray | None = None,
+    *,
+    window: int = 1,
+    knee: float = 0.9,
+    floor: float = 0.75,
+    fast: float = 0.5,
+) -> FloatArray:
     """Per-frame trust in a fit from its support, against the trial's own median support.
 
     1 at the median support and above, falling as a square to 0 at ``low`` times the median;
     frames without a fit (support 0) are left out of the median.
+
+    A frame of fast motion is judged against the frames around it as well: motion blur smears
+    the edges of a swinging arm and club, and a right fit explains less of them, as its
+    neighbours' fits do. Where the median support of the ``window`` frames around is under
+    ``knee`` times the trial's (a run of such frames, not one fit that went wrong among good
+    ones), the bar is lowered with it, to ``floor`` times at most: in full where the picture
+    around the athlete changes (``motion``, the share of its pixels changed from the frame
+    before) by ``fast`` times the trial's 95th percentile of change or more, in proportion
+    below, not at all where it is still. The picture, not the fitted joints, tells the speed:
+    a wrong fit jumps where the athlete moves slowly.
     """
-    fitted = support[support > 0]
-    typical = float(np.median(fitted)) if fitted.size else 0.0
+    fitted = support > 0
+    typical = float(np.median(support[fitted])) if fitted.any() else 0.0
     if typical <= 0:
         return np.zeros((support.size, 1))
-    share = np.clip((support / typical - low) / (1.0 - low), 0.0, 1.0)
+    ratio = support / typical
+    level = np.ones(support.size)
+    changing = motion[np.isfinite(motion)] if motion is not None else np.empty(0)
+    peak = float(np.percentile(changing, 95)) if changing.size else 0.0
+    if motion is not None and window > 1 and peak > 0:
+        half = window // 2
+        padded = np.pad(np.where(fitted, ratio, np.nan), half, constant_values=np.nan)
+        around = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)
+        seen = np.isfinite(around).any(axis=1)
+        local = np.ones(support.size)
+        local[seen] = np.nanmedian(around[seen], axis=1)
+        blurred = np.clip((np.nan_to_num(motion) / peak - fast) / (1.0 - fast), 0.0, 1.0)
+        level = 1.0 - blurred * (1.0 - np.clip(local / knee, floor, 1.0))
+    share = np.clip((ratio / level - low) / (1.0 - low), 0.0, 1.0)
     return (share**2)[:, None]
 
 
@@ -404,6 +436,8 @@ def track_descriptors(
     relative_distance: float = 2.0,
     refit: bool = True,
     min_support: float = 0.7,
+    blur_window: float = 0.3,
+    motion_of: Callable[[FloatArray], FloatArray] | None = None,
     scale_quality: float = 0.2,
     progress: Callable[[int], None] | None = None,
     timings: StageTimes | None = None,
@@ -418,9 +452,13 @@ def track_descriptors(
     ``refit`` (and a tracker that fits the skeleton), every frame is fitted a second time from
     the refined trajectory, which keeps each frame's edge points until the end (about 3 kB a
     frame); a second fit whose support is under ``min_support`` times the trial's median
-    support is not trusted, and the joints there are filled from the frames around. The
-    athlete's size in the trial (which bounds the trajectories' outliers) is the median
-    silhouette height of the frames whose silhouette quality is over ``scale_quality``.
+    support is not trusted, and the joints there are filled from the frames around; with
+    ``motion_of`` (the change of the picture around the athlete per frame, from the joints in
+    output pixels: :func:`coach_core.motion.athlete_motion`), a frame of fast motion is judged
+    against the frames within about ``blur_window`` seconds around it too, where motion blur
+    lowers the support of all of them (:func:`_supported`). The athlete's size in the trial
+    (which bounds the trajectories' outliers) is the median silhouette height of the frames
+    whose silhouette quality is over ``scale_quality``.
     ``refitter`` runs the second fits (:meth:`KeyFrameTracker.refit` of each job, in order) where
     the caller has a better place for them than this thread (a process that is idle by then).
     A clip that ``cuts`` to other shots (the first frame of each) is judged and refined shot by
@@ -509,9 +547,18 @@ def track_descriptors(
         # The second fit is judged by how well it explains its own frame, no longer by how far
         # the frame's silhouette was from its key frame's: an impact between two key frames that
         # the fit has found is kept; one the fit could not explain is filled from its neighbours.
-        conf = matched * by_shot(
-            lambda support: _supported(support, min_support), np.asarray([s for _, s in fits])
-        )
+        window = 2 * round(blur_window * fps / 2) + 1
+        supports = np.asarray([s for _, s in fits])
+        if motion_of is None:
+            conf = matched * by_shot(lambda support: _supported(support, min_support), supports)
+        else:
+            change = np.asarray(motion_of(refined * to_output), dtype=np.float64)[: supports.size]
+            change = np.pad(change, (0, supports.size - change.size))
+
+            def trusted(both: FloatArray) -> FloatArray:
+                return _supported(both[:, 0], min_support, both[:, 1], window=window)
+
+            conf = matched * by_shot(trusted, np.column_stack([supports, change]))
         with clock.measure("refine trajectories"):
             refined, filled = refined_by_shot(again, conf)
     for start, end in shots if len(shots) > 1 else ():

@@ -223,6 +223,42 @@ def test_a_match_far_worse_than_the_trials_typical_one_loses_trust():
     assert _relative_match(np.array([np.inf, np.inf]), 2.0)[:, 0] == pytest.approx([1.0, 1.0])
 
 
+def test_a_run_of_fast_frames_lowers_the_bar_its_fits_are_judged_by():
+    from coach_core.tracking import _supported
+
+    # The trial's median support is 1. Frames 10-14 are a run at 0.8 of it, frame 25 a lone
+    # frame at 0.8; the bar is 0.7, which trusts 0.8 by ((0.8 - 0.7) / 0.3) ** 2 = 1/9.
+    support = np.ones(30)
+    support[10:15] = 0.8
+    support[25] = 0.8
+    plain = _supported(support, 0.7)[:, 0]
+    assert plain[[10, 12, 14, 25]] == pytest.approx([1 / 9] * 4)
+    # The picture changes fastest (its 95th percentile) on frames 0-14 and 25.
+    fast = np.zeros(30)
+    fast[:15] = 1.0
+    fast[25] = 1.0
+    trust = _supported(support, 0.7, fast, window=5)[:, 0]
+    # In the run, the five frames around have a median of 0.8: the bar follows it from 0.9 of
+    # the trial's, 0.8 / 0.9 of the way, and 0.8 is judged as 0.9: ((0.9 - 0.7) / 0.3) ** 2.
+    assert trust[10:15] == pytest.approx([4 / 9] * 5)
+    # A lone low fit among good ones, and every frame at the median, are judged as before.
+    assert trust[25] == pytest.approx(1 / 9)
+    assert trust[:10] == pytest.approx(1.0)
+    # Where the picture is still, or changes at half its 95th percentile or less, nothing
+    # changes; at three quarters, the bar comes half way down (0.8 judged as 0.8 / (17 / 18)).
+    assert _supported(support, 0.7, np.zeros(30), window=5)[:, 0] == pytest.approx(plain)
+    slower = fast.copy()
+    slower[10:15] = 0.5
+    assert _supported(support, 0.7, slower, window=5)[10:15, 0] == pytest.approx(plain[10:15])
+    slower[10:15] = 0.75
+    half = ((0.8 * 18 / 17 - 0.7) / 0.3) ** 2
+    assert _supported(support, 0.7, slower, window=5)[10:15, 0] == pytest.approx([half] * 5)
+    # The bar comes down to 0.75 of the trial's at most: a run at 0.6 is judged as 0.8.
+    support[10:15] = 0.6
+    assert _supported(support, 0.7, fast, window=5)[10:15, 0] == pytest.approx([1 / 9] * 5)
+    assert _supported(support, 0.7)[10:15, 0] == pytest.approx([0.0] * 5)
+
+
 def test_tracker_options_are_the_trackers_own_parameters_and_reach_it(
     labelled_reference: Reference,
 ):
