@@ -715,8 +715,9 @@ def _picture_address(
     )
     # The club head leaves before the hands visibly do, never after them.
     earlier = address - onset
-    # Within ``address_reach`` of the backswing from that start: the hands' own is shorter by
-    # however late they were tracked leaving.
+    # The hands leave within the first ``address_reach`` of the club's backswing (from its start
+    # to the top): at the default, the start lies less than the hands' own backswing before
+    # their onset (half of theirs was too short a reach where they were tracked leaving late).
     bound = address_reach * (top - onset)
     if at_rest and first > earliest and agree * downswing < earlier < bound:
         return float(onset)
@@ -801,8 +802,9 @@ def club_events(
     jumps by the whole disagreement when a frame's change tips it, as the same swing slowed
     down or encoded again can (the slowed pair of ``bench/real_clips.py``); the address when
     it comes more than ``agree`` before the hands' onset (the club head leaves first), but
-    less than ``address_reach`` of the backswing from it (its start to the hands' top) before
-    it, so that hands tracked late do not shorten the reach they are judged by (in
+    with the hands' onset within the first ``address_reach`` of the backswing from it (its
+    start to the hands' top; at the default, the start less than the hands' own backswing
+    before their onset, where half of theirs was too short a reach for hands tracked late) (in
     slow motion, where ``motion`` does not see the club leave, the same on the change over a
     few frames, ``lagged``: the earliest that any lag up to ``lag_share`` of the club's downswing
     (from the top found above) sees:
@@ -844,8 +846,8 @@ def club_events(
         rise = peak - float(hands[round(address)])
         if rise > 0:
             drop = (peak - np.asarray(hands, dtype=np.float64)) / rise
-            after = np.arange(n) > top
-            candidates[np.where(after, drop > top_lag, drop > top_high)] = np.inf
+            past_turn = np.arange(n) > top
+            candidates[np.where(past_turn, drop > top_lag, drop > top_high)] = np.inf
     if hi - lo >= 2 and club_backswing > 0 and np.isfinite(candidates[lo : hi + 1]).any():
         low_index = lo + int(np.argmin(candidates[lo : hi + 1]))
         lowest = float(candidates[low_index])

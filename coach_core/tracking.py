@@ -455,7 +455,7 @@ def track_descriptors(
     support is not trusted, and the joints there are filled from the frames around; with
     ``motion_of`` (the change of the picture around the athlete per frame, from the joints in
     output pixels: :func:`coach_core.motion.athlete_motion`), a frame of fast motion is judged
-    against the frames within about ``blur_window`` seconds around it too, where motion blur
+    against the frames of a ``blur_window`` seconds window centred on it too, where motion blur
     lowers the support of all of them (:func:`_supported`). The athlete's size in the trial
     (which bounds the trajectories' outliers) is the median silhouette height of the frames
     whose silhouette quality is over ``scale_quality``.
