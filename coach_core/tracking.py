@@ -547,18 +547,18 @@ def track_descriptors(
         # The second fit is judged by how well it explains its own frame, no longer by how far
         # the frame's silhouette was from its key frame's: an impact between two key frames that
         # the fit has found is kept; one the fit could not explain is filled from its neighbours.
-        window = 2 * round(blur_window * fps / 2) + 1
+        # Without ``motion_of`` the picture counts as still: no bar is lowered for blur.
         supports = np.asarray([s for _, s in fits])
-        if motion_of is None:
-            conf = matched * by_shot(lambda support: _supported(support, min_support), supports)
-        else:
-            change = np.asarray(motion_of(refined * to_output), dtype=np.float64)[: supports.size]
-            change = np.pad(change, (0, supports.size - change.size))
+        change = np.zeros(supports.size)
+        if motion_of is not None:
+            seen = np.asarray(motion_of(refined * to_output), dtype=np.float64)[: supports.size]
+            change[: seen.size] = seen
+        window = 2 * round(blur_window * fps / 2) + 1
 
-            def trusted(both: FloatArray) -> FloatArray:
-                return _supported(both[:, 0], min_support, both[:, 1], window=window)
+        def trusted(both: FloatArray) -> FloatArray:
+            return _supported(both[:, 0], min_support, both[:, 1], window=window)
 
-            conf = matched * by_shot(trusted, np.column_stack([supports, change]))
+        conf = matched * by_shot(trusted, np.column_stack([supports, change]))
         with clock.measure("refine trajectories"):
             refined, filled = refined_by_shot(again, conf)
     for start, end in shots if len(shots) > 1 else ():
