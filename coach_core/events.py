@@ -346,6 +346,8 @@ def detect_golf_events(
     peak_slack: int = 2,
     top_search: float = 3.0,
     rise_share: float = 0.5,
+    bottom_band: float = 0.02,
+    bottom_reach: float = 0.25,
     early_share: float = 1 / 3,
     settle_delay: float = 0.5,
     min_settle_delay: int = 3,
@@ -426,6 +428,15 @@ def detect_golf_events(
         Impact is the lowest hand point between the top and the hands' rise into the
         follow-through: back above the top's height less this share of the hands' range
         before the downswing, once they have come down past it.
+    bottom_band, bottom_reach : float
+        The hands pass through the bottom of their arc: they come within ``bottom_band`` of
+        their drop (the top's height less the lowest) of the lowest point for a few hundredths
+        of a downswing. The lowest point is looked for only up to ``bottom_reach`` of their
+        descent's length (from the top to their first frame within that band) after they first
+        come within it. Tracked hands held at the bottom after impact (fits stuck in the bottom
+        pose through a blurred follow-through) make a flat trough whose lowest frame can come
+        a third of a downswing late; a slow-motion trough, as wide in frames, is as narrow in
+        downswings as any.
     early_share : float
         The hands' place at address is their median over this share of the frames before the
         top: the ``takeaway_share`` is measured from it, and the address too when no rest is
@@ -455,7 +466,8 @@ def detect_golf_events(
         "turn_window_s": turn_window_s, "impact_window_s": impact_window_s,
         "takeaway_share": takeaway_share, "moving_change": moving_change,
         "smooth_window": smooth_window, "peak_slack": peak_slack, "top_search": top_search,
-        "rise_share": rise_share, "early_share": early_share, "settle_delay": settle_delay,
+        "rise_share": rise_share, "bottom_band": bottom_band, "bottom_reach": bottom_reach,
+        "early_share": early_share, "settle_delay": settle_delay,
         "min_settle_delay": min_settle_delay, "low_rest_share": low_rest_share,
     }  # fmt: skip
     if body_height(j) <= 1e-6:
@@ -594,7 +606,11 @@ def detect_golf_events(
     above = np.flatnonzero(height[low_start:] >= halfway)
     rise = low_start + (int(above[0]) if above.size else int(height.size - 1 - low_start))
     rise = min(max(rise, low_start + 1), height.size - 1)
-    impact_index = top_index + int(np.argmin(height[top_index : rise + 1]))
+    down = height[top_index : rise + 1]
+    lowest = float(down.min())
+    arrived = int(np.argmax(down <= lowest + bottom_band * (height[top_index] - lowest)))
+    searched = arrived + max(1, round(bottom_reach * arrived))
+    impact_index = top_index + int(np.argmin(down[: searched + 1]))
     impact = _parabola_peak(raw_height, impact_index, half_window)
     # The hands at rest after the swing: the first still stretch (a tenth of a second) once they
     # have risen into the follow-through, or the stillest frame, in a clip that stops first.

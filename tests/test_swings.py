@@ -84,6 +84,26 @@ def test_a_swing_whose_impact_tracking_misses_the_bottom_is_still_a_swing():
     assert swing.impact == pytest.approx(impact, abs=1.5)
 
 
+def test_hands_held_at_the_bottom_after_impact_leave_impact_where_they_arrived():
+    clip, _ = swing_clip()
+    impact = round(clip.events["impact"] * 30.0)
+    before = detect_golf_events(clip.joints, 30.0).frames["impact"]
+    assert before == pytest.approx(clip.events["impact"] * 30.0, abs=0.5)
+    # Tracking stuck in the bottom pose through the blurred follow-through: the hands held at
+    # impact for five more frames, the fourth after it drawn a tenth of a pixel lower (noise
+    # in the held fit), before they rise into the follow-through.
+    held = np.repeat(clip.joints[impact : impact + 1], 5, axis=0)
+    joints = np.concatenate([clip.joints[: impact + 1], held, clip.joints[impact + 1 :]])
+    wrists = [JOINT_INDEX["left_wrist"], JOINT_INDEX["right_wrist"]]
+    joints[impact + 4, wrists, 1] += 0.1
+    # Impact stays where the hands reached the bottom (within the held frames' own ambiguity).
+    assert detect_golf_events(joints, 30.0).frames["impact"] == pytest.approx(before, abs=1.5)
+    # Looked for no farther than a quarter of the descent after the hands reach the bottom,
+    # the tenth of a pixel is taken, four frames late.
+    late = detect_golf_events(joints, 30.0, bottom_reach=1.0).frames["impact"]
+    assert late == pytest.approx(impact + 4, abs=1.0)
+
+
 def test_hands_lowered_slowly_from_the_finish_at_the_clips_end_are_no_second_swing():
     clip, _ = swing_clip(finish_angle=-200.0)
     # After the held finish the golfer lowers the club over a second, and the clip ends.
