@@ -456,9 +456,10 @@ def track_descriptors(
     ``motion_of`` (the change of the picture around the athlete per frame, from the joints in
     output pixels: :func:`coach_core.motion.athlete_motion`), a frame of fast motion is judged
     against the frames of a ``blur_window`` seconds window centred on it too, where motion blur
-    lowers the support of all of them (:func:`_supported`). The athlete's size in the trial
-    (which bounds the trajectories' outliers) is the median silhouette height of the frames
-    whose silhouette quality is over ``scale_quality``.
+    lowers the support of all of them (:func:`_supported`); ``motion_of`` gives one value a
+    frame, and the change into a shot's first frame, the cut's, counts as none. The athlete's
+    size in the trial (which bounds the trajectories' outliers) is the median silhouette height
+    of the frames whose silhouette quality is over ``scale_quality``.
     ``refitter`` runs the second fits (:meth:`KeyFrameTracker.refit` of each job, in order) where
     the caller has a better place for them than this thread (a process that is idle by then).
     A clip that ``cuts`` to other shots (the first frame of each) is judged and refined shot by
@@ -547,12 +548,18 @@ def track_descriptors(
         # The second fit is judged by how well it explains its own frame, no longer by how far
         # the frame's silhouette was from its key frame's: an impact between two key frames that
         # the fit has found is kept; one the fit could not explain is filled from its neighbours.
-        # Without ``motion_of`` the picture counts as still: no bar is lowered for blur.
+        # Without ``motion_of`` the picture counts as still: no bar is lowered for blur. The
+        # change into a shot's first frame is the cut's, not the athlete's: it counts as none.
         supports = np.asarray([s for _, s in fits])
         change = np.zeros(supports.size)
         if motion_of is not None:
-            seen = np.asarray(motion_of(refined * to_output), dtype=np.float64)[: supports.size]
-            change[: seen.size] = seen
+            seen = np.asarray(motion_of(refined * to_output), dtype=np.float64)
+            if seen.shape != supports.shape:
+                raise ValueError(
+                    f"motion_of gave {seen.shape} values for {supports.size} frames: "
+                    "it must give one a frame"
+                )
+            change = np.where(np.isin(np.arange(supports.size), list(cuts)), 0.0, seen)
         window = 2 * round(blur_window * fps / 2) + 1
 
         def trusted(both: FloatArray) -> FloatArray:

@@ -259,6 +259,41 @@ def test_a_run_of_fast_frames_lowers_the_bar_its_fits_are_judged_by():
     assert _supported(support, 0.7)[10:15, 0] == pytest.approx([0.0] * 5)
 
 
+def test_the_change_into_a_shots_first_frame_is_the_cuts_not_the_athletes(
+    labelled_reference: Reference, trial_clip: Rendered, monkeypatch: pytest.MonkeyPatch
+):
+    from coach_core import reference as reference_module
+
+    judged: list[np.ndarray] = []
+    plain = tracking._supported
+
+    def spy(support: np.ndarray, low: float, motion: np.ndarray, **kw: Any) -> np.ndarray:
+        judged.append(motion.copy())
+        return plain(support, low, motion, **kw)
+
+    monkeypatch.setattr(tracking, "_supported", spy)
+    frames = trial_clip.frames[20:60]  # the backswing: the picture changes in every frame
+    clip = trial_clip.clip
+    kw: dict[str, Any] = {"fps": clip.fps, "size": clip.size, "background": clip.background}
+    track_frames(labelled_reference, frames, **kw)
+    (whole,) = judged
+    assert whole[0] == 0
+    assert (whole[1:] > 0).all()
+    judged.clear()
+    track_frames(labelled_reference, frames, cuts=[20], **kw)
+    first, second = judged
+    np.testing.assert_array_equal(first, whole[:20])
+    # The shot after the cut starts still, as the clip does.
+    assert second[0] == 0
+    np.testing.assert_array_equal(second[1:], whole[21:])
+    # One value a frame, or the trial is not tracked.
+    monkeypatch.setattr(
+        reference_module, "athlete_motion", lambda _grids, joints, _size: np.zeros(len(joints) - 1)
+    )
+    with pytest.raises(ValueError, match="one a frame"):
+        track_frames(labelled_reference, frames, **kw)
+
+
 def test_tracker_options_are_the_trackers_own_parameters_and_reach_it(
     labelled_reference: Reference,
 ):
