@@ -272,7 +272,7 @@ def test_the_change_into_a_shots_first_frame_is_the_cuts_not_the_athletes(
         return plain(support, low, motion, **kw)
 
     monkeypatch.setattr(tracking, "_supported", spy)
-    frames = trial_clip.frames[20:60]  # the backswing: the picture changes in every frame
+    frames = trial_clip.frames[24:48]  # the backswing: the picture changes in every frame
     clip = trial_clip.clip
     kw: dict[str, Any] = {"fps": clip.fps, "size": clip.size, "background": clip.background}
     track_frames(labelled_reference, frames, **kw)
@@ -280,18 +280,18 @@ def test_the_change_into_a_shots_first_frame_is_the_cuts_not_the_athletes(
     assert whole[0] == 0
     assert (whole[1:] > 0).all()
     judged.clear()
-    track_frames(labelled_reference, frames, cuts=[20], **kw)
+    track_frames(labelled_reference, frames, cuts=[12], **kw)
     first, second = judged
-    np.testing.assert_array_equal(first, whole[:20])
+    np.testing.assert_array_equal(first, whole[:12])
     # The shot after the cut starts still, as the clip does.
     assert second[0] == 0
-    np.testing.assert_array_equal(second[1:], whole[21:])
+    np.testing.assert_array_equal(second[1:], whole[13:])
     # One value a frame, or the trial is not tracked.
     monkeypatch.setattr(
         reference_module, "athlete_motion", lambda _grids, joints, _size: np.zeros(len(joints) - 1)
     )
     with pytest.raises(ValueError, match="one a frame"):
-        track_frames(labelled_reference, frames, **kw)
+        track_frames(labelled_reference, frames[:12], **kw)
 
 
 def test_tracker_options_are_the_trackers_own_parameters_and_reach_it(
