@@ -347,7 +347,7 @@ def detect_golf_events(
     top_search: float = 3.0,
     rise_share: float = 0.5,
     bottom_band: float = 0.02,
-    bottom_reach: float = 0.25,
+    bottom_reach: float = 0.2,
     early_share: float = 1 / 3,
     settle_delay: float = 0.5,
     min_settle_delay: int = 3,
@@ -425,18 +425,18 @@ def detect_golf_events(
         With ``downswing``, the top is looked for no earlier than this many of its downswings
         before the rough top.
     rise_share : float
-        Impact is the lowest hand point between the top and the hands' rise into the
+        Impact is looked for between the hands' highest point and their rise into the
         follow-through: back above the top's height less this share of the hands' range
         before the downswing, once they have come down past it.
     bottom_band, bottom_reach : float
-        The hands pass through the bottom of their arc: they come within ``bottom_band`` of
-        their drop (the top's height less the lowest) of the lowest point for a few hundredths
-        of a downswing. The lowest point is looked for only up to ``bottom_reach`` of their
-        descent's length (from the top to their first frame within that band) after they first
-        come within it. Tracked hands held at the bottom after impact (fits stuck in the bottom
-        pose through a blurred follow-through) make a flat trough whose lowest frame can come
-        a third of a downswing late; a slow-motion trough, as wide in frames, is as narrow in
-        downswings as any.
+        Impact is the lowest hand point of that span up to ``bottom_reach`` of their descent
+        (from their highest point to their first frame within ``bottom_band`` of their drop of
+        the lowest) after that first frame (one frame at least). Real hands pass through the
+        bottom of their arc quickly, within 2% of their drop of it for about a tenth of a
+        downswing; tracked hands held at the bottom after impact (fits stuck in the bottom pose
+        through a blurred follow-through) make a flat trough whose lowest frame can come
+        0.3 of a descent late. A slow-motion trough is wider in frames, not in descents: the
+        reach is a share of the descent, not a number of frames.
     early_share : float
         The hands' place at address is their median over this share of the frames before the
         top: the ``takeaway_share`` is measured from it, and the address too when no rest is
@@ -599,7 +599,8 @@ def detect_golf_events(
         )  # fmt: skip
         if end is not None:
             top = float(end)
-    # Impact: the lowest hands between the top and the hands' rise into the follow-through.
+    # Impact: the lowest hands between the top and the hands' rise into the follow-through,
+    # soon after they first reach that low.
     halfway = height[top_index] - rise_share * np.ptp(before)
     below = np.flatnonzero(height[peak:] < halfway)
     low_start = peak + (int(below[0]) if below.size else 0)
@@ -609,8 +610,8 @@ def detect_golf_events(
     down = height[top_index : rise + 1]
     lowest = float(down.min())
     arrived = int(np.argmax(down <= lowest + bottom_band * (height[top_index] - lowest)))
-    searched = arrived + max(1, round(bottom_reach * arrived))
-    impact_index = top_index + int(np.argmin(down[: searched + 1]))
+    bottom_end = arrived + max(1, int(np.floor(bottom_reach * arrived)))
+    impact_index = top_index + int(np.argmin(down[: bottom_end + 1]))
     impact = _parabola_peak(raw_height, impact_index, half_window)
     # The hands at rest after the swing: the first still stretch (a tenth of a second) once they
     # have risen into the follow-through, or the stillest frame, in a clip that stops first.

@@ -457,7 +457,7 @@ def track_descriptors(
     output pixels: :func:`coach_core.motion.athlete_motion`), a frame of fast motion is judged
     against the frames of a ``blur_window`` seconds window centred on it too, where motion blur
     lowers the support of all of them (:func:`_supported`); ``motion_of`` gives one value a
-    frame, and the change into a shot's first frame, the cut's, counts as none. The athlete's
+    frame, and the change at a cut (the first frame of the next shot) counts as none. The athlete's
     size in the trial (which bounds the trajectories' outliers) is the median silhouette height
     of the frames whose silhouette quality is over ``scale_quality``.
     ``refitter`` runs the second fits (:meth:`KeyFrameTracker.refit` of each job, in order) where
@@ -549,14 +549,14 @@ def track_descriptors(
         # the frame's silhouette was from its key frame's: an impact between two key frames that
         # the fit has found is kept; one the fit could not explain is filled from its neighbours.
         # Without ``motion_of`` the picture counts as still: no bar is lowered for blur. The
-        # change into a shot's first frame is the cut's, not the athlete's: it counts as none.
+        # change at a cut is the cut's, not the athlete's: it counts as none.
         supports = np.asarray([s for _, s in fits])
         change = np.zeros(supports.size)
         if motion_of is not None:
             seen = np.asarray(motion_of(refined * to_output), dtype=np.float64)
             if seen.shape != supports.shape:
                 raise ValueError(
-                    f"motion_of gave {seen.shape} values for {supports.size} frames: "
+                    f"motion_of gave {seen.size} values for {supports.size} frames: "
                     "it must give one a frame"
                 )
             change = np.where(np.isin(np.arange(supports.size), list(cuts)), 0.0, seen)

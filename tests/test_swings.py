@@ -90,16 +90,13 @@ def test_hands_held_at_the_bottom_after_impact_leave_impact_where_they_arrived()
     before = detect_golf_events(clip.joints, 30.0).frames["impact"]
     assert before == pytest.approx(clip.events["impact"] * 30.0, abs=0.5)
     # Tracking stuck in the bottom pose through the blurred follow-through: the hands held at
-    # impact for five more frames, the fourth after it drawn a tenth of a pixel lower (noise
-    # in the held fit), before they rise into the follow-through.
+    # impact for five more frames before they rise into the follow-through. Smoothed, the held
+    # stretch is lowest at its far edge, four frames after impact.
     held = np.repeat(clip.joints[impact : impact + 1], 5, axis=0)
     joints = np.concatenate([clip.joints[: impact + 1], held, clip.joints[impact + 1 :]])
-    wrists = [JOINT_INDEX["left_wrist"], JOINT_INDEX["right_wrist"]]
-    joints[impact + 4, wrists, 1] += 0.1
     # Impact stays where the hands reached the bottom (within the held frames' own ambiguity).
     assert detect_golf_events(joints, 30.0).frames["impact"] == pytest.approx(before, abs=1.5)
-    # Looked for no farther than a quarter of the descent after the hands reach the bottom,
-    # the tenth of a pixel is taken, four frames late.
+    # Looked for all the way to the hands' rise, the held stretch's far edge is taken.
     late = detect_golf_events(joints, 30.0, bottom_reach=1.0).frames["impact"]
     assert late == pytest.approx(impact + 4, abs=1.0)
 
