@@ -457,9 +457,9 @@ def track_descriptors(
     output pixels: :func:`coach_core.motion.athlete_motion`), a frame of fast motion is judged
     against the frames of a ``blur_window`` seconds window centred on it too, where motion blur
     lowers the support of all of them (:func:`_supported`); ``motion_of`` gives one value a
-    frame, and the change at a cut (the first frame of the next shot) counts as none. The athlete's
-    size in the trial (which bounds the trajectories' outliers) is the median silhouette height
-    of the frames whose silhouette quality is over ``scale_quality``.
+    frame, and the change at a cut (the first frame of the next shot) counts as none. The
+    athlete's size in the trial (which bounds the trajectories' outliers) is the median
+    silhouette height of the frames whose silhouette quality is over ``scale_quality``.
     ``refitter`` runs the second fits (:meth:`KeyFrameTracker.refit` of each job, in order) where
     the caller has a better place for them than this thread (a process that is idle by then).
     A clip that ``cuts`` to other shots (the first frame of each) is judged and refined shot by

@@ -286,10 +286,12 @@ def test_the_change_into_a_shots_first_frame_is_the_cuts_not_the_athletes(
     # The shot after the cut starts still, as the clip does.
     assert second[0] == 0
     np.testing.assert_array_equal(second[1:], whole[13:])
+
     # One value a frame, or the trial is not tracked.
-    monkeypatch.setattr(
-        reference_module, "athlete_motion", lambda _grids, joints, _size: np.zeros(len(joints) - 1)
-    )
+    def one_short(_grids: np.ndarray, joints: np.ndarray, _size: tuple[int, int]) -> np.ndarray:
+        return np.zeros(len(joints) - 1)
+
+    monkeypatch.setattr(reference_module, "athlete_motion", one_short)
     with pytest.raises(ValueError, match="one a frame"):
         track_frames(labelled_reference, frames[:12], **kw)
 
