@@ -67,6 +67,8 @@ class Assessment:
     events: SwingEvents
     view: ViewEstimate
     metrics: dict[str, Metric]
+    #: Per frame, the hands above the body's centre (body heights); NaN where no joint was
+    #: measured.
     hand_height: FloatArray
     keyframe_progress: FloatArray | None
     reference: str | None
@@ -315,11 +317,15 @@ def assess(
         pairs = alignment.path if nearest == chosen else None
         difference = explain_difference(joints, refs[nearest].joints, phases, pairs=pairs)
         similarity = dataclasses.replace(similarity, difference=difference)
+    # The curve a coach reads shows what was tracked: frames in which no joint was measured
+    # (filled in, as a cut to another scene or a phone's panel over the swing) are left blank.
+    hands = hand_height(joints)
+    hands[confidence.max(axis=1) <= 0] = np.nan
     return Assessment(
         events=events,
         view=view,
         metrics=metrics,
-        hand_height=hand_height(joints),
+        hand_height=hands,
         keyframe_progress=progress,
         reference=chosen,
         alignment=alignment,

@@ -250,7 +250,10 @@ class MeasureOut(_Document):
 class PaceOut(_Document):
     reference: str | None = Field(description="The reference the pace is measured against.")
     hand_height: list[float | None] = Field(
-        description="Per frame, the hands above the body's centre, in body heights."
+        description=(
+            "Per frame, the hands above the body's centre, in body heights; null where no "
+            "joint was measured (nothing in the frame was tracked)."
+        )
     )
     keyframe_progress: list[float | None] | None = Field(
         None, description="Per frame, where in the reference its matched key frame lies (0-1)."

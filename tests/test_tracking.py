@@ -112,6 +112,11 @@ def test_a_cut_to_a_panel_over_the_swing_is_not_tracked(
     result = assess(motion)
     assert len(result.document()["swings"]) == 1
     assert any(f"frames {n} to {2 * n - 1} could not be tracked" in w for w in result.warnings)
+    # The hands' curve is left blank where nothing was tracked, and drawn where it was.
+    curve = result.document()["pace"]["hand_height"]
+    assert all(v is None for v in curve[n:])
+    measured = tracked.confidence.max(axis=1) > 0
+    assert [v is not None for v in curve] == measured.tolist()
 
 
 def test_tracking_outputs_are_consistent(tracked, labelled_reference: Reference, trial_clip):
