@@ -252,7 +252,7 @@ def change_counts(video: Path, shifts: list[list[float]] | None = None) -> Chang
     drift the tracker measured (full-resolution pixels) undone."""
     info = probe_video(video)
     scale = min(640 / max(info.width, info.height), 1.0)
-    counter = ChangeCounter()
+    counter = ChangeCounter(cuts=info.cuts)
     for i, frame in enumerate(iter_frames(video, max_side=640)):
         shift = (0.0, 0.0) if not shifts or i >= len(shifts) else tuple(shifts[i])
         counter.add(frame, (shift[0] * scale, shift[1] * scale))

@@ -17,6 +17,7 @@ address changes no pixel from one frame to the next, but does over several.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
@@ -46,6 +47,11 @@ class ChangeCounter:
         Also counted: the change from the frame this many frames before (from the first frame,
         for the frames before that), per lag (:meth:`lagged_grids`); lags under 2 are the
         frame-to-frame change itself, counted anyway, and left out here.
+    cuts : sequence of int
+        Frames that start another shot (:attr:`coach_core.video.VideoInfo.cuts`): the change
+        into one is the cut's, not the athlete's, so each is counted as a clip's first frame
+        (none), and the lags after it reach back no further than it. The change of the whole
+        frame (:attr:`raw`) is counted across it, as it is: a cut is no repeated frame.
     """
 
     def __init__(
@@ -54,8 +60,10 @@ class ChangeCounter:
         threshold: int = 12,
         cells: int = 32,
         lags: tuple[int, ...] = (2, 4, 8, 16),
+        cuts: Sequence[int] = (),
     ) -> None:
         self.width = width
+        self.cuts = frozenset(int(c) for c in cuts if c > 0)
         self.threshold = threshold
         self.cells = cells
         self.lags = tuple(sorted({int(lag) for lag in lags if lag > 1}))
@@ -96,8 +104,8 @@ class ChangeCounter:
                 max(round(self.cells * size[0] / longer), 1),
             )
         # The recent frames, this one last: the one before it for the change frame to frame,
-        # and those the lags reach back to.
-        if self._recent and self._recent[-1].shape != grey.shape:
+        # and those the lags reach back to; forgotten at a change of size and at a cut.
+        if self._recent and (self._recent[-1].shape != grey.shape or len(self._grids) in self.cuts):
             self._recent.clear()
         self._recent.append(grey)
         for lag in (1, *self.lags):

@@ -74,7 +74,7 @@ class Estimated:
 
 
 def _describe(
-    source: FrameSource, channel: Connection, n_points: int
+    source: FrameSource, channel: Connection, n_points: int, cuts: tuple[int, ...]
 ) -> None:  # pragma: no cover - runs in the second process, checked through its results
     """The producing process: receives the background, sends the frames' descriptors."""
     from threadpoolctl import threadpool_limits
@@ -85,7 +85,7 @@ def _describe(
         with threadpool_limits(limits=1, user_api="blas"):
             background = channel.recv()
             clock = StageTimes()
-            changes = ChangeCounter()
+            changes = ChangeCounter(cuts=cuts)
             model, static, stream = background_model(background, clock.timed("decode", source()))
             for descriptor in describe_frames(
                 stream, model, static, n_points=n_points, timings=clock, changes=changes,
@@ -144,6 +144,8 @@ class DescribingProcess:
     source: FrameSource
     n_points: int = 200
     depth: int = 16
+    #: The clip's cuts (the first frame of each shot after the first), for the change counts.
+    cuts: tuple[int, ...] = ()
     changes: ChangeCounter | None = None
     _process: BaseProcess | None = field(default=None, repr=False)
     _channel: Connection | None = field(default=None, repr=False)
@@ -155,7 +157,7 @@ class DescribingProcess:
         ours, theirs = context.Pipe()
         self._channel = ours
         self._process = context.Process(
-            target=_describe, args=(self.source, theirs, self.n_points),
+            target=_describe, args=(self.source, theirs, self.n_points, self.cuts),
             name="coach-silhouettes", daemon=True,
         )  # fmt: skip
         try:

@@ -376,7 +376,7 @@ def track_frames(
     top level with ``if __name__ == "__main__":`` (the new process imports the script's module).
     Off by default, for callers that already run one tracking process per core.
     """
-    producer = _start_producer(frames) if pipeline == "process" else None
+    producer = _start_producer(frames, cuts) if pipeline == "process" else None
     try:
         with _one_blas_thread():
             return _track_frames(
@@ -390,7 +390,9 @@ def track_frames(
             producer.close()
 
 
-def _start_producer(frames: Iterable[Image] | FrameSource) -> DescribingProcess | None:
+def _start_producer(
+    frames: Iterable[Image] | FrameSource, cuts: Sequence[int] = ()
+) -> DescribingProcess | None:
     """The process that cuts ``frames``' silhouettes, started; None where none can be."""
     if not isinstance(frames, FrameSource):
         raise InvalidInputError(
@@ -398,7 +400,7 @@ def _start_producer(frames: Iterable[Image] | FrameSource) -> DescribingProcess 
             field="frames",
         )
     try:
-        return DescribingProcess(frames).start()
+        return DescribingProcess(frames, cuts=tuple(cuts)).start()
     except (AssertionError, OSError) as error:
         # A daemonic process (some job runners' pools) may not start one of its own.
         logger.warning("silhouettes cut in a thread: no second process (%s)", error)
@@ -425,7 +427,7 @@ def _track_frames(
     """:func:`track_frames`, its silhouettes cut by ``producer`` when there is one."""
     clock = timings if timings is not None else StageTimes()
     tracker = reference.tracker(tracker_options)
-    changes = ChangeCounter()
+    changes = ChangeCounter(cuts=cuts)
 
     def counted() -> ChangeCounter:
         """The frames' change counts: the process's, where it cut the silhouettes."""

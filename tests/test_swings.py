@@ -338,6 +338,35 @@ def test_the_change_over_several_frames_is_counted_from_that_many_frames_before(
         counter.lagged_grids(2)
 
 
+def test_the_change_into_another_shot_is_the_cuts_and_counts_as_none():
+    # A still scene, then a cut (frame 10) to another still scene: nothing moves in either.
+    blank = np.full((90, 160, 3), 100, dtype=np.uint8)
+    other = blank.copy()
+    other[20:70, 40:120] = 180
+    frames = [blank if k < 10 else other for k in range(16)]
+    plain = ChangeCounter(lags=(4,))
+    counter = ChangeCounter(lags=(4,), cuts=[10])
+    for frame in frames:
+        plain.add(frame)
+        counter.add(frame)
+    # Counted across, the cut reads as change at 10 and, over four frames, at 10 to 13.
+    assert np.flatnonzero(plain.grids.sum(axis=(1, 2)) > 0).tolist() == [10]
+    assert np.flatnonzero(plain.lagged_grids(4).sum(axis=(1, 2)) > 0).tolist() == [10, 11, 12, 13]
+    # Told of the cut, none: the shot starts afresh, as a clip does.
+    assert not counter.grids.any()
+    assert not counter.lagged_grids(4).any()
+    # Motion within the new shot is still counted, from the shot's first frame on.
+    moving = ChangeCounter(lags=(4,), cuts=[10])
+    lit = other.copy()
+    lit[30:40, 50:60] = 250
+    for k, frame in enumerate(frames):
+        moving.add(lit if k >= 12 else frame)
+    assert np.flatnonzero(moving.grids.sum(axis=(1, 2)) > 0).tolist() == [12]
+    assert np.flatnonzero(moving.lagged_grids(4).sum(axis=(1, 2)) > 0).tolist() == [12, 13, 14, 15]
+    # The whole frame's change is the cut's as it is: a cut is no repeated frame.
+    assert counter.raw[10] > 0.1
+
+
 def test_the_club_turns_at_the_top_only_where_the_hands_are_high():
     # Hands that rise from address (22) to a flat top (44 to 50), then come down to impact
     # (58). Outside the body's box nothing changes at frames 34-37, where the club passes in

@@ -285,12 +285,19 @@ def test_the_change_into_a_shots_first_frame_is_the_cuts_not_the_athletes(
     assert whole[0] == 0
     assert (whole[1:] > 0).all()
     judged.clear()
-    track_frames(labelled_reference, frames, cuts=[12], **kw)
+    result = track_frames(labelled_reference, frames, cuts=[12], **kw)
     first, second = judged
     np.testing.assert_array_equal(first, whole[:12])
     # The shot after the cut starts still, as the clip does.
     assert second[0] == 0
     np.testing.assert_array_equal(second[1:], whole[13:])
+    # So does the change the events are found on, frame to frame and over several frames.
+    assert result.motion is not None
+    assert result.lagged_motion
+    assert result.motion[12] == 0
+    assert (result.motion[13:] > 0).all()
+    for lag, counted in result.lagged_motion.items():
+        assert counted[12] == 0, lag
 
     # One value a frame, or the trial is not tracked.
     def one_short(_grids: np.ndarray, joints: np.ndarray, _size: tuple[int, int]) -> np.ndarray:
@@ -335,10 +342,17 @@ def test_silhouettes_cut_in_a_second_process_track_to_the_same_bits(
     clip = trial_clip.clip
     plate = {"fps": clip.fps, "size": clip.size, "background": clip.background}
     pairs = [
-        # A background plate: fitted to the frames in the second process.
+        # A background plate: fitted to the frames in the second process; and the cuts told
+        # to it, as the change is counted there (a cut at 40, as a clip would be given).
         (
-            track_frames(labelled_reference, iter_frames(path), **plate),
-            track_frames(labelled_reference, FrameSource(str(path)), pipeline="process", **plate),
+            track_frames(labelled_reference, iter_frames(path), cuts=[40], **plate),
+            track_frames(
+                labelled_reference,
+                FrameSource(str(path)),
+                pipeline="process",
+                cuts=[40],
+                **plate,
+            ),
         ),
         # The background estimated from samples of the clip, as a service's trial is.
         (
@@ -356,6 +370,10 @@ def test_silhouettes_cut_in_a_second_process_track_to_the_same_bits(
         assert sorted(alone.lagged_motion) == sorted(split.lagged_motion) == [2, 4, 8, 16]
         for lag, motion in alone.lagged_motion.items():
             assert np.array_equal(motion, split.lagged_motion[lag]), lag
+    cut = pairs[0][1]
+    assert cut.motion is not None
+    assert cut.motion[40] == 0
+    assert cut.motion[39] > 0
 
 
 def test_a_trial_tracked_from_its_spooled_frames_is_decoded_once_to_the_same_bits(
