@@ -763,6 +763,7 @@ def club_events(
     settle_share: float = 0.05,
     top_reach: float = 0.5,
     clear_low: float = 0.75,
+    valley: float = 0.5,
     low_band: float = 0.05,
     address_window_s: float = 1.0,
     rest_percentile: float = 10.0,
@@ -809,32 +810,32 @@ def club_events(
 
     Each is taken by a margin measured in the downswing's length (about 8 frames at 30 fps,
     so the margins hold at any frame rate and playback speed):
-    the top when the picture's low is clear (under ``clear_low`` times the backswing's level)
-    and away from the hands' turn, on either side, by more than the upper ``top_agree``; by
-    less than the lower, the hands' turn is kept, and in between the top moves from the one
-    to the other in proportion (the top is where the club reverses, which the picture sees
-    and the hands only suggest: the club lags the hands, and tracked hands can turn late
-    where the torso moves at the transition; near the hands' own turn their sub-frame time
-    is the finer clock). The blend keeps the top continuous in the evidence: a hard switch
-    jumps by the whole disagreement when a frame's change tips it, as the same swing slowed
-    down or encoded again can (the slowed pair of ``bench/real_clips.py``); the address when
-    it comes more than ``agree`` before the hands' onset (the club head leaves first), but
-    with the hands' onset within the first ``address_reach`` of the backswing from it (its
-    start to the hands' top; at the default, the start less than the hands' own backswing
-    before their onset, where half of theirs was too short a reach for hands tracked late) (in
-    slow motion, where ``motion`` does not see the club leave, the same on the change over a
-    few frames, ``lagged``: the earliest that any lag up to ``lag_share`` of the club's downswing
-    (from the top found above) sees:
-    none at 30 fps in real time, 2 at 60 fps, up to 8 in 8x slow motion at 50 fps; each lag's
-    start is put half a frame before the first frame it sees change, as the frame-to-frame
-    one's, which leans late by up to the lag when the club starts faster than it creeps); the
-    finish when it comes before the hands settle (the held pose is reached before the hands
-    come to rest: they drift on as the athlete relaxes, and tracked hands settle slowly), or at
-    most ``finish_late`` after them (the club still moving once the hands have stopped) when the
-    picture then stays that still for ``late_hold`` of a downswing (``min_late_hold`` frames at
-    least), or up to the clip's end. Elsewhere, and where the two agree within
-    ``finish_within`` frames (the picture's own resolution), the hands' sub-frame timing is
-    kept.
+    the top when the picture's low is clear (under ``clear_low`` times the backswing's level, or a
+    valley: under ``valley`` times the most change on each side of it within the window, where the
+    backswing's level says little, the club hidden in the body's box for most of a down-the-line
+    backswing) and away from the hands' turn, on either side, by more than the upper ``top_agree``;
+    by less than the lower, the hands' turn is kept, and in between the top moves from the one to
+    the other in proportion (the top is where the club reverses, which the picture sees and the
+    hands only suggest: the club lags the hands, and tracked hands can turn late where the torso
+    moves at the transition; near the hands' own turn their sub-frame time is the finer clock). The
+    blend keeps the top continuous in the evidence: a hard switch jumps by the whole disagreement
+    when a frame's change tips it, as the same swing slowed down or encoded again can (the slowed
+    pair of ``bench/real_clips.py``); the address when it comes more than ``agree`` before the
+    hands' onset (the club head leaves first), but with the hands' onset within the first
+    ``address_reach`` of the backswing from it (its start to the hands' top; at the default, the
+    start less than the hands' own backswing before their onset, where half of theirs was too short
+    a reach for hands tracked late) (in slow motion, where ``motion`` does not see the club leave,
+    the same on the change over a few frames, ``lagged``: the earliest that any lag up to
+    ``lag_share`` of the club's downswing (from the top found above) sees: none at 30 fps in real
+    time, 2 at 60 fps, up to 8 in 8x slow motion at 50 fps; each lag's start is put half a frame
+    before the first frame it sees change, as the frame-to-frame one's, which leans late by up to
+    the lag when the club starts faster than it creeps); the finish when it comes before the hands
+    settle (the held pose is reached before the hands come to rest: they drift on as the athlete
+    relaxes, and tracked hands settle slowly), or at most ``finish_late`` after them (the club still
+    moving once the hands have stopped) when the picture then stays that still for ``late_hold`` of
+    a downswing (``min_late_hold`` frames at least), or up to the clip's end. Elsewhere, and where
+    the two agree within ``finish_within`` frames (the picture's own resolution), the hands'
+    sub-frame timing is kept.
     """
     keep, take = top_agree
     if not 0 <= keep <= take:
@@ -865,15 +866,24 @@ def club_events(
             drop = (peak - np.asarray(hands, dtype=np.float64)) / rise
             past_turn = np.arange(n) > top
             candidates[np.where(past_turn, drop > top_lag, drop > top_high)] = np.inf
-    if hi - lo >= 2 and club_backswing > 0 and np.isfinite(candidates[lo : hi + 1]).any():
+    if hi - lo >= 2 and np.isfinite(candidates[lo : hi + 1]).any():
         low_index = lo + int(np.argmin(candidates[lo : hi + 1]))
         lowest = float(candidates[low_index])
-        if lowest < clear_low * club_backswing:
+        # A reversal is a valley: the club slows into the turn and speeds away from it. Where
+        # the backswing's level says little (the club hidden in the body's box for most of a
+        # down-the-line backswing, or creeping away from address), the valley's own sides
+        # (the most change on each side of the low, within the window) tell a clear low.
+        before = float(turning[lo:low_index].max()) if low_index > lo else 0.0
+        after = float(turning[low_index + 1 : hi + 1].max()) if low_index < hi else 0.0
+        sides = min(before, after)
+        below_backswing = lowest < clear_low * club_backswing
+        if below_backswing or lowest < valley * sides:
             # ``motion[k]`` is the change from frame k - 1 to k, centred half a frame before k;
             # but the hands and club arrive at the top slowly and leave fast, which puts the
             # least change on the slow side, about as much earlier: the two cancel (within 0.6
             # frames on synthetic swings whose club turns with the hands).
-            level = lowest + low_band * (club_backswing - lowest)
+            high = club_backswing if below_backswing else sides
+            level = lowest + low_band * (high - lowest)
             turn = _plateau_middle(turning, low_index, level, np.isfinite(candidates))
             # Near the hands' own sub-frame turn the picture is the coarser clock (its change
             # is counted per frame): it is taken where the two disagree by more than that,

@@ -387,6 +387,29 @@ def test_the_club_turns_at_the_top_only_where_the_hands_are_high():
     assert club_events(motion, frames, 30.0, club=club, hands=hands, top_high=0.4)["top"] < 40
 
 
+def test_a_valley_in_the_clubs_change_is_its_turn_where_the_backswing_hides_it():
+    # Down the line: the club is inside the body's box from address (22) to frame 37, where
+    # nothing changes outside it, so the backswing's median change is nil. Then it is seen
+    # rising (0.01 a frame), slows into its turn at 47 (0.003) and speeds away into the
+    # downswing (0.02); the hands turn at 44.
+    frames = {"address": 22.0, "top": 44.0, "impact": 58.0, "finish": 85.0}
+    t = np.arange(120, dtype=float)
+    hands = np.interp(t, [0, 22, 44, 58, 70, 119], [0.0, 0.0, 1.0, 0.0, 0.8, 0.8])
+    motion = np.where((t > 22) & (t < 80), 0.03, 0.0005)
+    club = np.where(t < 38, 0.0, np.where(t < 47, 0.01, 0.02))
+    club[47] = 0.003
+    assert np.median(club[22:45]) == 0.0
+    top = club_events(motion, frames, 30.0, club=club, hands=hands)["top"]
+    assert top == pytest.approx(47.0, abs=0.5)
+    # Not a valley (the low over half its lower side's change): the hands' turn stands.
+    assert club_events(motion, frames, 30.0, club=club, hands=hands, valley=0.25)["top"] == 44.0
+    # Nor is a low at the window's edge, with nothing after it: a lull, not a turn.
+    edge = np.where(t < 38, 0.0, 0.01)
+    edge[51] = 0.003
+    edge[52:] = 0.0
+    assert club_events(motion, frames, 30.0, club=edge, hands=hands)["top"] == 44.0
+
+
 def test_the_club_may_turn_after_the_hands_have_started_down():
     # Hands that rise from address (22) to a sharp turn at 44 and come down to impact (58):
     # the club lags them and reverses (least change) at frame 49, with the hands 0.36 of their
