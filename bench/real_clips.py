@@ -62,6 +62,7 @@ sys.path.insert(0, str(HERE))
 from mediapipe_compare import mediapipe_reference, run_mediapipe  # noqa: E402
 
 from coach_core.assess import Motion, assess  # noqa: E402
+from coach_core.background import CutDetector, thumbnail  # noqa: E402
 from coach_core.documents import joints_document as result_document  # noqa: E402
 from coach_core.documents import motion_from_document  # noqa: E402
 from coach_core.errors import CoachError  # noqa: E402
@@ -252,7 +253,11 @@ def change_counts(video: Path, shifts: list[list[float]] | None = None) -> Chang
     drift the tracker measured (full-resolution pixels) undone."""
     info = probe_video(video)
     scale = min(640 / max(info.width, info.height), 1.0)
-    counter = ChangeCounter(cuts=info.cuts)
+    # The cuts, as the tracker's probe finds them (a plain probe does not look for them).
+    detector = CutDetector()
+    for i, frame in enumerate(iter_frames(video, max_side=640)):
+        detector.add(i, thumbnail(frame, detector.side))
+    counter = ChangeCounter(cuts=detector.cuts)
     for i, frame in enumerate(iter_frames(video, max_side=640)):
         shift = (0.0, 0.0) if not shifts or i >= len(shifts) else tuple(shifts[i])
         counter.add(frame, (shift[0] * scale, shift[1] * scale))

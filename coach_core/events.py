@@ -790,8 +790,8 @@ def club_events(
       where no change outside it is counted), within ``top_lag`` after it (the club lags the
       hands: it goes on turning as they start down, and hands hidden behind the head at the
       top are tracked early and low): the middle of the run of frames within ``low_band`` of
-      the way from that low to the backswing's level, or a parabola's vertex at a single low
-      frame;
+      the way from that low to the backswing's level (to the valley's lower side, where only
+      the valley makes it clear, below), or a parabola's vertex at a single low frame;
     - address: the first frame of the last climb from the rest level (the rest's
       ``rest_percentile``, its lowest decile by default, plus ``start_share`` of the way to the
       backswing's median), less half a frame (the onset lies between it and the frame
