@@ -811,8 +811,8 @@ def club_events(
     Each is taken by a margin measured in the downswing's length (about 8 frames at 30 fps,
     so the margins hold at any frame rate and playback speed):
     the top when the picture's low is clear (under ``clear_low`` times the backswing's level, or a
-    valley: under ``valley`` times the most change on each side of it within the window, where the
-    backswing's level says little, the club hidden in the body's box for most of a down-the-line
+    valley: some change, under ``valley`` times the most on each side of it within the window, where
+    the backswing's level says little, the club hidden in the body's box for most of a down-the-line
     backswing) and away from the hands' turn, on either side, by more than the upper ``top_agree``;
     by less than the lower, the hands' turn is kept, and in between the top moves from the one to
     the other in proportion (the top is where the club reverses, which the picture sees and the
@@ -872,12 +872,14 @@ def club_events(
         # A reversal is a valley: the club slows into the turn and speeds away from it. Where
         # the backswing's level says little (the club hidden in the body's box for most of a
         # down-the-line backswing, or creeping away from address), the valley's own sides
-        # (the most change on each side of the low, within the window) tell a clear low.
+        # (the most change on each side of the low, within the window) tell a clear low: one
+        # of change seen, as a run of none there is as likely the club hidden again (behind
+        # the head) as still.
         before = float(turning[lo:low_index].max()) if low_index > lo else 0.0
         after = float(turning[low_index + 1 : hi + 1].max()) if low_index < hi else 0.0
         sides = min(before, after)
         below_backswing = lowest < clear_low * club_backswing
-        if below_backswing or lowest < valley * sides:
+        if below_backswing or 0 < lowest < valley * sides:
             # ``motion[k]`` is the change from frame k - 1 to k, centred half a frame before k;
             # but the hands and club arrive at the top slowly and leave fast, which puts the
             # least change on the slow side, about as much earlier: the two cancel (within 0.6

@@ -408,6 +408,10 @@ def test_a_valley_in_the_clubs_change_is_its_turn_where_the_backswing_hides_it()
     edge[51] = 0.003
     edge[52:] = 0.0
     assert club_events(motion, frames, 30.0, club=edge, hands=hands)["top"] == 44.0
+    # Nor a run of no change at all: the club hidden again (behind the head), not turning.
+    hidden = club.copy()
+    hidden[40:43] = 0.0
+    assert club_events(motion, frames, 30.0, club=hidden, hands=hands)["top"] == 44.0
 
 
 def test_the_club_may_turn_after_the_hands_have_started_down():
