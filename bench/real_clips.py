@@ -62,7 +62,7 @@ sys.path.insert(0, str(HERE))
 from mediapipe_compare import mediapipe_reference, run_mediapipe  # noqa: E402
 
 from coach_core.assess import Motion, assess  # noqa: E402
-from coach_core.background import CutDetector, thumbnail  # noqa: E402
+from coach_core.background import CutDetector  # noqa: E402
 from coach_core.documents import joints_document as result_document  # noqa: E402
 from coach_core.documents import motion_from_document  # noqa: E402
 from coach_core.errors import CoachError  # noqa: E402
@@ -256,7 +256,7 @@ def change_counts(video: Path, shifts: list[list[float]] | None = None) -> Chang
     # The cuts, as the tracker's probe finds them (a plain probe does not look for them).
     detector = CutDetector()
     for i, frame in enumerate(iter_frames(video, max_side=640)):
-        detector.add(i, thumbnail(frame, detector.side))
+        detector.add(i, frame)
     counter = ChangeCounter(cuts=detector.cuts)
     for i, frame in enumerate(iter_frames(video, max_side=640)):
         shift = (0.0, 0.0) if not shifts or i >= len(shifts) else tuple(shifts[i])

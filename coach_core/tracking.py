@@ -457,9 +457,10 @@ def track_descriptors(
     output pixels: :func:`coach_core.motion.athlete_motion`), a frame of fast motion is judged
     against the frames of a ``blur_window`` seconds window centred on it too, where motion blur
     lowers the support of all of them (:func:`_supported`); ``motion_of`` gives one value a
-    frame, and the change at a cut (the first frame of the next shot) counts as none. The
-    athlete's size in the trial (which bounds the trajectories' outliers) is the median
-    silhouette height of the frames whose silhouette quality is over ``scale_quality``.
+    frame, counted afresh in each shot (none at a cut, as the change counter that is told the
+    cuts counts it: :class:`coach_core.motion.ChangeCounter`). The athlete's size in the trial
+    (which bounds the trajectories' outliers) is the median silhouette height of the frames
+    whose silhouette quality is over ``scale_quality``.
     ``refitter`` runs the second fits (:meth:`KeyFrameTracker.refit` of each job, in order) where
     the caller has a better place for them than this thread (a process that is idle by then).
     A clip that ``cuts`` to other shots (the first frame of each) is judged and refined shot by
@@ -548,8 +549,7 @@ def track_descriptors(
         # The second fit is judged by how well it explains its own frame, no longer by how far
         # the frame's silhouette was from its key frame's: an impact between two key frames that
         # the fit has found is kept; one the fit could not explain is filled from its neighbours.
-        # Without ``motion_of`` the picture counts as still: no bar is lowered for blur. The
-        # change at a cut is the cut's, not the athlete's: it counts as none.
+        # Without ``motion_of`` the picture counts as still: no bar is lowered for blur.
         supports = np.asarray([s for _, s in fits])
         change = np.zeros(supports.size)
         if motion_of is not None:
@@ -559,7 +559,7 @@ def track_descriptors(
                     f"motion_of gave {seen.size} values for {supports.size} frames: "
                     "it must give one a frame"
                 )
-            change = np.where(np.isin(np.arange(supports.size), list(cuts)), 0.0, seen)
+            change = seen
         window = 2 * round(blur_window * fps / 2) + 1
 
         def trusted(both: FloatArray) -> FloatArray:
