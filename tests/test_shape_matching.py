@@ -2,10 +2,12 @@ import numpy as np
 import pytest
 
 from coach_core.shape_matching import (
+    MatchWeights,
     SilhouetteDescriptor,
     eq72_distance,
     greedy_match,
     match_silhouettes,
+    point_costs,
     shape_context,
 )
 from coach_core.silhouettes import Silhouette
@@ -134,6 +136,37 @@ def test_shape_context_is_invariant_to_translation_and_scale():
     np.testing.assert_allclose(shape_context(points * 3.5 + [10.0, -4.0]), base, atol=1e-12)
     rows_sum = (base**2).sum(axis=1)
     np.testing.assert_allclose(rows_sum, 1.0)
+
+
+def _point_cost_slowly(
+    a: SilhouetteDescriptor, b: SilhouetteDescriptor, i: int, j: int, weights: MatchWeights
+) -> float:
+    """One pair's cost by its definition: the shape contexts' cosine, the points' distance and
+    the edges' angle, each term on its own."""
+    shape = 1.0 - float(np.dot(a.context[i], b.context[j]))
+    position = float(np.hypot(*(a.normalised[i] - b.normalised[j])))
+    angle = a.silhouette.orientation[i] - b.silhouette.orientation[j]
+    return (
+        weights.shape * shape
+        + weights.position * position
+        + weights.orientation * (1.0 - np.cos(2.0 * angle)) / 2.0
+    )
+
+
+@pytest.mark.parametrize("weights", [MatchWeights(), MatchWeights(0.5, 3.0, 1.0)])
+def test_point_costs_are_each_pair_s_cost_by_its_definition(weights: MatchWeights):
+    rng = np.random.default_rng(17)
+    a = _silhouette(rng.normal(size=(70, 2)) * [1.0, 2.0], scale=2.0)
+    b = _silhouette(rng.normal(size=(55, 2)) * [1.2, 1.8] + 0.3, scale=2.0)
+    # A point of b on a point of a: a squared distance of nil, which rounding can take below
+    # zero (a NaN distance, were it not clipped).
+    b.normalised[0] = a.normalised[3]
+    costs = point_costs(a, b, weights)
+    assert costs.shape == (70, 55)
+    slow = np.array(
+        [[_point_cost_slowly(a, b, i, j, weights) for j in range(55)] for i in range(70)]
+    )
+    np.testing.assert_allclose(costs, slow, rtol=0, atol=1e-7)
 
 
 def test_identical_silhouettes_match_completely_at_zero_distance():
