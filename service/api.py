@@ -13,6 +13,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from .errors import ServiceError
 from .routes import athletes, coaches, comparisons, jobs, references, sessions, trials, uploads
@@ -41,6 +42,32 @@ def _unavailable(detail: str) -> JSONResponse:
     return response
 
 
+#: The methods a 405's ``Allow`` names, where routes serve them.
+METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE")
+
+
+def _allowed_methods(request: Request) -> list[str]:
+    """Every method some route serves at the request's path. A path's methods are often routes
+    of their own, and the router's 405 names only the first that matched the path; so each
+    method is asked of the routes (their public ``matches``) in turn."""
+    routes = request.app.router.routes
+    return [
+        method
+        for method in METHODS
+        if any(
+            route.matches({**request.scope, "method": method})[0] is Match.FULL for route in routes
+        )
+    ]
+
+
+def _body_hint(request: Request, message: str) -> str:
+    """The validation message for a body that is not the JSON object expected, with what to send
+    where the request did not say it sent JSON."""
+    if "json" in request.headers.get("content-type", ""):
+        return message
+    return f"{message}: send the body as a JSON object, with Content-Type: application/json"
+
+
 def install_handlers(app: FastAPI) -> None:
     """Every error the service answers is a problem document (RFC 9457)."""
 
@@ -49,17 +76,18 @@ def install_handlers(app: FastAPI) -> None:
         return problem_response(error.status, error.type, error.title, error.detail, error.field)
 
     @app.exception_handler(RequestValidationError)
-    async def _validation(_: Request, error: RequestValidationError) -> JSONResponse:
+    async def _validation(request: Request, error: RequestValidationError) -> JSONResponse:
         first = error.errors()[0] if error.errors() else {"loc": [], "msg": "invalid request"}
-        parts = list(first.get("loc", []))
+        location = list(first.get("loc", []))
+        message = str(first.get("msg"))
         if first.get("type") == "json_invalid":
             parts = ["body"]  # the location's number is a character offset, not a field
+        elif location == ["body"]:  # the body as a whole: not the object expected
+            parts, message = ["body"], _body_hint(request, message)
         else:
-            parts = [p for p in parts if p not in ("body", "query", "path", "header")]
+            parts = [p for p in location if p not in ("body", "query", "path", "header")]
         field = ".".join(str(p) for p in parts) or None
-        return problem_response(
-            422, "/problems/invalid", "Invalid input", str(first.get("msg")), field
-        )
+        return problem_response(422, "/problems/invalid", "Invalid input", message, field)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, error: StarletteHTTPException) -> JSONResponse:
@@ -72,13 +100,19 @@ def install_handlers(app: FastAPI) -> None:
         detail = str(error.detail)
         if error.status_code == 404 and detail == "Not Found":
             detail = f"no route {request.url.path}"
-        elif error.status_code == 405:
-            detail = f"{request.method} is not allowed on {request.url.path}"
+        headers = dict(error.headers or {})
+        if error.status_code == 405:
+            allowed = _allowed_methods(request) or [headers.get("Allow", "")]
+            detail = (
+                f"{request.method} is not allowed on {request.url.path}; "
+                f"allowed: {', '.join(allowed)}"
+            )
+            headers["Allow"] = ", ".join(allowed)
         response = problem_response(
             error.status_code, "about:blank", titles.get(error.status_code, "HTTP error"),
             detail, None,
         )  # fmt: skip
-        response.headers.update(error.headers or {})
+        response.headers.update(headers)
         return response
 
     @app.exception_handler(OperationalError)

@@ -274,8 +274,28 @@ def test_unknown_routes_and_methods_are_problem_documents(client: TestClient, co
     wrong = client.delete("/v1/athletes", headers=coach_headers)
     assert wrong.status_code == 405
     assert wrong.headers["content-type"] == "application/problem+json"
-    assert wrong.json()["detail"] == "DELETE is not allowed on /v1/athletes"
-    assert wrong.headers["allow"]  # the methods this path takes
+    assert wrong.json()["detail"] == "DELETE is not allowed on /v1/athletes; allowed: GET, POST"
+    # Every method the path takes, each a route of its own (the router names the first only).
+    assert wrong.headers["allow"] == "GET, POST"
+    assert client.put("/v1/keys", headers=coach_headers).headers["allow"] == "GET, POST"
+    trial = client.patch(f"/v1/trials/{uuid.uuid4()}", headers=coach_headers)
+    assert trial.status_code == 405
+    assert trial.headers["allow"] == "GET, DELETE"
+
+
+def test_a_body_that_is_not_a_json_object_says_what_to_send(client: TestClient, coach_headers):
+    # JSON without its content type: read as no object at all.
+    bare = client.post("/v1/athletes", headers=coach_headers, content=b'{"name": "Sam"}')
+    assert bare.status_code == 422
+    assert bare.json()["field"] == "body"
+    assert bare.json()["detail"].endswith(
+        "send the body as a JSON object, with Content-Type: application/json"
+    )
+    # Sent as JSON, but a list: the message is the validator's own.
+    listed = client.post("/v1/athletes", headers=coach_headers, json=["Sam"])
+    assert listed.status_code == 422
+    assert listed.json()["field"] == "body"
+    assert "Content-Type" not in listed.json()["detail"]
 
 
 def test_the_transaction_commits_before_the_response_is_sent(settings: Settings):
