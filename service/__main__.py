@@ -11,7 +11,7 @@ import uvicorn
 from alembic import command
 from alembic.config import Config
 
-from .settings import get_settings
+from .settings import SettingsError, get_settings
 
 
 def project_root() -> Path:
@@ -66,7 +66,10 @@ def main() -> None:
     parser.add_argument("--host", default="127.0.0.1")
     parser.add_argument("--port", type=int, default=8000)
     args = parser.parse_args()
-    settings = get_settings()
+    try:
+        settings = get_settings()
+    except SettingsError as error:
+        raise SystemExit(f"python -m service: {error}") from None
     problem = registration_problem(args.host, settings.admin_token, settings.open_registration)
     processes = settings.serving_processes()
     problem = problem or processes_problem(processes, settings.worker)

@@ -15,7 +15,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, ValidationError
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from coach_core.video import WORKING_SIZE
@@ -117,6 +117,26 @@ class Settings(BaseSettings):
         return values
 
 
+class SettingsError(ValueError):
+    """A setting from the environment that cannot be used; the message names each one by its
+    variable, and says why."""
+
+
 @lru_cache
 def get_settings() -> Settings:
-    return Settings()
+    """The settings from the environment (``COACH_*`` variables).
+
+    Raises
+    ------
+    SettingsError
+        When a variable's value is not allowed: one line for each, naming the variable and the
+        rule (the value itself is not repeated, being possibly a secret).
+    """
+    try:
+        return Settings()
+    except ValidationError as error:
+        wrong = [
+            f"COACH_{'_'.join(str(p) for p in problem['loc']).upper()}: {problem['msg']}"
+            for problem in error.errors()
+        ]
+        raise SettingsError("; ".join(wrong)) from None

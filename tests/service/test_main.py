@@ -85,3 +85,14 @@ def test_api_processes_follow_the_cores_only_where_jobs_run_elsewhere(monkeypatc
 def test_several_api_processes_with_the_embedded_worker_are_refused(tmp_path):
     said = refused_start(tmp_path, ["--port", "0"], COACH_API_PROCESSES="2")
     assert "COACH_API_PROCESSES=2 needs COACH_WORKER=celery" in said
+
+
+def test_a_setting_out_of_its_range_is_named_with_its_rule(tmp_path):
+    said = refused_start(
+        tmp_path, ["--port", "0"], COACH_ADMIN_TOKEN="short", COACH_WORKER_PROCESSES="0"
+    )
+    assert said.strip() == (
+        "python -m service: COACH_WORKER_PROCESSES: Input should be greater than or equal to 1; "
+        "COACH_ADMIN_TOKEN: String should have at least 12 characters"
+    )
+    assert "short" not in said  # a token's value, even a wrong one, is not repeated
