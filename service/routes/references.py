@@ -130,9 +130,11 @@ def put_labels(
     reference_id: uuid.UUID, body: LabelsIn, request: Request, session: SessionDep,
     coach: CoachDep,
 ) -> Any:  # fmt: skip
-    """Save joints for some or all key frames (full-resolution pixels, y down; null for a
-    hidden joint). Once every key frame is labelled, 202 with the job that tracks the
-    reference; before, the labels are kept and the reference stays ``labelling``."""
+    """Save the joints of the key frames labelled so far (full-resolution pixels, y down; null
+    for a hidden joint). The body holds every labelled key frame: it replaces the labels, and a
+    key frame left out is unlabelled again. Once every key frame is labelled, 202 with the job
+    that tracks the reference; before, the labels are kept and the reference stays
+    ``labelling``."""
     reference, job = services.set_labels(session, coach, reference_id, body.model_dump())
     commit_and_enqueue(request, session, job)
     return {"reference": reference_out(request, reference), "job": job_out(request, job)}
