@@ -284,6 +284,8 @@ def _walk(seen: dict[str, dict[str, Any]], clean: _Anonymiser) -> dict[str, dict
                  json={"keyframes": labels(frames[:1])})  # fmt: skip
             call("GET", "/v1/references/{reference_id}/proposals", f"{path}/proposals",
                  headers=auth)  # fmt: skip
+            call("PATCH", "/v1/references/{reference_id}/labels", f"{path}/labels",
+                 headers=auth, json={"keyframes": labels(frames[1:2])})  # fmt: skip
             added = next(f for f in range(1, len(truth)) if f not in frames)
             call("POST", "/v1/references/{reference_id}/keyframes", f"{path}/keyframes",
                  headers=auth, json={"frame": added})  # fmt: skip

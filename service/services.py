@@ -303,10 +303,18 @@ def create_reference(
 
 
 def set_labels(
-    session: Session, coach: Coach, reference_id: uuid.UUID, document: dict[str, Any]
-) -> tuple[Reference, Job]:
+    session: Session, coach: Coach, reference_id: uuid.UUID, document: dict[str, Any],
+    *, merge: bool = False,
+) -> tuple[Reference, Job]:  # fmt: skip
+    """The reference's labels set to ``document``'s (its key frames' joints and events); with
+    ``merge``, the key frames and events it names replace theirs, and the others are kept."""
     reference = get_owned(session, Reference, coach, reference_id, "reference")
     proposed = _editable(reference)
+    if merge:
+        document = {
+            "keyframes": {**_labelled_frames(reference), **(document.get("keyframes") or {})},
+            "events": {**(reference.events or {}), **(document.get("events") or {})},
+        }
     try:
         parse_labels(
             {"keyframes": document.get("keyframes")},

@@ -140,6 +140,27 @@ def put_labels(
     return {"reference": reference_out(request, reference), "job": job_out(request, job)}
 
 
+@router.patch(
+    "/references/{reference_id}/labels",
+    status_code=202,
+    response_model=ReferenceAccepted,
+    tags=["references"],
+)
+def patch_labels(
+    reference_id: uuid.UUID, body: LabelsIn, request: Request, session: SessionDep,
+    coach: CoachDep,
+) -> Any:  # fmt: skip
+    """Save the joints of the key frames in the body (each replaced whole), keeping the other
+    labelled key frames: a coach's confirmed or corrected frame, one at a time. Events given
+    replace those of the same name. As ``PUT``: once every key frame is labelled, 202 with the
+    job that tracks the reference; before, the reference stays ``labelling``."""
+    reference, job = services.set_labels(
+        session, coach, reference_id, body.model_dump(), merge=True
+    )
+    commit_and_enqueue(request, session, job)
+    return {"reference": reference_out(request, reference), "job": job_out(request, job)}
+
+
 @router.get(
     "/references/{reference_id}/proposals",
     response_model=LabelProposalsOut,

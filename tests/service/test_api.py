@@ -528,3 +528,49 @@ def test_labels_are_proposed_confirmed_and_key_frames_added_or_removed(
     assert zero.status_code == 422
     assert "keyframes" in zero.json()["field"]
     assert len(client.get(url, headers=headers).json()["keyframes"]) == len(frames)  # +1 -1
+
+
+def test_labels_patched_a_frame_at_a_time_keep_the_others(client: TestClient, coach_headers, clips):
+    headers = coach_headers
+    created = upload_reference(client, headers, clips)
+    url = f"/v1/references/{created['reference']['id']}"
+    frames = [k["frame"] for k in client.get(url, headers=headers).json()["keyframes"]]
+    truth = clips["reference"].joints
+
+    def joints(frame: int) -> dict[str, list[float]]:
+        return {n: [float(v) for v in truth[frame][i]] for i, n in enumerate(JOINT_NAMES)}
+
+    client.put(f"{url}/labels", headers=headers,
+               json={"keyframes": {str(frames[0]): joints(frames[0])}, "events": {"top": 30}})  # fmt: skip
+    patched = client.patch(
+        f"{url}/labels", headers=headers,
+        json={"keyframes": {str(frames[1]): joints(frames[1])}, "events": {"impact": 40}},
+    )  # fmt: skip
+    assert patched.status_code == 202, patched.text
+    body = patched.json()
+    assert body["job"] is None
+    assert sorted(body["reference"]["labels"]["keyframes"]) == sorted(
+        [str(frames[0]), str(frames[1])]
+    )
+    assert body["reference"]["status"] == "labelling"
+    # A frame patched again is replaced whole: here with its head hidden.
+    hidden_head = {**joints(frames[1]), "head": None}
+    again = client.patch(f"{url}/labels", headers=headers,
+                         json={"keyframes": {str(frames[1]): hidden_head}}).json()  # fmt: skip
+    assert again["reference"]["labels"]["keyframes"][str(frames[1])]["head"] is None
+    assert str(frames[0]) in again["reference"]["labels"]["keyframes"]
+    # A bad frame in a patch is refused, naming it; what was stored stays.
+    bad = client.patch(f"{url}/labels", headers=headers,
+                       json={"keyframes": {str(frames[2]): {"elbow": [1.0, 2.0]}}})  # fmt: skip
+    assert bad.status_code == 422
+    assert "elbow" in bad.json()["detail"]
+    kept = client.get(url, headers=headers).json()
+    assert sorted(kept["labels"]["keyframes"]) == sorted([str(frames[0]), str(frames[1])])
+    # The last frames patched in: the reference is tracked, with both events kept.
+    rest = {str(f): joints(f) for f in frames[2:]}
+    done = client.patch(f"{url}/labels", headers=headers, json={"keyframes": rest})
+    assert done.status_code == 202, done.text
+    assert done.json()["job"] is not None
+    ready = client.get(url, headers=headers).json()
+    assert ready["status"] == "ready", ready
+    assert ready["events"] == {"top": 30.0, "impact": 40.0}
