@@ -158,15 +158,16 @@ def test_point_costs_are_each_pair_s_cost_by_its_definition(weights: MatchWeight
     rng = np.random.default_rng(17)
     a = _silhouette(rng.normal(size=(70, 2)) * [1.0, 2.0], scale=2.0)
     b = _silhouette(rng.normal(size=(55, 2)) * [1.2, 1.8] + 0.3, scale=2.0)
-    # A point of b on a point of a: a squared distance of nil, which rounding can take below
-    # zero (a NaN distance, were it not clipped).
-    b.normalised[0] = a.normalised[3]
+    # Points of b on points of a: squared distances of nil, which rounding can take below zero
+    # (NaN distances, were they not clipped).
+    b.normalised[:30] = a.normalised[:30]
     costs = point_costs(a, b, weights)
     assert costs.shape == (70, 55)
     slow = np.array(
         [[_point_cost_slowly(a, b, i, j, weights) for j in range(55)] for i in range(70)]
     )
-    np.testing.assert_allclose(costs, slow, rtol=0, atol=1e-7)
+    # Distances from |p|^2 + |q|^2 - 2 p.q keep rounding of sqrt(eps) |p|: about 1e-7 here.
+    np.testing.assert_allclose(costs, slow, rtol=0, atol=1e-6)
 
 
 def test_identical_silhouettes_match_completely_at_zero_distance():
