@@ -273,6 +273,15 @@ def trial(session: Session, trial_id: uuid.UUID) -> Trial | None:
     return session.get(Trial, trial_id)
 
 
+def hold_reference(session: Session, reference: Reference) -> None:
+    """Hold ``reference``'s row until this transaction ends (another that asks for it waits),
+    and read it afresh: a read, merge and write of it then starts from every write committed
+    before, where two at once would each write over the other's. A write to the row takes
+    the hold on every database (PostgreSQL's row lock, SQLite's write lock)."""
+    session.execute(update(Reference).where(Reference.id == reference.id).values(updated_at=now()))
+    session.refresh(reference)
+
+
 def reference(session: Session, reference_id: uuid.UUID) -> Reference | None:
     return session.get(Reference, reference_id)
 

@@ -309,6 +309,8 @@ def set_labels(
     """The reference's labels set to ``document``'s (its key frames' joints and events); with
     ``merge``, the key frames and events it names replace theirs, and the others are kept."""
     reference = get_owned(session, Reference, coach, reference_id, "reference")
+    if merge:  # merged with the labels as stored, with no other merge between
+        repo.hold_reference(session, reference)
     proposed = _editable(reference)
     if merge:
         document = {

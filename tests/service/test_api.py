@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -574,3 +576,41 @@ def test_labels_patched_a_frame_at_a_time_keep_the_others(client: TestClient, co
     ready = client.get(url, headers=headers).json()
     assert ready["status"] == "ready", ready
     assert ready["events"] == {"top": 30.0, "impact": 40.0}
+
+
+def test_two_frames_patched_at_once_are_both_kept(
+    client: TestClient, coach_headers, clips, monkeypatch
+):
+    from service import services
+
+    created = upload_reference(client, coach_headers, clips)
+    url = f"/v1/references/{created['reference']['id']}"
+    frames = [k["frame"] for k in client.get(url, headers=coach_headers).json()["keyframes"]]
+    truth = clips["reference"].joints
+
+    def patch(frame: int) -> Any:
+        joints = {n: [float(v) for v in truth[frame][i]] for i, n in enumerate(JOINT_NAMES)}
+        return client.patch(f"{url}/labels", headers=coach_headers,
+                            json={"keyframes": {str(frame): joints}})  # fmt: skip
+
+    answers: dict[str, Any] = {}
+    other = threading.Thread(target=lambda: answers.update(second=patch(frames[1])))
+    merged = services._labelled_frames
+    calls: list[int] = []
+
+    def while_another_patches(reference: Any) -> dict[str, Any]:
+        # The first merge lets a second PATCH run meanwhile, half a second, before it reads the
+        # stored labels: each would have written over the other's frame.
+        calls.append(1)
+        if len(calls) == 1:
+            other.start()
+            time.sleep(0.5)
+        return merged(reference)
+
+    monkeypatch.setattr(services, "_labelled_frames", while_another_patches)
+    first = patch(frames[0])
+    other.join(timeout=60)
+    assert first.status_code == 202, first.text
+    assert answers["second"].status_code == 202, answers["second"].text
+    stored = client.get(url, headers=coach_headers).json()["labels"]["keyframes"]
+    assert sorted(stored) == sorted([str(frames[0]), str(frames[1])])
