@@ -60,10 +60,18 @@ def _allowed_methods(request: Request) -> list[str]:
     ]
 
 
+def _sent_json(request: Request) -> bool:
+    """Whether the request's body is read as JSON: by FastAPI's rule, a media type of
+    ``application/json`` or ``application/<anything>+json``, in any case."""
+    media = request.headers.get("content-type", "").split(";", 1)[0].strip().lower()
+    kind, _, subtype = media.partition("/")
+    return kind == "application" and (subtype == "json" or subtype.endswith("+json"))
+
+
 def _body_hint(request: Request, message: str) -> str:
     """The validation message for a body that is not the JSON object expected, with what to send
-    where the request did not say it sent JSON."""
-    if "json" in request.headers.get("content-type", ""):
+    where the body was not read as JSON."""
+    if _sent_json(request):
         return message
     return f"{message}: send the body as a JSON object, with Content-Type: application/json"
 

@@ -172,7 +172,8 @@ def label_proposals(
     """Joints proposed for the key frames not labelled yet, tracked from the labelled ones (and
     from the coach's earlier references of the same motion and frame size), each point with its
     confidence; ``order`` is the order to show them in. Save a confirmed frame with
-    ``PUT .../labels`` and ask again: every confirmed frame improves the rest."""
+    ``PATCH .../labels`` (that frame alone; a ``PUT`` holds every labelled frame) and ask
+    again: every confirmed frame improves the rest."""
     return services.label_proposals(session, request.app.state.storage, coach, reference_id)
 
 

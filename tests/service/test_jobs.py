@@ -291,11 +291,18 @@ def test_a_body_that_is_not_a_json_object_says_what_to_send(client: TestClient, 
     assert bare.json()["detail"].endswith(
         "send the body as a JSON object, with Content-Type: application/json"
     )
-    # Sent as JSON, but a list: the message is the validator's own.
-    listed = client.post("/v1/athletes", headers=coach_headers, json=["Sam"])
-    assert listed.status_code == 422
-    assert listed.json()["field"] == "body"
-    assert "Content-Type" not in listed.json()["detail"]
+    # Sent as JSON (the media type in any case), but a list: the message is the validator's own.
+    for kind in ("application/json", "application/JSON", "application/problem+json"):
+        listed = client.post("/v1/athletes", headers={**coach_headers, "Content-Type": kind},
+                             content=b'["Sam"]')  # fmt: skip
+        assert listed.status_code == 422, kind
+        assert listed.json()["field"] == "body"
+        assert "Content-Type" not in listed.json()["detail"], kind
+    # A media type FastAPI does not read as JSON: the hint, although it names JSON.
+    text = client.post("/v1/athletes", headers={**coach_headers, "Content-Type": "text/json"},
+                       content=b'{"name": "Sam"}')  # fmt: skip
+    assert text.status_code == 422
+    assert text.json()["detail"].endswith("with Content-Type: application/json")
 
 
 def test_the_transaction_commits_before_the_response_is_sent(settings: Settings):
