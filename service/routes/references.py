@@ -135,9 +135,7 @@ def put_labels(
     key frame left out is unlabelled again. Once every key frame is labelled, 202 with the job
     that tracks the reference; before, the labels are kept and the reference stays
     ``labelling``."""
-    reference, job = services.set_labels(session, coach, reference_id, body.model_dump())
-    commit_and_enqueue(request, session, job)
-    return {"reference": reference_out(request, reference), "job": job_out(request, job)}
+    return _save_labels(request, session, coach, reference_id, body, merge=False)
 
 
 @router.patch(
@@ -154,8 +152,17 @@ def patch_labels(
     labelled key frames: a coach's confirmed or corrected frame, one at a time. Events given
     replace those of the same name. As ``PUT``: once every key frame is labelled, 202 with the
     job that tracks the reference; before, the reference stays ``labelling``."""
+    return _save_labels(request, session, coach, reference_id, body, merge=True)
+
+
+def _save_labels(
+    request: Request, session: SessionDep, coach: CoachDep, reference_id: uuid.UUID,
+    body: LabelsIn, *, merge: bool,
+) -> dict[str, Any]:  # fmt: skip
+    """The labels saved (replaced, or merged into those stored), the tracking job queued once
+    every key frame is labelled, and the answer both operations give."""
     reference, job = services.set_labels(
-        session, coach, reference_id, body.model_dump(), merge=True
+        session, coach, reference_id, body.model_dump(), merge=merge
     )
     commit_and_enqueue(request, session, job)
     return {"reference": reference_out(request, reference), "job": job_out(request, job)}
