@@ -62,7 +62,6 @@ sys.path.insert(0, str(HERE))
 from mediapipe_compare import mediapipe_reference, run_mediapipe  # noqa: E402
 
 from coach_core.assess import Motion, assess  # noqa: E402
-from coach_core.background import CutDetector  # noqa: E402
 from coach_core.documents import joints_document as result_document  # noqa: E402
 from coach_core.documents import motion_from_document  # noqa: E402
 from coach_core.errors import CoachError  # noqa: E402
@@ -75,7 +74,7 @@ from coach_core.motion import (  # noqa: E402
 )
 from coach_core.postprocess import fill_gaps  # noqa: E402
 from coach_core.reference import load_reference, track_video  # noqa: E402
-from coach_core.video import iter_frames, probe_video, write_video  # noqa: E402
+from coach_core.video import iter_frames, probe_and_spool, probe_video, write_video  # noqa: E402
 
 DATA = HERE.parent.parent / "shared" / "data"
 VIEWS = {"face_on": "face-on", "down_the_line": "down-the-line"}
@@ -250,17 +249,19 @@ def cross_track(
 
 def change_counts(video: Path, shifts: list[list[float]] | None = None) -> ChangeCounter:
     """The frame changes the tracker counts, for joints tracked elsewhere, with the camera
-    drift the tracker measured (full-resolution pixels) undone."""
-    info = probe_video(video)
+    drift the tracker measured (full-resolution pixels) undone. The clip is probed as the
+    tracker probes it, once: its cuts found and its frames kept for the count."""
+    info, _, spooled = probe_and_spool(video, 0, max_side=640)
     scale = min(640 / max(info.width, info.height), 1.0)
-    # The cuts, as the tracker's probe finds them (a plain probe does not look for them).
-    detector = CutDetector()
-    for i, frame in enumerate(iter_frames(video, max_side=640)):
-        detector.add(i, frame)
-    counter = ChangeCounter(cuts=detector.cuts)
-    for i, frame in enumerate(iter_frames(video, max_side=640)):
-        shift = (0.0, 0.0) if not shifts or i >= len(shifts) else tuple(shifts[i])
-        counter.add(frame, (shift[0] * scale, shift[1] * scale))
+    counter = ChangeCounter(cuts=info.cuts)
+    frames = spooled() if spooled is not None else iter_frames(video, max_side=640)
+    try:
+        for i, frame in enumerate(frames):
+            shift = (0.0, 0.0) if not shifts or i >= len(shifts) else tuple(shifts[i])
+            counter.add(frame, (shift[0] * scale, shift[1] * scale))
+    finally:
+        if spooled is not None:
+            spooled.remove()
     return counter
 
 
