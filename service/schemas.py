@@ -148,6 +148,20 @@ class LabelsIn(BaseModel):
     events: dict[str, float] | None = Field(None, examples=[{"top": 121, "impact": 143}])
 
 
+class LabelsPatch(BaseModel):
+    keyframes: dict[str, dict[str, list[float] | None] | None] = Field(
+        default_factory=dict,
+        examples=[{"12": {"head": [180.5, 96.0], "neck": [182.0, 130.5], "left_wrist": None}}],
+        description="Per key frame to change, joint name to [x, y] (full-resolution pixels) "
+        "or null, replacing that frame's labels whole; null for the frame unlabels it.",
+    )
+    events: dict[str, float | None] | None = Field(
+        None,
+        examples=[{"top": 121, "finish": None}],
+        description="Events to set, by name; null removes one.",
+    )
+
+
 class KeyFrameIn(BaseModel):
     frame: int = Field(ge=0, examples=[121], description="Frame of the reference's video.")
 

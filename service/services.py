@@ -307,15 +307,18 @@ def set_labels(
     *, merge: bool = False,
 ) -> tuple[Reference, Job]:  # fmt: skip
     """The reference's labels set to ``document``'s (its key frames' joints and events); with
-    ``merge``, the key frames and events it names replace theirs, and the others are kept."""
+    ``merge``, the key frames and events it names replace theirs (null for none), and the
+    others are kept."""
     reference = get_owned(session, Reference, coach, reference_id, "reference")
     if merge:  # merged with the labels as stored, with no other merge between
         repo.hold_reference(session, reference)
     proposed = _editable(reference)
-    if merge:
+    if merge:  # as a JSON merge patch (RFC 7396): null removes a frame's labels or an event
+        frames = {**_labelled_frames(reference), **(document.get("keyframes") or {})}
+        events = {**(reference.events or {}), **(document.get("events") or {})}
         document = {
-            "keyframes": {**_labelled_frames(reference), **(document.get("keyframes") or {})},
-            "events": {**(reference.events or {}), **(document.get("events") or {})},
+            "keyframes": {k: v for k, v in frames.items() if v is not None},
+            "events": {k: v for k, v in events.items() if v is not None},
         }
     try:
         parse_labels(

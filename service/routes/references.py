@@ -13,7 +13,15 @@ from .. import repository as repo
 from .. import services
 from ..errors import NotFound
 from ..models import Reference
-from ..schemas import KeyFrameIn, LabelProposalsOut, LabelsIn, Name, ReferenceAccepted, ReferenceOut
+from ..schemas import (
+    KeyFrameIn,
+    LabelProposalsOut,
+    LabelsIn,
+    LabelsPatch,
+    Name,
+    ReferenceAccepted,
+    ReferenceOut,
+)
 from ..states import WORKING, ReferenceStatus
 from .deps import (
     REFERENCE_FILE,
@@ -145,19 +153,20 @@ def put_labels(
     tags=["references"],
 )
 def patch_labels(
-    reference_id: uuid.UUID, body: LabelsIn, request: Request, session: SessionDep,
+    reference_id: uuid.UUID, body: LabelsPatch, request: Request, session: SessionDep,
     coach: CoachDep,
 ) -> Any:  # fmt: skip
-    """Save the joints of the key frames in the body (each replaced whole), keeping the other
-    labelled key frames: a coach's confirmed or corrected frame, one at a time. Events given
-    replace those of the same name. As ``PUT``: once every key frame is labelled, 202 with the
-    job that tracks the reference; before, the reference stays ``labelling``."""
+    """Save the joints of the key frames in the body (each replaced whole; null unlabels a
+    frame), keeping the other labelled key frames: a coach's confirmed or corrected frame, one
+    at a time, so that two pages saving different frames keep both. Events given replace those
+    of the same name; null removes one. As ``PUT``: once every key frame is labelled, 202 with
+    the job that tracks the reference; before, the reference stays ``labelling``."""
     return _save_labels(request, session, coach, reference_id, body, merge=True)
 
 
 def _save_labels(
     request: Request, session: SessionDep, coach: CoachDep, reference_id: uuid.UUID,
-    body: LabelsIn, *, merge: bool,
+    body: LabelsIn | LabelsPatch, *, merge: bool,
 ) -> dict[str, Any]:  # fmt: skip
     """The labels saved (replaced, or merged into those stored), the tracking job queued once
     every key frame is labelled, and the answer both operations give."""

@@ -561,6 +561,17 @@ def test_labels_patched_a_frame_at_a_time_keep_the_others(client: TestClient, co
                          json={"keyframes": {str(frames[1]): hidden_head}}).json()  # fmt: skip
     assert again["reference"]["labels"]["keyframes"][str(frames[1])]["head"] is None
     assert str(frames[0]) in again["reference"]["labels"]["keyframes"]
+    # Null unlabels a frame and removes an event; an event alone can be patched.
+    cleared = client.patch(f"{url}/labels", headers=headers,
+                           json={"keyframes": {str(frames[1]): None}, "events": {"top": None}})  # fmt: skip
+    assert cleared.status_code == 202, cleared.text
+    assert list(cleared.json()["reference"]["labels"]["keyframes"]) == [str(frames[0])]
+    assert cleared.json()["reference"]["events"] == {"impact": 40.0}
+    restored = client.patch(f"{url}/labels", headers=headers,
+                            json={"keyframes": {str(frames[1]): hidden_head}})  # fmt: skip
+    assert restored.status_code == 202, restored.text
+    top = client.patch(f"{url}/labels", headers=headers, json={"events": {"top": 30}})
+    assert top.json()["reference"]["events"] == {"top": 30.0, "impact": 40.0}
     # A bad frame in a patch is refused, naming it; what was stored stays.
     bad = client.patch(f"{url}/labels", headers=headers,
                        json={"keyframes": {str(frames[2]): {"elbow": [1.0, 2.0]}}})  # fmt: skip

@@ -107,6 +107,59 @@ def test_label_every_key_frame_in_the_browser(tmp_path: Path, swing_files):
         stop(process)
 
 
+def test_two_pages_labelling_one_reference_keep_each_others_frames(tmp_path: Path, swing_files):
+    """Two pages open on one reference (two tabs, or two assistants), each labelling its own
+    frame and event and saving after the other opened: both frames and both events are kept,
+    and each page shows the other's work once it has saved."""
+    from playwright.sync_api import sync_playwright
+
+    process, base = serve(embedded_env(tmp_path), tmp_path)
+    try:
+        key, headers, reference_id = proposed_reference(base, swing_files["folder"])
+        url = f"{base}/v1/references/{reference_id}"
+        frames = [k["frame"] for k in httpx.get(url, headers=headers).json()["keyframes"]]
+        truth = swing_files["reference"].joints
+        page_url = f"{base}/pages/references/{reference_id}/label"
+        with sync_playwright() as p:
+            browser = launch(p)
+            pages = [signed_in(browser, page_url, key, 1000, 800) for _ in range(2)]
+            for page, frame, event in zip(pages, frames[:2], ("top", "impact"), strict=True):
+                if page.inner_text("#frame-number") != str(frame):
+                    page.click("#next-frame")
+                assert page.inner_text("#frame-number") == str(frame)
+                box = page.locator("#canvas").bounding_box()
+                assert box is not None
+                for j, name in enumerate(JOINT_NAMES):
+                    assert name.replace("_", " ") in page.inner_text("#prompt")
+                    x, y = truth[frame, j]
+                    page.mouse.click(
+                        box["x"] + x * box["width"] / 240, box["y"] + y * box["height"] / 320
+                    )
+                page.select_option("#event", event)
+            for page in pages:
+                page.click("#save")
+                page.wait_for_selector("#status[data-state=saved]", timeout=30_000)
+                page.evaluate("document.getElementById('status').dataset.state = ''")
+            # The page that saved last holds both frames; the first sees both once it saves.
+            pages[0].click("#save")
+            pages[0].wait_for_selector("#status[data-state=saved]", timeout=30_000)
+            for page in pages:
+                shown = page.evaluate(
+                    "Object.keys(labels).filter((f) => Object.keys(labels[f]).length)"
+                )
+                assert sorted(int(f) for f in shown) == sorted(frames[:2])
+                assert page.evaluate("events") == {"top": frames[0], "impact": frames[1]}
+            browser.close()
+        stored = httpx.get(url, headers=headers).json()
+        assert sorted(int(k) for k in stored["labels"]["keyframes"]) == sorted(frames[:2])
+        assert stored["events"] == {"top": float(frames[0]), "impact": float(frames[1])}
+        for frame in frames[:2]:
+            clicked = np.array([stored["labels"]["keyframes"][str(frame)][n] for n in JOINT_NAMES])
+            assert np.abs(clicked - truth[frame]).max() <= 2.5
+    finally:
+        stop(process)
+
+
 def test_session_report_and_trial_pages_show_the_json_figures(tmp_path: Path, swing_files):
     from playwright.sync_api import sync_playwright
 
