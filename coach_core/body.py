@@ -20,6 +20,9 @@ TORSO = [
     JOINT_INDEX[n]
     for n in ("neck", "pelvis", "right_shoulder", "left_shoulder", "right_hip", "left_hip")
 ]
+#: The lower legs' joints: their mean stays on the ground while the hips and shoulders shift,
+#: turn and settle; the hands leaving address are timed against it.
+GROUND = [JOINT_INDEX[n] for n in ("right_knee", "left_knee", "right_ankle", "left_ankle")]
 
 
 def check_joints(joints: FloatArray, name: str = "joints", min_frames: int = 1) -> FloatArray:

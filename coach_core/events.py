@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import median_filter
 
-from .body import TORSO, WRISTS, body_height, check_joints
+from .body import GROUND, TORSO, WRISTS, body_height, check_joints
 from .errors import InvalidInputError, NoSwingError
 from .motion import repeated_frames
 from .pace import Alignment, hand_height, smooth
@@ -521,7 +521,11 @@ def detect_golf_events(
                 top_pause=None if pause is None else (back(pause[0]), back(pause[1])),
             )
     hands = j[:, WRISTS].mean(axis=1)
-    held = hands - j[:, TORSO].mean(axis=1)  # relative to the torso
+    # The hands relative to the torso (for the top and the finish, a pose held) and relative
+    # to the lower legs (for the takeaway: the hips and shoulders shift and settle while the
+    # hands wait at the ball). Both move with a shaking camera, as the hands do.
+    held = hands - j[:, TORSO].mean(axis=1)
+    grounded = hands - j[:, GROUND].mean(axis=1)
     scale = body_height(j)
     raw_height = hand_height(j, centre="torso", window=1)
     height = smooth(raw_height, smooth_window)
@@ -633,15 +637,16 @@ def detect_golf_events(
     takeaway_by = int(rising[0]) if rising.size else top_index
     # A clip that starts with the hands already on their way has no rest before the takeaway.
     rests = _rest_starts(still[:takeaway_by], span)
-    # The onsets are timed on the hands relative to the torso (held), which a shaking camera
-    # moves with them.
+    # The takeaway is timed on the hands relative to the lower legs (grounded): relative to
+    # the torso, a sway of the body before it (a hundredth of its height) read as the hands
+    # leaving, a frame or more early.
     if rests.size:
         first = _start_of_last_run(rests)
-        start = np.median(held[first : int(rests[-1]) + span], axis=0)
+        start = np.median(grounded[first : int(rests[-1]) + span], axis=0)
     else:
-        start = np.median(held[:early_frames], axis=0)
-    travel = float(np.linalg.norm(held[top_index] - start))
-    away = np.linalg.norm(held[: top_index + 1] - start, axis=1)
+        start = np.median(grounded[:early_frames], axis=0)
+    travel = float(np.linalg.norm(grounded[top_index] - start))
+    away = np.linalg.norm(grounded[: top_index + 1] - start, axis=1)
     address = _onset(away, travel)
     # Finish: mirror image of the address, from the final rest position backwards. The still
     # frame found above can precede the true rest (smoothing spreads motion), so the search

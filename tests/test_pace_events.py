@@ -332,6 +332,28 @@ def test_hands_that_hold_the_tops_height_while_moving_on_put_the_top_where_they_
     assert events.frames["address"] == pytest.approx(plain.frames["address"], abs=0.5)
 
 
+@pytest.mark.parametrize("tempo", [1.0, 1.3])
+def test_a_body_that_sways_before_the_takeaway_does_not_move_the_address(tempo):
+    # The hips and shoulders shift (settling, a weight shift) while the hands wait at the ball:
+    # timed relative to the torso, the hands seemed to leave up to 10 frames early.
+    clip, _ = swing_clip(30.0, tempo)
+    plain = detect_golf_events(clip.joints, 30.0)
+    address = clip.events["address"] * 30.0
+    assert plain.frames["address"] == pytest.approx(address, abs=0.1)
+    torso = [JOINT_INDEX[n] for n in ("head", "neck", "right_shoulder", "left_shoulder",
+                                      "pelvis", "right_hip", "left_hip")]  # fmt: skip
+    frames = np.arange(clip.joints.shape[0], dtype=np.float64)
+    for share in (0.01, 0.04):  # of the body's height, over the 8 frames before the takeaway
+        sway = (
+            share * float(np.ptp(clip.joints[:, :, 1])) * np.clip((frames - address) / 8 + 1, 0, 1)
+        )
+        joints = clip.joints.copy()
+        joints[:, torso, 0] += sway[:, None]
+        swayed = detect_golf_events(joints, 30.0)
+        assert swayed.frames["address"] == pytest.approx(address, abs=0.1)
+        assert swayed.tempo.ratio == pytest.approx(plain.tempo.ratio, rel=0.01)
+
+
 def test_the_onset_of_a_motion_from_rest_is_exact_for_smooth_and_abrupt_starts():
     from coach_core.events import _onset
 
