@@ -313,13 +313,16 @@ def set_labels(
     if merge:  # merged with the labels as stored, with no other merge between
         repo.hold_reference(session, reference)
     proposed = _editable(reference)
-    if merge:  # as a JSON merge patch (RFC 7396): null removes a frame's labels or an event
-        frames = {**_labelled_frames(reference), **(document.get("keyframes") or {})}
+    given = _by_frame(document.get("keyframes") or {}, proposed.keyframes)
+    if merge:  # a frame named replaces its labels whole, an event its frame; null removes one
+        frames = {**_labelled_frames(reference), **given}
         events = {**(reference.events or {}), **(document.get("events") or {})}
         document = {
             "keyframes": {k: v for k, v in frames.items() if v is not None},
             "events": {k: v for k, v in events.items() if v is not None},
         }
+    else:
+        document = {**document, "keyframes": given}
     try:
         parse_labels(
             {"keyframes": document.get("keyframes")},
@@ -348,6 +351,26 @@ def set_labels(
         session, Job(coach_id=coach.id, kind=JobKind.TRACK_REFERENCE, target_id=reference.id)
     )
     return reference, job
+
+
+def _by_frame(frames: dict[str, Any], keyframes: list[int]) -> dict[str, Any]:
+    """``frames`` keyed by frame number as stored ("12" for "012"), each checked to be one of
+    the ``keyframes``."""
+    out = {}
+    for key, value in frames.items():
+        try:
+            frame = int(key)
+        except ValueError:
+            raise Invalid(
+                f"key frame id {key!r} is not a frame number", field=f"keyframes.{key}"
+            ) from None
+        if frame not in keyframes:
+            raise Invalid(
+                f"frame {frame} is not a key frame (key frames: {sorted(keyframes)})",
+                field=f"keyframes.{key}",
+            )
+        out[str(frame)] = value
+    return out
 
 
 def _labelled_frames(reference: Reference) -> dict[str, Any]:

@@ -335,13 +335,14 @@ def test_hands_that_hold_the_tops_height_while_moving_on_put_the_top_where_they_
 @pytest.mark.parametrize("tempo", [1.0, 1.3])
 def test_a_body_that_sways_before_the_takeaway_does_not_move_the_address(tempo):
     # The hips and shoulders shift (settling, a weight shift) while the hands wait at the ball:
-    # timed relative to the torso, the hands seemed to leave up to 10 frames early.
+    # timed relative to the torso, the hands seemed to leave early.
     clip, _ = swing_clip(30.0, tempo)
     plain = detect_golf_events(clip.joints, 30.0)
     address = clip.events["address"] * 30.0
     assert plain.frames["address"] == pytest.approx(address, abs=0.1)
     torso = [JOINT_INDEX[n] for n in ("head", "neck", "right_shoulder", "left_shoulder",
                                       "pelvis", "right_hip", "left_hip")]  # fmt: skip
+    knees = [JOINT_INDEX["right_knee"], JOINT_INDEX["left_knee"]]
     frames = np.arange(clip.joints.shape[0], dtype=np.float64)
     for share in (0.01, 0.04):  # of the body's height, over the 8 frames before the takeaway
         sway = (
@@ -349,9 +350,12 @@ def test_a_body_that_sways_before_the_takeaway_does_not_move_the_address(tempo):
         )
         joints = clip.joints.copy()
         joints[:, torso, 0] += sway[:, None]
+        joints[:, knees, 0] += 0.25 * sway[:, None]  # the knees go a little of the way
         swayed = detect_golf_events(joints, 30.0)
-        assert swayed.frames["address"] == pytest.approx(address, abs=0.1)
-        assert swayed.tempo.ratio == pytest.approx(plain.tempo.ratio, rel=0.01)
+        # Within a frame (the knees' share of the sway moves it by up to 0.65), where the
+        # torso's put it 1.2 to 10 frames early and the tempo 5% to 37% off.
+        assert swayed.frames["address"] == pytest.approx(address, abs=0.75)
+        assert swayed.tempo.ratio == pytest.approx(plain.tempo.ratio, rel=0.03)
 
 
 def test_the_onset_of_a_motion_from_rest_is_exact_for_smooth_and_abrupt_starts():

@@ -577,6 +577,17 @@ def test_labels_patched_a_frame_at_a_time_keep_the_others(client: TestClient, co
                        json={"keyframes": {str(frames[2]): {"elbow": [1.0, 2.0]}}})  # fmt: skip
     assert bad.status_code == 422
     assert "elbow" in bad.json()["detail"]
+    # A frame that is not a key frame is refused, to set or to remove; "012" is frame 12.
+    not_key = next(f for f in range(1000) if f not in frames)
+    for value in (None, joints(frames[0])):
+        refused = client.patch(f"{url}/labels", headers=headers,
+                               json={"keyframes": {str(not_key): value}})  # fmt: skip
+        assert refused.status_code == 422, refused.text
+        assert refused.json()["field"] == f"keyframes.{not_key}"
+        assert "not a key frame" in refused.json()["detail"]
+    padded = client.patch(f"{url}/labels", headers=headers,
+                          json={"keyframes": {f"0{frames[0]}": joints(frames[0])}})  # fmt: skip
+    assert padded.status_code == 202, padded.text
     kept = client.get(url, headers=headers).json()
     assert sorted(kept["labels"]["keyframes"]) == sorted([str(frames[0]), str(frames[1])])
     # The last frames patched in: the reference is tracked, with both events kept.

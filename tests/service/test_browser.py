@@ -149,6 +149,8 @@ def test_two_pages_labelling_one_reference_keep_each_others_frames(tmp_path: Pat
                 )
                 assert sorted(int(f) for f in shown) == sorted(frames[:2])
                 assert page.evaluate("events") == {"top": frames[0], "impact": frames[1]}
+                # And draws it: the count of what is left takes in the other page's frame.
+                assert page.inner_text("#left").startswith(f"{len(frames) - 2} of {len(frames)}")
             browser.close()
         stored = httpx.get(url, headers=headers).json()
         assert sorted(int(k) for k in stored["labels"]["keyframes"]) == sorted(frames[:2])
