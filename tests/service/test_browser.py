@@ -506,6 +506,9 @@ def test_a_coach_labels_a_reference_by_touch_on_a_tablet(tmp_path: Path, swing_f
                         )
                         touch_drag(page, a, b)
                         dragged += 1
+                    # The page has taken the point (and re-sorted its list, doubtful first)
+                    # before the next tap on the list.
+                    page.wait_for_function(f"() => '{name}' in pointsOf({frame})", timeout=5_000)
                 if dragged and not shot:
                     page.screenshot(path=str(ARTIFACTS / "labelling_tablet_proposals.png"))
                     shot = True
