@@ -813,34 +813,44 @@ def club_events(
     ``motion[k]`` is the change from frame ``k - 1`` to ``k``, so it stands for the instant half a
     frame before ``k``.
 
-    Each is taken by a margin measured in the downswing's length (about 8 frames at 30 fps,
-    so the margins hold at any frame rate and playback speed):
-    the top when the picture's low is clear (under ``clear_low`` times the backswing's level, or a
-    valley: some change, under ``valley`` times the most on each side of it within the window, where
-    the backswing's level says little, the club hidden in the body's box for most of a down-the-line
-    backswing) and away from the hands' turn, on either side, by more than the upper ``top_agree``;
-    by less than the lower, the hands' turn is kept, and in between the top moves from the one to
-    the other in proportion (the top is where the club reverses, which the picture sees and the
-    hands only suggest: the club lags the hands, and tracked hands can turn late where the torso
-    moves at the transition; near the hands' own turn their sub-frame time is the finer clock). The
-    blend keeps the top continuous in the evidence: a hard switch jumps by the whole disagreement
-    when a frame's change tips it, as the same swing slowed down or encoded again can (the slowed
-    pair of ``bench/real_clips.py``); the address when it comes more than ``agree`` before the
-    hands' onset (the club head leaves first), but with the hands' onset within the first
-    ``address_reach`` of the backswing from it (its start to the hands' top; at the default, the
-    start less than the hands' own backswing before their onset, where half of theirs was too short
-    a reach for hands tracked late) (in slow motion, where ``motion`` does not see the club leave,
-    the same on the change over a few frames, ``lagged``: the earliest that any lag up to
-    ``lag_share`` of the club's downswing (from the top found above) sees: none at 30 fps in real
-    time, 2 at 60 fps, up to 8 in 8x slow motion at 50 fps; each lag's start is put half a frame
-    before the first frame it sees change, as the frame-to-frame one's, which leans late by up to
-    the lag when the club starts faster than it creeps); the finish when it comes before the hands
-    settle (the held pose is reached before the hands come to rest: they drift on as the athlete
-    relaxes, and tracked hands settle slowly), or at most ``finish_late`` after them (the club still
-    moving once the hands have stopped) when the picture then stays that still for ``late_hold`` of
-    a downswing (``min_late_hold`` frames at least), or up to the clip's end. Elsewhere, and where
-    the two agree within ``finish_within`` frames (the picture's own resolution), the hands'
-    sub-frame timing is kept.
+    Each replaces the hands' time only by a margin measured in the downswing's length (about 8
+    frames at 30 fps), so that the margins hold at any frame rate and playback speed. Elsewhere,
+    the hands' sub-frame time is kept.
+
+    - Top: taken when the picture's low is clear, and is more than the upper ``top_agree`` away
+      from the hands' turn, on either side.
+      - Clear means under ``clear_low`` times the backswing's level, or a valley: some change,
+        under ``valley`` times the most on each side of it within the window. The valley counts
+        where the backswing's level says little: down the line, the club hides in the body's
+        box for most of the backswing.
+      - Within the lower ``top_agree``, the hands' turn is kept; between the two shares, the top
+        moves from the one to the other in proportion.
+      - Why the picture wins: the top is where the club reverses, which the picture sees and
+        the hands only suggest. The club lags the hands, and tracked hands can turn late where
+        the torso moves at the transition. Near the hands' own turn, their sub-frame time is
+        the finer clock.
+      - Why a blend: it keeps the top continuous in the evidence. A hard switch jumps by the
+        whole disagreement when one frame's change tips it, as the same swing slowed down or
+        encoded again can (the slowed pair of ``bench/real_clips.py``).
+    - Address: taken when it comes more than ``agree`` before the hands' onset (the club head
+      leaves first), with the hands' onset within the first ``address_reach`` of the backswing
+      from it (its start to the hands' top).
+      - At the default, that start lies less than the hands' own backswing before their
+        onset. Half of theirs was too short a reach for hands tracked late.
+      - In slow motion, where ``motion`` does not see the club leave, the same is done on the
+        change over a few frames, ``lagged``, taking the earliest that any lag up to
+        ``lag_share`` of the club's downswing sees (from the top found above). That is no lag
+        at 30 fps in real time, 2 at 60 fps, and up to 8 in 8x slow motion at 50 fps.
+      - Each lag's start is put half a frame before the first frame it sees change, as the
+        frame-to-frame one's is. It leans late by up to the lag when the club starts faster
+        than it creeps.
+    - Finish: taken when it comes before the hands settle. The held pose is reached before the
+      hands come to rest: they drift on as the athlete relaxes, and tracked hands settle slowly.
+      - It is also taken up to ``finish_late`` after the hands settle (the club still moving
+        once the hands have stopped), when the picture then stays that still for ``late_hold``
+        of a downswing (``min_late_hold`` frames at least), or up to the clip's end.
+      - Where the two agree within ``finish_within`` frames (the picture's own resolution),
+        the hands' time is kept.
     """
     keep, take = top_agree
     if not 0 <= keep <= take:
