@@ -624,6 +624,16 @@ class InProcessDispatcher(Dispatcher):
         self.executor.shutdown(wait=False, cancel_futures=True)
         for process in processes:
             process.terminate()
+        for process in processes:
+            process.join(timeout=5)
+            if process.is_alive():
+                process.kill()
+                process.join()
+        # With its processes gone, the pool's manager thread ends and closes its queues; waited
+        # for, their semaphores are released rather than reported leaked at exit (5 of them,
+        # where a stop signal sent to the whole process group had also ended the pool's
+        # processes, and a new pool was started before this close).
+        self.executor.shutdown(wait=True)
 
 
 class CeleryDispatcher(Dispatcher):

@@ -156,6 +156,22 @@ def test_uvicorn_with_the_embedded_worker_pool(tmp_path: Path, swing_files):
         trial = wait_for(lambda: (t := httpx.get(trial_url, headers=headers).json())["status"] == "done" and t,
                          120, "the trial")  # fmt: skip
         assert trial["results"]["assessment"]["tempo"]["ratio"] > 2.0
+        stop(process)
+
+        def group_gone() -> bool:
+            try:
+                os.killpg(process.pid, 0)
+            except ProcessLookupError:
+                return True
+            return False
+
+        # Stopped, its pool's processes and queues go with it: none is left running (the
+        # resource tracker, the last, reports what it had to clean up as it ends), and no
+        # semaphore is reported leaked.
+        wait_for(group_gone, 20, "the server's processes to end")
+        log = (tmp_path / "api.log").read_text()
+        assert "Application shutdown complete" in log
+        assert "leaked" not in log, log[-2000:]
     finally:
         stop(process)
 
