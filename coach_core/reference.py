@@ -17,7 +17,7 @@ import queue
 import threading
 import time
 import zipfile
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
@@ -767,6 +767,29 @@ def remove_keyframe(reference: Reference, frame: int) -> Reference:
 # --- labels -------------------------------------------------------------------------------
 
 
+def keyframe_of(key: str, keyframes: Collection[int]) -> int:
+    """The frame number a labels document's key ``key`` names ("12" or "012": 12).
+
+    Raises
+    ------
+    LabelError
+        If ``key`` is not a frame number, or not one of the ``keyframes`` (field
+        ``keyframes.<key>``).
+    """
+    try:
+        frame = int(key)
+    except (TypeError, ValueError):
+        raise LabelError(
+            f"key frame id {key!r} is not a frame number", field=f"keyframes.{key}"
+        ) from None
+    if frame not in keyframes:
+        raise LabelError(
+            f"frame {frame} is not a key frame (key frames: {sorted(keyframes)})",
+            field=f"keyframes.{key}",
+        )
+    return frame
+
+
 def parse_labels(
     document: Mapping[str, Any], *, size: tuple[int, int], keyframes: Iterable[int]
 ) -> dict[int, FloatArray]:
@@ -787,17 +810,7 @@ def parse_labels(
     width, height = size
     out: dict[int, FloatArray] = {}
     for key, joints in document["keyframes"].items():
-        try:
-            frame = int(key)
-        except (TypeError, ValueError):
-            raise LabelError(
-                f"key frame id {key!r} is not a frame number", field=f"keyframes.{key}"
-            ) from None
-        if frame not in allowed:
-            raise LabelError(
-                f"frame {frame} is not a key frame (key frames: {sorted(allowed)})",
-                field=f"keyframes.{key}",
-            )
+        frame = keyframe_of(key, allowed)
         if not isinstance(joints, Mapping):
             raise LabelError(
                 f"key frame {frame}: joints must be an object", field=f"keyframes.{key}"

@@ -19,7 +19,7 @@ from sqlalchemy.orm import Session
 from coach_core.errors import CoachError, LabelError
 from coach_core.labelling import labelling_order, propose_labels
 from coach_core.reference import add_keyframe as add_keyframe_to
-from coach_core.reference import load_reference, parse_labels, save_reference
+from coach_core.reference import keyframe_of, load_reference, parse_labels, save_reference
 from coach_core.reference import remove_keyframe as remove_keyframe_from
 from coach_core.similarity import (
     classical_mds,
@@ -356,21 +356,10 @@ def set_labels(
 def _by_frame(frames: dict[str, Any], keyframes: list[int]) -> dict[str, Any]:
     """``frames`` keyed by frame number as stored ("12" for "012"), each checked to be one of
     the ``keyframes``."""
-    out = {}
-    for key, value in frames.items():
-        try:
-            frame = int(key)
-        except ValueError:
-            raise Invalid(
-                f"key frame id {key!r} is not a frame number", field=f"keyframes.{key}"
-            ) from None
-        if frame not in keyframes:
-            raise Invalid(
-                f"frame {frame} is not a key frame (key frames: {sorted(keyframes)})",
-                field=f"keyframes.{key}",
-            )
-        out[str(frame)] = value
-    return out
+    try:
+        return {str(keyframe_of(key, keyframes)): value for key, value in frames.items()}
+    except LabelError as error:
+        raise Invalid(error.message, field=error.field) from None
 
 
 def _labelled_frames(reference: Reference) -> dict[str, Any]:
