@@ -57,6 +57,17 @@ def proposed_reference(base: str, folder: Path) -> tuple[str, dict[str, str], st
     return key, headers, created["reference"]["id"]
 
 
+def click_every_joint(page: Any, frame: int, joints: np.ndarray) -> None:
+    """On the page showing key frame ``frame`` (of the 240x320 test clip), each joint clicked
+    at ``joints`` in the order the page prompts for them."""
+    assert page.inner_text("#frame-number") == str(frame)
+    box = page.locator("#canvas").bounding_box()
+    assert box is not None
+    for (x, y), name in zip(joints, JOINT_NAMES, strict=True):
+        assert name.replace("_", " ") in page.inner_text("#prompt")
+        page.mouse.click(box["x"] + x * box["width"] / 240, box["y"] + y * box["height"] / 320)
+
+
 def test_label_every_key_frame_in_the_browser(tmp_path: Path, swing_files):
     from playwright.sync_api import sync_playwright
 
@@ -76,17 +87,8 @@ def test_label_every_key_frame_in_the_browser(tmp_path: Path, swing_files):
             page = signed_in(
                 browser, f"{base}/pages/references/{reference_id}/label", key, 1000, 800
             )
-            canvas = page.locator("#canvas")
             for i, frame in enumerate(frames):
-                assert page.inner_text("#frame-number") == str(frame)
-                box = canvas.bounding_box()
-                assert box is not None
-                for j, name in enumerate(JOINT_NAMES):
-                    assert name.replace("_", " ") in page.inner_text("#prompt")
-                    x, y = truth[frame, j]
-                    page.mouse.click(
-                        box["x"] + x * box["width"] / 240, box["y"] + y * box["height"] / 320
-                    )
+                click_every_joint(page, frame, truth[frame])
                 if i == 0:
                     page.screenshot(path=str(ARTIFACTS / "labelling_page.png"))
                 page.click("#next-frame")
@@ -126,15 +128,7 @@ def test_two_pages_labelling_one_reference_keep_each_others_frames(tmp_path: Pat
             for page, frame, event in zip(pages, frames[:2], ("top", "impact"), strict=True):
                 if page.inner_text("#frame-number") != str(frame):
                     page.click("#next-frame")
-                assert page.inner_text("#frame-number") == str(frame)
-                box = page.locator("#canvas").bounding_box()
-                assert box is not None
-                for j, name in enumerate(JOINT_NAMES):
-                    assert name.replace("_", " ") in page.inner_text("#prompt")
-                    x, y = truth[frame, j]
-                    page.mouse.click(
-                        box["x"] + x * box["width"] / 240, box["y"] + y * box["height"] / 320
-                    )
+                click_every_joint(page, frame, truth[frame])
                 page.select_option("#event", event)
             for page in pages:
                 page.click("#save")
